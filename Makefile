@@ -1,0 +1,240 @@
+# tofmosaic - one non-recursive Makefile.
+#
+#   make                 build tofmosaicd, tofmosaic and the module library
+#   make demo            install what is missing, build, run one simulated scan
+#   make check           install what is missing, build, run every test (plain and ASan/UBSan)
+#   make bench           the figures DESIGN.md names
+#   make SANITIZE=1      build with ASan and UBSan (into build/san)
+#   make fuzz            libFuzzer targets with clang, each for FUZZ_SECONDS
+#   make install         binaries, conf/ and systemd files under DESTDIR/PREFIX
+#   make lcmtypes-python / lcmtypes-java   LCM bindings for subscribers and lcm-spy
+#
+# V=1 shows every command. CROSS_COMPILE=aarch64-linux-gnu- cross-builds
+# (point PKG_CONFIG_PATH or PKG_CONFIG at the target's .pc files).
+
+VERSION      := 0.1.0
+PREFIX       ?= /usr/local
+BINDIR       ?= $(PREFIX)/bin
+SYSCONFDIR   ?= $(if $(filter /usr,$(PREFIX)),/etc,$(PREFIX)/etc)
+DESTDIR      ?=
+CROSS_COMPILE ?=
+CC           := $(CROSS_COMPILE)gcc
+CXX          := $(CROSS_COMPILE)g++
+AR           := $(CROSS_COMPILE)ar
+PKG_CONFIG   ?= pkg-config
+LCM_GEN      ?= lcm-gen
+
+ifeq ($(FUZZ),1)
+CC           := clang
+CXX          := clang++
+O            ?= build/libfuzzer
+SAN_FLAGS    := -fsanitize=fuzzer-no-link,address,undefined -fno-omit-frame-pointer
+else ifeq ($(SANITIZE),1)
+O            ?= build/san
+SAN_FLAGS    := -fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined
+else
+O            ?= build
+SAN_FLAGS    :=
+endif
+
+ifeq ($(V),1)
+Q :=
+quiet = @:
+else
+Q := @
+quiet = @printf '  %-6s %s\n'
+endif
+
+# Libraries. Deferred (=) so that a Makefile parsed before tools/install-deps
+# ran does not freeze empty flags; the recursive $(MAKE) after it sees them.
+PKGS          = lcm inih jansson libsystemd zlib
+PKG_CFLAGS    = $(shell $(PKG_CONFIG) --cflags $(PKGS) 2>/dev/null)
+PKG_LIBS      = $(shell $(PKG_CONFIG) --libs $(PKGS) 2>/dev/null)
+# Debian's split OpenCV -dev packages (what a capture box can afford) ship no
+# opencv4.pc; only the whole libopencv-dev does. Use it when it is there.
+OPENCV_MODULES = imgcodecs imgproc core
+OPENCV_CFLAGS = $(shell $(PKG_CONFIG) --cflags opencv4 2>/dev/null || echo -I/usr/include/opencv4)
+OPENCV_LIBS   = $(addprefix -lopencv_,$(OPENCV_MODULES))
+EIGEN_CFLAGS  = $(shell $(PKG_CONFIG) --cflags eigen3 2>/dev/null || echo -I/usr/include/eigen3)
+
+WARN      := -Wall -Wextra -Wshadow -Wpointer-arith -Wcast-align -Wwrite-strings \
+             -Wformat=2 -Wundef -Wvla -Wno-unused-parameter
+CWARN     := $(WARN) -Wstrict-prototypes -Wmissing-prototypes -Wold-style-definition
+OPT       ?= -O2 -g
+CPPFLAGS  += -Iinclude -Isrc -I$(O)/gen -D_GNU_SOURCE -DTM_VERSION='"$(VERSION)"' -MMD -MP
+CFLAGS    ?=
+CXXFLAGS  ?=
+ALL_CFLAGS   = -std=c11 $(OPT) $(CWARN) $(SAN_FLAGS) $(PKG_CFLAGS) $(CFLAGS)
+ALL_CXXFLAGS = -std=c++17 $(OPT) $(WARN) $(SAN_FLAGS) $(PKG_CFLAGS) $(OPENCV_CFLAGS) $(EIGEN_CFLAGS) $(CXXFLAGS)
+LDLIBS_ALL   = $(PKG_LIBS) $(OPENCV_LIBS) -lm -lpthread -ldl
+ALL_LDFLAGS  = $(SAN_FLAGS) $(LDFLAGS)
+
+# --- sources ------------------------------------------------------------
+LCM_TYPES  := $(wildcard lcmtypes/*.lcm)
+GEN_C      := $(patsubst lcmtypes/%.lcm,$(O)/gen/tofmosaic_%.c,$(LCM_TYPES))
+GEN_STAMP  := $(O)/gen/.stamp
+
+# The daemon's main and the CLI (one file per subcommand) are programs; every
+# other module goes into the library that the programs and tests link.
+CLI_SRCS   := $(wildcard src/cli/*.c)
+MAIN_SRCS  := src/daemon/main.c $(CLI_SRCS)
+LIB_C      := $(filter-out $(MAIN_SRCS),$(wildcard src/*/*.c))
+LIB_CXX    := $(wildcard src/*/*.cpp)
+LIB_OBJS   := $(LIB_C:%.c=$(O)/%.o) $(LIB_CXX:%.cpp=$(O)/%.o) $(GEN_C:%.c=%.o)
+LIB        := $(O)/libtofmosaic.a
+
+DAEMON     := $(O)/tofmosaicd
+CLI        := $(O)/tofmosaic
+
+UNIT_SRCS  := $(wildcard tests/unit/test_*.c tests/unit/test_*.cpp)
+UNIT_BINS  := $(basename $(UNIT_SRCS:tests/unit/%=$(O)/tests/%))
+TEST_HELPERS := $(wildcard tests/unit/helpers/*.c)
+TEST_HELPER_OBJS := $(TEST_HELPERS:%.c=$(O)/%.o)
+TOOL_SRCS  := $(wildcard tests/tools/*.c)
+TOOL_BINS  := $(TOOL_SRCS:tests/tools/%.c=$(O)/testtools/%)
+
+FUZZ_SRCS  := $(wildcard tests/fuzz/fuzz_*.c)
+FUZZ_NAMES := $(FUZZ_SRCS:tests/fuzz/fuzz_%.c=%)
+REPLAY_BINS := $(FUZZ_NAMES:%=$(O)/fuzz/replay_%)
+FUZZ_BINS  := $(FUZZ_NAMES:%=$(O)/fuzz/fuzz_%)
+FUZZ_SECONDS ?= 60
+
+ALL_OBJS   := $(LIB_OBJS) $(MAIN_SRCS:%.c=$(O)/%.o) $(addsuffix .o,$(basename $(UNIT_SRCS:%=$(O)/%))) $(TEST_HELPER_OBJS) \
+              $(TOOL_SRCS:%.c=$(O)/%.o) $(FUZZ_SRCS:%.c=$(O)/%.o) $(O)/tests/fuzz/replay_main.o
+
+.PHONY: all deps demo demo-run check check-run tests bench bench-run install uninstall clean \
+        lcmtypes-python lcmtypes-java fuzz fuzz-build fuzz-run replay-build
+.DEFAULT_GOAL := all
+
+all: $(DAEMON) $(CLI) $(LIB)
+
+# --- generated LCM bindings (never committed) -----------------------------
+$(GEN_STAMP): $(LCM_TYPES)
+	$(quiet) LCMGEN $(O)/gen
+	$(Q)mkdir -p $(O)/gen
+	$(Q)$(LCM_GEN) -c --c-cpath $(O)/gen --c-hpath $(O)/gen $(LCM_TYPES)
+	$(Q)touch $@
+$(GEN_C): $(GEN_STAMP)
+
+# Everything that compiles may include a generated header.
+$(ALL_OBJS): | $(GEN_STAMP)
+
+$(O)/gen/%.o: $(O)/gen/%.c
+	$(quiet) CC $<
+	$(Q)$(CC) $(CPPFLAGS) -std=c11 $(OPT) $(SAN_FLAGS) $(PKG_CFLAGS) -w -c $< -o $@
+
+$(O)/%.o: %.c
+	$(quiet) CC $<
+	$(Q)mkdir -p $(@D)
+	$(Q)$(CC) $(CPPFLAGS) $(ALL_CFLAGS) -c $< -o $@
+
+$(O)/%.o: %.cpp
+	$(quiet) CXX $<
+	$(Q)mkdir -p $(@D)
+	$(Q)$(CXX) $(CPPFLAGS) $(ALL_CXXFLAGS) -c $< -o $@
+
+$(LIB): $(LIB_OBJS)
+	$(quiet) AR $@
+	$(Q)rm -f $@
+	$(Q)$(AR) rcs $@ $^
+
+# C programs linked with the C++ driver: the vision and codec modules need its runtime.
+$(DAEMON): $(O)/src/daemon/main.o $(LIB)
+	$(quiet) LINK $@
+	$(Q)$(CXX) $(ALL_LDFLAGS) -o $@ $^ $(LDLIBS_ALL)
+
+$(CLI): $(CLI_SRCS:%.c=$(O)/%.o) $(LIB)
+	$(quiet) LINK $@
+	$(Q)$(CXX) $(ALL_LDFLAGS) -o $@ $^ $(LDLIBS_ALL)
+
+# --- tests ----------------------------------------------------------------
+$(O)/tests/%: $(O)/tests/unit/%.o $(TEST_HELPER_OBJS) $(LIB)
+	$(quiet) LINK $@
+	$(Q)$(CXX) $(ALL_LDFLAGS) -o $@ $^ $(LDLIBS_ALL) $(shell $(PKG_CONFIG) --libs cmocka 2>/dev/null)
+
+$(TOOL_BINS): $(O)/testtools/%: $(O)/tests/tools/%.o $(LIB)
+	$(quiet) LINK $@
+	$(Q)mkdir -p $(@D)
+	$(Q)$(CXX) $(ALL_LDFLAGS) -o $@ $^ $(LDLIBS_ALL)
+
+tests: all $(UNIT_BINS) $(TOOL_BINS) replay-build
+
+# Each fuzz target also builds as a plain program that replays its corpus
+# once: that is what `make check` runs under ASan/UBSan.
+replay-build: $(REPLAY_BINS)
+$(O)/fuzz/replay_%: $(O)/tests/fuzz/fuzz_%.o $(O)/tests/fuzz/replay_main.o $(LIB)
+	$(quiet) LINK $@
+	$(Q)mkdir -p $(@D)
+	$(Q)$(CXX) $(ALL_LDFLAGS) -o $@ $^ $(LDLIBS_ALL)
+
+$(O)/fuzz/fuzz_%: $(O)/tests/fuzz/fuzz_%.o $(LIB)
+	$(quiet) LINK $@
+	$(Q)mkdir -p $(@D)
+	$(Q)$(CXX) $(ALL_LDFLAGS) -fsanitize=fuzzer -o $@ $^ $(LDLIBS_ALL)
+
+deps:
+	$(Q)tools/install-deps
+
+# The README's two commands. Each installs what is missing first, then
+# re-enters make so that the library flags are read after the install.
+demo: deps
+	$(Q)$(MAKE) --no-print-directory demo-run
+
+demo-run: all
+	$(Q)tools/demo $(O)
+
+check: deps
+	$(Q)$(MAKE) --no-print-directory check-run
+
+check-run:
+	$(Q)$(MAKE) --no-print-directory tests
+	$(Q)$(MAKE) --no-print-directory SANITIZE=1 tests
+	$(Q)tests/run build build/san
+
+bench: deps
+	$(Q)$(MAKE) --no-print-directory bench-run
+
+bench-run: tests
+	$(Q)tools/bench $(O)
+
+fuzz:
+	$(Q)tools/install-deps --fuzz
+	$(Q)$(MAKE) --no-print-directory FUZZ=1 fuzz-build
+	$(Q)tools/fuzz build/libfuzzer $(FUZZ_SECONDS)
+
+fuzz-build: $(FUZZ_BINS)
+
+# --- LCM bindings for other languages, on demand --------------------------
+lcmtypes-python: $(LCM_TYPES)
+	$(quiet) LCMGEN $(O)/python
+	$(Q)mkdir -p $(O)/python
+	$(Q)$(LCM_GEN) -p --ppath $(O)/python $(LCM_TYPES)
+
+LCM_JAR ?= /usr/share/java/lcm.jar
+lcmtypes-java: $(O)/java/tofmosaic_types.jar
+$(O)/java/tofmosaic_types.jar: $(LCM_TYPES)
+	$(quiet) JAR $@
+	$(Q)rm -rf $(O)/java && mkdir -p $(O)/java/src $(O)/java/classes
+	$(Q)$(LCM_GEN) -j --jpath $(O)/java/src $(LCM_TYPES)
+	$(Q)javac -nowarn -cp $(LCM_JAR) -d $(O)/java/classes $$(find $(O)/java/src -name '*.java')
+	$(Q)jar cf $@ -C $(O)/java/classes .
+
+# conf/tofmosaic.conf is the config table printed at its defaults; after a
+# change to the table, `make conf` rewrites it (test_config checks they agree).
+.PHONY: conf
+conf: $(DAEMON)
+	$(Q)$(DAEMON) --print-default-config >conf/tofmosaic.conf
+
+# --- install ----------------------------------------------------------------
+install: all
+	install -d $(DESTDIR)$(BINDIR) $(DESTDIR)$(SYSCONFDIR)/tofmosaic
+	install -m 0755 $(DAEMON) $(CLI) $(DESTDIR)$(BINDIR)/
+	install -m 0644 conf/*.conf $(DESTDIR)$(SYSCONFDIR)/tofmosaic/
+
+uninstall:
+	rm -f $(DESTDIR)$(BINDIR)/tofmosaicd $(DESTDIR)$(BINDIR)/tofmosaic
+
+clean:
+	rm -rf build
+
+-include $(ALL_OBJS:.o=.d)
