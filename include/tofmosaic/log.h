@@ -1,0 +1,19 @@
+/* log.h - one log line per event, instance first ("tt: move to 45.0°: ...").
+ * To stderr; under systemd the lines carry <N> priority prefixes so the
+ * journal keeps the level. Library modules do not log; callers do. */
+#ifndef TOFMOSAIC_LOG_H
+#define TOFMOSAIC_LOG_H
+
+enum log_level { LOG_LVL_ERR = 3, LOG_LVL_WARNING = 4, LOG_LVL_INFO = 6, LOG_LVL_DEBUG = 7 };
+
+/* Returns 0 or -EINVAL for an unknown name (error|warning|info|debug). */
+int log_set_level_name(const char *name);
+void log_set_level(enum log_level lvl);
+void log_msg(enum log_level lvl, const char *fmt, ...) __attribute__((format(printf, 2, 3)));
+
+#define log_err(...) log_msg(LOG_LVL_ERR, __VA_ARGS__)
+#define log_warn(...) log_msg(LOG_LVL_WARNING, __VA_ARGS__)
+#define log_info(...) log_msg(LOG_LVL_INFO, __VA_ARGS__)
+#define log_debug(...) log_msg(LOG_LVL_DEBUG, __VA_ARGS__)
+
+#endif
