@@ -1,0 +1,136 @@
+/* config.h - the daemon's configuration: one table names every key.
+ *
+ * Every key has a section, a type, a default, a range or an enum, and says
+ * whether a reload (SIGHUP) may change it. The parsed values land in the plain
+ * struct tm_config below; modules read their fields directly. */
+#ifndef TOFMOSAIC_CONFIG_H
+#define TOFMOSAIC_CONFIG_H
+
+#include <stdbool.h>
+#include <stdio.h>
+
+#define CFG_STR_MAX 256
+
+struct tm_config {
+	struct {
+		char log_level[16];       /* error | warning | info | debug */
+	} daemon;
+	struct {
+		char url[CFG_STR_MAX];    /* LCM provider URL */
+		char channel_prefix[64];  /* channels are PREFIX_STATUS, PREFIX_FRAME, ... */
+		bool publish_frames;
+		char frame_compression[8]; /* none | zlib */
+		double status_period_s;
+	} lcm;
+	struct {
+		int stops;                /* frames per scan */
+		double step_deg;          /* turntable step between stops */
+		double start_deg;         /* angle of stop 0 */
+		int settle_ms;            /* wait after in-position before grabbing */
+		int frames_per_stop;      /* frames averaged into one */
+	} scan;
+	struct {
+		char root[CFG_STR_MAX];   /* scans go to ROOT/<scan id>/ */
+		bool fsync;               /* fsync files and directories (off only for tests) */
+	} store;
+	struct {
+		char backend[16];         /* sim | sr4k | replay */
+		double fx, fy, cx, cy;    /* lens model (sim renders with it; sr4k falls back to it) */
+		double k1, k2, p1, p2, k3;
+		double modulation_mhz;    /* 30 MHz -> 5.0 m non-ambiguity range */
+	} camera;
+	struct {
+		unsigned seed;
+		char scene[16];           /* room | lowtex | wall */
+		double lever_x, lever_y, lever_z; /* camera centre relative to the axis at angle 0 [m], turntable frame */
+		double axis_tilt_deg;     /* tilt of the rotation axis from vertical */
+		double axis_tilt_azimuth_deg; /* direction of that tilt about the vertical */
+		double pitch_deg;         /* camera pitched down (+) about its x axis */
+		double roll_deg;          /* camera roll about its optical axis */
+		double noise_mm;          /* depth sigma on white at 1.3 m, image centre, normal incidence */
+		bool noise, flying_pixels, wrap, saturation, distortion, falloff;
+		double amplitude_gain;    /* raw amplitude of white at 1 m, normal incidence, image centre */
+	} sim;
+	struct {
+		char backend[16];         /* sim | gpio | modbus */
+		double speed_dps;         /* cruise speed [deg/s] */
+		double accel_dps2;        /* acceleration and deceleration [deg/s^2] */
+		double home_timeout_s;
+		double move_timeout_s;
+	} turntable;
+	struct {
+		double time_scale;        /* >1 runs the simulated mechanics faster than real time */
+		double backlash_deg;      /* lost motion on a reversal */
+		double angle_noise_deg;   /* sigma of where a move really stops */
+		double home_offset_deg;   /* where the table sits at power-on, before homing */
+	} sim_turntable;
+};
+
+enum cfg_type { CFG_BOOL, CFG_INT, CFG_UINT, CFG_DOUBLE, CFG_STRING, CFG_ENUM };
+
+struct cfg_key {
+	const char *section;
+	const char *name;
+	enum cfg_type type;
+	size_t offset;            /* into struct tm_config */
+	size_t size;              /* of the field; for a string, with its NUL */
+	const char *def;          /* default, as it would be written in the file */
+	double min, max;          /* numbers: inclusive range */
+	const char *const *choices; /* enums: NULL-terminated */
+	bool reloadable;
+	const char *doc;          /* one line, unit included */
+	/* strings: NULL when value is acceptable, else why not (a static
+	 * sentence). NULL for keys with no rule beyond their length. */
+	const char *(*check)(const char *value);
+};
+
+/* The table, terminated by an entry whose name is NULL. */
+extern const struct cfg_key cfg_keys[];
+
+/* Fills cfg with every default. */
+void cfg_defaults(struct tm_config *cfg);
+
+/* Parses FILE over the defaults. Returns 0, or -EINVAL (or -errno when the
+ * file cannot be read) with a message "FILE:LINE: [section] key: why" in err.
+ * Every error in the file is found; err holds the first, and *nerrors (if not
+ * NULL) how many there were. cfg is only written on success. */
+int cfg_load(struct tm_config *cfg, const char *path, char *err, size_t errlen, int *nerrors);
+
+/* The same over a string (used by the fuzzer and tests); name labels errors. */
+int cfg_load_string(struct tm_config *cfg, const char *text, const char *name,
+		    char *err, size_t errlen, int *nerrors);
+
+/* cfg_load and cfg_load_string that also hand every error message, in line
+ * order, to each (if not NULL), so that a caller can log them all. */
+typedef void (*cfg_error_fn)(const char *msg, void *ud);
+int cfg_load_each(struct tm_config *cfg, const char *path, cfg_error_fn each, void *ud,
+		  char *err, size_t errlen, int *nerrors);
+int cfg_load_string_each(struct tm_config *cfg, const char *text, const char *name,
+			 cfg_error_fn each, void *ud, char *err, size_t errlen, int *nerrors);
+
+/* Sets one key from text, as a line "key = value" in [section] would.
+ * Returns 0 or -EINVAL with a message "[section] key: why" in err (cfg is
+ * then unchanged). */
+int cfg_set(struct tm_config *cfg, const char *section, const char *name, const char *value,
+	    char *err, size_t errlen);
+
+/* Writes every key with its effective value, grouped by section, as a valid
+ * config file. */
+void cfg_print(const struct tm_config *cfg, FILE *out);
+
+/* The same with a header and, above every key, a comment line with its doc,
+ * its range or choices and whether a reload changes it. conf/tofmosaic.conf
+ * is this output for cfg_defaults(); a unit test keeps them identical. */
+void cfg_print_documented(const struct tm_config *cfg, FILE *out);
+
+/* The key [section] name, or NULL. */
+const struct cfg_key *cfg_find(const char *section, const char *name);
+
+/* For a reload: copies into *running the keys that may change while running;
+ * for every non-reloadable key that differs, calls warn (if not NULL) with
+ * "[section] key" and leaves the running value. Returns how many keys
+ * needed a restart. */
+int cfg_apply_reload(struct tm_config *running, const struct tm_config *next,
+		     void (*warn)(const char *section, const char *name, void *ud), void *ud);
+
+#endif
