@@ -1,0 +1,57 @@
+/* bus.h - the daemon's LCM traffic: what it publishes and how channels are
+ * named (PREFIX_STATUS, PREFIX_FRAME, PREFIX_POSE, PREFIX_MOSAIC,
+ * PREFIX_COMMAND), so that two boxes can share a network. */
+#ifndef TOFMOSAIC_BUS_H
+#define TOFMOSAIC_BUS_H
+
+#include <stdbool.h>
+#include <stddef.h>
+#include <stdint.h>
+
+#include "tofmosaic/frame.h"
+
+struct bus;
+
+#define BUS_MAX_PARTS 8
+
+enum bus_health { BUS_HEALTH_OK = 0, BUS_HEALTH_DEGRADED = 1, BUS_HEALTH_FAILED = 2, BUS_HEALTH_ABSENT = 3 };
+
+struct bus_part {
+	const char *name;
+	enum bus_health health;
+	char detail[128];
+};
+
+/* What status_t carries; strings are borrowed for the call. */
+struct bus_status {
+	int state;                 /* status_t STATE_* */
+	const char *state_name;
+	const char *scan_id, *scan_dir;
+	int frames_done, frames_planned;
+	double angle_deg;
+	const char *last_error;
+	int64_t command_seq;
+	const char *command_reply;
+	int scans_completed, scans_failed, frames_published, frames_dropped, commands_refused;
+	int nparts;
+	struct bus_part parts[BUS_MAX_PARTS];
+};
+
+/* Opens LCM at url. NULL with errno set and a sentence in err. */
+struct bus *bus_open(const char *url, const char *prefix, char *err, size_t errlen);
+void bus_close(struct bus *b);
+/* The fd to watch for incoming traffic, and the call to make when it is
+ * readable (never blocks). */
+int bus_fileno(struct bus *b);
+int bus_dispatch(struct bus *b);
+/* The LCM instance, for subscribing (main thread only). */
+struct _lcm_t *bus_lcm(struct bus *b);
+/* Writes PREFIX_SUFFIX into out. */
+void bus_channel(const struct bus *b, const char *suffix, char *out, size_t len);
+
+/* Each returns 0 or -errno. */
+int bus_publish_frame(struct bus *b, const char *scan_id, int planned, const struct tm_frame *f,
+		      const struct tm_intrinsics *intr, bool zlib);
+int bus_publish_status(struct bus *b, const struct bus_status *st);
+
+#endif

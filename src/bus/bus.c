@@ -1,0 +1,137 @@
+/* bus.c - LCM publishing for the daemon. The LCM instance is the main
+ * thread's; nothing here is called from the worker. */
+#include <errno.h>
+#include <lcm/lcm.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "bus/image.h"
+#include "tofmosaic/bus.h"
+#include "tofmosaic/clock.h"
+#include "tofmosaic_frame_t.h"
+#include "tofmosaic_status_t.h"
+
+struct bus {
+	lcm_t *lcm;
+	char prefix[64];
+	int64_t status_seq;
+};
+
+struct bus *bus_open(const char *url, const char *prefix, char *err, size_t errlen)
+{
+	struct bus *b = calloc(1, sizeof(*b));
+	if (!b) {
+		snprintf(err, errlen, "lcm: out of memory");
+		errno = ENOMEM;
+		return NULL;
+	}
+	snprintf(b->prefix, sizeof(b->prefix), "%s", prefix);
+	b->lcm = lcm_create(url);
+	if (!b->lcm) {
+		snprintf(err, errlen, "lcm: cannot open '%s' (for udpm: is there a multicast route? "
+			 "e.g. ip route add 224.0.0.0/4 dev lo)", url);
+		free(b);
+		errno = ENETUNREACH;
+		return NULL;
+	}
+	return b;
+}
+
+void bus_close(struct bus *b)
+{
+	if (!b)
+		return;
+	lcm_destroy(b->lcm);
+	free(b);
+}
+
+int bus_fileno(struct bus *b)
+{
+	return lcm_get_fileno(b->lcm);
+}
+
+int bus_dispatch(struct bus *b)
+{
+	return lcm_handle_timeout(b->lcm, 0) < 0 ? -EIO : 0;
+}
+
+struct _lcm_t *bus_lcm(struct bus *b)
+{
+	return b->lcm;
+}
+
+void bus_channel(const struct bus *b, const char *suffix, char *out, size_t len)
+{
+	snprintf(out, len, "%s_%s", b->prefix, suffix);
+}
+
+int bus_publish_frame(struct bus *b, const char *scan_id, int planned, const struct tm_frame *f,
+		      const struct tm_intrinsics *intr, bool zlib)
+{
+	tofmosaic_frame_t m;
+	memset(&m, 0, sizeof(m));
+	m.utime = f->utime;
+	m.scan_id = (char *)scan_id;
+	m.index = (int32_t)f->index;
+	m.planned = planned;
+	m.has_angle = f->has_angle;
+	m.angle_deg = f->has_angle ? f->angle_deg : 0.0;
+	m.fx = intr->fx;
+	m.fy = intr->fy;
+	m.cx = intr->cx;
+	m.cy = intr->cy;
+	memcpy(m.distortion, intr->dist, sizeof(m.distortion));
+	int rc = image_pack16(&m.depth, f->depth, f->width, f->height, zlib);
+	if (rc == 0)
+		rc = image_pack16(&m.amplitude, f->amplitude, f->width, f->height, zlib);
+	if (rc == 0 && f->confidence)
+		rc = image_pack16(&m.confidence, f->confidence, f->width, f->height, zlib);
+	if (rc == 0) {
+		char ch[96];
+		bus_channel(b, "FRAME", ch, sizeof(ch));
+		rc = tofmosaic_frame_t_publish(b->lcm, ch, &m) < 0 ? -EIO : 0;
+	}
+	image_release(&m.depth);
+	image_release(&m.amplitude);
+	image_release(&m.confidence);
+	return rc;
+}
+
+int bus_publish_status(struct bus *b, const struct bus_status *st)
+{
+	char *names[BUS_MAX_PARTS], *details[BUS_MAX_PARTS];
+	int8_t health[BUS_MAX_PARTS];
+	int n = st->nparts < BUS_MAX_PARTS ? st->nparts : BUS_MAX_PARTS;
+	for (int i = 0; i < n; i++) {
+		names[i] = (char *)st->parts[i].name;
+		details[i] = (char *)st->parts[i].detail;
+		health[i] = (int8_t)st->parts[i].health;
+	}
+	tofmosaic_status_t m = {
+		.utime = clock_utime(),
+		.seq = b->status_seq++,
+		.state = (int8_t)st->state,
+		.state_name = (char *)(st->state_name ? st->state_name : ""),
+		.scan_id = (char *)(st->scan_id ? st->scan_id : ""),
+		.scan_dir = (char *)(st->scan_dir ? st->scan_dir : ""),
+		.frames_done = st->frames_done,
+		.frames_planned = st->frames_planned,
+		.angle_deg = st->angle_deg,
+		.last_error = (char *)(st->last_error ? st->last_error : ""),
+		.command_seq = st->command_seq,
+		.command_reply = (char *)(st->command_reply ? st->command_reply : ""),
+		.scans_completed = st->scans_completed,
+		.scans_failed = st->scans_failed,
+		.frames_published = st->frames_published,
+		.frames_dropped = st->frames_dropped,
+		.commands_refused = st->commands_refused,
+		.nparts = (int16_t)n,
+		.part_name = names,
+		.part_health = health,
+		.part_detail = details,
+	};
+	char ch[96];
+	bus_channel(b, "STATUS", ch, sizeof(ch));
+	return tofmosaic_status_t_publish(b->lcm, ch, &m) < 0 ? -EIO : 0;
+}

@@ -1,0 +1,228 @@
+/* test_bus.c - images on the wire and the LCM types, encoded, published
+ * through memq:// and decoded again. */
+#include <lcm/lcm.h>
+#include <setjmp.h>
+#include <stdarg.h>
+#include <stddef.h>
+#include <stdint.h>
+#include <stdlib.h>
+#include <string.h>
+#include <cmocka.h>
+
+#include "tm_test.h"
+
+#include "bus/image.h"
+#include "tofmosaic/bus.h"
+#include "tofmosaic_command_t.h"
+#include "tofmosaic_frame_t.h"
+#include "tofmosaic_mosaic_t.h"
+#include "tofmosaic_pose_t.h"
+#include "tofmosaic_status_t.h"
+
+#define W 176
+#define H 144
+
+static void fill(uint16_t *px, unsigned seed)
+{
+	for (int i = 0; i < W * H; i++)
+		px[i] = (uint16_t)((i * 2654435761u + seed) >> 7);
+}
+
+static void test_image_round_trip(void **state)
+{
+	uint16_t in[W * H], out[W * H];
+	char err[256];
+	fill(in, 1);
+	for (int z = 0; z < 2; z++) {
+		tofmosaic_image_t img;
+		assert_int_equal(image_pack16(&img, in, W, H, z), 0);
+		assert_int_equal(img.raw_size, W * H * 2);
+		if (!z)
+			assert_int_equal(img.size, W * H * 2);
+		memset(out, 0, sizeof(out));
+		assert_int_equal(image_unpack16(&img, W, H, out, err, sizeof(err)), 0);
+		assert_memory_equal(in, out, sizeof(in));
+		image_release(&img);
+	}
+}
+
+static void test_image_zlib_shrinks_smooth_data(void **state)
+{
+	uint16_t in[W * H];
+	for (int i = 0; i < W * H; i++)
+		in[i] = (uint16_t)(1000 + i / W);
+	tofmosaic_image_t img;
+	assert_int_equal(image_pack16(&img, in, W, H, true), 0);
+	assert_true(img.size < W * H * 2 / 10);
+	image_release(&img);
+}
+
+static void test_image_refuses_lies(void **state)
+{
+	uint16_t in[W * H], out[W * H];
+	char err[256];
+	fill(in, 2);
+	tofmosaic_image_t img;
+	assert_int_equal(image_pack16(&img, in, W, H, true), 0);
+	assert_int_equal(image_unpack16(&img, W + 1, H, out, err, sizeof(err)), -EINVAL);
+	assert_non_null(strstr(err, "expected 177x144"));
+	img.data[img.size / 2] ^= 0x55;   /* corrupt the stream */
+	assert_int_equal(image_unpack16(&img, W, H, out, err, sizeof(err)), -EINVAL);
+	assert_non_null(strstr(err, "zlib"));
+	img.data[img.size / 2] ^= 0x55;
+	img.size -= 10;                   /* truncated */
+	assert_int_equal(image_unpack16(&img, W, H, out, err, sizeof(err)), -EINVAL);
+	img.size += 10;
+	img.compression = 9;
+	assert_int_equal(image_unpack16(&img, W, H, out, err, sizeof(err)), -EINVAL);
+	assert_non_null(strstr(err, "compression"));
+	img.compression = TOFMOSAIC_IMAGE_T_COMPRESSION_ZLIB;
+	img.pixel_format = TOFMOSAIC_IMAGE_T_FORMAT_GRAY8;
+	assert_int_equal(image_unpack16(&img, W, H, out, err, sizeof(err)), -EINVAL);
+	image_release(&img);
+}
+
+struct got {
+	int frames, statuses;
+	tofmosaic_frame_t *frame;
+	tofmosaic_status_t *status;
+};
+
+static void on_frame(const lcm_recv_buf_t *rb, const char *ch, const tofmosaic_frame_t *m, void *ud)
+{
+	struct got *g = ud;
+	g->frames++;
+	g->frame = tofmosaic_frame_t_copy(m);
+}
+
+static void on_status(const lcm_recv_buf_t *rb, const char *ch, const tofmosaic_status_t *m, void *ud)
+{
+	struct got *g = ud;
+	g->statuses++;
+	g->status = tofmosaic_status_t_copy(m);
+}
+
+static void test_frame_and_status_through_memq(void **state)
+{
+	char err[256];
+	struct bus *b = bus_open("memq://", "BOX7", err, sizeof(err));
+	assert_non_null(b);
+	struct got g = { 0 };
+	tofmosaic_frame_t_subscribe(bus_lcm(b), "BOX7_FRAME", on_frame, &g);
+	tofmosaic_status_t_subscribe(bus_lcm(b), "BOX7_STATUS", on_status, &g);
+
+	struct tm_frame *f = tm_frame_new(W, H, true);
+	fill(f->depth, 3);
+	fill(f->amplitude, 4);
+	fill(f->confidence, 5);
+	f->index = 4;
+	f->utime = 1765600000123456;
+	f->has_angle = true;
+	f->angle_deg = 40.0;
+	struct tm_intrinsics in;
+	tm_intrinsics_sr4000(&in);
+	assert_int_equal(bus_publish_frame(b, "20261213-101010", 8, f, &in, true), 0);
+
+	struct bus_status st = {
+		.state = 2, .state_name = "moving", .scan_id = "20261213-101010", .scan_dir = "/tmp/x",
+		.frames_done = 4, .frames_planned = 8, .angle_deg = 40.0, .last_error = "",
+		.command_seq = -1, .frames_published = 5, .nparts = 2,
+	};
+	st.parts[0] = (struct bus_part){ .name = "camera", .health = BUS_HEALTH_OK, .detail = "SR4000 SIM-1" };
+	st.parts[1] = (struct bus_part){ .name = "turntable", .health = BUS_HEALTH_FAILED, .detail = "no answer" };
+	assert_int_equal(bus_publish_status(b, &st), 0);
+	while (lcm_handle_timeout(bus_lcm(b), 0) > 0)
+		;
+	assert_int_equal(g.frames, 1);
+	assert_int_equal(g.statuses, 1);
+
+	uint16_t px[W * H];
+	assert_int_equal(g.frame->index, 4);
+	assert_int_equal(g.frame->planned, 8);
+	assert_true(g.frame->utime == f->utime);
+	assert_string_equal(g.frame->scan_id, "20261213-101010");
+	assert_near(g.frame->angle_deg, 40.0, 0);
+	assert_near(g.frame->fx, in.fx, 0);
+	assert_near(g.frame->distortion[0], in.dist[0], 0);
+	assert_int_equal(image_unpack16(&g.frame->depth, W, H, px, err, sizeof(err)), 0);
+	assert_memory_equal(px, f->depth, sizeof(px));
+	assert_int_equal(image_unpack16(&g.frame->amplitude, W, H, px, err, sizeof(err)), 0);
+	assert_memory_equal(px, f->amplitude, sizeof(px));
+	assert_int_equal(image_unpack16(&g.frame->confidence, W, H, px, err, sizeof(err)), 0);
+	assert_memory_equal(px, f->confidence, sizeof(px));
+
+	assert_int_equal(g.status->state, TOFMOSAIC_STATUS_T_STATE_MOVING);
+	assert_string_equal(g.status->state_name, "moving");
+	assert_int_equal(g.status->frames_done, 4);
+	assert_int_equal(g.status->nparts, 2);
+	assert_string_equal(g.status->part_name[1], "turntable");
+	assert_int_equal(g.status->part_health[1], TOFMOSAIC_STATUS_T_HEALTH_FAILED);
+	assert_string_equal(g.status->part_detail[0], "SR4000 SIM-1");
+
+	tofmosaic_frame_t_destroy(g.frame);
+	tofmosaic_status_t_destroy(g.status);
+	tm_frame_free(f);
+	bus_close(b);
+}
+
+/* The types the daemon does not publish yet still encode and decode: what a
+ * subscriber built from lcmtypes/ will see. */
+static void test_other_types_round_trip(void **state)
+{
+	uint8_t buf[4096];
+	uint8_t mac[32];
+	char sender[] = "test", proj[] = "spherical", sid[] = "s";
+	memset(mac, 0xab, sizeof(mac));
+	tofmosaic_command_t c = { .utime = 1, .seq = 9, .nonce = -5, .sender = sender,
+				  .command = TOFMOSAIC_COMMAND_T_START, .stops = 24, .step_deg = 15,
+				  .projection = proj, .hmac_len = 32, .hmac = mac };
+	int n = tofmosaic_command_t_encode(buf, 0, sizeof(buf), &c);
+	assert_true(n > 0);
+	tofmosaic_command_t c2;
+	assert_int_equal(tofmosaic_command_t_decode(buf, 0, n, &c2), n);
+	assert_int_equal(c2.stops, 24);
+	assert_string_equal(c2.projection, "spherical");
+	assert_memory_equal(c2.hmac, mac, 32);
+	tofmosaic_command_t_decode_cleanup(&c2);
+	/* a truncated message is refused, not read past */
+	assert_true(tofmosaic_command_t_decode(buf, 0, n - 1, &c2) < 0);
+
+	tofmosaic_pose_t p = { .utime = 2, .scan_id = sid, .index = 3, .reference_index = 2,
+			       .local_q = { 0, 0, 0, 1 }, .global_q = { 0, 0.0871557, 0, 0.9961947 },
+			       .method = TOFMOSAIC_POSE_T_METHOD_DENSE, .tiepoints = 120, .inliers = 98,
+			       .residual_rms_m = 0.004, .scale = 1.0002 };
+	n = tofmosaic_pose_t_encode(buf, 0, sizeof(buf), &p);
+	assert_true(n > 0);
+	tofmosaic_pose_t p2;
+	assert_int_equal(tofmosaic_pose_t_decode(buf, 0, n, &p2), n);
+	assert_near(p2.global_q[1], 0.0871557, 0);
+	assert_int_equal(p2.inliers, 98);
+	tofmosaic_pose_t_decode_cleanup(&p2);
+
+	uint8_t px[8] = { 1, 2, 3, 4, 5, 6, 7, 8 };
+	tofmosaic_mosaic_t m = { .utime = 3, .scan_id = sid, .frames_used = 8,
+				 .projection = TOFMOSAIC_MOSAIC_T_PROJECTION_CYLINDRICAL, .axis = { 0, -1, 0 },
+				 .du = 0.0043, .range = { .width = 2, .height = 2, .pixel_format = 1, .raw_size = 8,
+							 .size = 8, .data = px },
+				 .amplitude = { .width = 2, .height = 2, .pixel_format = 1, .raw_size = 8,
+						.size = 8, .data = px } };
+	n = tofmosaic_mosaic_t_encode(buf, 0, sizeof(buf), &m);
+	assert_true(n > 0);
+	tofmosaic_mosaic_t m2;
+	assert_int_equal(tofmosaic_mosaic_t_decode(buf, 0, n, &m2), n);
+	assert_memory_equal(m2.range.data, px, 8);
+	assert_near(m2.axis[1], -1, 0);
+	tofmosaic_mosaic_t_decode_cleanup(&m2);
+}
+
+int main(void)
+{
+	const struct CMUnitTest tests[] = {
+		cmocka_unit_test(test_image_round_trip),
+		cmocka_unit_test(test_image_zlib_shrinks_smooth_data),
+		cmocka_unit_test(test_image_refuses_lies),
+		cmocka_unit_test(test_frame_and_status_through_memq),
+		cmocka_unit_test(test_other_types_round_trip),
+	};
+	return cmocka_run_group_tests(tests, NULL, NULL);
+}
