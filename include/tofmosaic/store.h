@@ -1,0 +1,135 @@
+/* store.h - scan directories on disk, exactly as DESIGN.md defines them.
+ *
+ *   DIR/scan.json                     format, camera model, frame list, "complete"
+ *   DIR/frames/NNNN_depth.png         16-bit grey, z-depth [mm], 0 = no data
+ *   DIR/frames/NNNN_amplitude.png     16-bit grey, as the camera reports it
+ *   DIR/frames/NNNN_confidence.png    16-bit grey (optional)
+ *   DIR/ground_truth.txt              simulator only: TUM poses relative to frame 0
+ *
+ * Every file is written to a temporary name in its directory, fsynced and
+ * renamed, and the directory fsynced, so a scan cut off at any point is never
+ * mistaken for a whole one: "complete": true is written last. Readers never
+ * trust a file: every error names the file and what is wrong with it. */
+#ifndef TOFMOSAIC_STORE_H
+#define TOFMOSAIC_STORE_H
+
+#include <stdbool.h>
+#include <stddef.h>
+#include <stdint.h>
+
+#include "tofmosaic/frame.h"
+
+#define SCAN_FORMAT "tofmosaic-scan"
+#define SCAN_VERSION 1
+/* A scan larger than this is refused as damaged (a full turn at 1° is 360). */
+#define SCAN_MAX_FRAMES 4096
+
+/* --- files ------------------------------------------------------------ */
+
+/* Writes data to path atomically: PATH.tmp-XXXXXX, fsync (if do_fsync),
+ * rename, fsync of the directory. Returns 0 or -errno; on failure nothing is
+ * left at path that was not there before and the temporary file is gone. */
+int store_write_atomic(const char *path, const void *data, size_t len, bool do_fsync);
+
+/* Reads a whole file of at most max bytes. *out is malloc'd and
+ * NUL-terminated (not counted in *len). 0, -EFBIG, or -errno. */
+int store_read_file(const char *path, size_t max, char **out, size_t *len);
+
+/* Removes the NAME.tmp-XXXXXX files a killed writer left in DIR and in
+ * DIR/frames (which may be missing). Returns how many were removed, or
+ * -errno. */
+int store_clean_temporaries(const char *dir);
+
+/* --- 16-bit PNG (through OpenCV's codec) ------------------------------ */
+
+/* Encodes width*height uint16 as a 16-bit grey PNG; *out is malloc'd.
+ * 0 or -ENOMEM / -EIO. */
+int png16_encode(const uint16_t *px, int width, int height, void **out, size_t *len);
+/* Decodes a 16-bit grey PNG that must be width x height into px (caller's
+ * buffer of width*height). Checks the signature and header before decoding:
+ * a wrong size, bit depth or colour type is refused without decoding.
+ * 0 or -EINVAL with the reason in err ("8-bit, expected 16-bit"); -ENOMEM or
+ * -EIO (also with a reason) if the decoder itself fails. */
+int png16_decode(const void *buf, size_t len, int width, int height, uint16_t *px,
+		 char *err, size_t errlen);
+
+/* --- writing a scan --------------------------------------------------- */
+
+struct scan_writer;
+
+/* Creates DIR (parents as needed) and DIR/frames, removes temporaries a
+ * killed writer left there, and writes a first scan.json with no frames and
+ * "complete": false (replacing any scan.json already there). planned =
+ * frames the scan means to take, 1..SCAN_MAX_FRAMES. NULL with errno set and
+ * a sentence in err. */
+struct scan_writer *scan_writer_create(const char *dir, const struct tm_intrinsics *intr,
+				       int planned, bool do_fsync, char *err, size_t errlen);
+/* Writes the frame's PNGs, then scan.json listing it. The frame's index
+ * names its files (frames/%04u_depth.png ...); a frame whose index was
+ * already added replaces that entry in place (a stop grabbed again). The
+ * frame must be the scan's size; confidence is written only if it has one.
+ * 0 or -errno with a sentence in err; -EINVAL after scan_writer_finish(). */
+int scan_writer_add_frame(struct scan_writer *w, const struct tm_frame *f, char *err, size_t errlen);
+/* Writes ground_truth.txt (if every frame carried a true pose: each pose
+ * relative to the first frame added) and the final scan.json; "complete" is
+ * true only if complete is asked for and every planned frame is on disk.
+ * 0 or -errno with a sentence in err. */
+int scan_writer_finish(struct scan_writer *w, bool complete, char *err, size_t errlen);
+const char *scan_writer_dir(const struct scan_writer *w);
+void scan_writer_free(struct scan_writer *w);
+
+/* --- reading a scan --------------------------------------------------- */
+
+struct scan_frame_entry {
+	int index;
+	int64_t utime;
+	char depth[256], amplitude[256], confidence[256]; /* relative paths; confidence may be "" */
+	bool has_angle;
+	double angle_deg;
+};
+
+struct scan {
+	char dir[1024];
+	int version;
+	struct tm_intrinsics intr;
+	int nframes;
+	struct scan_frame_entry *frames;
+	int planned;        /* frames the scan meant to take ("planned"; nframes if absent) */
+	bool complete;
+};
+
+/* Parses scan.json text (no file access). Checks format, version, types,
+ * ranges, that paths stay inside the scan directory and that indices are
+ * unique; unknown keys are ignored. 0 or -EINVAL (-ENOMEM) with "what is
+ * wrong" in err ("frames[3].depth: missing"). dir is copied into out->dir.
+ * out must be freed with scan_free_contents() (harmless after a failure,
+ * which leaves no frames). */
+int scan_parse_json(const char *text, size_t len, const char *dir, struct scan *out,
+		    char *err, size_t errlen);
+/* Opens DIR/scan.json. NULL with errno set and "FILE: what is wrong" in err. */
+struct scan *scan_open(const char *dir, char *err, size_t errlen);
+/* Loads frame i (0 .. nframes-1 in list order) into out, which must be
+ * intr.width x intr.height. A frame listed without confidence fills
+ * out->confidence (if any) with 0xFFFF. Sets index, utime and the angle;
+ * has_truth is false. 0 or -errno with "FILE: what is wrong" in err. */
+int scan_load_frame(const struct scan *s, int i, struct tm_frame *out, char *err, size_t errlen);
+void scan_free_contents(struct scan *s);
+void scan_close(struct scan *s);
+
+/* --- poses (TUM RGB-D: "timestamp tx ty tz qx qy qz qw") -------------- */
+
+struct tum_entry {
+	double timestamp;   /* seconds */
+	struct tm_pose pose;
+};
+
+/* Writes poses atomically: a "# timestamp tx ty tz qx qy qz qw" comment,
+ * then one line each, %.6f timestamp and %.9f values (rounding noise around
+ * zero printed as 0). 0, -EINVAL for a non-finite value, or -errno. */
+int tum_write(const char *path, const struct tum_entry *e, int n, bool do_fsync);
+/* Reads a TUM file ('#' comments and blank lines allowed; quaternions within
+ * 1e-3 of unit length, renormalised). *out malloc'd (NULL when *n is 0).
+ * 0 or -errno with "FILE:LINE: what is wrong" (or "FILE: why") in err. */
+int tum_read(const char *path, struct tum_entry **out, int *n, char *err, size_t errlen);
+
+#endif

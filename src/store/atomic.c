@@ -1,0 +1,247 @@
+/* atomic.c - whole files in, whole files out.
+ *
+ * A file is written under PATH.tmp-XXXXXX in its own directory (rename is
+ * atomic only within one file system), fsynced, renamed over PATH, and the
+ * directory fsynced so the rename itself survives a power cut. Whatever
+ * fails, the temporary file is unlinked, so a writer that returns leaves
+ * either the old file or the new one, never half of one. */
+#include <dirent.h>
+#include <errno.h>
+#include <fcntl.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/stat.h>
+#include <unistd.h>
+
+#include "tofmosaic/store.h"
+
+#define TMP_SUFFIX ".tmp-XXXXXX"
+
+static int write_all(int fd, const void *data, size_t len)
+{
+	const char *p = data;
+	while (len > 0) {
+		ssize_t n = write(fd, p, len);
+		if (n < 0) {
+			if (errno == EINTR)
+				continue;
+			return -errno;
+		}
+		if (n == 0)
+			return -EIO;
+		p += n;
+		len -= (size_t)n;
+	}
+	return 0;
+}
+
+/* fsync of the directory holding path, so that a rename into it is durable.
+ * File systems that cannot sync a directory say EINVAL; that is not a
+ * failure of ours. */
+static int fsync_parent(const char *path)
+{
+	const char *slash = strrchr(path, '/');
+	char *dir;
+	if (!slash)
+		dir = strdup(".");
+	else if (slash == path)
+		dir = strdup("/");
+	else
+		dir = strndup(path, (size_t)(slash - path));
+	if (!dir)
+		return -ENOMEM;
+	int r = 0;
+	int fd = open(dir, O_RDONLY | O_DIRECTORY | O_CLOEXEC);
+	if (fd < 0)
+		r = -errno;
+	else {
+		if (fsync(fd) < 0 && errno != EINVAL)
+			r = -errno;
+		close(fd);
+	}
+	free(dir);
+	return r;
+}
+
+int store_write_atomic(const char *path, const void *data, size_t len, bool do_fsync)
+{
+	if (!path || !*path || (!data && len > 0))
+		return -EINVAL;
+	size_t plen = strlen(path);
+	char *tmp = malloc(plen + sizeof(TMP_SUFFIX));
+	if (!tmp)
+		return -ENOMEM;
+	memcpy(tmp, path, plen);
+	memcpy(tmp + plen, TMP_SUFFIX, sizeof(TMP_SUFFIX));
+
+	int r;
+	int fd = mkostemp(tmp, O_CLOEXEC);
+	if (fd < 0) {
+		r = -errno;
+		goto out_free;
+	}
+	/* mkstemp makes 0600; scans are meant to be read by whoever copies them */
+	if (fchmod(fd, 0644) < 0) {
+		r = -errno;
+		goto out_close;
+	}
+	r = write_all(fd, data, len);
+	if (r < 0)
+		goto out_close;
+	if (do_fsync && fsync(fd) < 0) {
+		r = -errno;
+		goto out_close;
+	}
+	/* close reports deferred write errors on some file systems (NFS); on
+	 * Linux the descriptor is gone even when it says EINTR */
+	r = close(fd) < 0 && errno != EINTR ? -errno : 0;
+	fd = -1;
+	if (r < 0)
+		goto out_unlink;
+	if (rename(tmp, path) < 0) {
+		r = -errno;
+		goto out_unlink;
+	}
+	free(tmp);
+	/* The data are in place from here on; a failing directory sync only
+	 * means the rename may not survive a power cut. */
+	return do_fsync ? fsync_parent(path) : 0;
+
+out_close:
+	close(fd);
+out_unlink:
+	(void)unlink(tmp);
+out_free:
+	free(tmp);
+	return r;
+}
+
+int store_read_file(const char *path, size_t max, char **out, size_t *len)
+{
+	*out = NULL;
+	*len = 0;
+	/* O_NONBLOCK: a FIFO planted where a file should be must not hang us */
+	int fd = open(path, O_RDONLY | O_CLOEXEC | O_NONBLOCK | O_NOCTTY);
+	if (fd < 0)
+		return -errno;
+	int r;
+	char *buf = NULL;
+	struct stat st;
+	if (fstat(fd, &st) < 0) {
+		r = -errno;
+		goto fail;
+	}
+	if (S_ISDIR(st.st_mode)) {
+		r = -EISDIR;
+		goto fail;
+	}
+	if (!S_ISREG(st.st_mode)) {
+		r = -EINVAL;
+		goto fail;
+	}
+	if (st.st_size < 0 || (unsigned long long)st.st_size > max) {
+		r = -EFBIG;
+		goto fail;
+	}
+	/* The file may grow or shrink while we read: read to EOF, never past max. */
+	size_t cap = (size_t)st.st_size + 1, used = 0;
+	buf = malloc(cap + 1);
+	if (!buf) {
+		r = -ENOMEM;
+		goto fail;
+	}
+	for (;;) {
+		if (used == cap) {
+			if (cap > max) {
+				r = -EFBIG;
+				goto fail;
+			}
+			size_t ncap = cap > max / 2 ? max + 1 : cap * 2;
+			char *nbuf = realloc(buf, ncap + 1);
+			if (!nbuf) {
+				r = -ENOMEM;
+				goto fail;
+			}
+			buf = nbuf;
+			cap = ncap;
+		}
+		ssize_t n = read(fd, buf + used, cap - used);
+		if (n < 0) {
+			if (errno == EINTR)
+				continue;
+			r = -errno;
+			goto fail;
+		}
+		if (n == 0)
+			break;
+		used += (size_t)n;
+	}
+	if (used > max) {
+		r = -EFBIG;
+		goto fail;
+	}
+	close(fd);
+	buf[used] = '\0';
+	*out = buf;
+	*len = used;
+	return 0;
+fail:
+	free(buf);
+	close(fd);
+	return r;
+}
+
+/* Removes NAME.tmp-* regular files (and stray symlinks) in one directory.
+ * Returns how many, or -errno. */
+static int clean_one(const char *dir)
+{
+	DIR *d = opendir(dir);
+	if (!d)
+		return -errno;
+	int dfd = dirfd(d);
+	int n = 0, r = 0;
+	for (;;) {
+		errno = 0;
+		struct dirent *de = readdir(d);
+		if (!de) {
+			if (errno != 0 && r == 0)
+				r = -errno;
+			break;
+		}
+		if (!strstr(de->d_name, ".tmp-"))
+			continue;
+		struct stat st;
+		if (fstatat(dfd, de->d_name, &st, AT_SYMLINK_NOFOLLOW) < 0) {
+			if (errno != ENOENT)
+				r = -errno;
+			continue;
+		}
+		if (S_ISDIR(st.st_mode))
+			continue;
+		if (unlinkat(dfd, de->d_name, 0) == 0)
+			n++;
+		else if (errno != ENOENT)
+			r = -errno;
+	}
+	closedir(d);
+	return r < 0 ? r : n;
+}
+
+int store_clean_temporaries(const char *dir)
+{
+	int n = clean_one(dir);
+	if (n < 0)
+		return n;
+	size_t dlen = strlen(dir);
+	char *frames = malloc(dlen + sizeof("/frames"));
+	if (!frames)
+		return -ENOMEM;
+	memcpy(frames, dir, dlen);
+	memcpy(frames + dlen, "/frames", sizeof("/frames"));
+	int m = clean_one(frames);
+	free(frames);
+	if (m == -ENOENT || m == -ENOTDIR)
+		m = 0;
+	return m < 0 ? m : n + m;
+}

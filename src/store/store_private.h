@@ -1,0 +1,26 @@
+/* store_private.h - what the writer and the reader of scan directories share,
+ * so that the writer never produces a file the reader would refuse. */
+#ifndef TOFMOSAIC_STORE_PRIVATE_H
+#define TOFMOSAIC_STORE_PRIVATE_H
+
+#include <stddef.h>
+
+#include "tofmosaic/frame.h"
+
+/* Files larger than this are refused as damaged: a 176x144 16-bit PNG is at
+ * most ~51 KB, a scan.json of SCAN_MAX_FRAMES frames about 1 MB. */
+#define STORE_MAX_FILE (16u * 1024u * 1024u)
+#define STORE_MAX_SIDE 4096
+
+/* snprintf into err when err is not NULL. */
+void store_seterr(char *err, size_t errlen, const char *fmt, ...) __attribute__((format(printf, 3, 4)));
+
+/* 0, or -EINVAL with "camera.KEY: what is wrong" in err. */
+int scan_check_intrinsics(const struct tm_intrinsics *intr, char *err, size_t errlen);
+
+/* Checks a frame path relative to the scan directory: not empty, shorter
+ * than the scan_frame_entry fields, not absolute, no ".." component.
+ * Returns NULL if good, else why not. */
+const char *scan_check_path(const char *path);
+
+#endif
