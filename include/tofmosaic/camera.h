@@ -1,0 +1,44 @@
+/* camera.h - a source of depth/amplitude/confidence frames.
+ *
+ * One interface, several backends (sim, sr4k, replay) chosen by the config
+ * key [camera] backend. The caller owns the frames it passes in. */
+#ifndef TOFMOSAIC_CAMERA_H
+#define TOFMOSAIC_CAMERA_H
+
+#include <stddef.h>
+
+#include "tofmosaic/frame.h"
+
+struct cam;
+struct sim_rig;
+struct tm_config;
+
+struct cam_info {
+	char backend[16];
+	char model[32];          /* e.g. "SR4000" */
+	char serial[32];
+	char device[128];        /* what the backend opened, for status and logs */
+	struct tm_intrinsics intr;
+	double frame_period_s;   /* the camera's own frame period */
+};
+
+/* Creates the backend named by cfg->camera.backend. rig carries the simulated
+ * turntable's true angle to the simulated camera; it may be NULL (the sim
+ * then renders at angle 0). Returns NULL with errno set and a sentence in
+ * err. The config must outlive the camera. */
+struct cam *cam_create(const struct tm_config *cfg, struct sim_rig *rig, char *err, size_t errlen);
+
+/* Grabs one frame into out, which must have the camera's width and height
+ * and a confidence image. Sets utime, the images and (sim only) the true
+ * pose; leaves index and angle to the caller. Returns 0, -EAGAIN on a
+ * timeout, -ENODEV when the camera is gone, or another -errno. */
+int cam_grab(struct cam *c, struct tm_frame *out);
+
+const struct cam_info *cam_get_info(const struct cam *c);
+
+void cam_destroy(struct cam *c);
+
+/* Names of the backends this build knows, NULL-terminated. */
+const char *const *cam_backend_names(void);
+
+#endif
