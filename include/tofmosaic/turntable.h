@@ -1,0 +1,46 @@
+/* turntable.h - the motorised table the camera turns on.
+ *
+ * Commands start motion and return at once; tt_poll() reports progress and
+ * never blocks longer than one bus transaction. Backends: sim, gpio, modbus
+ * ([turntable] backend). */
+#ifndef TOFMOSAIC_TURNTABLE_H
+#define TOFMOSAIC_TURNTABLE_H
+
+#include <stdbool.h>
+#include <stddef.h>
+
+struct tt;
+struct sim_rig;
+struct tm_config;
+
+enum tt_state {
+	TT_IDLE,        /* powered, not moving, not yet homed or stopped */
+	TT_HOMING,
+	TT_MOVING,
+	TT_IN_POSITION, /* the last home or move finished */
+	TT_FAULT,       /* see tt_status.fault; tt_home() clears it */
+};
+
+struct tt_status {
+	enum tt_state state;
+	bool homed;
+	double commanded_deg;   /* where the last move was sent */
+	double position_deg;    /* what the drive reports (its own estimate) */
+	char fault[128];
+};
+
+/* NULL with errno set and a sentence in err. cfg must outlive the table. */
+struct tt *tt_create(const struct tm_config *cfg, struct sim_rig *rig, char *err, size_t errlen);
+/* Start homing. 0 or -errno. */
+int tt_home(struct tt *t);
+/* Start a move to an absolute angle [deg]; needs a homed table (-EPERM). */
+int tt_move_to(struct tt *t, double deg);
+/* Stop now (decelerating if the backend can). 0 or -errno. */
+int tt_stop(struct tt *t);
+/* Update and read the state. 0 or -errno (the bus failed). */
+int tt_poll(struct tt *t, struct tt_status *out);
+const char *tt_name(const struct tt *t);
+void tt_destroy(struct tt *t);
+const char *tt_state_name(enum tt_state s);
+
+#endif

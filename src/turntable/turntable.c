@@ -1,0 +1,80 @@
+/* turntable.c - the backend table and the one-line wrappers. */
+#include <errno.h>
+#include <stdio.h>
+#include <string.h>
+
+#include "tofmosaic/config.h"
+#include "turntable/turntable_private.h"
+
+static const struct {
+	const char *name;
+	const struct tt_ops *ops;
+	const char *missing;
+} backends[] = {
+	{ "sim", &tt_sim_ops, NULL },
+	{ "gpio", NULL, "the GPIO stepper backend (libgpiod) is not part of this build yet" },
+	{ "modbus", NULL, "the Modbus drive backend (libmodbus) is not part of this build yet" },
+};
+
+struct tt *tt_create(const struct tm_config *cfg, struct sim_rig *rig, char *err, size_t errlen)
+{
+	for (size_t i = 0; i < sizeof(backends) / sizeof(backends[0]); i++) {
+		if (strcmp(backends[i].name, cfg->turntable.backend) != 0)
+			continue;
+		if (!backends[i].ops) {
+			snprintf(err, errlen, "turntable %s: %s", backends[i].name, backends[i].missing);
+			errno = ENOTSUP;
+			return NULL;
+		}
+		struct tt *t = backends[i].ops->create(cfg, rig, err, errlen);
+		if (t)
+			t->ops = backends[i].ops;
+		return t;
+	}
+	snprintf(err, errlen, "turntable: unknown backend '%s'", cfg->turntable.backend);
+	errno = EINVAL;
+	return NULL;
+}
+
+int tt_home(struct tt *t)
+{
+	return t->ops->home(t);
+}
+
+int tt_move_to(struct tt *t, double deg)
+{
+	return t->ops->move_to(t, deg);
+}
+
+int tt_stop(struct tt *t)
+{
+	return t->ops->stop ? t->ops->stop(t) : 0;
+}
+
+int tt_poll(struct tt *t, struct tt_status *out)
+{
+	return t->ops->poll(t, out);
+}
+
+const char *tt_name(const struct tt *t)
+{
+	return t->ops->name;
+}
+
+void tt_destroy(struct tt *t)
+{
+	if (t)
+		t->ops->destroy(t);
+}
+
+const char *tt_state_name(enum tt_state s)
+{
+	switch (s) {
+	case TT_IDLE: return "idle";
+	case TT_HOMING: return "homing";
+	case TT_MOVING: return "moving";
+	case TT_IN_POSITION: return "in position";
+	case TT_FAULT: return "fault";
+	}
+	return "?";
+}
