@@ -1,0 +1,303 @@
+/* main.c - tofmosaicd: parts up in dependency order, one sd-event loop,
+ * parts down in reverse.
+ *
+ * Threads: for now only the main thread, which owns the control state, LCM,
+ * the turntable and the camera; every event source (signals, the scan
+ * timer, the status timer, LCM's fd) is a file descriptor in its loop. */
+#include <errno.h>
+#include <getopt.h>
+#include <signal.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <unistd.h>
+#include <systemd/sd-daemon.h>
+#include <systemd/sd-event.h>
+
+#include "daemon/scan.h"
+#include "tofmosaic/bus.h"
+#include "tofmosaic/camera.h"
+#include "tofmosaic/config.h"
+#include "tofmosaic/log.h"
+#include "tofmosaic/sim_rig.h"
+#include "tofmosaic/turntable.h"
+
+#ifndef TM_DEFAULT_CONFIG
+#define TM_DEFAULT_CONFIG "/etc/tofmosaic/tofmosaic.conf"
+#endif
+
+struct daemon {
+	struct tm_config cfg;
+	const char *config_path;
+	bool scan_once;
+	int exit_code;
+	sd_event *ev;
+	struct sim_rig *rig;
+	struct cam *cam;
+	struct tt *tt;
+	struct bus *bus;
+	struct scan_ctl *scan;
+	sd_event_source *status_timer, *bus_io;
+};
+
+static void usage(FILE *out)
+{
+	fprintf(out,
+		"Usage: tofmosaicd [OPTION]...\n"
+		"Panoramic 3D scans from an SR4000 time-of-flight camera on a turntable.\n\n"
+		"  -c, --config FILE      read FILE (default " TM_DEFAULT_CONFIG " if it exists)\n"
+		"  -s, --set S.KEY=VALUE  override one key after the file, e.g. --set lcm.url=memq://\n"
+		"      --print-config     print the effective configuration and exit\n"
+		"      --print-default-config  print every key at its default, documented\n"
+		"                         (what conf/tofmosaic.conf holds) and exit\n"
+		"      --scan-once        run one scan, print its directory on stdout, exit\n"
+		"                         (0 if the scan is complete, 1 if not)\n"
+		"  -h, --help             this text\n"
+		"  -V, --version          the version\n");
+}
+
+static int apply_set(struct tm_config *cfg, const char *arg)
+{
+	char buf[512], err[512];
+	snprintf(buf, sizeof(buf), "%s", arg);
+	char *dot = strchr(buf, '.'), *eq = strchr(buf, '=');
+	if (!dot || !eq || dot > eq) {
+		fprintf(stderr, "tofmosaicd: --set %s: expected SECTION.KEY=VALUE\n", arg);
+		return -EINVAL;
+	}
+	*dot = *eq = '\0';
+	if (cfg_set(cfg, buf, dot + 1, eq + 1, err, sizeof(err)) < 0) {
+		fprintf(stderr, "tofmosaicd: --set %s: %s\n", arg, err);
+		return -EINVAL;
+	}
+	return 0;
+}
+
+static void on_scan_done(struct scan_ctl *ctl, bool complete, const char *dir, void *ud)
+{
+	struct daemon *d = ud;
+	if (complete)
+		log_info("scan complete: %s", dir);
+	else
+		log_warn("scan incomplete: %s", dir);
+	if (d->scan_once) {
+		printf("%s\n", dir);
+		fflush(stdout);
+		d->exit_code = complete ? 0 : 1;
+		(void)sd_event_exit(d->ev, d->exit_code);
+	}
+}
+
+static int on_status_timer(sd_event_source *s, uint64_t usec, void *ud)
+{
+	struct daemon *d = ud;
+	scanctl_publish_status(d->scan);
+	(void)sd_event_source_set_time_relative(s, (uint64_t)(d->cfg.lcm.status_period_s * 1e6));
+	return 0;
+}
+
+static int on_bus(sd_event_source *s, int fd, uint32_t revents, void *ud)
+{
+	struct daemon *d = ud;
+	if (bus_dispatch(d->bus) < 0)
+		log_warn("lcm: receive failed, ignoring");
+	return 0;
+}
+
+static int on_stop_signal(sd_event_source *s, const struct signalfd_siginfo *si, void *ud)
+{
+	struct daemon *d = ud;
+	log_info("%s: stopping", strsignal((int)si->ssi_signo));
+	(void)sd_notify(0, "STOPPING=1");
+	scanctl_abort(d->scan, strsignal((int)si->ssi_signo));
+	if (d->exit_code == 0 && d->scan_once)
+		d->exit_code = 1;
+	(void)sd_event_exit(d->ev, d->exit_code);
+	return 0;
+}
+
+static void warn_restart(const char *section, const char *name, void *ud)
+{
+	log_warn("config: [%s] %s changes only on restart, ignoring", section, name);
+}
+
+static int on_hup(sd_event_source *s, const struct signalfd_siginfo *si, void *ud)
+{
+	struct daemon *d = ud;
+	struct tm_config next;
+	char err[512];
+	int nerr = 0;
+	(void)sd_notify(0, "RELOADING=1");
+	cfg_defaults(&next);
+	if (d->config_path && cfg_load(&next, d->config_path, err, sizeof(err), &nerr) < 0) {
+		log_err("config: reload refused, keeping the running one: %s%s", err,
+			nerr > 1 ? " (and more errors)" : "");
+	} else {
+		cfg_apply_reload(&d->cfg, &next, warn_restart, NULL);
+		(void)log_set_level_name(d->cfg.daemon.log_level);
+		log_info("config: reloaded %s", d->config_path ? d->config_path : "(defaults)");
+	}
+	(void)sd_notify(0, "READY=1");
+	return 0;
+}
+
+static int setup(struct daemon *d)
+{
+	char err[512];
+	int rc;
+	bool any_sim = strcmp(d->cfg.camera.backend, "sim") == 0 || strcmp(d->cfg.turntable.backend, "sim") == 0;
+
+	sigset_t mask;
+	sigemptyset(&mask);
+	sigaddset(&mask, SIGTERM);
+	sigaddset(&mask, SIGINT);
+	sigaddset(&mask, SIGHUP);
+	sigprocmask(SIG_BLOCK, &mask, NULL);
+	if ((rc = sd_event_default(&d->ev)) < 0) {
+		log_err("event loop: %s", strerror(-rc));
+		return rc;
+	}
+	(void)sd_event_add_signal(d->ev, NULL, SIGTERM, on_stop_signal, d);
+	(void)sd_event_add_signal(d->ev, NULL, SIGINT, on_stop_signal, d);
+	(void)sd_event_add_signal(d->ev, NULL, SIGHUP, on_hup, d);
+
+	if (any_sim && !(d->rig = sim_rig_new())) {
+		log_err("sim: %s", strerror(errno));
+		return -errno;
+	}
+	if (!(d->cam = cam_create(&d->cfg, d->rig, err, sizeof(err)))) {
+		log_err("%s", err);
+		return -errno;
+	}
+	const struct cam_info *ci = cam_get_info(d->cam);
+	log_info("camera %s: %s %s on %s", ci->backend, ci->model, ci->serial, ci->device);
+	if (!(d->tt = tt_create(&d->cfg, d->rig, err, sizeof(err)))) {
+		log_err("%s", err);
+		return -errno;
+	}
+	if (!(d->bus = bus_open(d->cfg.lcm.url, d->cfg.lcm.channel_prefix, err, sizeof(err)))) {
+		log_err("%s", err);
+		return -errno;
+	}
+	rc = sd_event_add_io(d->ev, &d->bus_io, bus_fileno(d->bus), EPOLLIN, on_bus, d);
+	if (rc < 0) {
+		log_err("lcm: watching its fd: %s", strerror(-rc));
+		return rc;
+	}
+	struct scan_parts parts = { .cfg = &d->cfg, .cam = d->cam, .tt = d->tt, .bus = d->bus };
+	if (!(d->scan = scanctl_new(d->ev, &parts, on_scan_done, d))) {
+		log_err("scan: %s", strerror(errno));
+		return -errno;
+	}
+	rc = sd_event_add_time_relative(d->ev, &d->status_timer, CLOCK_MONOTONIC,
+					(uint64_t)(d->cfg.lcm.status_period_s * 1e6), 10000, on_status_timer, d);
+	if (rc < 0)
+		return rc;
+	(void)sd_event_source_set_enabled(d->status_timer, SD_EVENT_ON);
+	return 0;
+}
+
+static void teardown(struct daemon *d)
+{
+	scanctl_free(d->scan);
+	sd_event_source_unref(d->status_timer);
+	sd_event_source_unref(d->bus_io);
+	bus_close(d->bus);
+	if (d->tt) {
+		(void)tt_stop(d->tt);
+		tt_destroy(d->tt);
+	}
+	cam_destroy(d->cam);
+	sim_rig_free(d->rig);
+	sd_event_unref(d->ev);
+}
+
+int main(int argc, char **argv)
+{
+	static const struct option opts[] = {
+		{ "config", required_argument, NULL, 'c' },
+		{ "set", required_argument, NULL, 's' },
+		{ "print-config", no_argument, NULL, 'P' },
+		{ "print-default-config", no_argument, NULL, 'D' },
+		{ "scan-once", no_argument, NULL, 'O' },
+		{ "help", no_argument, NULL, 'h' },
+		{ "version", no_argument, NULL, 'V' },
+		{ NULL, 0, NULL, 0 },
+	};
+	struct daemon d = { 0 };
+	bool print_config = false;
+	const char *sets[32];
+	int nsets = 0, opt;
+
+	while ((opt = getopt_long(argc, argv, "c:s:hV", opts, NULL)) != -1) {
+		switch (opt) {
+		case 'c': d.config_path = optarg; break;
+		case 's':
+			if (nsets == (int)(sizeof(sets) / sizeof(sets[0]))) {
+				fprintf(stderr, "tofmosaicd: too many --set\n");
+				return 2;
+			}
+			sets[nsets++] = optarg;
+			break;
+		case 'P': print_config = true; break;
+		case 'D': {
+			struct tm_config defaults;
+			cfg_defaults(&defaults);
+			cfg_print_documented(&defaults, stdout);
+			return 0;
+		}
+		case 'O': d.scan_once = true; break;
+		case 'h': usage(stdout); return 0;
+		case 'V': printf("tofmosaicd %s\n", TM_VERSION); return 0;
+		default: usage(stderr); return 2;
+		}
+	}
+	if (optind < argc) {
+		fprintf(stderr, "tofmosaicd: unexpected argument '%s'\n", argv[optind]);
+		usage(stderr);
+		return 2;
+	}
+
+	char err[512];
+	int nerr = 0;
+	cfg_defaults(&d.cfg);
+	if (!d.config_path && access(TM_DEFAULT_CONFIG, R_OK) == 0)
+		d.config_path = TM_DEFAULT_CONFIG;
+	if (d.config_path && cfg_load(&d.cfg, d.config_path, err, sizeof(err), &nerr) < 0) {
+		fprintf(stderr, "tofmosaicd: %s\n", err);
+		if (nerr > 1)
+			fprintf(stderr, "tofmosaicd: %d errors in %s; the first is shown\n", nerr, d.config_path);
+		return 2;
+	}
+	for (int i = 0; i < nsets; i++)
+		if (apply_set(&d.cfg, sets[i]) < 0)
+			return 2;
+	if (print_config) {
+		cfg_print(&d.cfg, stdout);
+		return 0;
+	}
+	(void)log_set_level_name(d.cfg.daemon.log_level);
+
+	int rc = setup(&d);
+	if (rc < 0) {
+		teardown(&d);
+		return 1;
+	}
+	(void)sd_notify(0, "READY=1\nSTATUS=idle");
+	if (d.scan_once) {
+		rc = scanctl_start(d.scan, NULL, err, sizeof(err));
+		if (rc < 0) {
+			log_err("scan: %s", err);
+			teardown(&d);
+			return 1;
+		}
+	}
+	scanctl_publish_status(d.scan);
+	rc = sd_event_loop(d.ev);
+	teardown(&d);
+	if (rc < 0) {
+		log_err("event loop: %s", strerror(-rc));
+		return 1;
+	}
+	return d.exit_code;
+}

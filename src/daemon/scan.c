@@ -1,0 +1,431 @@
+/* scan.c - the scan state machine.
+ *
+ *   idle -> homing -> moving -> settling -> capturing -> moving ... -> finishing -> idle
+ *
+ * with error (and abort) reachable from every state. One timer drives it:
+ * while the table moves the timer polls it (tt_poll never blocks longer than
+ * one bus transaction); while settling the timer is the settle time. */
+#include <errno.h>
+#include <limits.h>
+#include <math.h>
+#include <stdarg.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/stat.h>
+#include <time.h>
+
+#include "daemon/scan.h"
+#include "tofmosaic/bus.h"
+#include "tofmosaic/camera.h"
+#include "tofmosaic/clock.h"
+#include "tofmosaic/config.h"
+#include "tofmosaic/log.h"
+#include "tofmosaic/store.h"
+#include "tofmosaic/turntable.h"
+
+#define POLL_US 10000   /* turntable poll period while it moves */
+
+struct scan_ctl {
+	sd_event *ev;
+	struct scan_parts p;
+	scan_done_fn done;
+	void *done_ud;
+	sd_event_source *tick;
+	enum scan_state state;
+
+	/* the scan under way (or the last one) */
+	char id[64];
+	char dir[PATH_MAX];
+	int planned, next;
+	double start_deg, step_deg;
+	int64_t deadline_us;          /* monotonic: the current motion must end by then */
+	struct scan_writer *writer;
+	struct tm_frame *frame, *acc_frame;
+	uint32_t *acc_depth, *acc_amp;
+	uint16_t *acc_n;
+	char last_error[256];
+	double angle_deg;
+
+	int scans_completed, scans_failed, frames_published, frames_dropped;
+};
+
+const char *scan_state_name(enum scan_state s)
+{
+	static const char *const names[] = { "idle", "homing", "moving", "settling",
+					     "capturing", "finishing", "error" };
+	return (unsigned)s < sizeof(names) / sizeof(names[0]) ? names[s] : "?";
+}
+
+static void set_state(struct scan_ctl *c, enum scan_state s)
+{
+	if (c->state == s)
+		return;
+	log_debug("scan %s: %s -> %s", c->id, scan_state_name(c->state), scan_state_name(s));
+	c->state = s;
+	scanctl_publish_status(c);
+}
+
+static void arm(struct scan_ctl *c, uint64_t usec)
+{
+	(void)sd_event_source_set_time_relative(c->tick, usec);
+	(void)sd_event_source_set_enabled(c->tick, SD_EVENT_ONESHOT);
+}
+
+static void close_scan(struct scan_ctl *c, bool complete)
+{
+	char err[256] = "";
+	if (c->writer) {
+		if (scan_writer_finish(c->writer, complete, err, sizeof(err)) < 0) {
+			log_err("scan %s: closing %s: %s", c->id, c->dir, err);
+			complete = false;
+		}
+		scan_writer_free(c->writer);
+		c->writer = NULL;
+	}
+	if (complete)
+		c->scans_completed++;
+	else
+		c->scans_failed++;
+	if (c->done)
+		c->done(c, complete, c->dir, c->done_ud);
+}
+
+static void fail(struct scan_ctl *c, const char *fmt, ...) __attribute__((format(printf, 2, 3)));
+static void fail(struct scan_ctl *c, const char *fmt, ...)
+{
+	va_list ap;
+	va_start(ap, fmt);
+	vsnprintf(c->last_error, sizeof(c->last_error), fmt, ap);
+	va_end(ap);
+	log_err("scan %s: %s", c->id, c->last_error);
+	/* the table stops before anything else happens */
+	(void)tt_stop(c->p.tt);
+	(void)sd_event_source_set_enabled(c->tick, SD_EVENT_OFF);
+	set_state(c, SCAN_ERROR);
+	close_scan(c, false);
+}
+
+static void begin_move(struct scan_ctl *c)
+{
+	double target = c->start_deg + c->next * c->step_deg;
+	int rc = tt_move_to(c->p.tt, target);
+	if (rc < 0) {
+		fail(c, "turntable %s: move to %.2f°: %s", tt_name(c->p.tt), target, strerror(-rc));
+		return;
+	}
+	c->deadline_us = clock_mono_us() + (int64_t)(c->p.cfg->turntable.move_timeout_s * 1e6);
+	set_state(c, SCAN_MOVING);
+	arm(c, POLL_US);
+}
+
+/* Grabs frames_per_stop frames into c->frame, averaging the valid depths
+ * and the amplitudes, keeping the lowest confidence. */
+static int grab_stop(struct scan_ctl *c)
+{
+	const int n = c->p.cfg->scan.frames_per_stop;
+	struct tm_frame *f = c->frame;
+	size_t npx = (size_t)f->width * (size_t)f->height;
+	if (n == 1)
+		return cam_grab(c->p.cam, f);
+	memset(c->acc_depth, 0, npx * sizeof(uint32_t));
+	memset(c->acc_amp, 0, npx * sizeof(uint32_t));
+	memset(c->acc_n, 0, npx * sizeof(uint16_t));
+	for (size_t i = 0; i < npx; i++)
+		f->confidence[i] = 0xffff;
+	for (int k = 0; k < n; k++) {
+		int rc = cam_grab(c->p.cam, c->acc_frame);
+		if (rc < 0)
+			return rc;
+		for (size_t i = 0; i < npx; i++) {
+			uint16_t d = c->acc_frame->depth[i], a = c->acc_frame->amplitude[i];
+			c->acc_amp[i] += a & 0x7fffu;
+			if (a & TM_AMP_SATURATED)
+				c->acc_n[i] |= 0x8000u;
+			if (d) {
+				c->acc_depth[i] += d;
+				c->acc_n[i]++;
+			}
+			if (c->acc_frame->confidence[i] < f->confidence[i])
+				f->confidence[i] = c->acc_frame->confidence[i];
+		}
+		if (k == 0) {
+			f->utime = c->acc_frame->utime;
+			f->has_truth = c->acc_frame->has_truth;
+			f->truth = c->acc_frame->truth;
+		}
+	}
+	for (size_t i = 0; i < npx; i++) {
+		unsigned valid = c->acc_n[i] & 0x7fffu;
+		bool sat = c->acc_n[i] & 0x8000u;
+		/* a pixel valid in fewer than half the frames is not trusted */
+		f->depth[i] = (!sat && valid * 2 > (unsigned)n) ? (uint16_t)((c->acc_depth[i] + valid / 2) / valid) : 0;
+		f->amplitude[i] = (uint16_t)((c->acc_amp[i] / (unsigned)n) | (sat ? TM_AMP_SATURATED : 0));
+	}
+	return 0;
+}
+
+static void capture(struct scan_ctl *c)
+{
+	char err[512];
+	set_state(c, SCAN_CAPTURING);
+	int rc = grab_stop(c);
+	if (rc < 0) {
+		fail(c, "camera %s: grab at stop %d: %s", cam_get_info(c->p.cam)->backend, c->next, strerror(-rc));
+		return;
+	}
+	struct tm_frame *f = c->frame;
+	f->index = (uint32_t)c->next;
+	f->has_angle = true;
+	f->angle_deg = c->start_deg + c->next * c->step_deg;
+	rc = scan_writer_add_frame(c->writer, f, err, sizeof(err));
+	if (rc < 0) {
+		fail(c, "store: %s", err);
+		return;
+	}
+	if (c->p.bus && c->p.cfg->lcm.publish_frames) {
+		bool zlib = strcmp(c->p.cfg->lcm.frame_compression, "zlib") == 0;
+		rc = bus_publish_frame(c->p.bus, c->id, c->planned, f, &cam_get_info(c->p.cam)->intr, zlib);
+		if (rc < 0) {
+			/* live traffic may be lost; the frame is safe on disk */
+			c->frames_dropped++;
+			log_warn("scan %s: publishing frame %d: %s, ignoring", c->id, c->next, strerror(-rc));
+		} else {
+			c->frames_published++;
+		}
+	}
+	log_info("scan %s: frame %d/%d at %.2f°", c->id, c->next + 1, c->planned, f->angle_deg);
+	c->next++;
+	if (c->next < c->planned) {
+		begin_move(c);
+		return;
+	}
+	set_state(c, SCAN_FINISHING);
+	(void)sd_event_source_set_enabled(c->tick, SD_EVENT_OFF);
+	set_state(c, SCAN_IDLE);
+	close_scan(c, true);
+}
+
+static int on_tick(sd_event_source *s, uint64_t usec, void *ud)
+{
+	struct scan_ctl *c = ud;
+	struct tt_status st;
+
+	if (c->state == SCAN_SETTLING) {
+		capture(c);
+		return 0;
+	}
+	int rc = tt_poll(c->p.tt, &st);
+	if (rc < 0) {
+		fail(c, "turntable %s: poll: %s", tt_name(c->p.tt), strerror(-rc));
+		return 0;
+	}
+	c->angle_deg = st.position_deg;
+	if (st.state == TT_FAULT) {
+		fail(c, "turntable %s: %s", tt_name(c->p.tt), st.fault[0] ? st.fault : "fault");
+		return 0;
+	}
+	if (st.state == TT_IN_POSITION && (c->state == SCAN_MOVING || st.homed)) {
+		if (c->state == SCAN_HOMING) {
+			begin_move(c);
+		} else {
+			set_state(c, SCAN_SETTLING);
+			arm(c, (uint64_t)c->p.cfg->scan.settle_ms * 1000);
+		}
+		return 0;
+	}
+	if (st.state == TT_IDLE) {
+		fail(c, "turntable %s: stopped before reaching its target", tt_name(c->p.tt));
+		return 0;
+	}
+	if (clock_mono_us() > c->deadline_us) {
+		fail(c, "turntable %s: %s timed out", tt_name(c->p.tt),
+		     c->state == SCAN_HOMING ? "homing" : "move");
+		return 0;
+	}
+	arm(c, POLL_US);
+	return 0;
+}
+
+struct scan_ctl *scanctl_new(sd_event *ev, const struct scan_parts *parts, scan_done_fn done, void *ud)
+{
+	struct scan_ctl *c = calloc(1, sizeof(*c));
+	if (!c)
+		goto nomem;
+	c->ev = sd_event_ref(ev);
+	c->p = *parts;
+	c->done = done;
+	c->done_ud = ud;
+	const struct tm_intrinsics *in = &cam_get_info(parts->cam)->intr;
+	size_t npx = (size_t)in->width * (size_t)in->height;
+	/* every buffer of a scan is allocated once, here */
+	c->frame = tm_frame_new(in->width, in->height, true);
+	c->acc_frame = tm_frame_new(in->width, in->height, true);
+	c->acc_depth = calloc(npx, sizeof(uint32_t));
+	c->acc_amp = calloc(npx, sizeof(uint32_t));
+	c->acc_n = calloc(npx, sizeof(uint16_t));
+	if (!c->frame || !c->acc_frame || !c->acc_depth || !c->acc_amp || !c->acc_n)
+		goto nomem;
+	int rc = sd_event_add_time_relative(ev, &c->tick, CLOCK_MONOTONIC, POLL_US, 1000, on_tick, c);
+	if (rc < 0) {
+		scanctl_free(c);
+		errno = -rc;
+		return NULL;
+	}
+	(void)sd_event_source_set_enabled(c->tick, SD_EVENT_OFF);
+	return c;
+nomem:
+	scanctl_free(c);
+	errno = ENOMEM;
+	return NULL;
+}
+
+void scanctl_free(struct scan_ctl *c)
+{
+	if (!c)
+		return;
+	if (c->writer)
+		scan_writer_free(c->writer);
+	sd_event_source_unref(c->tick);
+	sd_event_unref(c->ev);
+	tm_frame_free(c->frame);
+	tm_frame_free(c->acc_frame);
+	free(c->acc_depth);
+	free(c->acc_amp);
+	free(c->acc_n);
+	free(c);
+}
+
+static int mkdir_p(const char *path)
+{
+	char tmp[PATH_MAX];
+	if (snprintf(tmp, sizeof(tmp), "%s", path) >= (int)sizeof(tmp))
+		return -ENAMETOOLONG;
+	for (char *p = tmp + 1; *p; p++) {
+		if (*p != '/')
+			continue;
+		*p = '\0';
+		if (mkdir(tmp, 0755) < 0 && errno != EEXIST)
+			return -errno;
+		*p = '/';
+	}
+	if (mkdir(tmp, 0755) < 0 && errno != EEXIST)
+		return -errno;
+	return 0;
+}
+
+/* Scan ids sort by time: UTC YYYYmmdd-HHMMSS, with -2, -3... when two scans
+ * start within one second. */
+static int make_scan_dir(struct scan_ctl *c, char *why, size_t whylen)
+{
+	const char *root = c->p.cfg->store.root;
+	int rc = mkdir_p(root);
+	if (rc < 0) {
+		snprintf(why, whylen, "store: cannot create %s: %s", root, strerror(-rc));
+		return rc;
+	}
+	time_t now = time(NULL);
+	struct tm tm;
+	gmtime_r(&now, &tm);
+	char stamp[32];
+	strftime(stamp, sizeof(stamp), "%Y%m%d-%H%M%S", &tm);
+	for (int n = 1; n < 100; n++) {
+		if (n == 1)
+			snprintf(c->id, sizeof(c->id), "%s", stamp);
+		else
+			snprintf(c->id, sizeof(c->id), "%s-%d", stamp, n);
+		if (snprintf(c->dir, sizeof(c->dir), "%s/%s", root, c->id) >= (int)sizeof(c->dir)) {
+			snprintf(why, whylen, "store: path too long under %s", root);
+			return -ENAMETOOLONG;
+		}
+		struct stat sb;
+		if (stat(c->dir, &sb) < 0 && errno == ENOENT)
+			return 0;
+	}
+	snprintf(why, whylen, "store: too many scans started in one second");
+	return -EEXIST;
+}
+
+int scanctl_start(struct scan_ctl *c, const struct scan_request *req, char *why, size_t whylen)
+{
+	char err[512];
+	if (c->state != SCAN_IDLE && c->state != SCAN_ERROR) {
+		snprintf(why, whylen, "busy: scan %s is %s", c->id, scan_state_name(c->state));
+		return -EBUSY;
+	}
+	const struct tm_config *cfg = c->p.cfg;
+	c->planned = req && req->stops > 0 ? req->stops : cfg->scan.stops;
+	c->step_deg = req && req->step_deg > 0 ? req->step_deg : cfg->scan.step_deg;
+	c->start_deg = cfg->scan.start_deg;
+	c->next = 0;
+	c->last_error[0] = '\0';
+	int rc = make_scan_dir(c, why, whylen);
+	if (rc < 0)
+		return rc;
+	c->writer = scan_writer_create(c->dir, &cam_get_info(c->p.cam)->intr, c->planned,
+				       cfg->store.fsync, err, sizeof(err));
+	if (!c->writer) {
+		rc = -errno;
+		snprintf(why, whylen, "store: %s", err);
+		return rc;
+	}
+	rc = tt_home(c->p.tt);
+	if (rc < 0) {
+		snprintf(why, whylen, "turntable %s: home: %s", tt_name(c->p.tt), strerror(-rc));
+		scan_writer_free(c->writer);
+		c->writer = NULL;
+		return rc;
+	}
+	log_info("scan %s: %d stops of %.2f° from %.2f° into %s", c->id, c->planned, c->step_deg,
+		 c->start_deg, c->dir);
+	c->deadline_us = clock_mono_us() + (int64_t)(cfg->turntable.home_timeout_s * 1e6);
+	set_state(c, SCAN_HOMING);
+	arm(c, POLL_US);
+	return 0;
+}
+
+void scanctl_abort(struct scan_ctl *c, const char *reason)
+{
+	if (c->state == SCAN_IDLE || c->state == SCAN_ERROR)
+		return;
+	(void)tt_stop(c->p.tt);
+	(void)sd_event_source_set_enabled(c->tick, SD_EVENT_OFF);
+	snprintf(c->last_error, sizeof(c->last_error), "aborted: %s", reason);
+	log_warn("scan %s: %s", c->id, c->last_error);
+	set_state(c, SCAN_IDLE);
+	close_scan(c, false);
+}
+
+enum scan_state scanctl_state(const struct scan_ctl *c)
+{
+	return c->state;
+}
+
+void scanctl_publish_status(struct scan_ctl *c)
+{
+	if (!c->p.bus)
+		return;
+	const struct cam_info *ci = cam_get_info(c->p.cam);
+	struct bus_status st = {
+		.state = (int)c->state,
+		.state_name = scan_state_name(c->state),
+		.scan_id = c->id,
+		.scan_dir = c->dir,
+		.frames_done = c->next,
+		.frames_planned = c->planned,
+		.angle_deg = c->angle_deg,
+		.last_error = c->last_error,
+		.command_seq = -1,
+		.scans_completed = c->scans_completed,
+		.scans_failed = c->scans_failed,
+		.frames_published = c->frames_published,
+		.frames_dropped = c->frames_dropped,
+		.nparts = 2,
+	};
+	st.parts[0] = (struct bus_part){ .name = "camera", .health = BUS_HEALTH_OK };
+	snprintf(st.parts[0].detail, sizeof(st.parts[0].detail), "%s %s", ci->model, ci->serial);
+	st.parts[1] = (struct bus_part){ .name = "turntable", .health = BUS_HEALTH_OK };
+	snprintf(st.parts[1].detail, sizeof(st.parts[1].detail), "%s", tt_name(c->p.tt));
+	if (bus_publish_status(c->p.bus, &st) < 0)
+		log_debug("status: publish failed, ignoring");
+}

@@ -1,0 +1,55 @@
+/* scan.h - the scan controller: the state machine that homes the table,
+ * steps it through the stops, grabs a frame at each and writes the scan
+ * directory. Driven entirely by sd-event timers on the main thread. */
+#ifndef TOFMOSAIC_DAEMON_SCAN_H
+#define TOFMOSAIC_DAEMON_SCAN_H
+
+#include <stdbool.h>
+#include <stddef.h>
+#include <systemd/sd-event.h>
+
+struct cam;
+struct tt;
+struct bus;
+struct tm_config;
+struct scan_ctl;
+
+enum scan_state {
+	SCAN_IDLE = 0,       /* the values are status_t's STATE_* */
+	SCAN_HOMING = 1,
+	SCAN_MOVING = 2,
+	SCAN_SETTLING = 3,
+	SCAN_CAPTURING = 4,
+	SCAN_FINISHING = 5,
+	SCAN_ERROR = 6,
+};
+
+struct scan_parts {
+	const struct tm_config *cfg;
+	struct cam *cam;
+	struct tt *tt;
+	struct bus *bus;      /* may be NULL: nothing is published */
+};
+
+/* A start request; 0 means "as configured". */
+struct scan_request {
+	int stops;
+	double step_deg;
+};
+
+/* Called when a scan ends (finished, failed or aborted), with its directory. */
+typedef void (*scan_done_fn)(struct scan_ctl *ctl, bool complete, const char *dir, void *ud);
+
+/* NULL with errno set. The parts must outlive the controller. */
+struct scan_ctl *scanctl_new(sd_event *ev, const struct scan_parts *parts, scan_done_fn done, void *ud);
+void scanctl_free(struct scan_ctl *ctl);
+/* Starts a scan. 0, or -EBUSY / -EINVAL / -errno with the reason in why. */
+int scanctl_start(struct scan_ctl *ctl, const struct scan_request *req, char *why, size_t whylen);
+/* Stops the table first, then closes the scan as incomplete. No-op when idle. */
+void scanctl_abort(struct scan_ctl *ctl, const char *reason);
+enum scan_state scanctl_state(const struct scan_ctl *ctl);
+const char *scan_state_name(enum scan_state s);
+/* Publishes status_t now (on change and from the periodic timer). */
+void scanctl_publish_status(struct scan_ctl *ctl);
+
+#endif

@@ -1,0 +1,34 @@
+#!/bin/bash
+# The walking path: tofmosaicd --scan-once with the simulated parts writes a
+# complete scan directory and publishes status and every frame on LCM; the
+# frames on the bus equal the PNGs on disk.
+. "$(dirname "$0")/lib.bash"; netns_reexec "$@"
+
+make_config "$T/demo.conf"
+start_logger "$T/bus.lcmlog"
+dir=$("$DAEMON" --config "$T/demo.conf" --scan-once 2>"$T/daemon.log") || { cat "$T/daemon.log"; fail "scan failed"; }
+stop_logger
+[ -d "$dir" ] || fail "daemon printed '$dir', not a directory"
+case "$dir" in "$T/scans/"*) ;; *) fail "scan written outside store.root: $dir" ;; esac
+ok "scan directory $dir"
+
+grep -q '"complete": true' "$dir/scan.json" || fail "scan.json not complete"
+for i in 0000 0001 0002 0003 0004 0005 0006 0007; do
+  for k in depth amplitude confidence; do
+    [ -s "$dir/frames/${i}_$k.png" ] || fail "missing frames/${i}_$k.png"
+  done
+done
+[ "$(ls "$dir/frames" | wc -l)" = 24 ] || fail "expected 24 PNGs, found $(ls "$dir/frames" | wc -l)"
+[ "$(grep -cv '^#' "$dir/ground_truth.txt")" = 8 ] || fail "ground_truth.txt should have 8 poses"
+! ls "$dir" "$dir/frames" | grep -q '\.tmp-' || fail "temporary files left behind"
+"$CLI" info "$dir" >"$T/info.txt" || { cat "$T/info.txt"; fail "tofmosaic info refused the scan"; }
+grep -q "8 frames, complete" "$T/info.txt" || fail "info: $(head -1 "$T/info.txt")"
+ok "scan.json complete, 8 PNG triples, ground truth"
+
+summary=$("$TOOLS/lcm_log_check" "$T/bus.lcmlog" "$dir") || fail "bus check: $summary"
+echo "$summary"
+[[ $summary == "frames 8 "* ]] || fail "expected 8 frames on the bus: $summary"
+for s in homing moving settling capturing idle; do
+  [[ $summary == *"$s"* ]] || fail "status never said $s: $summary"
+done
+ok "8 frames and the state changes on LCM, frames equal to the PNGs"

@@ -1,0 +1,107 @@
+/* lcm_log_check - decodes an lcm-logger log of the daemon's traffic and
+ * checks it: every message on PREFIX_FRAME / PREFIX_STATUS decodes, every
+ * frame's images unpack, and (with a scan directory) each frame equals the
+ * PNGs written for it. Prints one summary line:
+ *
+ *   frames N statuses M states a,b,c...
+ *
+ * Exit 0 when everything decoded and matched, 1 otherwise. */
+#include <lcm/eventlog.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "bus/image.h"
+#include "tofmosaic/store.h"
+#include "tofmosaic_frame_t.h"
+#include "tofmosaic_status_t.h"
+
+static int ends_with(const char *s, const char *suffix)
+{
+	size_t a = strlen(s), b = strlen(suffix);
+	return a >= b && strcmp(s + a - b, suffix) == 0;
+}
+
+int main(int argc, char **argv)
+{
+	if (argc < 2 || argc > 3) {
+		fprintf(stderr, "usage: lcm_log_check LOG [SCAN_DIR]\n");
+		return 2;
+	}
+	lcm_eventlog_t *log = lcm_eventlog_create(argv[1], "r");
+	if (!log) {
+		fprintf(stderr, "lcm_log_check: cannot open %s\n", argv[1]);
+		return 1;
+	}
+	char err[1024];
+	struct scan *scan = NULL;
+	struct tm_frame *disk = NULL;
+	if (argc == 3) {
+		scan = scan_open(argv[2], err, sizeof(err));
+		if (!scan) {
+			fprintf(stderr, "lcm_log_check: %s\n", err);
+			return 1;
+		}
+		disk = tm_frame_new(scan->intr.width, scan->intr.height, true);
+	}
+	int frames = 0, statuses = 0, bad = 0, last_state = -1;
+	char states[512] = "";
+	lcm_eventlog_event_t *ev;
+	while ((ev = lcm_eventlog_read_next_event(log))) {
+		if (ends_with(ev->channel, "_FRAME")) {
+			tofmosaic_frame_t m;
+			if (tofmosaic_frame_t_decode(ev->data, 0, ev->datalen, &m) < 0) {
+				fprintf(stderr, "frame message %lld does not decode\n", (long long)ev->eventnum);
+				bad++;
+			} else {
+				size_t n = (size_t)m.depth.width * (size_t)m.depth.height;
+				uint16_t *d = malloc(n * 2), *a = malloc(n * 2), *c = malloc(n * 2);
+				if (image_unpack16(&m.depth, m.depth.width, m.depth.height, d, err, sizeof(err)) < 0 ||
+				    image_unpack16(&m.amplitude, m.depth.width, m.depth.height, a, err, sizeof(err)) < 0 ||
+				    image_unpack16(&m.confidence, m.depth.width, m.depth.height, c, err, sizeof(err)) < 0) {
+					fprintf(stderr, "frame %d: %s\n", m.index, err);
+					bad++;
+				} else if (scan) {
+					int i = -1;
+					for (int k = 0; k < scan->nframes; k++)
+						if (scan->frames[k].index == m.index)
+							i = k;
+					if (i < 0 || scan_load_frame(scan, i, disk, err, sizeof(err)) < 0) {
+						fprintf(stderr, "frame %d: not in the scan directory %s\n", m.index, err);
+						bad++;
+					} else if (memcmp(disk->depth, d, n * 2) || memcmp(disk->amplitude, a, n * 2) ||
+						   memcmp(disk->confidence, c, n * 2) || disk->utime != m.utime) {
+						fprintf(stderr, "frame %d: differs from its PNGs on disk\n", m.index);
+						bad++;
+					}
+				}
+				free(d);
+				free(a);
+				free(c);
+				frames++;
+				tofmosaic_frame_t_decode_cleanup(&m);
+			}
+		} else if (ends_with(ev->channel, "_STATUS")) {
+			tofmosaic_status_t m;
+			if (tofmosaic_status_t_decode(ev->data, 0, ev->datalen, &m) < 0) {
+				fprintf(stderr, "status message %lld does not decode\n", (long long)ev->eventnum);
+				bad++;
+			} else {
+				statuses++;
+				if (m.state != last_state && strlen(states) + strlen(m.state_name) + 2 < sizeof(states)) {
+					if (states[0])
+						strcat(states, ",");
+					strcat(states, m.state_name);
+					last_state = m.state;
+				}
+				tofmosaic_status_t_decode_cleanup(&m);
+			}
+		}
+		lcm_eventlog_free_event(ev);
+	}
+	lcm_eventlog_destroy(log);
+	tm_frame_free(disk);
+	scan_close(scan);
+	printf("frames %d statuses %d states %s\n", frames, statuses, states);
+	return bad ? 1 : 0;
+}
