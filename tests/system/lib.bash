@@ -63,7 +63,8 @@ PY
 
 # Runs lcm-logger on the test network into $1 until stop_logger.
 start_logger() {
-  lcm-logger -q -f -l "$LCM_URL" "$1" &
+  # lcm-logger 1.3.1 lists -l but its getopt string lacks it: use the long form
+  lcm-logger -q -f --lcm-url="$LCM_URL" "$1" &
   LOGGER_PID=$!
   cleanup_hooks+=("kill $LOGGER_PID 2>/dev/null")
   sleep 0.3

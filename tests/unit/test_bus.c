@@ -108,8 +108,8 @@ static void test_frame_and_status_through_memq(void **state)
 	struct bus *b = bus_open("memq://", "BOX7", err, sizeof(err));
 	assert_non_null(b);
 	struct got g = { 0 };
-	tofmosaic_frame_t_subscribe(bus_lcm(b), "BOX7_FRAME", on_frame, &g);
-	tofmosaic_status_t_subscribe(bus_lcm(b), "BOX7_STATUS", on_status, &g);
+	tofmosaic_frame_t_subscription_t *fs = tofmosaic_frame_t_subscribe(bus_lcm(b), "BOX7_FRAME", on_frame, &g);
+	tofmosaic_status_t_subscription_t *ss = tofmosaic_status_t_subscribe(bus_lcm(b), "BOX7_STATUS", on_status, &g);
 
 	struct tm_frame *f = tm_frame_new(W, H, true);
 	fill(f->depth, 3);
@@ -162,6 +162,8 @@ static void test_frame_and_status_through_memq(void **state)
 	tofmosaic_frame_t_destroy(g.frame);
 	tofmosaic_status_t_destroy(g.status);
 	tm_frame_free(f);
+	tofmosaic_frame_t_unsubscribe(bus_lcm(b), fs);
+	tofmosaic_status_t_unsubscribe(bus_lcm(b), ss);
 	bus_close(b);
 }
 
@@ -184,8 +186,12 @@ static void test_other_types_round_trip(void **state)
 	assert_string_equal(c2.projection, "spherical");
 	assert_memory_equal(c2.hmac, mac, 32);
 	tofmosaic_command_t_decode_cleanup(&c2);
-	/* a truncated message is refused, not read past */
+	/* a truncated message is refused, not read past. lcm-gen 1.3.1's decode
+	 * does not free what it decoded before the failure: zero the struct
+	 * first, then cleanup frees exactly that (the daemon must do the same) */
+	memset(&c2, 0, sizeof(c2));
 	assert_true(tofmosaic_command_t_decode(buf, 0, n - 1, &c2) < 0);
+	tofmosaic_command_t_decode_cleanup(&c2);
 
 	tofmosaic_pose_t p = { .utime = 2, .scan_id = sid, .index = 3, .reference_index = 2,
 			       .local_q = { 0, 0, 0, 1 }, .global_q = { 0, 0.0871557, 0, 0.9961947 },
