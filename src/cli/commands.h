@@ -1,0 +1,9 @@
+/* commands.h - the tofmosaic subcommands, one file each in src/cli/.
+ * Each takes argv with argv[0] = the subcommand's name and returns the
+ * process exit code: 0 done, 1 the work failed, 2 usage. */
+#ifndef TOFMOSAIC_CLI_COMMANDS_H
+#define TOFMOSAIC_CLI_COMMANDS_H
+
+int cmd_info(int argc, char **argv);
+
+#endif
