@@ -37,6 +37,19 @@ struct bus_status {
 	struct bus_part parts[BUS_MAX_PARTS];
 };
 
+/* What pose_t carries: one registered frame. */
+struct bus_pose {
+	int64_t utime;
+	const char *scan_id;
+	int index, reference_index;      /* reference -1 for the first frame */
+	struct tm_pose local, global;    /* of index in reference, and in frame 0 */
+	int method;                      /* pose_t METHOD_* (vis_method values) */
+	bool flagged;
+	int tiepoints, inliers;
+	double residual_rms_m, scale, prior_dev_deg, prior_dev_m, compute_ms;
+	const char *note;
+};
+
 /* Opens LCM at url. NULL with errno set and a sentence in err. */
 struct bus *bus_open(const char *url, const char *prefix, char *err, size_t errlen);
 void bus_close(struct bus *b);
@@ -53,5 +66,6 @@ void bus_channel(const struct bus *b, const char *suffix, char *out, size_t len)
 int bus_publish_frame(struct bus *b, const char *scan_id, int planned, const struct tm_frame *f,
 		      const struct tm_intrinsics *intr, bool zlib);
 int bus_publish_status(struct bus *b, const struct bus_status *st);
+int bus_publish_pose(struct bus *b, const struct bus_pose *p);
 
 #endif

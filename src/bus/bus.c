@@ -10,6 +10,7 @@
 #include "tofmosaic/bus.h"
 #include "tofmosaic/clock.h"
 #include "tofmosaic_frame_t.h"
+#include "tofmosaic_pose_t.h"
 #include "tofmosaic_status_t.h"
 
 struct bus {
@@ -134,4 +135,31 @@ int bus_publish_status(struct bus *b, const struct bus_status *st)
 	char ch[96];
 	bus_channel(b, "STATUS", ch, sizeof(ch));
 	return tofmosaic_status_t_publish(b->lcm, ch, &m) < 0 ? -EIO : 0;
+}
+
+int bus_publish_pose(struct bus *b, const struct bus_pose *p)
+{
+	tofmosaic_pose_t m = {
+		.utime = p->utime,
+		.scan_id = (char *)(p->scan_id ? p->scan_id : ""),
+		.index = p->index,
+		.reference_index = p->reference_index,
+		.method = (int8_t)p->method,
+		.flagged = p->flagged,
+		.note = (char *)(p->note ? p->note : ""),
+		.tiepoints = p->tiepoints,
+		.inliers = p->inliers,
+		.residual_rms_m = p->residual_rms_m,
+		.scale = p->scale,
+		.prior_deviation_deg = p->prior_dev_deg,
+		.prior_deviation_m = p->prior_dev_m,
+		.compute_ms = p->compute_ms,
+	};
+	memcpy(m.local_t, p->local.t, sizeof(m.local_t));
+	memcpy(m.local_q, p->local.q, sizeof(m.local_q));
+	memcpy(m.global_t, p->global.t, sizeof(m.global_t));
+	memcpy(m.global_q, p->global.q, sizeof(m.global_q));
+	char ch[96];
+	bus_channel(b, "POSE", ch, sizeof(ch));
+	return tofmosaic_pose_t_publish(b->lcm, ch, &m) < 0 ? -EIO : 0;
 }

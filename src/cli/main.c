@@ -14,6 +14,7 @@ static const struct command {
 	int (*run)(int argc, char **argv);
 } commands[] = {
 	{ "info", "SCAN_DIR", "check a scan directory (every file) and summarise it", cmd_info },
+	{ "process", "SCAN_DIR", "register the frames: write poses.txt and registration.json", cmd_process },
 };
 
 static void usage(FILE *out)

@@ -184,7 +184,8 @@ static int setup(struct daemon *d)
 		log_err("lcm: watching its fd: %s", strerror(-rc));
 		return rc;
 	}
-	struct scan_parts parts = { .cfg = &d->cfg, .cam = d->cam, .tt = d->tt, .bus = d->bus };
+	struct scan_parts parts = { .cfg = &d->cfg, .cam = d->cam, .tt = d->tt, .bus = d->bus,
+				    .register_frames = true };
 	if (!(d->scan = scanctl_new(d->ev, &parts, on_scan_done, d))) {
 		log_err("scan: %s", strerror(errno));
 		return -errno;

@@ -16,15 +16,19 @@
 #include <time.h>
 
 #include "daemon/scan.h"
+#include "daemon/worker.h"
 #include "tofmosaic/bus.h"
 #include "tofmosaic/camera.h"
 #include "tofmosaic/clock.h"
 #include "tofmosaic/config.h"
 #include "tofmosaic/log.h"
+#include "tofmosaic/registration.h"
 #include "tofmosaic/store.h"
 #include "tofmosaic/turntable.h"
 
 #define POLL_US 10000   /* turntable poll period while it moves */
+#define SLOT_WAIT_US 5000 /* retry period while every frame slot is in registration */
+#define WORKER_SLOTS 3    /* frames in flight between the main thread and the worker */
 
 struct scan_ctl {
 	sd_event *ev;
@@ -44,8 +48,12 @@ struct scan_ctl {
 	struct tm_frame *frame, *acc_frame;
 	uint32_t *acc_depth, *acc_amp;
 	uint16_t *acc_n;
-	char last_error[256];
+	char last_error[600];
 	double angle_deg;
+	struct worker *worker;
+	struct vis_params vis;
+	int poses_done, slot_waits;
+	int last_reg_index;      /* the frame the next pose is relative to */
 
 	int scans_completed, scans_failed, frames_published, frames_dropped;
 };
@@ -101,6 +109,8 @@ static void fail(struct scan_ctl *c, const char *fmt, ...)
 	log_err("scan %s: %s", c->id, c->last_error);
 	/* the table stops before anything else happens */
 	(void)tt_stop(c->p.tt);
+	if (c->worker)
+		worker_cancel(c->worker);
 	(void)sd_event_source_set_enabled(c->tick, SD_EVENT_OFF);
 	set_state(c, SCAN_ERROR);
 	close_scan(c, false);
@@ -165,12 +175,36 @@ static int grab_stop(struct scan_ctl *c)
 	return 0;
 }
 
+static void finish_scan(struct scan_ctl *c)
+{
+	set_state(c, SCAN_FINISHING);
+	(void)sd_event_source_set_enabled(c->tick, SD_EVENT_OFF);
+	if (c->worker) {
+		/* the scan closes when the worker hands back the registration */
+		if (worker_finish(c->worker) < 0)
+			fail(c, "registration: cannot queue the loop closure");
+		return;
+	}
+	set_state(c, SCAN_IDLE);
+	close_scan(c, true);
+}
+
 static void capture(struct scan_ctl *c)
 {
 	char err[512];
+	struct tm_frame *slot = NULL;
+	if (c->worker && !(slot = worker_slot(c->worker))) {
+		/* registration is behind: wait here, at the stop, rather than
+		 * drop a frame of our own */
+		c->slot_waits++;
+		arm(c, SLOT_WAIT_US);
+		return;
+	}
 	set_state(c, SCAN_CAPTURING);
 	int rc = grab_stop(c);
 	if (rc < 0) {
+		if (slot)
+			worker_release(c->worker, slot);
 		fail(c, "camera %s: grab at stop %d: %s", cam_get_info(c->p.cam)->backend, c->next, strerror(-rc));
 		return;
 	}
@@ -180,8 +214,14 @@ static void capture(struct scan_ctl *c)
 	f->angle_deg = c->start_deg + c->next * c->step_deg;
 	rc = scan_writer_add_frame(c->writer, f, err, sizeof(err));
 	if (rc < 0) {
+		if (slot)
+			worker_release(c->worker, slot);
 		fail(c, "store: %s", err);
 		return;
+	}
+	if (slot && (tm_frame_copy(slot, f) < 0 || worker_submit(c->worker, slot) < 0)) {
+		worker_release(c->worker, slot);
+		log_warn("scan %s: frame %d not handed to registration, ignoring", c->id, c->next);
 	}
 	if (c->p.bus && c->p.cfg->lcm.publish_frames) {
 		bool zlib = strcmp(c->p.cfg->lcm.frame_compression, "zlib") == 0;
@@ -196,12 +236,65 @@ static void capture(struct scan_ctl *c)
 	}
 	log_info("scan %s: frame %d/%d at %.2f°", c->id, c->next + 1, c->planned, f->angle_deg);
 	c->next++;
-	if (c->next < c->planned) {
+	if (c->next < c->planned)
 		begin_move(c);
+	else
+		finish_scan(c);
+}
+
+static void on_worker_result(const struct worker_result *r, void *ud)
+{
+	struct scan_ctl *c = ud;
+	char err[512];
+	if (r->kind == WORKER_STEP) {
+		if (r->rc < 0) {
+			log_warn("scan %s: frame %u left out of the registration: %s", c->id, r->step.index, r->err);
+			return;
+		}
+		c->poses_done++;
+		const struct vis_quality *q = &r->step.q;
+		int ref = c->last_reg_index;
+		c->last_reg_index = (int)r->step.index;
+		if (r->step.position > 0)
+			log_info("scan %s: frame %u registered by %s%s (%d inliers, %.1f mm, %.1f ms)%s%s", c->id,
+				 r->step.index, vis_method_name(q->method), q->flagged ? ", FLAGGED" : "", q->inliers,
+				 q->residual_rms_m * 1000.0, q->ms, q->note[0] ? ": " : "", q->note);
+		if (c->p.bus) {
+			struct bus_pose bp = {
+				.utime = c->frame->utime, .scan_id = c->id, .index = (int)r->step.index,
+				.reference_index = r->step.position > 0 ? ref : -1,
+				.local = r->step.local, .global = r->step.global, .method = q->method,
+				.flagged = q->flagged, .tiepoints = q->tiepoints, .inliers = q->inliers,
+				.residual_rms_m = q->residual_rms_m, .scale = q->scale,
+				.prior_dev_deg = q->prior_dev_deg, .prior_dev_m = q->prior_dev_m,
+				.compute_ms = q->ms, .note = q->note,
+			};
+			if (bus_publish_pose(c->p.bus, &bp) < 0)
+				log_debug("scan %s: publishing pose %u failed, ignoring", c->id, r->step.index);
+		}
 		return;
 	}
-	set_state(c, SCAN_FINISHING);
-	(void)sd_event_source_set_enabled(c->tick, SD_EVENT_OFF);
+	/* WORKER_DONE: the frames are whole on disk whatever happens here */
+	bool ok = r->rc == 0;
+	if (!ok) {
+		snprintf(c->last_error, sizeof(c->last_error), "registration: %s", r->err);
+		log_err("scan %s: %s", c->id, c->last_error);
+	} else {
+		char path[PATH_MAX + 32];
+		snprintf(path, sizeof(path), "%s/poses.txt", c->dir);
+		int rc = registration_write_poses(path, &r->res, c->p.cfg->store.fsync, err, sizeof(err));
+		snprintf(path, sizeof(path), "%s/registration.json", c->dir);
+		if (rc == 0)
+			rc = registration_write_json(path, &r->res, &c->vis, c->p.cfg->store.fsync, err, sizeof(err));
+		if (rc < 0) {
+			snprintf(c->last_error, sizeof(c->last_error), "store: %s", err);
+			log_err("scan %s: %s", c->id, c->last_error);
+		} else if (r->res.loop_closed) {
+			log_info("scan %s: loop closed: %.3f° / %.1f mm -> %.3f° / %.1f mm", c->id, r->res.loop.before_deg,
+				 r->res.loop.before_m * 1000, r->res.loop.after_deg, r->res.loop.after_m * 1000);
+		}
+	}
+	scanreg_free(r->reg);
 	set_state(c, SCAN_IDLE);
 	close_scan(c, true);
 }
@@ -266,6 +359,17 @@ struct scan_ctl *scanctl_new(sd_event *ev, const struct scan_parts *parts, scan_
 	c->acc_n = calloc(npx, sizeof(uint16_t));
 	if (!c->frame || !c->acc_frame || !c->acc_depth || !c->acc_amp || !c->acc_n)
 		goto nomem;
+	if (parts->vis)
+		c->vis = *parts->vis;
+	else
+		vis_params_default(&c->vis);
+	if (parts->register_frames &&
+	    !(c->worker = worker_new(ev, WORKER_SLOTS, in->width, in->height, on_worker_result, c))) {
+		int e = errno;
+		scanctl_free(c);
+		errno = e;
+		return NULL;
+	}
 	int rc = sd_event_add_time_relative(ev, &c->tick, CLOCK_MONOTONIC, POLL_US, 1000, on_tick, c);
 	if (rc < 0) {
 		scanctl_free(c);
@@ -286,6 +390,7 @@ void scanctl_free(struct scan_ctl *c)
 		return;
 	if (c->writer)
 		scan_writer_free(c->writer);
+	worker_free(c->worker);
 	sd_event_source_unref(c->tick);
 	sd_event_unref(c->ev);
 	tm_frame_free(c->frame);
@@ -358,6 +463,7 @@ int scanctl_start(struct scan_ctl *c, const struct scan_request *req, char *why,
 	c->step_deg = req && req->step_deg > 0 ? req->step_deg : cfg->scan.step_deg;
 	c->start_deg = cfg->scan.start_deg;
 	c->next = 0;
+	c->poses_done = 0;
 	c->last_error[0] = '\0';
 	int rc = make_scan_dir(c, why, whylen);
 	if (rc < 0)
@@ -376,6 +482,8 @@ int scanctl_start(struct scan_ctl *c, const struct scan_request *req, char *why,
 		c->writer = NULL;
 		return rc;
 	}
+	if (c->worker)
+		(void)worker_begin(c->worker, &cam_get_info(c->p.cam)->intr, &c->vis, c->p.calib);
 	log_info("scan %s: %d stops of %.2f° from %.2f° into %s", c->id, c->planned, c->step_deg,
 		 c->start_deg, c->dir);
 	c->deadline_us = clock_mono_us() + (int64_t)(cfg->turntable.home_timeout_s * 1e6);
@@ -388,12 +496,16 @@ void scanctl_abort(struct scan_ctl *c, const char *reason)
 {
 	if (c->state == SCAN_IDLE || c->state == SCAN_ERROR)
 		return;
+	/* finishing: every frame is on disk, only the registration is lost */
+	bool frames_whole = c->state == SCAN_FINISHING;
 	(void)tt_stop(c->p.tt);
 	(void)sd_event_source_set_enabled(c->tick, SD_EVENT_OFF);
+	if (c->worker)
+		worker_cancel(c->worker);
 	snprintf(c->last_error, sizeof(c->last_error), "aborted: %s", reason);
 	log_warn("scan %s: %s", c->id, c->last_error);
 	set_state(c, SCAN_IDLE);
-	close_scan(c, false);
+	close_scan(c, frames_whole);
 }
 
 enum scan_state scanctl_state(const struct scan_ctl *c)

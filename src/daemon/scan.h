@@ -10,6 +10,8 @@
 
 struct cam;
 struct tt;
+struct vis_params;
+struct vis_turntable;
 struct bus;
 struct tm_config;
 struct scan_ctl;
@@ -29,6 +31,9 @@ struct scan_parts {
 	struct cam *cam;
 	struct tt *tt;
 	struct bus *bus;      /* may be NULL: nothing is published */
+	bool register_frames; /* run the registration worker during scans */
+	const struct vis_params *vis;        /* registration parameters (NULL: defaults) */
+	const struct vis_turntable *calib;   /* stored turntable calibration, or NULL */
 };
 
 /* A start request; 0 means "as configured". */

@@ -3,7 +3,7 @@
  * frame's images unpack, and (with a scan directory) each frame equals the
  * PNGs written for it. Prints one summary line:
  *
- *   frames N statuses M states a,b,c...
+ *   frames N poses P statuses M states a,b,c...
  *
  * Exit 0 when everything decoded and matched, 1 otherwise. */
 #include <lcm/eventlog.h>
@@ -14,6 +14,7 @@
 #include "bus/image.h"
 #include "tofmosaic/store.h"
 #include "tofmosaic_frame_t.h"
+#include "tofmosaic_pose_t.h"
 #include "tofmosaic_status_t.h"
 
 static int ends_with(const char *s, const char *suffix)
@@ -44,7 +45,7 @@ int main(int argc, char **argv)
 		}
 		disk = tm_frame_new(scan->intr.width, scan->intr.height, true);
 	}
-	int frames = 0, statuses = 0, bad = 0, last_state = -1;
+	int frames = 0, poses = 0, statuses = 0, bad = 0, last_state = -1;
 	char states[512] = "";
 	lcm_eventlog_event_t *ev;
 	while ((ev = lcm_eventlog_read_next_event(log))) {
@@ -81,6 +82,21 @@ int main(int argc, char **argv)
 				frames++;
 				tofmosaic_frame_t_decode_cleanup(&m);
 			}
+		} else if (ends_with(ev->channel, "_POSE")) {
+			tofmosaic_pose_t m;
+			if (tofmosaic_pose_t_decode(ev->data, 0, ev->datalen, &m) < 0) {
+				fprintf(stderr, "pose message %lld does not decode\n", (long long)ev->eventnum);
+				bad++;
+			} else {
+				double n = m.global_q[0] * m.global_q[0] + m.global_q[1] * m.global_q[1] +
+					   m.global_q[2] * m.global_q[2] + m.global_q[3] * m.global_q[3];
+				if (n < 0.999999 || n > 1.000001 || (m.method < 1 && m.reference_index >= 0)) {
+					fprintf(stderr, "pose %d: not a unit quaternion or no method\n", m.index);
+					bad++;
+				}
+				poses++;
+				tofmosaic_pose_t_decode_cleanup(&m);
+			}
 		} else if (ends_with(ev->channel, "_STATUS")) {
 			tofmosaic_status_t m;
 			if (tofmosaic_status_t_decode(ev->data, 0, ev->datalen, &m) < 0) {
@@ -102,6 +118,6 @@ int main(int argc, char **argv)
 	lcm_eventlog_destroy(log);
 	tm_frame_free(disk);
 	scan_close(scan);
-	printf("frames %d statuses %d states %s\n", frames, statuses, states);
+	printf("frames %d poses %d statuses %d states %s\n", frames, poses, statuses, states);
 	return bad ? 1 : 0;
 }

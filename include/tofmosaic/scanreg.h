@@ -1,0 +1,80 @@
+/* scanreg.h - registering a whole scan, frame by frame as the frames
+ * arrive: the paper's chaining of local transforms into poses against frame
+ * 0, then (for a full turn) loop closure over a small pose graph.
+ *
+ * The same code runs in the daemon's worker thread while the table moves on
+ * and in `tofmosaic process` on a scan directory. Pure: no files, no logs.
+ *
+ *   scanreg_add(frame k)   prepares frame k, registers it to frame k-1 (the
+ *                          turntable prior from the commanded angles) and to
+ *                          frame k-2 (an extra edge for the graph); chains.
+ *   scanreg_finish()       a scan that came round to its start: registers the
+ *                          last frame to the first, optimises the graph,
+ *                          spreading the closure error over the chain.
+ *
+ * Without a stored turntable calibration, the axis is estimated from the
+ * scan's own first good poses and the priors of later pairs use it. */
+#ifndef TOFMOSAIC_SCANREG_H
+#define TOFMOSAIC_SCANREG_H
+
+#include <stdbool.h>
+#include <stddef.h>
+
+#include "tofmosaic/frame.h"
+#include "tofmosaic/vision.h"
+
+struct scanreg;
+
+/* One edge of the graph: frame `to` registered to frame `from`. */
+struct scanreg_edge {
+	int from, to;               /* positions in the scan (0 = first frame added) */
+	struct tm_pose rel;         /* pose of `to` in `from` */
+	struct tm_pose prior;       /* what the turntable said */
+	struct vis_quality q;
+	int status;                 /* vis_register's: 0 decided, 1 prior fallback */
+	bool used;                  /* went into the pose graph */
+};
+
+/* What scanreg_add reports for the frame just added. */
+struct scanreg_step {
+	int position;               /* 0, 1, ... in the order added */
+	uint32_t index;             /* the frame's own index */
+	struct tm_pose local;       /* pose of this frame in the previous one (identity for the first) */
+	struct tm_pose global;      /* pose in frame 0, chained */
+	struct vis_quality q;       /* of the pair with the previous frame (method 0 for the first) */
+	bool self_calibrated;       /* the turntable axis was estimated from this scan just now */
+};
+
+struct scanreg_result {
+	int nposes;
+	const struct tm_pose *poses;      /* pose of each frame in frame 0, final; owned by the scanreg */
+	const uint32_t *indices;          /* each frame's own index */
+	const int64_t *utimes;
+	int nedges;
+	const struct scanreg_edge *edges; /* every registration made, in order */
+	bool loop_closed;                 /* a full turn: last -> first registered and the graph optimised */
+	struct vis_loop_report loop;
+	struct vis_turntable calib;       /* the calibration the priors used (valid false: bare rotation) */
+	bool calib_from_scan;             /* estimated from this scan rather than given */
+	double total_ms;                  /* registration compute, all frames */
+	double finish_ms;                 /* of scanreg_finish alone */
+};
+
+/* calib may be NULL (no stored calibration). NULL with errno set and a
+ * sentence in err. */
+struct scanreg *scanreg_new(const struct tm_intrinsics *intr, const struct vis_params *p,
+			    const struct vis_turntable *calib, char *err, size_t errlen);
+void scanreg_free(struct scanreg *r);
+
+/* Adds the next frame (its angle_deg gives the prior; without one the prior
+ * is "no motion"). 0, or -EINVAL / -ENOMEM / -EIO with a sentence in err; a
+ * frame that fails is not added and the scan goes on without it. */
+int scanreg_add(struct scanreg *r, const struct tm_frame *f, struct scanreg_step *out,
+		char *err, size_t errlen);
+
+/* Loop closure when the frames came round to the first (the last angle plus
+ * one step reaches 360° past the first), then the final poses. The result
+ * points into r and stays valid until scanreg_free. 0 or -errno. */
+int scanreg_finish(struct scanreg *r, struct scanreg_result *out, char *err, size_t errlen);
+
+#endif

@@ -1,0 +1,119 @@
+/* process.c - tofmosaic process SCAN_DIR: register a scan directory and
+ * write poses.txt and registration.json into it, exactly as the daemon's
+ * worker does frame by frame during a scan. */
+#include <errno.h>
+#include <getopt.h>
+#include <limits.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "cli/commands.h"
+#include "tofmosaic/geom.h"
+#include "tofmosaic/registration.h"
+#include "tofmosaic/scanreg.h"
+#include "tofmosaic/store.h"
+
+static void usage(FILE *out)
+{
+	fprintf(out, "usage: tofmosaic process [--rigid] [--quiet] SCAN_DIR\n"
+		     "  registers the frames of SCAN_DIR, writes SCAN_DIR/poses.txt and\n"
+		     "  SCAN_DIR/registration.json\n"
+		     "  --rigid   fix the scale to 1 (a 6-parameter rigid transform)\n");
+}
+
+int cmd_process(int argc, char **argv)
+{
+	static const struct option opts[] = {
+		{ "rigid", no_argument, NULL, 'r' },
+		{ "quiet", no_argument, NULL, 'q' },
+		{ "help", no_argument, NULL, 'h' },
+		{ NULL, 0, NULL, 0 },
+	};
+	struct vis_params params;
+	vis_params_default(&params);
+	bool quiet = false;
+	int opt;
+	optind = 1;
+	while ((opt = getopt_long(argc, argv, "rqh", opts, NULL)) != -1) {
+		switch (opt) {
+		case 'r': params.rigid = true; break;
+		case 'q': quiet = true; break;
+		case 'h': usage(stdout); return 0;
+		default: usage(stderr); return 2;
+		}
+	}
+	if (optind != argc - 1) {
+		usage(stderr);
+		return 2;
+	}
+	const char *dir = argv[optind];
+	char err[1024], path[PATH_MAX];
+	int status = 1;
+	struct tm_frame *f = NULL;
+	struct scanreg *reg = NULL;
+	struct scan *s = scan_open(dir, err, sizeof(err));
+	if (!s)
+		goto fail;
+	if (s->nframes < 1) {
+		snprintf(err, sizeof(err), "%s: the scan has no frames", dir);
+		goto fail;
+	}
+	f = tm_frame_new(s->intr.width, s->intr.height, true);
+	reg = scanreg_new(&s->intr, &params, NULL, err, sizeof(err));
+	if (!f || !reg)
+		goto fail;
+	int skipped = 0;
+	uint32_t prev_index = 0;
+	for (int i = 0; i < s->nframes; i++) {
+		struct scanreg_step st;
+		if (scan_load_frame(s, i, f, err, sizeof(err)) < 0 || scanreg_add(reg, f, &st, err, sizeof(err)) < 0) {
+			fprintf(stderr, "tofmosaic: %s; frame left out\n", err);
+			skipped++;
+			continue;
+		}
+		uint32_t from = prev_index;
+		prev_index = st.index;
+		if (quiet || st.position == 0)
+			continue;
+		printf("frame %4u -> %4u  %-8s %s tiepoints %4d inliers %4d  rms %6.2f mm  scale %.4f  %6.2f ms%s%s\n",
+		       from, st.index, vis_method_name(st.q.method),
+		       st.q.flagged ? "FLAGGED" : "       ", st.q.tiepoints, st.q.inliers,
+		       st.q.residual_rms_m * 1000.0, st.q.scale, st.q.ms,
+		       st.q.note[0] ? "  " : "", st.q.note);
+	}
+	struct scanreg_result res;
+	if (scanreg_finish(reg, &res, err, sizeof(err)) < 0)
+		goto fail;
+	if (res.nposes == 0) {
+		snprintf(err, sizeof(err), "%s: no frame could be registered", dir);
+		goto fail;
+	}
+	snprintf(path, sizeof(path), "%s/poses.txt", s->dir);
+	if (registration_write_poses(path, &res, true, err, sizeof(err)) < 0)
+		goto fail;
+	snprintf(path, sizeof(path), "%s/registration.json", s->dir);
+	if (registration_write_json(path, &res, &params, true, err, sizeof(err)) < 0)
+		goto fail;
+	int flagged = 0;
+	for (int i = 0; i < res.nedges; i++)
+		flagged += res.edges[i].q.flagged && res.edges[i].to == res.edges[i].from + 1;
+	if (res.loop_closed)
+		printf("loop closed: %.3f° / %.1f mm before, %.3f° / %.1f mm after\n", res.loop.before_deg,
+		       res.loop.before_m * 1000, res.loop.after_deg, res.loop.after_m * 1000);
+	if (res.calib.valid)
+		printf("turntable axis %s: (%.4f, %.4f, %.4f)\n",
+		       res.calib_from_scan ? "estimated from this scan" : "from calibration",
+		       res.calib.axis[0], res.calib.axis[1], res.calib.axis[2]);
+	printf("registered %d of %d frames in %.1f ms (%d flagged, %d left out): %s/poses.txt, %s/registration.json\n",
+	       res.nposes, s->nframes, res.total_ms, flagged, skipped, s->dir, s->dir);
+	status = 0;
+	goto out;
+fail:
+	fprintf(stderr, "tofmosaic: %s\n", err);
+out:
+	scanreg_free(reg);
+	tm_frame_free(f);
+	scan_close(s);
+	return status;
+}

@@ -1,0 +1,369 @@
+/* worker.c - the vision thread.
+ *
+ * Threading, all of it:
+ *  - The main thread owns the control state, LCM, the camera and the
+ *    turntable. It takes a free slot from the pool (worker_slot), fills it,
+ *    submits it, and goes on moving the table.
+ *  - The worker thread pops jobs (begin, frame, finish) from a bounded
+ *    queue, runs the pure vision code on them (scanreg), marks the frame's
+ *    slot free again and pushes a result.
+ *  - Results come back to the main thread through an eventfd watched by its
+ *    sd-event loop; the callback runs there, never on the worker.
+ *  - The queues are bounded by construction: a frame job needs a slot, and
+ *    there are nslots slots; control jobs come one per scan. When every slot
+ *    is busy, the main thread waits for one (the scan loses no frame).
+ *  - One mutex guards the queues, the slot flags and the heartbeat; the
+ *    vision work runs outside it. */
+#include <errno.h>
+#include <pthread.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/eventfd.h>
+#include <time.h>
+#include <unistd.h>
+
+#include "daemon/worker.h"
+#include "tofmosaic/clock.h"
+
+enum job_kind { JOB_BEGIN, JOB_FRAME, JOB_FINISH, JOB_QUIT };
+
+struct job {
+	enum job_kind kind;
+	uint64_t seq;
+	int slot;
+	struct tm_intrinsics intr;
+	struct vis_params params;
+	struct vis_turntable calib;
+	bool has_calib;
+};
+
+#define QUEUE_EXTRA 4   /* control jobs / results beyond one per slot */
+
+struct worker {
+	pthread_t thread;
+	bool started;
+	pthread_mutex_t lock;
+	pthread_cond_t wake;
+	int nslots;
+	struct tm_frame **slots;
+	bool *slot_busy;
+	struct job *jobs;
+	int job_head, job_len, job_cap;
+	struct worker_result *results;
+	int res_head, res_len, res_cap;
+	int efd;
+	sd_event_source *src;
+	worker_result_fn fn;
+	void *ud;
+	uint64_t seq;          /* the scan the main thread wants results of */
+	int64_t beat_us;
+	int backlog;
+	/* worker-thread only */
+	struct scanreg *reg;
+	uint64_t reg_seq;
+};
+
+static void push_result(struct worker *w, const struct worker_result *r)
+{
+	pthread_mutex_lock(&w->lock);
+	if (w->res_len < w->res_cap) {
+		w->results[(w->res_head + w->res_len) % w->res_cap] = *r;
+		w->res_len++;
+	} else if (r->kind == WORKER_DONE) {
+		/* cannot happen with the bounds above; never leak the scan */
+		scanreg_free(r->reg);
+	}
+	pthread_mutex_unlock(&w->lock);
+	uint64_t one = 1;
+	(void)!write(w->efd, &one, sizeof(one));
+}
+
+static void run_job(struct worker *w, struct job *j)
+{
+	struct worker_result r;
+	memset(&r, 0, sizeof(r));
+	r.scan_seq = j->seq;
+	switch (j->kind) {
+	case JOB_BEGIN:
+		scanreg_free(w->reg);
+		w->reg = scanreg_new(&j->intr, &j->params, j->has_calib ? &j->calib : NULL, r.err, sizeof(r.err));
+		w->reg_seq = j->seq;
+		if (!w->reg) {
+			r.kind = WORKER_STEP;
+			r.rc = -EINVAL;
+			r.step.position = -1;
+			push_result(w, &r);
+		}
+		break;
+	case JOB_FRAME:
+		r.kind = WORKER_STEP;
+		if (!w->reg || w->reg_seq != j->seq) {
+			r.rc = -ECANCELED;
+			snprintf(r.err, sizeof(r.err), "no registration under way");
+		} else {
+			r.rc = scanreg_add(w->reg, w->slots[j->slot], &r.step, r.err, sizeof(r.err));
+		}
+		r.step.index = w->slots[j->slot]->index;
+		pthread_mutex_lock(&w->lock);
+		w->slot_busy[j->slot] = false;
+		w->backlog--;
+		pthread_mutex_unlock(&w->lock);
+		push_result(w, &r);
+		break;
+	case JOB_FINISH:
+		r.kind = WORKER_DONE;
+		if (!w->reg || w->reg_seq != j->seq) {
+			r.rc = -ECANCELED;
+			snprintf(r.err, sizeof(r.err), "no registration under way");
+		} else {
+			r.rc = scanreg_finish(w->reg, &r.res, r.err, sizeof(r.err));
+			r.reg = w->reg;   /* the main thread's now, even on error */
+			w->reg = NULL;
+		}
+		push_result(w, &r);
+		break;
+	case JOB_QUIT:
+		break;
+	}
+}
+
+static void *worker_main(void *arg)
+{
+	struct worker *w = arg;
+	for (;;) {
+		pthread_mutex_lock(&w->lock);
+		while (w->job_len == 0) {
+			w->beat_us = clock_mono_us();
+			struct timespec ts;
+			clock_gettime(CLOCK_REALTIME, &ts);
+			ts.tv_sec += 1;   /* wake up now and then to show it is alive */
+			pthread_cond_timedwait(&w->wake, &w->lock, &ts);
+		}
+		struct job j = w->jobs[w->job_head];
+		w->job_head = (w->job_head + 1) % w->job_cap;
+		w->job_len--;
+		w->beat_us = clock_mono_us();
+		bool stale = j.seq != w->seq && j.kind != JOB_QUIT;
+		if (stale && j.kind == JOB_FRAME) {
+			w->slot_busy[j.slot] = false;
+			w->backlog--;
+		}
+		pthread_mutex_unlock(&w->lock);
+		if (j.kind == JOB_QUIT)
+			break;
+		if (!stale)
+			run_job(w, &j);
+	}
+	scanreg_free(w->reg);
+	w->reg = NULL;
+	return NULL;
+}
+
+static int push_job(struct worker *w, const struct job *j)
+{
+	pthread_mutex_lock(&w->lock);
+	if (w->job_len == w->job_cap) {
+		pthread_mutex_unlock(&w->lock);
+		return -ENOBUFS;
+	}
+	w->jobs[(w->job_head + w->job_len) % w->job_cap] = *j;
+	w->job_len++;
+	pthread_cond_signal(&w->wake);
+	pthread_mutex_unlock(&w->lock);
+	return 0;
+}
+
+static int on_results(sd_event_source *s, int fd, uint32_t revents, void *ud)
+{
+	struct worker *w = ud;
+	uint64_t n;
+	(void)!read(w->efd, &n, sizeof(n));
+	for (;;) {
+		pthread_mutex_lock(&w->lock);
+		if (w->res_len == 0) {
+			pthread_mutex_unlock(&w->lock);
+			break;
+		}
+		struct worker_result r = w->results[w->res_head];
+		w->res_head = (w->res_head + 1) % w->res_cap;
+		w->res_len--;
+		uint64_t want = w->seq;
+		pthread_mutex_unlock(&w->lock);
+		if (r.scan_seq != want) {
+			scanreg_free(r.reg);
+			continue;
+		}
+		w->fn(&r, w->ud);
+	}
+	return 0;
+}
+
+struct worker *worker_new(sd_event *ev, int nslots, int width, int height, worker_result_fn fn, void *ud)
+{
+	struct worker *w = calloc(1, sizeof(*w));
+	if (!w)
+		goto nomem;
+	w->efd = -1;
+	pthread_mutex_init(&w->lock, NULL);
+	pthread_cond_init(&w->wake, NULL);
+	w->nslots = nslots;
+	w->fn = fn;
+	w->ud = ud;
+	w->job_cap = nslots + QUEUE_EXTRA;
+	w->res_cap = nslots + QUEUE_EXTRA;
+	w->slots = calloc((size_t)nslots, sizeof(*w->slots));
+	w->slot_busy = calloc((size_t)nslots, sizeof(*w->slot_busy));
+	w->jobs = calloc((size_t)w->job_cap, sizeof(*w->jobs));
+	w->results = calloc((size_t)w->res_cap, sizeof(*w->results));
+	if (!w->slots || !w->slot_busy || !w->jobs || !w->results)
+		goto nomem;
+	for (int i = 0; i < nslots; i++)
+		if (!(w->slots[i] = tm_frame_new(width, height, true)))
+			goto nomem;
+	w->efd = eventfd(0, EFD_CLOEXEC | EFD_NONBLOCK);
+	if (w->efd < 0)
+		goto fail;
+	int rc = sd_event_add_io(ev, &w->src, w->efd, EPOLLIN, on_results, w);
+	if (rc < 0) {
+		errno = -rc;
+		goto fail;
+	}
+	w->beat_us = clock_mono_us();
+	if ((rc = pthread_create(&w->thread, NULL, worker_main, w)) != 0) {
+		errno = rc;
+		goto fail;
+	}
+	w->started = true;
+	return w;
+nomem:
+	errno = ENOMEM;
+fail:;
+	int e = errno;
+	worker_free(w);
+	errno = e;
+	return NULL;
+}
+
+void worker_free(struct worker *w)
+{
+	if (!w)
+		return;
+	if (w->started) {
+		pthread_mutex_lock(&w->lock);
+		w->seq++;   /* everything queued is stale now */
+		w->job_head = w->job_len = 0;
+		pthread_mutex_unlock(&w->lock);
+		struct job q = { .kind = JOB_QUIT };
+		(void)push_job(w, &q);
+		pthread_join(w->thread, NULL);
+	}
+	for (int i = 0; i < w->res_len; i++)
+		scanreg_free(w->results[(w->res_head + i) % w->res_cap].reg);
+	sd_event_source_unref(w->src);
+	if (w->efd >= 0)
+		close(w->efd);
+	for (int i = 0; w->slots && i < w->nslots; i++)
+		tm_frame_free(w->slots[i]);
+	free(w->slots);
+	free(w->slot_busy);
+	free(w->jobs);
+	free(w->results);
+	pthread_cond_destroy(&w->wake);
+	pthread_mutex_destroy(&w->lock);
+	free(w);
+}
+
+struct tm_frame *worker_slot(struct worker *w)
+{
+	struct tm_frame *f = NULL;
+	pthread_mutex_lock(&w->lock);
+	for (int i = 0; i < w->nslots && !f; i++)
+		if (!w->slot_busy[i]) {
+			w->slot_busy[i] = true;
+			f = w->slots[i];
+		}
+	pthread_mutex_unlock(&w->lock);
+	return f;
+}
+
+uint64_t worker_begin(struct worker *w, const struct tm_intrinsics *intr, const struct vis_params *p,
+		      const struct vis_turntable *calib)
+{
+	pthread_mutex_lock(&w->lock);
+	uint64_t seq = ++w->seq;
+	pthread_mutex_unlock(&w->lock);
+	struct job j = { .kind = JOB_BEGIN, .seq = seq, .intr = *intr, .params = *p };
+	if (calib && calib->valid) {
+		j.calib = *calib;
+		j.has_calib = true;
+	}
+	(void)push_job(w, &j);   /* cannot be full: a begin follows a finish or cancel */
+	return seq;
+}
+
+void worker_release(struct worker *w, struct tm_frame *slot)
+{
+	pthread_mutex_lock(&w->lock);
+	for (int i = 0; i < w->nslots; i++)
+		if (w->slots[i] == slot)
+			w->slot_busy[i] = false;
+	pthread_mutex_unlock(&w->lock);
+}
+
+int worker_submit(struct worker *w, struct tm_frame *slot)
+{
+	int i;
+	for (i = 0; i < w->nslots; i++)
+		if (w->slots[i] == slot)
+			break;
+	if (i == w->nslots)
+		return -EINVAL;
+	pthread_mutex_lock(&w->lock);
+	uint64_t seq = w->seq;
+	w->backlog++;
+	pthread_mutex_unlock(&w->lock);
+	struct job j = { .kind = JOB_FRAME, .seq = seq, .slot = i };
+	int rc = push_job(w, &j);
+	if (rc < 0) {
+		pthread_mutex_lock(&w->lock);
+		w->slot_busy[i] = false;
+		w->backlog--;
+		pthread_mutex_unlock(&w->lock);
+	}
+	return rc;
+}
+
+int worker_finish(struct worker *w)
+{
+	pthread_mutex_lock(&w->lock);
+	uint64_t seq = w->seq;
+	pthread_mutex_unlock(&w->lock);
+	struct job j = { .kind = JOB_FINISH, .seq = seq };
+	return push_job(w, &j);
+}
+
+void worker_cancel(struct worker *w)
+{
+	pthread_mutex_lock(&w->lock);
+	w->seq++;
+	pthread_mutex_unlock(&w->lock);
+}
+
+bool worker_alive(struct worker *w, int64_t max_age_us)
+{
+	pthread_mutex_lock(&w->lock);
+	/* a worker busy on a job updates the beat when it takes the next one;
+	 * one that is idle updates it every second */
+	bool ok = clock_mono_us() - w->beat_us <= max_age_us;
+	pthread_mutex_unlock(&w->lock);
+	return ok;
+}
+
+int worker_backlog(struct worker *w)
+{
+	pthread_mutex_lock(&w->lock);
+	int n = w->backlog;
+	pthread_mutex_unlock(&w->lock);
+	return n;
+}

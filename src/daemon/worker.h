@@ -1,0 +1,62 @@
+/* worker.h - the vision thread: registers each frame of a scan while the
+ * turntable moves on to the next stop, and closes the loop at the end.
+ *
+ * The main thread fills a frame slot from a small preallocated pool, submits
+ * it, and gets the slot back with the result through an eventfd in its
+ * sd-event loop. The worker owns nothing global: only the scan's scanreg,
+ * which it hands to the main thread at the end. */
+#ifndef TOFMOSAIC_DAEMON_WORKER_H
+#define TOFMOSAIC_DAEMON_WORKER_H
+
+#include <stdbool.h>
+#include <stdint.h>
+#include <systemd/sd-event.h>
+
+#include "tofmosaic/scanreg.h"
+
+struct worker;
+
+enum worker_result_kind {
+	WORKER_STEP,    /* one frame registered (or left out: err set) */
+	WORKER_DONE,    /* the scan's registration is finished: reg is the caller's now */
+};
+
+struct worker_result {
+	enum worker_result_kind kind;
+	uint64_t scan_seq;           /* which scan it belongs to (worker_begin's return) */
+	int rc;                      /* 0, or -errno with err */
+	struct scanreg_step step;    /* WORKER_STEP */
+	struct scanreg *reg;         /* WORKER_DONE: free with scanreg_free */
+	struct scanreg_result res;   /* WORKER_DONE: points into reg */
+	char err[256];
+};
+
+typedef void (*worker_result_fn)(const struct worker_result *r, void *ud);
+
+/* Starts the thread. nslots frames of width x height are allocated now.
+ * NULL with errno set. */
+struct worker *worker_new(sd_event *ev, int nslots, int width, int height, worker_result_fn fn, void *ud);
+/* Stops the thread (dropping queued work) and frees everything. */
+void worker_free(struct worker *w);
+
+/* A free frame slot to fill, or NULL when the worker still holds them all
+ * (the caller waits: a scan never drops one of its own frames). */
+struct tm_frame *worker_slot(struct worker *w);
+/* Begins a scan's registration; returns its sequence number. Any scan still
+ * under way is dropped. */
+uint64_t worker_begin(struct worker *w, const struct tm_intrinsics *intr, const struct vis_params *p,
+		      const struct vis_turntable *calib);
+/* Gives back a slot from worker_slot() that will not be submitted. */
+void worker_release(struct worker *w, struct tm_frame *slot);
+/* Hands the slot from worker_slot() over. 0 or -EINVAL. */
+int worker_submit(struct worker *w, struct tm_frame *slot);
+/* After the last frame: close the loop and report WORKER_DONE. */
+int worker_finish(struct worker *w);
+/* Drops the scan under way; its results are not reported. */
+void worker_cancel(struct worker *w);
+/* The worker thread answered within max_age_us (for the watchdog). */
+bool worker_alive(struct worker *w, int64_t max_age_us);
+/* Frames waiting for or in registration. */
+int worker_backlog(struct worker *w);
+
+#endif
