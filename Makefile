@@ -52,7 +52,7 @@ PKG_CFLAGS    = $(shell $(PKG_CONFIG) --cflags $(PKGS) 2>/dev/null)
 PKG_LIBS      = $(shell $(PKG_CONFIG) --libs $(PKGS) 2>/dev/null)
 # Debian's split OpenCV -dev packages (what a capture box can afford) ship no
 # opencv4.pc; only the whole libopencv-dev does. Use it when it is there.
-OPENCV_MODULES = imgcodecs imgproc core
+OPENCV_MODULES = features2d imgcodecs imgproc core
 OPENCV_CFLAGS = $(shell $(PKG_CONFIG) --cflags opencv4 2>/dev/null || echo -I/usr/include/opencv4)
 OPENCV_LIBS   = $(addprefix -lopencv_,$(OPENCV_MODULES))
 EIGEN_CFLAGS  = $(shell $(PKG_CONFIG) --cflags eigen3 2>/dev/null || echo -I/usr/include/eigen3)
@@ -90,8 +90,8 @@ UNIT_SRCS  := $(wildcard tests/unit/test_*.c tests/unit/test_*.cpp)
 UNIT_BINS  := $(basename $(UNIT_SRCS:tests/unit/%=$(O)/tests/%))
 TEST_HELPERS := $(wildcard tests/unit/helpers/*.c)
 TEST_HELPER_OBJS := $(TEST_HELPERS:%.c=$(O)/%.o)
-TOOL_SRCS  := $(wildcard tests/tools/*.c)
-TOOL_BINS  := $(TOOL_SRCS:tests/tools/%.c=$(O)/testtools/%)
+TOOL_SRCS  := $(wildcard tests/tools/*.c tests/tools/*.cpp)
+TOOL_BINS  := $(basename $(TOOL_SRCS:tests/tools/%=$(O)/testtools/%))
 
 FUZZ_SRCS  := $(wildcard tests/fuzz/fuzz_*.c)
 FUZZ_NAMES := $(FUZZ_SRCS:tests/fuzz/fuzz_%.c=%)
@@ -100,7 +100,7 @@ FUZZ_BINS  := $(FUZZ_NAMES:%=$(O)/fuzz/fuzz_%)
 FUZZ_SECONDS ?= 60
 
 ALL_OBJS   := $(LIB_OBJS) $(MAIN_SRCS:%.c=$(O)/%.o) $(addsuffix .o,$(basename $(UNIT_SRCS:%=$(O)/%))) $(TEST_HELPER_OBJS) \
-              $(TOOL_SRCS:%.c=$(O)/%.o) $(FUZZ_SRCS:%.c=$(O)/%.o) $(O)/tests/fuzz/replay_main.o
+              $(addsuffix .o,$(basename $(TOOL_SRCS:%=$(O)/%))) $(FUZZ_SRCS:%.c=$(O)/%.o) $(O)/tests/fuzz/replay_main.o
 
 .PHONY: all deps demo demo-run check check-run tests bench bench-run install uninstall clean \
         lcmtypes-python lcmtypes-java fuzz fuzz-build fuzz-run replay-build
