@@ -68,6 +68,7 @@ struct vis_quality {
 	int inliers;              /* tiepoints consistent with the similarity */
 	double feature_rms_m;     /* RMS 3D residual of the inliers */
 	double scale;             /* of the similarity (1 when rigid or not estimated) */
+	bool refined;             /* dense refinement was accepted (from the tiepoints or the prior) */
 	int dense_points;         /* correspondences in the last ICP iteration */
 	double dense_rms_m;       /* their point-to-plane RMS */
 	double residual_rms_m;    /* of the deciding method */
@@ -80,9 +81,13 @@ struct vis_quality {
 const char *vis_method_name(enum vis_method m);
 
 /* Registers cur to prev: *out = pose of cur in prev, starting from *prior
- * (the same meaning, from the turntable). Always fills *out and *q. Returns 0
- * when features or dense refinement decided, 1 when it fell back to the prior
- * (q->flagged), or -EINVAL / -EIO. */
+ * (the same meaning, from the turntable). Always fills *out and *q (on
+ * -EINVAL *out is the prior, or the identity when the prior itself is bad).
+ * Returns 0 when features or dense refinement decided, 1 when it fell back to
+ * the prior (q->flagged), or -EINVAL (bad prior, parameters or views, with
+ * the reason in q->note) / -EIO. q->flagged may also be set with 0: a dense
+ * result on plain geometry that left some directions at the prior. p NULL:
+ * the defaults. */
 int vis_register(const struct vis_view *prev, const struct vis_view *cur, const struct tm_pose *prior,
 		 const struct vis_params *p, struct tm_pose *out, struct vis_quality *q);
 

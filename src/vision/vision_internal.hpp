@@ -1,0 +1,257 @@
+/* vision_internal.hpp - the C++ level of the pairwise registration, behind
+ * include/tofmosaic/vision.h: plain structs and free functions (KISS-ICP's
+ * core is the model), Eigen and OpenCV types inside. Unit tests and the
+ * measuring tools include it; nothing outside src/vision and tests does.
+ *
+ *   lens.cpp        the OpenCV camera model, forward and inverse; the ray table
+ *   amplitude.cpp   amplitude -> the 8-bit image features are found in
+ *   view.cpp        struct vis_view: the organised grid of points, normals,
+ *                   noise and masks; the keypoints lifted to 3D
+ *   features.cpp    detection, description and matching guided by the prior
+ *   similarity.cpp  Umeyama's closed form, inside LO-RANSAC
+ *   icp.cpp         point-to-plane ICP with projective association
+ *   register.cpp    the decisions and fallbacks; the C entry points
+ *
+ * Threading: every function runs on the calling thread only. OpenCV's own
+ * thread pool is switched off (cv::setNumThreads(0), a process-wide OpenCV
+ * setting) by vis_view_new and vis_register: the targets are per core, and
+ * the worker thread is the only place this code runs. The ray table is cached
+ * per thread (thread_local), so two workers never share mutable state.
+ *
+ * Nothing here logs or reads files. Functions below may throw (std::bad_alloc,
+ * cv::Exception); the C entry points catch everything. */
+#ifndef TOFMOSAIC_VISION_INTERNAL_HPP
+#define TOFMOSAIC_VISION_INTERNAL_HPP
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include <Eigen/Core>
+#include <Eigen/Geometry>
+#include <opencv2/core.hpp>
+#include <opencv2/features2d.hpp>
+
+extern "C" {
+#include "tofmosaic/frame.h"
+#include "tofmosaic/vision.h"
+}
+
+namespace tmv {
+
+using Vec2 = Eigen::Vector2d;
+using Vec3 = Eigen::Vector3d;
+using Vec3f = Eigen::Vector3f;
+using Mat3 = Eigen::Matrix3d;
+using Iso3 = Eigen::Isometry3d;
+
+/* --- lens.cpp ---------------------------------------------------------------- */
+
+struct Lens {
+	int width = 0, height = 0;
+	double fx = 0, fy = 0, cx = 0, cy = 0;
+	double k[5] = { 0, 0, 0, 0, 0 };   /* k1 k2 p1 p2 k3 */
+};
+
+/* false (with a sentence in *why) for a model that is not finite, has a
+ * non-positive focal length or an absurd size. */
+bool lens_from_intrinsics(const tm_intrinsics &in, Lens *out, std::string *why);
+/* Distorted normalised coordinates of undistorted ones. */
+Vec2 lens_distort(const Lens &l, const Vec2 &xy);
+/* Pixel of camera point p; false behind the camera or outside the image
+ * grown by margin pixels (and where the distortion model folds over). */
+bool lens_project(const Lens &l, const Vec3 &p, Vec2 *uv, double margin = 0.0);
+/* Undistorted normalised coordinates (x/z, y/z) of pixel (u, v); false
+ * where the model does not invert. */
+bool lens_unproject(const Lens &l, double u, double v, Vec2 *xy);
+
+/* Undistorted (x/z, y/z) for every pixel centre, row-major; NaN where the
+ * model does not invert. Cached per thread for the last lens asked. */
+const std::vector<Eigen::Vector2f> &lens_ray_table(const Lens &l);
+/* The largest r^2 = x^2 + y^2 (undistorted) the image reaches, with 10 %
+ * to spare: beyond it the polynomial may fold back into the image. */
+double lens_max_r2(const Lens &l);
+
+/* --- amplitude.cpp ------------------------------------------------------------ */
+
+struct AmpParams {
+	bool range_comp = true;    /* A * r^2 */
+	bool falloff_comp = true;  /* / cos^4 of the off-axis angle */
+	bool bilateral = true;
+	double scale = 2.0;        /* the image features are found in, relative to the frame */
+};
+
+/* The 8-bit feature image (scale times the frame's size) and its mask (255
+ * where features may be found: valid depth, not saturated, away from the
+ * mask's border). radial[p] = radial distance [m] of pixel p, 0 if none;
+ * cos_off[p] = cosine of its off-axis angle. */
+void amplitude_prepare(const uint16_t *amp, const float *radial, const float *cos_off, const uint8_t *valid,
+		       int w, int h, const AmpParams &ap, cv::Mat *img8, cv::Mat *mask8);
+
+/* --- view.cpp ------------------------------------------------------------------ */
+
+/* Per-pixel state bits of the organised grid */
+enum : uint8_t {
+	PX_DEPTH = 1,       /* a depth with good confidence, not saturated */
+	PX_VALID = 2,       /* and not a flying pixel: a 3D point to use */
+	PX_NORMAL = 4,      /* and a normal */
+};
+
+struct Grid {
+	int w = 0, h = 0;
+	std::vector<Vec3f> p;       /* camera frame [m] */
+	std::vector<Vec3f> n;       /* unit normal facing the camera, where PX_NORMAL */
+	std::vector<float> sigma;   /* depth noise [m] (1 sigma) */
+	std::vector<uint8_t> flags;
+	int valid = 0;
+	size_t idx(int u, int v) const { return (size_t)v * (size_t)w + (size_t)u; }
+};
+
+/* Depth noise from the confidence map when there is one (the SR4000's map
+ * and the simulator: conf = 65535 / (1 + (sigma / 5 cm)^2)), from the range
+ * otherwise (4 mm at 1.3 m, growing with r^2). */
+float depth_sigma(double z, int conf);
+
+struct Keypoints {
+	std::vector<cv::KeyPoint> kp;   /* in frame pixels (not the feature image's) */
+	cv::Mat desc;                   /* row i describes kp[i] */
+	std::vector<Vec3> xyz;          /* lifted; valid where ok[i] */
+	std::vector<float> sigma;       /* 3D position noise [m] */
+	std::vector<uint8_t> ok;
+	int lifted = 0;
+};
+
+enum class Detector { ORB, AKAZE, SIFT, BRISK, FAST_BRIEF_ORB };
+const char *detector_name(Detector d);
+
+struct ViewOptions {
+	Detector detector = Detector::ORB;
+	AmpParams amp;
+	int max_keypoints = 600;
+};
+
+} /* namespace tmv */
+
+struct vis_view {
+	tm_intrinsics intr;
+	tmv::Lens lens;
+	tmv::Grid grid;
+	tmv::Keypoints keys;
+	cv::Mat img8, mask8;      /* the feature image and its mask (for tests and tools) */
+	double ms_build = 0;      /* wall time of vis_view_new */
+};
+
+namespace tmv {
+
+/* Builds a view; false with a sentence in *why for bad input (EINVAL). */
+bool view_build(const tm_intrinsics &intr, const tm_frame &f, const vis_params &p, const ViewOptions &o,
+		vis_view *out, std::string *why);
+
+/* Lifts image point (u, v) [frame pixels] to 3D: z from the nearest pixel's
+ * 3x3 neighbourhood, which must all be valid and agree within their noise.
+ * false where it does not (a depth edge, low confidence). */
+bool lift_point(const Lens &l, const Grid &g, double u, double v, Vec3 *xyz, float *sigma);
+
+/* --- features.cpp --------------------------------------------------------------- */
+
+void detect_and_describe(const cv::Mat &img8, const cv::Mat &mask8, Detector d, int max_keypoints,
+			 double scale, Keypoints *out);
+
+struct MatchParams {
+	double ratio = 0.85;         /* Lowe's ratio test (within the window) */
+	double window_px = 30;       /* the prior's uncertainty at 1 m, in pixels, plus a margin */
+	double window_trans_m = 0.08;/* translation uncertainty: adds f * t / z pixels */
+	bool mutual = true;
+};
+
+struct Match {
+	int prev, cur;
+	float dist;
+};
+
+/* cur's keypoints predicted into prev through T_prev_cur; each matched
+ * inside its window, ratio test and mutual check. Only keypoints with valid
+ * 3D on both sides take part. */
+std::vector<Match> match_guided(const vis_view &prev, const vis_view &cur, const Iso3 &T_prev_cur,
+				const MatchParams &mp);
+
+/* --- similarity.cpp -------------------------------------------------------------- */
+
+struct Sim3 {
+	Mat3 R = Mat3::Identity();
+	Vec3 t = Vec3::Zero();
+	double s = 1.0;
+	Vec3 apply(const Vec3 &x) const { return s * (R * x) + t; }
+};
+
+/* Weighted Umeyama: minimises sum w_i |s R x_i + t - y_i|^2. w NULL: all 1.
+ * false for fewer than 3 points or a degenerate (collinear) set. */
+bool umeyama(const std::vector<Vec3> &x, const std::vector<Vec3> &y, const std::vector<double> *w, bool rigid,
+	     Sim3 *out);
+
+struct RansacParams {
+	bool rigid = false;
+	double k_sigma = 3.5;        /* inlier: |residual| < k * sigma_i */
+	int max_iterations = 400;
+	int min_iterations = 20;
+	double confidence = 0.999;
+	unsigned seed = 1;
+	/* hypotheses further than this from the prior are not scored */
+	const Iso3 *prior = nullptr;
+	double gate_rot_rad = 1e9, gate_trans_m = 1e9;
+	double max_scale_dev = 0.1;
+};
+
+struct RansacResult {
+	bool ok = false;
+	Sim3 T;
+	std::vector<int> inliers;
+	double rms = 0;            /* of the inliers [m] */
+	int iterations = 0;
+};
+
+/* sigma[i]: noise of the residual of pair i (both points) [m]. */
+RansacResult ransac_similarity(const std::vector<Vec3> &x, const std::vector<Vec3> &y,
+			       const std::vector<double> &sigma, const RansacParams &rp);
+
+/* --- icp.cpp ---------------------------------------------------------------------- */
+
+struct IcpParams {
+	int iterations = 12;
+	int stride = 2;              /* source subsampling (pixels) */
+	double dist0_m = 0.10;       /* correspondence distance gate at the start */
+	double dist_min_m = 0.02;    /* ... shrinking to (plus 3 sigma) */
+	double kernel_k = 3.0;       /* Geman-McClure scale, in sigmas */
+	double normal_cos = 0.7;     /* source and target normals must agree this well */
+	double degenerate_ratio = 1e-2; /* directions weaker than this share of the strongest keep the start */
+	double min_step_rad = 2e-6, min_step_m = 2e-6;
+};
+
+struct IcpResult {
+	bool ok = false;
+	Iso3 T = Iso3::Identity();
+	int iterations = 0;
+	int points = 0;            /* correspondences in the last iteration */
+	double rms = 0;            /* their point-to-plane RMS [m] */
+	double cost_start = 0, cost_end = 0;  /* truncated robust cost per source point */
+	int frozen = 0;            /* degenerate directions held at the start */
+	double min_eig_ratio = 0;
+};
+
+/* Registers cur to prev from T_start (pose of cur in prev). */
+IcpResult icp_point_to_plane(const vis_view &prev, const vis_view &cur, const Iso3 &T_start, const IcpParams &ip);
+/* The truncated robust cost of T (for comparing two estimates). */
+double icp_cost(const vis_view &prev, const vis_view &cur, const Iso3 &T, const IcpParams &ip, int stride);
+
+/* --- register.cpp -------------------------------------------------------------------- */
+
+Iso3 iso_from_pose(const tm_pose &p);
+tm_pose pose_from_iso(const Iso3 &T);
+double rot_angle(const Mat3 &R);   /* [rad] */
+
+/* Forces cv::setNumThreads(0) once on this process (see the top). */
+void single_thread_opencv();
+
+} /* namespace tmv */
+
+#endif
