@@ -1,0 +1,369 @@
+/* register.cpp - one pair: the decisions and the fallbacks, and the C entry
+ * points that make them (vis_params_default, vis_register, vis_method_name).
+ *
+ *   1. tiepoints: cur's keypoints matched into prev inside windows the prior
+ *      predicts; a similarity by LO-RANSAC, gated by the prior; its scale is
+ *      the health signal (a ToF camera does not change scale: a scale far
+ *      from 1 means the tiepoints are wrong), and the pose is the rigid
+ *      least-squares fit on the inliers (the similarity's own when rigid);
+ *   2. dense refinement (point-to-plane ICP) from that pose, or from the
+ *      prior when the tiepoints did not decide; accepted only if it lowers
+ *      the robust cost and stays within the prior's gate;
+ *   3. the method that decided is FEATURES when the tiepoints gave the start
+ *      (refined or not: q->refined says), DENSE when the dense step alone
+ *      moved the prior, PRIOR (flagged, return 1) when neither did. A dense
+ *      result that could not fix every direction (a plain wall) is flagged:
+ *      those directions are the start's.
+ *
+ * Every failure is a sentence in q->note. */
+#include <algorithm>
+#include <cerrno>
+#include <chrono>
+#include <cmath>
+#include <cstdarg>
+#include <cstdio>
+#include <cstring>
+#include <new>
+
+#include <Eigen/Eigenvalues>
+#include <opencv2/core/utility.hpp>
+
+#include "vision/vision_internal.hpp"
+
+namespace tmv {
+
+Iso3 iso_from_pose(const tm_pose &p)
+{
+	Eigen::Quaterniond q(p.q[3], p.q[0], p.q[1], p.q[2]);
+	q.normalize();
+	Iso3 T = Iso3::Identity();
+	T.linear() = q.toRotationMatrix();
+	T.translation() = Vec3(p.t[0], p.t[1], p.t[2]);
+	return T;
+}
+
+tm_pose pose_from_iso(const Iso3 &T)
+{
+	tm_pose p;
+	Eigen::Quaterniond q(T.linear());
+	q.normalize();
+	if (q.w() < 0)
+		q.coeffs() = -q.coeffs();
+	p.q[0] = q.x();
+	p.q[1] = q.y();
+	p.q[2] = q.z();
+	p.q[3] = q.w();
+	for (int i = 0; i < 3; i++)
+		p.t[i] = T.translation()(i);
+	return p;
+}
+
+double rot_angle(const Mat3 &R)
+{
+	double c = 0.5 * (R.trace() - 1.0);
+	c = std::clamp(c, -1.0, 1.0);
+	/* acos is poor near 0: use the skew part there */
+	Vec3 s(R(2, 1) - R(1, 2), R(0, 2) - R(2, 0), R(1, 0) - R(0, 1));
+	return std::atan2(0.5 * s.norm(), c);
+}
+
+void single_thread_opencv()
+{
+	if (cv::getNumThreads() > 1)
+		cv::setNumThreads(0);
+}
+
+} /* namespace tmv */
+
+using namespace tmv;
+
+namespace {
+
+void note(vis_quality *q, const char *fmt, ...) __attribute__((format(printf, 2, 3)));
+void note(vis_quality *q, const char *fmt, ...)
+{
+	size_t len = strlen(q->note);
+	if (len + 3 >= sizeof(q->note))
+		return;
+	if (len) {
+		q->note[len++] = ';';
+		q->note[len++] = ' ';
+		q->note[len] = 0;
+	}
+	va_list ap;
+	va_start(ap, fmt);
+	vsnprintf(q->note + len, sizeof(q->note) - len, fmt, ap);
+	va_end(ap);
+}
+
+bool prior_ok(const tm_pose &p)
+{
+	double n2 = 0;
+	for (int i = 0; i < 4; i++) {
+		if (!std::isfinite(p.q[i]))
+			return false;
+		n2 += p.q[i] * p.q[i];
+	}
+	for (int i = 0; i < 3; i++)
+		if (!std::isfinite(p.t[i]) || std::fabs(p.t[i]) > 100.0)
+			return false;
+	return std::fabs(std::sqrt(n2) - 1.0) < 1e-3;
+}
+
+bool params_ok(const vis_params &p)
+{
+	return std::isfinite(p.gate_rot_deg) && p.gate_rot_deg > 0 && p.gate_rot_deg <= 90 &&
+	       std::isfinite(p.gate_trans_m) && p.gate_trans_m > 0 && p.gate_trans_m <= 10 && p.min_tiepoints >= 3 &&
+	       p.icp_iterations >= 0 && p.icp_iterations <= 1000 && std::isfinite(p.min_confidence);
+}
+
+void deviation(const Iso3 &T, const Iso3 &prior, double *deg, double *m)
+{
+	*deg = rot_angle(prior.linear().transpose() * T.linear()) * 57.29577951308232;
+	*m = (T.translation() - prior.translation()).norm();
+}
+
+struct FeatOut {
+	bool ok = false;
+	Iso3 T = Iso3::Identity();
+};
+
+FeatOut features_step(const vis_view &prev, const vis_view &cur, const Iso3 &prior, const vis_params &p,
+		      vis_quality *q)
+{
+	FeatOut fo;
+	MatchParams mp;
+	const double gate_rot = p.gate_rot_deg * M_PI / 180.0;
+	mp.window_px = prev.lens.fx * std::tan(gate_rot) + 2.0;
+	mp.window_trans_m = p.gate_trans_m;
+	std::vector<Match> m = match_guided(prev, cur, prior, mp);
+	q->tiepoints = (int)m.size();
+	if ((int)m.size() < p.min_tiepoints) {
+		note(q, "%d tiepoints, %d needed", (int)m.size(), p.min_tiepoints);
+		return fo;
+	}
+	std::vector<Vec3> x, y;
+	std::vector<double> s;
+	for (const Match &mm : m) {
+		x.push_back(cur.keys.xyz[(size_t)mm.cur]);
+		y.push_back(prev.keys.xyz[(size_t)mm.prev]);
+		double a = cur.keys.sigma[(size_t)mm.cur], b = prev.keys.sigma[(size_t)mm.prev];
+		s.push_back(std::sqrt(a * a + b * b));
+	}
+	RansacParams rp;
+	rp.rigid = p.rigid;
+	rp.prior = &prior;
+	rp.gate_rot_rad = gate_rot;
+	rp.gate_trans_m = p.gate_trans_m;
+	RansacResult rr = ransac_similarity(x, y, s, rp);
+	if (!rr.ok || (int)rr.inliers.size() < p.min_tiepoints) {
+		q->inliers = rr.ok ? (int)rr.inliers.size() : 0;
+		note(q, "%d of %d tiepoints agree, %d needed", q->inliers, q->tiepoints, p.min_tiepoints);
+		return fo;
+	}
+	q->inliers = (int)rr.inliers.size();
+	q->scale = rr.T.s;
+	/* inliers bunched in one spot fix the rotation badly */
+	std::vector<Vec3> xi, yi;
+	std::vector<double> wi;
+	Vec3 mean = Vec3::Zero();
+	for (int i : rr.inliers) {
+		xi.push_back(x[(size_t)i]);
+		yi.push_back(y[(size_t)i]);
+		wi.push_back(1.0 / (s[(size_t)i] * s[(size_t)i]));
+		mean += x[(size_t)i];
+	}
+	mean /= (double)xi.size();
+	Mat3 C = Mat3::Zero();
+	for (const Vec3 &v : xi)
+		C += (v - mean) * (v - mean).transpose();
+	C /= (double)xi.size();
+	Eigen::SelfAdjointEigenSolver<Mat3> es(C);
+	double spread = std::sqrt(std::max(0.0, es.eigenvalues()(1)));
+	if (spread < 0.05) {
+		note(q, "the %d inlier tiepoints span %.0f mm: too little", q->inliers, spread * 1e3);
+		return fo;
+	}
+	if (!p.rigid && std::fabs(rr.T.s - 1.0) > 0.03) {
+		note(q, "tiepoint scale %.4f: not a rigid motion", rr.T.s);
+		return fo;
+	}
+	Sim3 rig = rr.T;
+	if (!p.rigid && !umeyama(xi, yi, &wi, true, &rig)) {
+		note(q, "the rigid fit on the inliers failed");
+		return fo;
+	}
+	double ss = 0;
+	for (size_t k = 0; k < xi.size(); k++)
+		ss += (rig.apply(xi[k]) - yi[k]).squaredNorm();
+	q->feature_rms_m = std::sqrt(ss / (double)xi.size());
+	fo.T = Iso3::Identity();
+	fo.T.linear() = rig.R;
+	fo.T.translation() = rig.t;
+	double dd, dm;
+	deviation(fo.T, prior, &dd, &dm);
+	if (dd > p.gate_rot_deg || dm > p.gate_trans_m) {
+		note(q, "tiepoints %.2f deg / %.1f mm from the prior: outside the gate", dd, dm * 1e3);
+		return fo;
+	}
+	fo.ok = true;
+	return fo;
+}
+
+struct DenseOut {
+	bool ok = false;
+	Iso3 T = Iso3::Identity();
+	int frozen = 0;
+};
+
+DenseOut dense_step(const vis_view &prev, const vis_view &cur, const Iso3 &start, bool from_prior, const Iso3 &prior,
+		    const vis_params &p, vis_quality *q)
+{
+	DenseOut d;
+	if (p.icp_iterations <= 0)
+		return d;
+	IcpParams ip;
+	ip.iterations = p.icp_iterations;
+	ip.dist0_m = from_prior ? std::max(0.1, p.gate_trans_m + 2.0 * p.gate_rot_deg * M_PI / 180.0) : 0.05;
+	IcpResult r = icp_point_to_plane(prev, cur, start, ip);
+	q->dense_points = r.points;
+	q->dense_rms_m = r.rms;
+	if (!r.ok) {
+		note(q, "dense: %d correspondences", r.points);
+		return d;
+	}
+	double c0 = icp_cost(prev, cur, start, ip, ip.stride), c1 = icp_cost(prev, cur, r.T, ip, ip.stride);
+	if (!(c1 <= c0)) {
+		note(q, "dense: no better than its start (cost %.3f vs %.3f)", c1, c0);
+		return d;
+	}
+	double dd, dm;
+	deviation(r.T, prior, &dd, &dm);
+	if (dd > p.gate_rot_deg || dm > p.gate_trans_m) {
+		note(q, "dense: %.2f deg / %.1f mm from the prior, outside the gate", dd, dm * 1e3);
+		return d;
+	}
+	d.ok = true;
+	d.T = r.T;
+	d.frozen = r.frozen;
+	return d;
+}
+
+} /* namespace */
+
+extern "C" void vis_params_default(struct vis_params *p)
+{
+	if (!p)
+		return;
+	p->rigid = false;
+	p->gate_rot_deg = 4.0;
+	p->gate_trans_m = 0.08;
+	p->min_tiepoints = 12;
+	p->icp_iterations = 15;
+	p->min_confidence = 8000;
+}
+
+extern "C" const char *vis_method_name(enum vis_method m)
+{
+	switch (m) {
+	case VIS_METHOD_FEATURES: return "features";
+	case VIS_METHOD_DENSE: return "dense";
+	case VIS_METHOD_PRIOR: return "prior";
+	case VIS_METHOD_LOOP: return "loop";
+	}
+	return "unknown";
+}
+
+extern "C" int vis_register(const struct vis_view *prev, const struct vis_view *cur, const struct tm_pose *prior,
+			    const struct vis_params *pp, struct tm_pose *out, struct vis_quality *q)
+{
+	auto t0 = std::chrono::steady_clock::now();
+	vis_quality dummy_q;
+	tm_pose dummy_out;
+	if (!q)
+		q = &dummy_q;
+	if (!out)
+		out = &dummy_out;
+	memset(q, 0, sizeof(*q));
+	q->method = VIS_METHOD_PRIOR;
+	q->flagged = true;
+	q->scale = 1.0;
+	*out = tm_pose{ { 0, 0, 0 }, { 0, 0, 0, 1 } };
+	auto finish = [&](int rc) {
+		q->ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+		return rc;
+	};
+	if (!prior || !prior_ok(*prior)) {
+		note(q, "the prior is missing or not a finite pose with a unit quaternion");
+		return finish(-EINVAL);
+	}
+	*out = *prior;
+	{
+		/* the prior as given, renormalised */
+		*out = pose_from_iso(iso_from_pose(*prior));
+	}
+	if (!prev || !cur) {
+		note(q, "a view is missing");
+		return finish(-EINVAL);
+	}
+	vis_params p;
+	if (pp)
+		p = *pp;
+	else
+		vis_params_default(&p);
+	if (!params_ok(p)) {
+		note(q, "a parameter is out of range or not finite");
+		return finish(-EINVAL);
+	}
+	if (prev->grid.w != cur->grid.w || prev->grid.h != cur->grid.h) {
+		note(q, "the views differ in size (%dx%d, %dx%d)", prev->grid.w, prev->grid.h, cur->grid.w, cur->grid.h);
+		return finish(-EINVAL);
+	}
+	try {
+		single_thread_opencv();
+		const Iso3 T_prior = iso_from_pose(*prior);
+		FeatOut fo = features_step(*prev, *cur, T_prior, p, q);
+		DenseOut d = dense_step(*prev, *cur, fo.ok ? fo.T : T_prior, !fo.ok, T_prior, p, q);
+		Iso3 T;
+		int rc = 0;
+		if (fo.ok) {
+			q->method = VIS_METHOD_FEATURES;
+			q->flagged = false;
+			T = d.ok ? d.T : fo.T;
+			q->refined = d.ok;
+			q->residual_rms_m = d.ok ? q->dense_rms_m : q->feature_rms_m;
+			q->note[0] = 0;   /* the features decided: nothing fell back */
+			if (!d.ok)
+				note(q, "dense refinement refused, the tiepoints' pose kept");
+		} else if (d.ok) {
+			q->method = VIS_METHOD_DENSE;
+			q->flagged = d.frozen > 0;
+			q->refined = true;
+			T = d.T;
+			q->residual_rms_m = q->dense_rms_m;
+			note(q, "dense refinement from the prior");
+			if (d.frozen)
+				note(q, "%d of 6 directions unconstrained (plain geometry): held at the prior", d.frozen);
+		} else {
+			q->method = VIS_METHOD_PRIOR;
+			q->flagged = true;
+			T = T_prior;
+			note(q, "the turntable prior, unverified");
+			rc = 1;
+		}
+		if (fo.ok && d.ok && d.frozen)
+			note(q, "dense held %d of 6 directions at the tiepoints' pose", d.frozen);
+		*out = pose_from_iso(T);
+		deviation(T, T_prior, &q->prior_dev_deg, &q->prior_dev_m);
+		return finish(rc);
+	} catch (const std::bad_alloc &) {
+		note(q, "out of memory");
+		return finish(-EIO);
+	} catch (const std::exception &e) {
+		note(q, "failed: %s", e.what());
+		return finish(-EIO);
+	} catch (...) {
+		note(q, "failed");
+		return finish(-EIO);
+	}
+}
