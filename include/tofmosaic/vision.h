@@ -118,17 +118,39 @@ struct vis_edge {
 	double w_trans;           /* of the translation [1/m^2] */
 };
 
+/* Misfit of an edge: the rotation angle and the translation length of
+ * rel^-1 * poses[from]^-1 * poses[to]. With poses chained from the k->k+1
+ * edges, the worst edge is the loop edge: the closure error. */
 struct vis_loop_report {
-	double before_deg, before_m;  /* closure error before optimising (the loop edge's misfit) */
-	double after_deg, after_m;    /* and after */
-	int iterations;
+	double before_deg, before_m;  /* the worst edge misfit with the poses as given */
+	double after_deg, after_m;    /* the same with the optimised poses */
+	int iterations;               /* linearisations (Levenberg-Marquardt steps) */
 };
 
 /* Optimises poses[1..n-1] (poses[0] stays fixed: the reference) so that they
- * agree best with the edges, spreading a loop's error over the chain.
- * 0, or -EINVAL / -EIO. */
+ * agree best with the edges in the weighted least-squares sense, spreading a
+ * loop's error over the chain; poses[] is the starting point (chain the
+ * k->k+1 edges for it). rep may be NULL. 0, or -EINVAL (an edge out of
+ * range, a weight not positive, a pose not finite, a pose no edge connects
+ * to pose 0; poses[] is then untouched) / -EIO. */
 int vis_optimize_poses(struct tm_pose *poses, int n, const struct vis_edge *edges, int nedges,
 		       struct vis_loop_report *rep);
+
+/* --- the camera model ---------------------------------------------------------- */
+
+/* Fits the OpenCV model (fx, fy, cx, cy and dist = k1, k2, p1, p2, k3) to
+ * recorded per-pixel rays: pixel (u, v) = (column, row) of the row-major
+ * width x height arrays sees the ray (x/z, y/z), camera axes as OpenCV's
+ * (x grows with the column, y with the row; any unit). Pixels with z <= 0,
+ * a non-finite value or a ray far outside any lens are skipped; pixels that
+ * disagree with a first fit (wrapped or near-zero readings, whose slopes
+ * are noise) are dropped and the model refitted. Fills *out (width and
+ * height too) and *rms_px (may be NULL): the RMS reprojection error [px] of
+ * the pixels kept. 0, -EINVAL (fewer than 100 usable pixels, most pixels
+ * not fitting one model, or a model with fx or fy <= 0: axes not OpenCV's),
+ * or -EIO. */
+int vis_fit_intrinsics(const float *x, const float *y, const float *z, int width, int height,
+		       struct tm_intrinsics *out, double *rms_px);
 
 #ifdef __cplusplus
 }

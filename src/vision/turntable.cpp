@@ -1,0 +1,302 @@
+/* turntable.cpp - the turntable prior and the fit of its calibration.
+ *
+ * The camera turns with the table, so the rotation axis is one fixed line in
+ * camera coordinates: direction a (unit), through the point p nearest the
+ * camera centre (p . a = 0, |p| = the lever arm). The camera at commanded
+ * angle theta, seen from the reference camera, is the turn about that line
+ *     T(theta) = ( Rot(a, s theta + c),  (I - Rot(a, s theta + c)) p )
+ * with s the angle scale (gearing error) and c the true table angle of the
+ * reference frame (the offset makes the fit indifferent to where the
+ * reference frame's own stop landed). The prior for a move from -> to is
+ * T's relative motion, Rot(a, s (to - from)) about the same line; c cancels.
+ *
+ * The fit: six unknowns (a: 2 on the sphere, p: 2 in the plane normal to a,
+ * s, c), residuals Log(R_model^T R_i) and t_i - t_model scaled by what a
+ * pairwise registration achieves (DESIGN.md: 0.05 deg, 2 mm), Levenberg-
+ * Marquardt from a closed-form start: a from the scatter of the poses'
+ * rotation vectors, s and c from a line through the unwrapped angles, p
+ * from the stacked linear equations (I - R_i) p = t_i, a . p = 0. */
+#include <algorithm>
+#include <cerrno>
+#include <cmath>
+#include <cstring>
+#include <vector>
+
+#include <Eigen/Core>
+#include <Eigen/Eigenvalues>
+#include <Eigen/QR>
+#include <Eigen/SVD>
+
+#include "tofmosaic/vision.h"
+#include "vision/lie.h"
+
+namespace {
+
+using tm_lie::Pose;
+
+const double kDeg = M_PI / 180.0;
+const double kSigmaRot = 0.05 * kDeg; /* [rad] */
+const double kSigmaTrans = 0.002;      /* [m] */
+/* DESIGN.md's fit needs: at least 3 poses spanning 20 degrees. */
+const int kMinPoses = 3;
+const double kMinSpanDeg = 20.0;
+/* A table whose true angles are not within a factor of 2 of the commanded
+ * ones is not a gearing error: the input is wrong (units, another scan). */
+const double kMinScale = 0.5, kMaxScale = 2.0;
+
+struct Model {
+	Eigen::Vector3d a, p;
+	double s, c;
+};
+
+/* Two unit vectors completing a to an orthonormal basis. */
+void basis(const Eigen::Vector3d &a, Eigen::Vector3d *b1, Eigen::Vector3d *b2)
+{
+	Eigen::Vector3d helper = std::fabs(a.x()) < 0.9 ? Eigen::Vector3d::UnitX() : Eigen::Vector3d::UnitY();
+	*b1 = a.cross(helper).normalized();
+	*b2 = a.cross(*b1).normalized();
+}
+
+/* The model moved by d = (a1, a2, p1, p2, ds, dc). */
+Model moved(const Model &m, const Eigen::Matrix<double, 6, 1> &d)
+{
+	Eigen::Vector3d b1, b2;
+	basis(m.a, &b1, &b2);
+	Model r;
+	r.a = (m.a + d[0] * b1 + d[1] * b2).normalized();
+	Eigen::Vector3d p = m.p + d[2] * b1 + d[3] * b2;
+	r.p = p - p.dot(r.a) * r.a;
+	r.s = m.s + d[4];
+	r.c = m.c + d[5];
+	return r;
+}
+
+Pose model_pose(const Model &m, double theta)
+{
+	return tm_lie::about_line(m.a, m.p, m.s * theta + m.c);
+}
+
+/* 6 residuals per pose, scaled to be comparable. */
+Eigen::VectorXd residuals(const Model &m, const std::vector<Pose> &T, const std::vector<double> &theta)
+{
+	Eigen::VectorXd r(6 * T.size());
+	for (size_t i = 0; i < T.size(); i++) {
+		Pose M = model_pose(m, theta[i]);
+		r.segment<3>(6 * i) = tm_lie::log_so3(M.R.transpose() * T[i].R) / kSigmaRot;
+		r.segment<3>(6 * i + 3) = (T[i].t - M.t) / kSigmaTrans;
+	}
+	return r;
+}
+
+double wrap_pi(double x)
+{
+	x = std::fmod(x + M_PI, 2 * M_PI);
+	if (x < 0)
+		x += 2 * M_PI;
+	return x - M_PI;
+}
+
+/* The closed-form start. -EINVAL if the poses do not turn. */
+int initial(const std::vector<Pose> &T, const std::vector<double> &theta, Model *m)
+{
+	size_t n = T.size();
+	std::vector<Eigen::Vector3d> w(n);
+	size_t ref = 0;
+	double ref_angle = INFINITY;
+	Eigen::Matrix3d S = Eigen::Matrix3d::Zero();
+	for (size_t i = 0; i < n; i++) {
+		w[i] = tm_lie::log_so3(T[i].R);
+		S += w[i] * w[i].transpose();
+		if (w[i].norm() < ref_angle) {
+			ref_angle = w[i].norm();
+			ref = i;
+		}
+	}
+	Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> es(S);
+	if (es.info() != Eigen::Success)
+		return -EINVAL;
+	/* the largest rotation must be a few degrees at least */
+	if (!(es.eigenvalues()[2] > std::pow(2.0 * kDeg, 2)))
+		return -EINVAL;
+	Eigen::Vector3d a = es.eigenvectors().col(2).normalized();
+	double sgn = 0;
+	for (size_t i = 0; i < n; i++) {
+		double d = wrap_pi(theta[i] - theta[ref]);
+		if (std::fabs(d) < 170 * kDeg)
+			sgn += w[i].dot(a) * d;
+	}
+	if (sgn < 0)
+		a = -a;
+
+	/* s, c: a line through the angles, each unwrapped next to the commanded one */
+	double sx = 0, sy = 0, sxx = 0, sxy = 0;
+	for (size_t i = 0; i < n; i++) {
+		double x = theta[i] - theta[ref];
+		double phi = w[i].dot(a);
+		phi += 2 * M_PI * std::round((x - phi) / (2 * M_PI));
+		sx += x;
+		sy += phi;
+		sxx += x * x;
+		sxy += x * phi;
+	}
+	double det = (double)n * sxx - sx * sx;
+	if (!(det > 0))
+		return -EINVAL;
+	m->s = ((double)n * sxy - sx * sy) / det;
+	m->c = (sy - m->s * sx) / (double)n - m->s * theta[ref];
+	if (!std::isfinite(m->s) || !std::isfinite(m->c))
+		return -EINVAL;
+	m->a = a;
+
+	/* p: (I - R_i) p = t_i for every pose, and a . p = 0 */
+	Eigen::MatrixXd A(3 * n + 1, 3);
+	Eigen::VectorXd b(3 * n + 1);
+	for (size_t i = 0; i < n; i++) {
+		A.block<3, 3>(3 * i, 0) = Eigen::Matrix3d::Identity() - T[i].R;
+		b.segment<3>(3 * i) = T[i].t;
+	}
+	A.row(3 * n) = a.transpose();
+	b[3 * n] = 0;
+	Eigen::Vector3d p = A.colPivHouseholderQr().solve(b);
+	if (!p.allFinite())
+		return -EINVAL;
+	m->p = p - p.dot(a) * a;
+	return 0;
+}
+
+int fit(const struct tm_pose *poses, const double *angles_deg, int n, struct vis_turntable *out)
+{
+	std::memset(out, 0, sizeof(*out));
+	out->valid = false;
+	if (!poses || !angles_deg || n < kMinPoses)
+		return -EINVAL;
+	std::vector<Pose> T(n);
+	std::vector<double> theta(n);
+	double lo = INFINITY, hi = -INFINITY;
+	for (int i = 0; i < n; i++) {
+		if (!tm_lie::from_c(poses[i], &T[i]) || !std::isfinite(angles_deg[i]))
+			return -EINVAL;
+		theta[i] = angles_deg[i] * kDeg;
+		lo = std::min(lo, angles_deg[i]);
+		hi = std::max(hi, angles_deg[i]);
+	}
+	if (hi - lo < kMinSpanDeg)
+		return -EINVAL;
+
+	Model m;
+	int r = initial(T, theta, &m);
+	if (r < 0)
+		return r;
+
+	Eigen::VectorXd res = residuals(m, T, theta);
+	double cost = res.squaredNorm(), lambda = 1e-4;
+	Eigen::Matrix<double, 6, 6> JtJ;
+	for (int it = 0; it < 200; it++) {
+		/* central differences: six unknowns, a few dozen poses */
+		Eigen::MatrixXd J(res.size(), 6);
+		for (int k = 0; k < 6; k++) {
+			Eigen::Matrix<double, 6, 1> d = Eigen::Matrix<double, 6, 1>::Zero();
+			const double h = 1e-7;
+			d[k] = h;
+			Eigen::VectorXd rp = residuals(moved(m, d), T, theta);
+			d[k] = -h;
+			Eigen::VectorXd rm = residuals(moved(m, d), T, theta);
+			J.col(k) = (rp - rm) / (2 * h);
+		}
+		JtJ = J.transpose() * J;
+		Eigen::Matrix<double, 6, 1> g = J.transpose() * res;
+		bool accepted = false, done = false;
+		for (int tries = 0; tries < 20 && !accepted; tries++) {
+			Eigen::Matrix<double, 6, 6> A = JtJ;
+			A.diagonal() += lambda * JtJ.diagonal().cwiseMax(1e-12);
+			Eigen::Matrix<double, 6, 1> dx = A.llt().solve(-g);
+			if (!dx.allFinite())
+				return -EINVAL;
+			Model m2 = moved(m, dx);
+			Eigen::VectorXd res2 = residuals(m2, T, theta);
+			double cost2 = res2.squaredNorm();
+			if (cost2 <= cost) {
+				accepted = true;
+				done = dx.cwiseAbs().maxCoeff() < 1e-13 || cost - cost2 <= 1e-15 * cost;
+				m = m2;
+				res = res2;
+				cost = cost2;
+				lambda = std::max(lambda * 0.1, 1e-12);
+			} else {
+				lambda *= 10;
+			}
+		}
+		if (!accepted || done)
+			break;
+	}
+
+	/* refuse what the data do not determine */
+	/* (an SVD: GCC 12 warns falsely inside Eigen's tridiagonalisation) */
+	Eigen::JacobiSVD<Eigen::Matrix<double, 6, 6>> svd(JtJ);
+	const Eigen::Matrix<double, 6, 1> &sv = svd.singularValues();
+	if (!sv.allFinite() || !(sv[5] > 1e-12 * sv[0]))
+		return -EINVAL;
+	if (!(m.s > kMinScale && m.s < kMaxScale) || !m.a.allFinite() || !m.p.allFinite())
+		return -EINVAL;
+
+	double sr = 0, st = 0;
+	for (int i = 0; i < n; i++) {
+		Pose M = model_pose(m, theta[i]);
+		sr += tm_lie::log_so3(M.R.transpose() * T[i].R).squaredNorm();
+		st += (T[i].t - M.t).squaredNorm();
+	}
+	for (int k = 0; k < 3; k++) {
+		out->axis[k] = m.a[k];
+		out->point[k] = m.p[k];
+	}
+	out->angle_scale = m.s;
+	out->rms_deg = std::sqrt(sr / n) / kDeg;
+	out->rms_m = std::sqrt(st / n);
+	out->poses = n;
+	out->valid = true;
+	return 0;
+}
+
+void prior(const struct vis_turntable *calib, double from_deg, double to_deg, struct tm_pose *out)
+{
+	Pose P;
+	double d = (to_deg - from_deg) * kDeg;
+	Eigen::Vector3d a(0, 0, 0), p(0, 0, 0);
+	bool calibrated = calib && calib->valid;
+	if (calibrated) {
+		a = Eigen::Vector3d(calib->axis[0], calib->axis[1], calib->axis[2]);
+		p = Eigen::Vector3d(calib->point[0], calib->point[1], calib->point[2]);
+		calibrated = a.allFinite() && p.allFinite() && a.norm() > 1e-9 && std::isfinite(calib->angle_scale);
+	}
+	if (calibrated)
+		P = tm_lie::about_line(a.normalized(), p, calib->angle_scale * d);
+	else
+		P = tm_lie::about_line(Eigen::Vector3d::UnitY(), Eigen::Vector3d::Zero(), d);
+	tm_lie::to_c(P, out);
+}
+
+} // namespace
+
+void vis_turntable_prior(const struct vis_turntable *calib, double from_deg, double to_deg, struct tm_pose *out)
+{
+	if (!out)
+		return;
+	try {
+		prior(calib, from_deg, to_deg, out);
+	} catch (...) {
+		/* nothing in there allocates; keep the promise of a filled pose anyway */
+		*out = tm_pose{ { 0, 0, 0 }, { 0, 0, 0, 1 } };
+	}
+}
+
+int vis_fit_turntable(const struct tm_pose *poses, const double *angles_deg, int n, struct vis_turntable *out)
+{
+	if (!out)
+		return -EINVAL;
+	try {
+		return fit(poses, angles_deg, n, out);
+	} catch (...) {
+		std::memset(out, 0, sizeof(*out));
+		return -EIO;
+	}
+}
