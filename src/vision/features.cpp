@@ -42,16 +42,16 @@ void detect_and_describe(const cv::Mat &img8, const cv::Mat &mask8, Detector d, 
 	cv::Ptr<cv::Feature2D> f;
 	switch (d) {
 	case Detector::ORB:
-		f = cv::ORB::create(max_keypoints, 1.25f, 5, 15, 0, 2, cv::ORB::HARRIS_SCORE, 21, 8);
+		f = cv::ORB::create(3 * max_keypoints, 1.25f, 5, 15, 0, 2, cv::ORB::HARRIS_SCORE, 21, 8);
 		break;
 	case Detector::FAST_BRIEF_ORB:
-		f = cv::ORB::create(max_keypoints, 1.25f, 1, 15, 0, 2, cv::ORB::FAST_SCORE, 21, 8);
+		f = cv::ORB::create(3 * max_keypoints, 1.25f, 1, 15, 0, 2, cv::ORB::FAST_SCORE, 21, 8);
 		break;
 	case Detector::AKAZE:
 		f = cv::AKAZE::create(cv::AKAZE::DESCRIPTOR_MLDB, 0, 3, 0.0003f, 3, 3);
 		break;
 	case Detector::SIFT:
-		f = cv::SIFT::create(max_keypoints, 3, 0.02, 10, 1.2);
+		f = cv::SIFT::create(3 * max_keypoints, 3, 0.02, 10, 1.2);
 		break;
 	case Detector::BRISK:
 		f = cv::BRISK::create(15, 2, 1.0f);
@@ -59,22 +59,44 @@ void detect_and_describe(const cv::Mat &img8, const cv::Mat &mask8, Detector d, 
 	}
 	std::vector<cv::KeyPoint> kp;
 	cv::Mat desc;
-	f->detectAndCompute(img8, mask8, kp, desc);
-	if ((int)kp.size() > max_keypoints && d != Detector::ORB && d != Detector::SIFT) {
+	f->detect(img8, kp, mask8);
+	/* The strongest corners bunch on the one poster of a wall; tiepoints
+	 * all in one spot fix the rotation badly. So the image is cut into
+	 * 4 x 3 cells, each keeps its strongest share, and what is left over
+	 * goes to the strongest of the rest. */
+	if ((int)kp.size() > max_keypoints) {
+		const int cx = 4, cy = 3, per = max_keypoints / (cx * cy);
 		std::vector<int> order(kp.size());
 		for (size_t i = 0; i < kp.size(); i++)
 			order[i] = (int)i;
-		std::sort(order.begin(), order.end(), [&](int a, int b) { return kp[a].response > kp[b].response; });
-		order.resize((size_t)max_keypoints);
-		std::vector<cv::KeyPoint> k2;
-		cv::Mat d2(max_keypoints, desc.cols, desc.type());
-		for (int i = 0; i < max_keypoints; i++) {
-			k2.push_back(kp[order[i]]);
-			desc.row(order[i]).copyTo(d2.row(i));
+		std::sort(order.begin(), order.end(), [&](int a, int b) { return kp[(size_t)a].response > kp[(size_t)b].response; });
+		std::vector<int> taken(cx * cy, 0);
+		std::vector<uint8_t> keep(kp.size(), 0);
+		int kept = 0;
+		for (int i : order) {
+			int bx = std::clamp((int)(kp[(size_t)i].pt.x * cx / img8.cols), 0, cx - 1);
+			int by = std::clamp((int)(kp[(size_t)i].pt.y * cy / img8.rows), 0, cy - 1);
+			if (taken[(size_t)(by * cx + bx)] < per) {
+				taken[(size_t)(by * cx + bx)]++;
+				keep[(size_t)i] = 1;
+				kept++;
+			}
 		}
+		for (int i : order) {
+			if (kept >= max_keypoints)
+				break;
+			if (!keep[(size_t)i]) {
+				keep[(size_t)i] = 1;
+				kept++;
+			}
+		}
+		std::vector<cv::KeyPoint> k2;
+		for (size_t i = 0; i < kp.size(); i++)
+			if (keep[i])
+				k2.push_back(kp[i]);
 		kp.swap(k2);
-		desc = d2;
 	}
+	f->compute(img8, kp, desc);
 	/* back to frame pixels: the image was scaled about pixel centres */
 	for (auto &k : kp) {
 		k.pt.x = (float)((k.pt.x + 0.5) / scale - 0.5);

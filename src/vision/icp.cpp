@@ -11,12 +11,23 @@
  * estimate (left perturbation: d r / d(w, t) = (q x n, n)).
  *
  * Degenerate geometry (a plain wall fixes only its normal translation and
- * two rotations) shows as weak directions of the Hessian, measured with the
- * rotations scaled by the scene's median range so that both kinds of
- * direction are in metres. Directions weaker than degenerate_ratio of the
- * strongest are not moved: there the estimate stays where it started (the
- * tiepoints' solution or the prior), and the result reports how many were
- * held. */
+ * two rotations) shows as weak directions of the Hessian, which, with every
+ * residual in units of its own noise, is the information matrix: with the
+ * rotations scaled by the scene's mean range both kinds of direction are in
+ * metres, and 1 / sqrt(eigenvalue) is how well the data fix it. The start
+ * is kept as a weak prior (hold_m in every direction): where the data say
+ * less than that, the estimate stays where it started (the tiepoints'
+ * solution or the prior), and the result reports how many directions were
+ * so held.
+ *
+ * Tiepoints. The depth of a single pixel is noisy (2 cm at 3 m is common)
+ * but where a keypoint sits in the image is not (about 0.4 px): the inlier
+ * tiepoints of the feature step stay in the refinement as reprojection
+ * terms, cur's 3D point projected into prev against prev's keypoint. They
+ * hold the directions the surfaces leave free (the in-plane motion on a
+ * wall), and the surfaces hold the depth that the tiepoints only know
+ * badly; the rotation-translation trade-off of a far, bunched set of
+ * tiepoints goes with it. */
 #include <algorithm>
 #include <cmath>
 
@@ -40,7 +51,7 @@ using Vec6 = Eigen::Matrix<double, 6, 1>;
 struct Pass {
 	Mat6 H = Mat6::Zero();
 	Vec6 b = Vec6::Zero();
-	int pairs = 0, inl = 0;
+	int pairs = 0, inl = 0, ties = 0;
 	double ss_inl = 0;         /* sum of squared point-to-plane residuals of the inliers [m^2] */
 	double cost = 0;           /* truncated quadratic cost, every source point counted */
 	int sources = 0;
@@ -69,8 +80,10 @@ inline bool project_px(const Lens &l, double r2max, const Eigen::Vector3d &q, in
 	return true;
 }
 
+/* per: if not NULL, each source point's robust cost (NAN: no pair), in
+ * order, then each tiepoint's */
 Pass one_pass(const vis_view &prev, const vis_view &cur, const Iso3 &T, double gate_m, const IcpParams &ip,
-	      int stride, bool build)
+	      int stride, bool build, std::vector<float> *per = nullptr)
 {
 	Pass ps;
 	const Grid &gp = prev.grid, &gc = cur.grid;
@@ -84,6 +97,8 @@ Pass one_pass(const vis_view &prev, const vis_view &cur, const Iso3 &T, double g
 			if (!(gc.flags[i] & PX_NORMAL))
 				continue;
 			ps.sources++;
+			if (per)
+				per->push_back(NAN);
 			Vec3 q = R * gc.p[i].cast<double>() + t;
 			int pu, pv;
 			if (!project_px(prev.lens, r2max, q, &pu, &pv)) {
@@ -108,12 +123,12 @@ Pass one_pass(const vis_view &prev, const vis_view &cur, const Iso3 &T, double g
 			double e2 = r * r / s2;
 			ps.pairs++;
 			ps.range_sum += q.norm();
+			ps.cost += k2 * e2 / (k2 + e2);
+			if (per)
+				per->back() = (float)(k2 * e2 / (k2 + e2));
 			if (e2 < k2) {
 				ps.inl++;
 				ps.ss_inl += r * r;
-				ps.cost += e2;
-			} else {
-				ps.cost += k2;
 			}
 			if (!build)
 				continue;
@@ -125,6 +140,40 @@ Pass one_pass(const vis_view &prev, const vis_view &cur, const Iso3 &T, double g
 			ps.H.selfadjointView<Eigen::Upper>().rankUpdate(J, w);
 			ps.b += w * r * J;
 		}
+	if (ip.ties) {
+		for (const Tie &tie : *ip.ties) {
+			Vec3 q = R * tie.x_cur + t;
+			if (per)
+				per->push_back(NAN);
+			if (!(q.z() > 0.05)) {
+				ps.cost += k2;
+				continue;
+			}
+			double iz = 1.0 / q.z();
+			Vec2 e(q.x() * iz - tie.obs_prev.x(), q.y() * iz - tie.obs_prev.y());
+			double s2 = tie.sigma_n * tie.sigma_n * ip.tie_sigma_scale * ip.tie_sigma_scale;
+			double e2 = e.squaredNorm() / s2;
+			ps.cost += k2 * e2 / (k2 + e2);
+			if (per)
+				per->back() = (float)(k2 * e2 / (k2 + e2));
+			if (e2 < k2)
+				ps.ties++;
+			if (!build)
+				continue;
+			double gm = 1.0 + e2 / k2;
+			double w = 1.0 / (gm * gm * s2);
+			/* d e / d q, then d q / d(w, t) = (-[q]x, I) */
+			Eigen::Matrix<double, 2, 3> A;
+			A << iz, 0, -q.x() * iz * iz, 0, iz, -q.y() * iz * iz;
+			Mat3 qx;
+			qx << 0, -q.z(), q.y(), q.z(), 0, -q.x(), -q.y(), q.x(), 0;
+			Eigen::Matrix<double, 2, 6> J;
+			J.leftCols<3>() = -A * qx;
+			J.rightCols<3>() = A;
+			ps.H.noalias() += w * J.transpose() * J;
+			ps.b.noalias() += w * J.transpose() * e;
+		}
+	}
 	ps.H = ps.H.selfadjointView<Eigen::Upper>();
 	return ps;
 }
@@ -142,10 +191,20 @@ Iso3 se3_exp(const Vec6 &x)
 
 } /* namespace */
 
-double icp_cost(const vis_view &prev, const vis_view &cur, const Iso3 &T, const IcpParams &ip, int stride)
+void icp_compare(const vis_view &prev, const vis_view &cur, const Iso3 &T0, const Iso3 &T1, const IcpParams &ip,
+		 double *c0, double *c1)
 {
-	Pass ps = one_pass(prev, cur, T, ip.dist_min_m, ip, stride, false);
-	return ps.sources ? ps.cost / ps.sources : INFINITY;
+	std::vector<float> a, b;
+	one_pass(prev, cur, T0, ip.dist_min_m, ip, ip.stride, false, &a);
+	one_pass(prev, cur, T1, ip.dist_min_m, ip, ip.stride, false, &b);
+	double s0 = 0, s1 = 0;
+	for (size_t i = 0; i < a.size() && i < b.size(); i++)
+		if (std::isfinite(a[i]) && std::isfinite(b[i])) {
+			s0 += a[i];
+			s1 += b[i];
+		}
+	*c0 = s0;
+	*c1 = s1;
 }
 
 IcpResult icp_point_to_plane(const vis_view &prev, const vis_view &cur, const Iso3 &T_start, const IcpParams &ip)
@@ -153,44 +212,55 @@ IcpResult icp_point_to_plane(const vis_view &prev, const vis_view &cur, const Is
 	IcpResult res;
 	Iso3 T = T_start;
 	double gate = ip.dist0_m;
+	int fine_done = 0;
 	Pass ps;
 	for (int it = 0; it < ip.iterations; it++) {
-		ps = one_pass(prev, cur, T, gate, ip, ip.stride, true);
+		/* coarse while far, every pixel for the last steps */
+		bool fine = it >= ip.iterations - ip.fine_iterations || gate <= ip.dist_min_m;
+		int stride = fine ? 1 : ip.stride;
+		ps = one_pass(prev, cur, T, gate, ip, stride, true);
 		res.iterations = it + 1;
-		if (ps.pairs < 30)
+		if (ps.pairs < 30 && ps.ties < 6)
 			return res;
-		double L = std::max(0.5, ps.range_sum / ps.pairs);
+		double L = ps.pairs ? std::max(0.5, ps.range_sum / ps.pairs) : 2.0;
 		/* variables (L w, t): both in metres */
 		Vec6 sc;
 		sc << 1.0 / L, 1.0 / L, 1.0 / L, 1, 1, 1;
 		Mat6 Hs = sc.asDiagonal() * ps.H * sc.asDiagonal();
 		Vec6 bs = sc.asDiagonal() * ps.b;
+		/* the start as a weak prior (ip.hold_m in every scaled direction) */
+		Iso3 D = T * T_start.inverse();
+		Eigen::AngleAxisd aa(D.linear());
+		Vec6 xs0;
+		xs0.head<3>() = L * aa.angle() * aa.axis();
+		xs0.tail<3>() = D.translation();
+		const double lreg = 1.0 / (ip.hold_m * ip.hold_m);
 		Eigen::SelfAdjointEigenSolver<Mat6> es(Hs);
-		const Vec6 &lam = es.eigenvalues();
-		double lmax = lam(5);
-		if (!(lmax > 0))
-			return res;
-		Vec6 xs = Vec6::Zero();
-		int frozen = 0;
-		for (int e = 0; e < 6; e++) {
-			if (lam(e) < ip.degenerate_ratio * lmax) {
-				frozen++;
-				continue;
-			}
-			Vec6 ve = es.eigenvectors().col(e);
-			xs -= ve * (ve.dot(bs) / lam(e));
-		}
-		res.frozen = frozen;
-		res.min_eig_ratio = lam(0) / lmax;
+		int held = 0;
+		for (int e = 0; e < 6; e++)
+			if (es.eigenvalues()(e) < lreg)
+				held++;
+		res.frozen = held;
+		int weak = 0;
+		for (int e = 0; e < 6; e++)
+			if (es.eigenvalues()(e) < 1.0 / (ip.weak_m * ip.weak_m))
+				weak++;
+		res.weak = weak;
+		res.min_eig_ratio = es.eigenvalues()(0) / std::max(1e-300, es.eigenvalues()(5));
+		Mat6 A = Hs + lreg * Mat6::Identity();
+		Vec6 xs = -A.ldlt().solve(bs + lreg * xs0);
 		Vec6 x = sc.asDiagonal() * xs;
 		T = se3_exp(x) * T;
 		gate = std::max(ip.dist_min_m, gate * 0.6);
-		if (x.head<3>().norm() < ip.min_step_rad && x.tail<3>().norm() < ip.min_step_m && gate <= ip.dist_min_m)
+		if (x.head<3>().norm() < ip.min_step_rad && x.tail<3>().norm() < ip.min_step_m && fine)
+			break;
+		if (fine && ++fine_done >= ip.fine_iterations)
 			break;
 	}
 	/* the figures of the result itself */
-	ps = one_pass(prev, cur, T, gate, ip, ip.stride, false);
+	ps = one_pass(prev, cur, T, gate, ip, 1, false);
 	res.points = ps.inl;
+	res.ties = ps.ties;
 	res.rms = ps.inl ? std::sqrt(ps.ss_inl / ps.inl) : 0.0;
 	res.T = T;
 	res.ok = ps.inl >= 30;

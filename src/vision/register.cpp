@@ -126,6 +126,7 @@ void deviation(const Iso3 &T, const Iso3 &prior, double *deg, double *m)
 struct FeatOut {
 	bool ok = false;
 	Iso3 T = Iso3::Identity();
+	std::vector<Tie> ties;   /* the inliers, for the refinement */
 };
 
 FeatOut features_step(const vis_view &prev, const vis_view &cur, const Iso3 &prior, const vis_params &p,
@@ -206,6 +207,11 @@ FeatOut features_step(const vis_view &prev, const vis_view &cur, const Iso3 &pri
 		note(q, "tiepoints %.2f deg / %.1f mm from the prior: outside the gate", dd, dm * 1e3);
 		return fo;
 	}
+	for (int i : rr.inliers) {
+		const Match &mm = m[(size_t)i];
+		fo.ties.push_back(Tie{ cur.keys.xyz[(size_t)mm.cur], prev.keys.xn[(size_t)mm.prev],
+				       (double)prev.keys.sigma_n[(size_t)mm.prev] });
+	}
 	fo.ok = true;
 	return fo;
 }
@@ -216,13 +222,15 @@ struct DenseOut {
 	int frozen = 0;
 };
 
-DenseOut dense_step(const vis_view &prev, const vis_view &cur, const Iso3 &start, bool from_prior, const Iso3 &prior,
-		    const vis_params &p, vis_quality *q)
+DenseOut dense_step(const vis_view &prev, const vis_view &cur, const Iso3 &start, const std::vector<Tie> *ties,
+		    const Iso3 &prior, const vis_params &p, vis_quality *q)
 {
 	DenseOut d;
 	if (p.icp_iterations <= 0)
 		return d;
+	const bool from_prior = !ties;
 	IcpParams ip;
+	ip.ties = ties;
 	ip.iterations = p.icp_iterations;
 	ip.dist0_m = from_prior ? std::max(0.1, p.gate_trans_m + 2.0 * p.gate_rot_deg * M_PI / 180.0) : 0.05;
 	IcpResult r = icp_point_to_plane(prev, cur, start, ip);
@@ -232,7 +240,8 @@ DenseOut dense_step(const vis_view &prev, const vis_view &cur, const Iso3 &start
 		note(q, "dense: %d correspondences", r.points);
 		return d;
 	}
-	double c0 = icp_cost(prev, cur, start, ip, ip.stride), c1 = icp_cost(prev, cur, r.T, ip, ip.stride);
+	double c0, c1;
+	icp_compare(prev, cur, start, r.T, ip, &c0, &c1);
 	if (!(c1 <= c0)) {
 		note(q, "dense: no better than its start (cost %.3f vs %.3f)", c1, c0);
 		return d;
@@ -245,7 +254,7 @@ DenseOut dense_step(const vis_view &prev, const vis_view &cur, const Iso3 &start
 	}
 	d.ok = true;
 	d.T = r.T;
-	d.frozen = r.frozen;
+	d.frozen = r.weak;
 	return d;
 }
 
@@ -323,7 +332,7 @@ extern "C" int vis_register(const struct vis_view *prev, const struct vis_view *
 		single_thread_opencv();
 		const Iso3 T_prior = iso_from_pose(*prior);
 		FeatOut fo = features_step(*prev, *cur, T_prior, p, q);
-		DenseOut d = dense_step(*prev, *cur, fo.ok ? fo.T : T_prior, !fo.ok, T_prior, p, q);
+		DenseOut d = dense_step(*prev, *cur, fo.ok ? fo.T : T_prior, fo.ok ? &fo.ties : nullptr, T_prior, p, q);
 		Iso3 T;
 		int rc = 0;
 		if (fo.ok) {
@@ -332,9 +341,10 @@ extern "C" int vis_register(const struct vis_view *prev, const struct vis_view *
 			T = d.ok ? d.T : fo.T;
 			q->refined = d.ok;
 			q->residual_rms_m = d.ok ? q->dense_rms_m : q->feature_rms_m;
-			q->note[0] = 0;   /* the features decided: nothing fell back */
-			if (!d.ok)
-				note(q, "dense refinement refused, the tiepoints' pose kept");
+			if (d.ok)
+				q->note[0] = 0;   /* the features decided, refined: nothing fell back */
+			else
+				note(q, "the tiepoints' pose kept");
 		} else if (d.ok) {
 			q->method = VIS_METHOD_DENSE;
 			q->flagged = d.frozen > 0;
@@ -343,7 +353,7 @@ extern "C" int vis_register(const struct vis_view *prev, const struct vis_view *
 			q->residual_rms_m = q->dense_rms_m;
 			note(q, "dense refinement from the prior");
 			if (d.frozen)
-				note(q, "%d of 6 directions unconstrained (plain geometry): held at the prior", d.frozen);
+				note(q, "%d of 6 directions weakly constrained (plain geometry), near the prior", d.frozen);
 		} else {
 			q->method = VIS_METHOD_PRIOR;
 			q->flagged = true;
@@ -351,8 +361,8 @@ extern "C" int vis_register(const struct vis_view *prev, const struct vis_view *
 			note(q, "the turntable prior, unverified");
 			rc = 1;
 		}
-		if (fo.ok && d.ok && d.frozen)
-			note(q, "dense held %d of 6 directions at the tiepoints' pose", d.frozen);
+		if (fo.ok && d.ok && d.frozen)   /* the tiepoints hold them: a remark, no flag */
+			note(q, "surfaces constrain %d of 6 directions weakly", d.frozen);
 		*out = pose_from_iso(T);
 		deviation(T, T_prior, &q->prior_dev_deg, &q->prior_dev_m);
 		return finish(rc);

@@ -283,16 +283,26 @@ bool view_build(const tm_intrinsics &intr, const tm_frame &f, const vis_params &
 	k.xyz.assign(nk, Vec3::Zero());
 	k.sigma.assign(nk, INFINITY);
 	k.ok.assign(nk, 0);
+	k.xn.assign(nk, Vec2::Zero());
+	k.sigma_n.assign(nk, INFINITY);
 	k.lifted = 0;
 	for (size_t i = 0; i < nk; i++) {
 		Vec3 x;
 		float s;
-		if (!lift_point(out->lens, out->grid, k.kp[i].pt.x, k.kp[i].pt.y, &x, &s))
+		double u = k.kp[i].pt.x, v = k.kp[i].pt.y;
+		if (!lift_point(out->lens, out->grid, u, v, &x, &s))
 			continue;
-		/* where the keypoint is: about half a pixel at its own scale */
-		double px = 0.5 * std::max(1.0, (double)k.kp[i].octave + 1.0) * x.z() / out->lens.fx;
+		/* where the keypoint is: 0.4 px at its own pyramid level, in
+		 * undistorted units (the barrel stretches them towards the corners) */
+		Vec2 a, b;
+		if (!lens_unproject(out->lens, u - 0.5, v, &a) || !lens_unproject(out->lens, u + 0.5, v, &b))
+			continue;
+		double spx = 0.4 * std::pow(1.25, std::max(0, k.kp[i].octave));
+		k.xn[i] = Vec2(x.x() / x.z(), x.y() / x.z());
+		k.sigma_n[i] = (float)(spx * (b - a).norm());
+		double lat = k.sigma_n[i] * x.z();
 		k.xyz[i] = x;
-		k.sigma[i] = (float)std::sqrt((double)s * s + px * px);
+		k.sigma[i] = (float)std::sqrt((double)s * s + lat * lat);
 		k.ok[i] = 1;
 		k.lifted++;
 	}

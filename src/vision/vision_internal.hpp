@@ -117,6 +117,8 @@ struct Keypoints {
 	cv::Mat desc;                   /* row i describes kp[i] */
 	std::vector<Vec3> xyz;          /* lifted; valid where ok[i] */
 	std::vector<float> sigma;       /* 3D position noise [m] */
+	std::vector<Vec2> xn;           /* undistorted normalised coordinates (x/z, y/z) */
+	std::vector<float> sigma_n;     /* their noise (about 0.4 px at the keypoint's scale) */
 	std::vector<uint8_t> ok;
 	int lifted = 0;
 };
@@ -216,15 +218,27 @@ RansacResult ransac_similarity(const std::vector<Vec3> &x, const std::vector<Vec
 
 /* --- icp.cpp ---------------------------------------------------------------------- */
 
+/* A tiepoint in the refinement: cur's 3D point must project onto prev's
+ * keypoint (undistorted normalised coordinates, noise sigma_n). */
+struct Tie {
+	Vec3 x_cur;
+	Vec2 obs_prev;
+	double sigma_n;
+};
+
 struct IcpParams {
 	int iterations = 12;
-	int stride = 2;              /* source subsampling (pixels) */
+	int stride = 2;              /* source subsampling (pixels) while the gate shrinks */
+	int fine_iterations = 2;     /* then this many over every pixel */
 	double dist0_m = 0.10;       /* correspondence distance gate at the start */
 	double dist_min_m = 0.02;    /* ... shrinking to (plus 3 sigma) */
 	double kernel_k = 3.0;       /* Geman-McClure scale, in sigmas */
 	double normal_cos = 0.7;     /* source and target normals must agree this well */
-	double degenerate_ratio = 1e-2; /* directions weaker than this share of the strongest keep the start */
+	double hold_m = 0.05;        /* the start's weight: directions the data fix worse than this keep it */
+	double weak_m = 0.005;       /* directions the data fix worse than this are reported weak */
 	double min_step_rad = 2e-6, min_step_m = 2e-6;
+	const std::vector<Tie> *ties = nullptr;   /* inlier tiepoints held in the solution, or none */
+	double tie_sigma_scale = 1.0;   /* > 1 trusts the keypoints less than their noise model says */
 };
 
 struct IcpResult {
@@ -232,16 +246,20 @@ struct IcpResult {
 	Iso3 T = Iso3::Identity();
 	int iterations = 0;
 	int points = 0;            /* correspondences in the last iteration */
+	int ties = 0;              /* tiepoints within 3 sigma there */
 	double rms = 0;            /* their point-to-plane RMS [m] */
-	double cost_start = 0, cost_end = 0;  /* truncated robust cost per source point */
-	int frozen = 0;            /* degenerate directions held at the start */
+	int frozen = 0;            /* directions the data fix worse than hold_m: held at the start */
+	int weak = 0;              /* directions the data fix worse than weak_m */
 	double min_eig_ratio = 0;
 };
 
 /* Registers cur to prev from T_start (pose of cur in prev). */
 IcpResult icp_point_to_plane(const vis_view &prev, const vis_view &cur, const Iso3 &T_start, const IcpParams &ip);
-/* The truncated robust cost of T (for comparing two estimates). */
-double icp_cost(const vis_view &prev, const vis_view &cur, const Iso3 &T, const IcpParams &ip, int stride);
+/* The robust cost of two estimates over the pairs and tiepoints that both
+ * have (the overlap changes as the estimate moves; the fit is compared on
+ * what both explain). */
+void icp_compare(const vis_view &prev, const vis_view &cur, const Iso3 &T0, const Iso3 &T1, const IcpParams &ip,
+		 double *c0, double *c1);
 
 /* --- register.cpp -------------------------------------------------------------------- */
 

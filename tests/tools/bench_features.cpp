@@ -202,12 +202,14 @@ void bench_icp(const std::vector<Scan> &scans)
 			double a1, b1, a2, b2;
 			errs(rt.T, Tt, &a1, &b1);
 			errs(rp.T, Tt, &a2, &b2);
+			double ct, cr;
+			icp_compare(*v[k - 1], *v[k], Tt, rp.T, ip, &ct, &cr);
 			printf("  %zu: prior off %.3f deg %.1f mm | from truth: %.4f deg %.2f mm pts %d rms %.2f mm it %d fz %d "
 			       "eig %.1e %.2f ms | from prior: %.4f deg %.2f mm pts %d it %d fz %d %.2f ms | cost truth %.3f "
 			       "prior-res %.3f\n",
 			       k, a0, b0, a1, b1, rt.points, rt.rms * 1e3, rt.iterations, rt.frozen, rt.min_eig_ratio,
 			       t1 - t0, a2, b2, rp.points, rp.iterations, rp.frozen, t2 - t1,
-			       icp_cost(*v[k - 1], *v[k], Tt, ip, 2), icp_cost(*v[k - 1], *v[k], rp.T, ip, 2));
+			       ct, cr);
 		}
 		for (vis_view *vv : v)
 			delete vv;
