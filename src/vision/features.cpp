@@ -1,10 +1,29 @@
 /* features.cpp - tiepoints: keypoints and descriptors in the feature image,
  * matched between two views with the turntable prior as a guide.
  *
- * The detector was chosen by measurement (tests/tools/bench_features.cpp on
- * simulated scans, ground-truth inliers: a tiepoint whose 3D points agree
- * under the true pose within 3.5 sigma). See the table in
- * detect_and_describe's comment.
+ * The detector was chosen by measurement: build/testtools/bench_features
+ * [--scale S] on simulated scans 8 x 10 deg, 12 x 30 deg and lowtex (26
+ * pairs), medians per frame or pair; "true %" = tiepoints whose 3D points
+ * agree under the true pose within 3.5 sigma; "ransac" = its inliers (0 =
+ * fewer than needed); the errors are of RANSAC alone, before refinement;
+ * ms = the whole vis_view_new with that detector (one core, a loaded box):
+ *
+ *   detector  image  keypoints lifted tiepoints true% ransac  deg    mm   ms
+ *   ORB        1x      237      177      16     72.2     5   0.84  30.3  7.0
+ *   FAST+ORB   1x      128       88       8     58.5     0   0.93  46.2  2.7
+ *   AKAZE      1x       32       24       1      0       0   0.97  25.9  5.6
+ *   SIFT       1x      124      102      13    100      12   0.92  42.3 10.2
+ *   BRISK      1x       92       64       4     75.0     0   1.04  29.5 37.9
+ *   ORB        2x      558      408      30     70.6    17   0.52  20.9  5.1
+ *   FAST+ORB   2x      203      176      21     51.7     8   0.58  26.6  2.9
+ *   AKAZE      2x      149      108       9     70.6     5   0.67  37.1 24.3
+ *   SIFT       2x      190      148      13    100      12   0.94  49.6 31.3
+ *   BRISK      2x      232      168      11     71.4     0   0.67  25.9 42.7
+ *
+ * On 176 x 144 px every detector starves at 1x (their borders and scales
+ * eat the image); ORB (Harris score, 5 levels of 1.25, 21 px patches) on the
+ * image doubled gives the most tiepoints and inliers within the time
+ * budget. SIFT's tiepoints are all right but few, and it costs 6x the time.
  *
  * Matching. Every keypoint of cur that has a 3D point is moved into prev
  * by the prior and projected; only prev's keypoints inside a window around
