@@ -418,18 +418,18 @@ def print_table(sc, out):
       f"rays {sc['rays_ms']:.1f} ms once per scan\n")
     w(f"  prior (bare rotation): rotation error {S['prior']['rot_err_deg']['median']:.3f} deg median, "
       f"translation {S['prior']['trans_err_mm']['median']:.1f} mm median\n")
-    w("  %-12s %15s %11s %11s %9s %17s %17s %5s %8s\n" % (
-        "method", "pair ms", "stream ms", "reg ms", "prep ms", "rot err deg", "trans err mm",
-        "fail", "cpu/wall"))
-    w("  %-12s %15s %11s %11s %9s %17s %17s\n" % (
-        "", "med / max", "median", "median", "median", "med / max", "med / max"))
+    w("  %-12s %15s %11s %11s %9s %9s %17s %17s %5s %8s\n" % (
+        "method", "pair ms", "stream ms", "reg ms", "prep ms", "pair cpu", "rot err deg",
+        "trans err mm", "fail", "cpu/wall"))
+    w("  %-12s %15s %11s %11s %9s %9s %17s %17s\n" % (
+        "", "med / max", "median", "median", "median", "ms med", "med / max", "med / max"))
     for n in METHODS:
         if n not in S:
             continue
         m = S[n]
-        w("  %-12s %7.1f / %6.1f %11.1f %11.1f %9.1f %8.3f / %6.3f %8.2f / %6.1f %2d/%-2d %8.2f\n" % (
+        w("  %-12s %7.1f / %6.1f %11.1f %11.1f %9.1f %9.1f %8.3f / %6.3f %8.2f / %6.1f %2d/%-2d %8.2f\n" % (
             n, m["pair_ms"]["median"], m["pair_ms"]["max"], m["stream_ms"]["median"],
-            m["register_ms"]["median"], m["prep_source_ms"]["median"],
+            m["register_ms"]["median"], m["prep_source_ms"]["median"], m["cpu_ms"]["median"],
             m["rot_err_deg"]["median"], m["rot_err_deg"]["max"],
             m["trans_err_mm"]["median"], m["trans_err_mm"]["max"],
             m["failures"], m["pairs"], m["cpu_per_wall"]))
@@ -526,6 +526,11 @@ def main(argv):
         print(f"bench_open3d: {e}", file=sys.stderr)
         return 1
 
+    ratios = [sc["summary"][n]["cpu_per_wall"] for sc in results for n in a.methods]
+    if ratios and min(ratios) < 0.9:
+        print(f"bench_open3d: note: cpu/wall down to {min(ratios):.2f}: the core was shared "
+              "with other work and wall times are inflated (cpu_ms is the steadier figure)",
+              file=sys.stderr)
     affinity = affinity_of()
     if affinity is not None and len(affinity) > 1:
         print(f"bench_open3d: note: not pinned to one core (cpus {affinity}); "
