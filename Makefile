@@ -191,7 +191,8 @@ check-run:
 	$(Q)$(MAKE) --no-print-directory SANITIZE=1 tests
 	$(Q)tests/run build build/san
 
-bench: deps
+bench:
+	$(Q)tools/install-deps --bench
 	$(Q)$(MAKE) --no-print-directory bench-run
 
 bench-run: tests

@@ -137,7 +137,7 @@ int main(int argc, char **argv)
 		ms_pair[np] = ms_view[np] + ms_reg[np];
 		if (rc >= 0 && (unsigned)q.method < 5)
 			methods[q.method]++;
-		flagged += rc != 0;
+		flagged += q.flagged;
 		double er = NAN, et = NAN;
 		if (truth) {
 			struct tm_pose want;
