@@ -147,8 +147,8 @@ int vis_optimize_poses(struct tm_pose *poses, int n, const struct vis_edge *edge
  * are noise) are dropped and the model refitted. Fills *out (width and
  * height too) and *rms_px (may be NULL): the RMS reprojection error [px] of
  * the pixels kept. 0, -EINVAL (fewer than 100 usable pixels, most pixels
- * not fitting one model, or a model with fx or fy <= 0: axes not OpenCV's),
- * or -EIO. */
+ * not fitting one model, an RMS error above 1 px, or fx or fy <= 0: axes
+ * not OpenCV's), or -EIO. */
 int vis_fit_intrinsics(const float *x, const float *y, const float *z, int width, int height,
 		       struct tm_intrinsics *out, double *rms_px);
 

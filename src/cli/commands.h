@@ -5,5 +5,6 @@
 #define TOFMOSAIC_CLI_COMMANDS_H
 
 int cmd_info(int argc, char **argv);
+int cmd_import(int argc, char **argv);
 
 #endif

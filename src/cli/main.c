@@ -14,6 +14,8 @@ static const struct command {
 	int (*run)(int argc, char **argv);
 } commands[] = {
 	{ "info", "SCAN_DIR", "check a scan directory (every file) and summarise it", cmd_info },
+	{ "import", "FILE...", "recorded SR4000 frames into a new scan (--from bdat|mesa-dat --out DIR)",
+	  cmd_import },
 };
 
 static void usage(FILE *out)
