@@ -57,6 +57,7 @@ struct tm_config {
 		double accel_dps2;        /* acceleration and deceleration [deg/s^2] */
 		double home_timeout_s;
 		double move_timeout_s;
+		char calibration[CFG_STR_MAX]; /* turntable calibration file (JSON), "" = none */
 	} turntable;
 	struct {
 		double time_scale;        /* >1 runs the simulated mechanics faster than real time */

@@ -163,6 +163,9 @@ const struct cfg_key cfg_keys[] = {
 	      "Acceleration and deceleration [deg/s^2]"),
 	K_DBL(turntable, home_timeout_s, "60", 1, 600, RELOAD, "Homing must finish within this [s]"),
 	K_DBL(turntable, move_timeout_s, "30", 1, 600, RELOAD, "Each move must finish within this [s]"),
+	K_STR(turntable, calibration, "", RELOAD,
+	      "Calibration from 'tofmosaic calibrate' (JSON file; empty: none, the prior is a bare turn about camera y)",
+	      NULL),
 
 	K_DBL(sim_turntable, time_scale, "1", 0.01, 1000, RESTART,
 	      "The simulated mechanics run this many times faster than real time [1]"),
