@@ -15,6 +15,8 @@ static const struct command {
 } commands[] = {
 	{ "info", "SCAN_DIR", "check a scan directory (every file) and summarise it", cmd_info },
 	{ "process", "SCAN_DIR", "register the frames: write poses.txt and registration.json", cmd_process },
+	{ "import", "FILE...", "recorded SR4000 frames into a new scan (--from bdat|mesa-dat --out DIR)",
+	  cmd_import },
 };
 
 static void usage(FILE *out)
