@@ -77,4 +77,9 @@ int scanreg_add(struct scanreg *r, const struct tm_frame *f, struct scanreg_step
  * points into r and stays valid until scanreg_free. 0 or -errno. */
 int scanreg_finish(struct scanreg *r, struct scanreg_result *out, char *err, size_t errlen);
 
+/* The parameters for one pair: base, with the gates (and so the search
+ * windows) opened up when the prior is not known (frames without a
+ * commanded angle, such as imported recordings). */
+void scanreg_pair_params(const struct vis_params *base, bool prior_known, struct vis_params *out);
+
 #endif

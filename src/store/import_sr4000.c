@@ -243,6 +243,20 @@ static uint16_t confidence_u16(double v)
 	return v > 65535.0 ? 0xffff : (uint16_t)v;
 }
 
+/* The SwissRanger software's text export writes the confidence map on its
+ * own 3-bit scale (0..7); a scan directory holds it as the camera reports
+ * it over USB, 0..0xFFFF with 0xFFFF best. A map with nothing above 7 is
+ * taken for that scale and stretched, so the same thresholds mean the same
+ * thing for imported and live frames. */
+static void rescale_text_confidence(struct imp_record *r)
+{
+	for (size_t i = 0; i < IMP_PIXELS; i++)
+		if (r->confidence[i] > 7)
+			return;
+	for (size_t i = 0; i < IMP_PIXELS; i++)
+		r->confidence[i] = (uint16_t)(r->confidence[i] * 65535u / 7u);
+}
+
 /* Reads the numbers of one line into row (of IMP_WIDTH values; want = how
  * many must be there, 0 for "at least one"). Returns how many, or -1 with
  * err set. */
@@ -408,6 +422,7 @@ int imp_parse_mesa_dat(const void *buf, size_t len, const char *name, struct imp
 		}
 	}
 	free(row);
+	rescale_text_confidence(out);
 	record_finish(out);
 	return 0;
 fail:

@@ -135,14 +135,31 @@ static void prior_between(const struct scanreg *r, int a, double angle_b, bool h
 	vis_turntable_prior(r->calib.valid ? &r->calib : NULL, r->angles[a], angle_b, out);
 }
 
-static int register_edge(struct scanreg *r, const struct vis_view *va, int a, const struct vis_view *vb, int b,
-			 const struct tm_pose *prior, struct scanreg_edge *e)
+/* Frames without a commanded angle (imported recordings) come with no real
+ * prior: "no motion" is only a starting point, so the search windows and the
+ * gates open up to what a hand-held move between two recordings may be. */
+#define UNKNOWN_PRIOR_GATE_DEG 30.0
+#define UNKNOWN_PRIOR_GATE_M 0.5
+
+void scanreg_pair_params(const struct vis_params *base, bool prior_known, struct vis_params *out)
 {
+	*out = *base;
+	if (!prior_known) {
+		out->gate_rot_deg = fmax(base->gate_rot_deg, UNKNOWN_PRIOR_GATE_DEG);
+		out->gate_trans_m = fmax(base->gate_trans_m, UNKNOWN_PRIOR_GATE_M);
+	}
+}
+
+static int register_edge(struct scanreg *r, const struct vis_view *va, int a, const struct vis_view *vb, int b,
+			 const struct tm_pose *prior, bool prior_known, struct scanreg_edge *e)
+{
+	struct vis_params p;
+	scanreg_pair_params(&r->p, prior_known, &p);
 	memset(e, 0, sizeof(*e));
 	e->from = a;
 	e->to = b;
 	e->prior = *prior;
-	e->status = vis_register(va, vb, prior, &r->p, &e->rel, &e->q);
+	e->status = vis_register(va, vb, prior, &p, &e->rel, &e->q);
 	return e->status;
 }
 
@@ -191,7 +208,7 @@ int scanreg_add(struct scanreg *r, const struct tm_frame *f, struct scanreg_step
 		struct tm_pose prior;
 		struct scanreg_edge e;
 		prior_between(r, k - 1, f->angle_deg, has, &prior);
-		int rc = register_edge(r, r->prev, k - 1, v, k, &prior, &e);
+		int rc = register_edge(r, r->prev, k - 1, v, k, &prior, has && r->has_angle[k - 1], &e);
 		if (rc < 0) {
 			snprintf(err, errlen, "registration: frame %u to %u failed: %s", f->index,
 				 r->indices[k - 1], strerror(-rc));
@@ -217,7 +234,7 @@ int scanreg_add(struct scanreg *r, const struct tm_frame *f, struct scanreg_step
 			struct tm_pose guess, inv;
 			geom_pose_inverse(&r->poses[k - 2], &inv);
 			geom_pose_compose(&inv, &r->poses[k], &guess);
-			rc = register_edge(r, r->prev2, k - 2, v, k, &guess, &e);
+			rc = register_edge(r, r->prev2, k - 2, v, k, &guess, true, &e);
 			e.used = rc == 0;
 			if (rc >= 0)
 				(void)add_edge(r, &e);
@@ -281,7 +298,7 @@ int scanreg_finish(struct scanreg *r, struct scanreg_result *out, char *err, siz
 		struct tm_pose prior;
 		struct scanreg_edge e;
 		prior_between(r, n - 1, r->angles[0] + 360.0, true, &prior);
-		int rc = register_edge(r, r->prev, n - 1, r->first, 0, &prior, &e);
+		int rc = register_edge(r, r->prev, n - 1, r->first, 0, &prior, true, &e);
 		if (rc < 0) {
 			snprintf(err, errlen, "registration: loop closure failed: %s", strerror(-rc));
 			return rc;

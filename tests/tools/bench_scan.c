@@ -107,7 +107,8 @@ int main(int argc, char **argv)
 	if (js)
 		fprintf(js, "{\n  \"scan\": \"%s\",\n  \"pairs\": [", dir);
 	printf("%s: %d frames%s\n", dir, n, truth ? ", ground truth" : ", no ground truth");
-	printf("  pair       method     tiepts inliers  rot err   trans err   view ms  reg ms  pair ms\n");
+	printf(truth ? "  pair       method     tiepts inliers  rot err   trans err   view ms  reg ms  pair ms\n"
+		     : "  pair       method     tiepts inliers  rotation  translation view ms  reg ms  pair ms\n");
 	struct vis_view *prev = NULL;
 	int64_t t0 = clock_mono_us();
 	prev = vis_view_new(&s->intr, frames[0], &params, err, sizeof(err));
@@ -126,11 +127,14 @@ int main(int argc, char **argv)
 		}
 		struct tm_pose prior, est;
 		struct vis_quality q;
-		if (frames[k]->has_angle && frames[k - 1]->has_angle)
+		struct vis_params pp;
+		bool known = frames[k]->has_angle && frames[k - 1]->has_angle;
+		if (known)
 			vis_turntable_prior(NULL, frames[k - 1]->angle_deg, frames[k]->angle_deg, &prior);
 		else
 			geom_pose_identity(&prior);
-		int rc = vis_register(prev, cur, &prior, &params, &est, &q);
+		scanreg_pair_params(&params, known, &pp);
+		int rc = vis_register(prev, cur, &prior, &pp, &est, &q);
 		int64_t t2 = clock_mono_us();
 		ms_view[np] = (double)(t1 - t0) / 1000.0;
 		ms_reg[np] = (double)(t2 - t1) / 1000.0;
@@ -144,6 +148,13 @@ int main(int argc, char **argv)
 			relative(&gt[k - 1].pose, &gt[k].pose, &want);
 			er = TM_RAD2DEG(geom_rotation_angle_between(&want, &est));
 			et = geom_translation_between(&want, &est) * 1000.0;
+		}
+		if (!truth) {
+			/* no truth: show the motion found instead (what real-data checks read) */
+			struct tm_pose id;
+			geom_pose_identity(&id);
+			er = TM_RAD2DEG(geom_rotation_angle_between(&id, &est));
+			et = sqrt(est.t[0] * est.t[0] + est.t[1] * est.t[1] + est.t[2] * est.t[2]) * 1000.0;
 		}
 		err_rot[np] = er;
 		err_tr[np] = et;
