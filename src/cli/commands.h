@@ -6,5 +6,6 @@
 
 int cmd_info(int argc, char **argv);
 int cmd_import(int argc, char **argv);
+int cmd_calibrate(int argc, char **argv);
 
 #endif

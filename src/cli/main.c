@@ -1,5 +1,5 @@
 /* main.c - tofmosaic, the command-line tool. Subcommands are a table;
- * later issues add scan, process, import, calibrate, ... as rows.
+ * later issues add scan, process, ... as rows.
  *
  * Exit codes: 0 done, 1 the work failed (e.g. a damaged scan), 2 usage. */
 #include <errno.h>
@@ -16,6 +16,8 @@ static const struct command {
 	{ "info", "SCAN_DIR", "check a scan directory (every file) and summarise it", cmd_info },
 	{ "import", "FILE...", "recorded SR4000 frames into a new scan (--from bdat|mesa-dat --out DIR)",
 	  cmd_import },
+	{ "calibrate", "SCAN_DIR", "fit the turntable axis to a processed scan's poses (--out FILE, --in-scan)",
+	  cmd_calibrate },
 };
 
 static void usage(FILE *out)
