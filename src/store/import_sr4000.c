@@ -258,19 +258,17 @@ static int numbers(struct text *t, const char *ls, const char *le, double *row, 
 		const char *e = s;
 		while (e < le && !is_blank(*e))
 			e++;
-		char tok[64], q[64];
+		char tok[64], *end = NULL;
 		size_t len = (size_t)(e - s);
-		quote(s, len, q, sizeof(q));
-		if (len >= sizeof(tok)) {
-			store_seterr(t->err, t->errlen, "%s:%d: column %d: \"%s\" is not a number", t->name,
-				     t->line, n + 1, q);
-			return -1;
+		double v = 0;
+		if (len < sizeof(tok)) {
+			memcpy(tok, s, len);
+			tok[len] = '\0';
+			v = strtod(tok, &end);
 		}
-		memcpy(tok, s, len);
-		tok[len] = '\0';
-		char *end;
-		double v = strtod(tok, &end);
-		if (end != tok + len || len == 0) {
+		if (!end || end != tok + len) {
+			char q[64];
+			quote(s, len, q, sizeof(q));
 			store_seterr(t->err, t->errlen, "%s:%d: column %d: \"%s\" is not a number", t->name,
 				     t->line, n + 1, q);
 			return -1;

@@ -153,7 +153,7 @@ bool levenberg_marquardt(const std::vector<Obs> &obs, Params *P)
 int fit(const float *x, const float *y, const float *z, int width, int height, struct tm_intrinsics *out,
 	double *rms_px)
 {
-	if (!x || !y || !z || !out || width < 1 || height < 1 || width > 65536 || height > 65536)
+	if (!x || !y || !z || !out || width < 1 || height < 1 || width > 4096 || height > 4096)
 		return -EINVAL;
 	std::vector<Obs> all;
 	all.reserve((size_t)width * height);

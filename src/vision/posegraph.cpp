@@ -1,7 +1,9 @@
 /* posegraph.cpp - the global poses of a scan from its pairwise edges.
  *
  * A full turn is 24-36 poses with k->k+1, k->k+2 and last->first edges: a
- * few hundred unknowns, so the normal equations are solved densely.
+ * few hundred unknowns in a banded system with one loop. The normal
+ * equations are solved with Eigen's sparse Cholesky (LDL^T, AMD ordering),
+ * so that a 1-degree scan of 360 poses costs no more than its edges do.
  *
  * Unknowns: poses 1..n-1, each perturbed on the right, R <- R Exp(phi),
  * t <- t + R rho (first order the same as SE(3)'s right perturbation).
@@ -17,12 +19,14 @@
  * Levenberg-Marquardt (diagonal damping) on the sum of weighted squares;
  * a chain with one loop spreads the loop's misfit over every edge in
  * proportion to their weights, which is what DESIGN.md asks of a full turn. */
+#include <algorithm>
 #include <cerrno>
 #include <cmath>
 #include <vector>
 
-#include <Eigen/Cholesky>
 #include <Eigen/Core>
+#include <Eigen/SparseCholesky>
+#include <Eigen/SparseCore>
 
 #include "tofmosaic/vision.h"
 #include "vision/lie.h"
@@ -100,9 +104,13 @@ int col(int k)
 	return k == 0 ? -1 : 6 * (k - 1);
 }
 
-void build(const std::vector<Pose> &T, const std::vector<Edge> &E, Eigen::MatrixXd *H, Eigen::VectorXd *g)
+using Sparse = Eigen::SparseMatrix<double>;
+
+/* H = J^T W J (sparse: one 6x6 block per pose and per edge) and g = J^T W r. */
+void build(const std::vector<Pose> &T, const std::vector<Edge> &E, int dim, Sparse *H, Eigen::VectorXd *g)
 {
-	H->setZero();
+	std::vector<Eigen::Triplet<double>> trip;
+	trip.reserve(E.size() * 4 * 36);
 	g->setZero();
 	for (const Edge &e : E) {
 		Eigen::Matrix<double, 6, 1> r;
@@ -126,11 +134,19 @@ void build(const std::vector<Pose> &T, const std::vector<Edge> &E, Eigen::Matrix
 				continue;
 			Eigen::Matrix<double, 6, 6> JtW = J[a]->transpose() * w.asDiagonal();
 			g->segment<6>(c[a]) += JtW * r;
-			for (int b = 0; b < 2; b++)
-				if (c[b] >= 0)
-					H->block<6, 6>(c[a], c[b]) += JtW * *J[b];
+			for (int b = 0; b < 2; b++) {
+				if (c[b] < 0)
+					continue;
+				Eigen::Matrix<double, 6, 6> blk = JtW * *J[b];
+				for (int u = 0; u < 6; u++)
+					for (int v = 0; v < 6; v++)
+						trip.emplace_back(c[a] + u, c[b] + v, blk(u, v));
+			}
 		}
 	}
+	/* every pose is on an edge (connected()), so every diagonal entry exists */
+	H->resize(dim, dim);
+	H->setFromTriplets(trip.begin(), trip.end());
 }
 
 std::vector<Pose> step(const std::vector<Pose> &T, const Eigen::VectorXd &dx)
@@ -179,18 +195,23 @@ int optimize(struct tm_pose *poses, int n, const struct vis_edge *edges, int ned
 	if (n > 1) {
 		const int dim = 6 * (n - 1);
 		const int max_iter = 100;
-		Eigen::MatrixXd H(dim, dim);
+		Sparse H;
 		Eigen::VectorXd g(dim);
+		Eigen::SimplicialLDLT<Sparse> ldlt;
 		double c = cost(T, E), lambda = 1e-6;
 		while (iterations < max_iter) {
 			iterations++;
-			build(T, E, &H, &g);
+			build(T, E, dim, &H, &g);
+			if (iterations == 1)
+				ldlt.analyzePattern(H); /* the pattern is the graph's: it never changes */
+			Eigen::VectorXd diag = H.diagonal();
 			bool accepted = false;
 			double dxmax = 0;
 			for (int tries = 0; tries < 20 && !accepted; tries++) {
-				Eigen::MatrixXd Hd = H;
-				Hd.diagonal() += lambda * H.diagonal().cwiseMax(1e-12);
-				Eigen::LDLT<Eigen::MatrixXd> ldlt(Hd);
+				Sparse Hd = H;
+				for (int k = 0; k < dim; k++)
+					Hd.coeffRef(k, k) += lambda * std::max(diag[k], 1e-12);
+				ldlt.factorize(Hd);
 				if (ldlt.info() != Eigen::Success)
 					return -EIO;
 				Eigen::VectorXd dx = ldlt.solve(-g);
