@@ -1,5 +1,5 @@
 /* main.c - tofmosaic, the command-line tool. Subcommands are a table;
- * later issues add scan, process, import, calibrate, ... as rows.
+ * later issues add scan, process, ... as rows.
  *
  * Exit codes: 0 done, 1 the work failed (e.g. a damaged scan), 2 usage. */
 #include <errno.h>
@@ -17,6 +17,8 @@ static const struct command {
 	{ "process", "SCAN_DIR", "register the frames: write poses.txt and registration.json", cmd_process },
 	{ "import", "FILE...", "recorded SR4000 frames into a new scan (--from bdat|mesa-dat --out DIR)",
 	  cmd_import },
+	{ "calibrate", "SCAN_DIR", "fit the turntable axis to a processed scan's poses (--out FILE, --in-scan)",
+	  cmd_calibrate },
 };
 
 static void usage(FILE *out)
