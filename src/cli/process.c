@@ -9,6 +9,7 @@
 #include <string.h>
 
 #include "cli/commands.h"
+#include "tofmosaic/calib.h"
 #include "tofmosaic/geom.h"
 #include "tofmosaic/registration.h"
 #include "tofmosaic/scanreg.h"
@@ -16,10 +17,13 @@
 
 static void usage(FILE *out)
 {
-	fprintf(out, "usage: tofmosaic process [--rigid] [--quiet] SCAN_DIR\n"
+	fprintf(out, "usage: tofmosaic process [--rigid] [--calibration FILE] [--quiet] SCAN_DIR\n"
 		     "  registers the frames of SCAN_DIR, writes SCAN_DIR/poses.txt and\n"
 		     "  SCAN_DIR/registration.json\n"
-		     "  --rigid   fix the scale to 1 (a 6-parameter rigid transform)\n");
+		     "  --rigid              fix the scale to 1 (a 6-parameter rigid transform)\n"
+		     "  --calibration FILE   the turntable calibration for the priors (tofmosaic\n"
+		     "                       calibrate); default: the scan's own \"turntable\" in\n"
+		     "                       scan.json, else the axis estimated from the scan\n");
 }
 
 int cmd_process(int argc, char **argv)
@@ -27,17 +31,20 @@ int cmd_process(int argc, char **argv)
 	static const struct option opts[] = {
 		{ "rigid", no_argument, NULL, 'r' },
 		{ "quiet", no_argument, NULL, 'q' },
+		{ "calibration", required_argument, NULL, 'c' },
 		{ "help", no_argument, NULL, 'h' },
 		{ NULL, 0, NULL, 0 },
 	};
 	struct vis_params params;
 	vis_params_default(&params);
 	bool quiet = false;
+	const char *calib_path = NULL;
 	int opt;
 	optind = 1;
-	while ((opt = getopt_long(argc, argv, "rqh", opts, NULL)) != -1) {
+	while ((opt = getopt_long(argc, argv, "rqc:h", opts, NULL)) != -1) {
 		switch (opt) {
 		case 'r': params.rigid = true; break;
+		case 'c': calib_path = optarg; break;
 		case 'q': quiet = true; break;
 		case 'h': usage(stdout); return 0;
 		default: usage(stderr); return 2;
@@ -59,8 +66,15 @@ int cmd_process(int argc, char **argv)
 		snprintf(err, sizeof(err), "%s: the scan has no frames", dir);
 		goto fail;
 	}
+	struct vis_turntable calib = { .valid = false };
+	if (calib_path) {
+		if (calib_load(calib_path, &calib, err, sizeof(err)) < 0)
+			goto fail;
+	} else if (calib_load_scan(s->dir, &calib, err, sizeof(err)) < 0) {
+		goto fail;
+	}
 	f = tm_frame_new(s->intr.width, s->intr.height, true);
-	reg = scanreg_new(&s->intr, &params, NULL, err, sizeof(err));
+	reg = scanreg_new(&s->intr, &params, calib.valid ? &calib : NULL, err, sizeof(err));
 	if (!f || !reg)
 		goto fail;
 	int skipped = 0;

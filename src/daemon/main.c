@@ -16,6 +16,7 @@
 
 #include "daemon/scan.h"
 #include "tofmosaic/bus.h"
+#include "tofmosaic/calib.h"
 #include "tofmosaic/camera.h"
 #include "tofmosaic/config.h"
 #include "tofmosaic/log.h"
@@ -37,8 +38,11 @@ struct daemon {
 	struct tt *tt;
 	struct bus *bus;
 	struct scan_ctl *scan;
+	struct vis_turntable calib;   /* [turntable] calibration, valid false when none */
 	sd_event_source *status_timer, *bus_io;
 };
+
+static int load_calibration(struct daemon *d);
 
 static void usage(FILE *out)
 {
@@ -133,11 +137,35 @@ static int on_hup(sd_event_source *s, const struct signalfd_siginfo *si, void *u
 		log_err("config: reload refused, keeping the running one: %s%s", err,
 			nerr > 1 ? " (and more errors)" : "");
 	} else {
+		struct vis_turntable old = d->calib;
 		cfg_apply_reload(&d->cfg, &next, warn_restart, NULL);
 		(void)log_set_level_name(d->cfg.daemon.log_level);
+		if (load_calibration(d) < 0) {
+			d->calib = old;
+			log_warn("config: keeping the previous turntable calibration");
+		}
 		log_info("config: reloaded %s", d->config_path ? d->config_path : "(defaults)");
 	}
 	(void)sd_notify(0, "READY=1");
+	return 0;
+}
+
+/* The turntable calibration the registration priors use, if the config
+ * names one. A named file that cannot be read is an error: the operator
+ * asked for it. */
+static int load_calibration(struct daemon *d)
+{
+	char err[512];
+	struct vis_turntable c = { .valid = false };
+	if (d->cfg.turntable.calibration[0] &&
+	    calib_load(d->cfg.turntable.calibration, &c, err, sizeof(err)) < 0) {
+		log_err("turntable calibration: %s", err);
+		return -EINVAL;
+	}
+	if (c.valid)
+		log_info("turntable calibration %s: axis tilt %.3f°, lever arm %.1f mm", d->cfg.turntable.calibration,
+			 calib_tilt_deg(&c), calib_lever_m(&c) * 1000.0);
+	d->calib = c;
 	return 0;
 }
 
@@ -161,6 +189,8 @@ static int setup(struct daemon *d)
 	(void)sd_event_add_signal(d->ev, NULL, SIGINT, on_stop_signal, d);
 	(void)sd_event_add_signal(d->ev, NULL, SIGHUP, on_hup, d);
 
+	if ((rc = load_calibration(d)) < 0)
+		return rc;
 	if (any_sim && !(d->rig = sim_rig_new())) {
 		log_err("sim: %s", strerror(errno));
 		return -errno;
@@ -185,7 +215,7 @@ static int setup(struct daemon *d)
 		return rc;
 	}
 	struct scan_parts parts = { .cfg = &d->cfg, .cam = d->cam, .tt = d->tt, .bus = d->bus,
-				    .register_frames = true };
+				    .register_frames = true, .calib = &d->calib };
 	if (!(d->scan = scanctl_new(d->ev, &parts, on_scan_done, d))) {
 		log_err("scan: %s", strerror(errno));
 		return -errno;

@@ -173,7 +173,7 @@ static void test_other_types_round_trip(void **state)
 {
 	uint8_t buf[4096];
 	uint8_t mac[32];
-	char sender[] = "test", proj[] = "spherical", sid[] = "s";
+	char sender[] = "test", proj[] = "spherical", sid[] = "s", note[] = "";
 	memset(mac, 0xab, sizeof(mac));
 	tofmosaic_command_t c = { .utime = 1, .seq = 9, .nonce = -5, .sender = sender,
 				  .command = TOFMOSAIC_COMMAND_T_START, .stops = 24, .step_deg = 15,
@@ -196,7 +196,7 @@ static void test_other_types_round_trip(void **state)
 	tofmosaic_pose_t p = { .utime = 2, .scan_id = sid, .index = 3, .reference_index = 2,
 			       .local_q = { 0, 0, 0, 1 }, .global_q = { 0, 0.0871557, 0, 0.9961947 },
 			       .method = TOFMOSAIC_POSE_T_METHOD_DENSE, .tiepoints = 120, .inliers = 98,
-			       .residual_rms_m = 0.004, .scale = 1.0002 };
+			       .residual_rms_m = 0.004, .scale = 1.0002, .note = note };
 	n = tofmosaic_pose_t_encode(buf, 0, sizeof(buf), &p);
 	assert_true(n > 0);
 	tofmosaic_pose_t p2;
