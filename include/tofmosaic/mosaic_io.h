@@ -1,0 +1,75 @@
+/* mosaic_io.h - the mosaic in the scan directory (DESIGN.md), the store's
+ * half of the mosaic (the computation is mosaic.h's):
+ *
+ *   DIR/mosaic/depth.png      16-bit grey, range [mm] from the mosaic centre
+ *                             along each pixel's ray (mosaic.h), 0 = empty
+ *   DIR/mosaic/amplitude.png  16-bit grey, the fused amplitude (falloff and
+ *                             exposure compensated, clamped to 65535), 0 = empty
+ *   DIR/mosaic/preview.png    8-bit colour: the range colour-mapped, with a
+ *                             legend, for people
+ *   DIR/mosaic/cloud.ply      binary little-endian PLY, one vertex per valid
+ *                             pixel in row order: float x, y, z [m, reference
+ *                             frame], float amplitude, ushort u, v (its pixel)
+ *   DIR/mosaic.json           "format": "tofmosaic-mosaic", "version": 1,
+ *                             the geometry (projection, width, height,
+ *                             full_turn, centre, axis, forward, u0, du, v0,
+ *                             dv: see mosaic.h), axis_source, pixel_deg,
+ *                             the pose file, frames_used [indices],
+ *                             frames_left_out [{index, reason}], gains,
+ *                             valid_pixels, the files
+ *
+ * Each file is written atomically (store_write_atomic), mosaic.json last:
+ * a mosaic.json names files that are all there. */
+#ifndef TOFMOSAIC_MOSAIC_IO_H
+#define TOFMOSAIC_MOSAIC_IO_H
+
+#include <stdbool.h>
+#include <stddef.h>
+#include <stdint.h>
+
+#include "tofmosaic/mosaic.h"
+
+#define MOSAIC_FORMAT "tofmosaic-mosaic"
+#define MOSAIC_VERSION 1
+
+struct mosaic_save_info {
+	const char *scan_id;      /* for the preview's title; may be NULL */
+	const char *poses;        /* the pose file, as mosaic.json names it; may be NULL */
+	bool do_fsync;
+};
+
+/* Writes the five files of m into DIR (which must exist; DIR/mosaic is
+ * created). 0 or -errno with "FILE: why" in err. */
+int mosaic_save(const char *dir, const struct mosaic *m, const struct mosaic_save_info *info,
+		char *err, size_t errlen);
+
+/* Reads DIR/mosaic.json into g, checking every field (a geometry that
+ * mosaic_pixel_ray() refuses is refused here). 0 or -errno with
+ * "FILE: what is wrong" in err. */
+int mosaic_load_geom(const char *dir, struct mosaic_geom *g, char *err, size_t errlen);
+
+/* Reads DIR/mosaic/depth.png, which must be g's size, into mm
+ * (g->width * g->height). 0 or -errno with "FILE: why" in err. */
+int mosaic_load_range(const char *dir, const struct mosaic_geom *g, uint16_t *mm, char *err, size_t errlen);
+
+/* What scan_mosaic() did. */
+struct scan_mosaic_result {
+	char preview[1100];       /* path of preview.png */
+	int width, height;
+	int frames, frames_used;
+	int poses_unmatched;      /* lines of the pose file that name no frame */
+	double build_ms;          /* mosaic_build alone */
+	double total_ms;          /* loading, building, writing */
+};
+
+/* The one entry point that `tofmosaic mosaic`, `tofmosaic process` and the
+ * daemon's worker call: opens the scan in DIR, loads every frame, reads the
+ * poses (TUM; poses_path NULL = DIR/poses.txt; a line belongs to the frame
+ * whose utime is its timestamp, within 0.5 ms; frames without a line are
+ * left out), builds the mosaic with p and writes it (mosaic_save).
+ * keep: if not NULL, *keep gets the mosaic (free with mosaic_free), e.g. to
+ * publish it. 0 or -errno with a sentence in err. */
+int scan_mosaic(const char *dir, const char *poses_path, const struct mosaic_params *p, bool do_fsync,
+		struct mosaic **keep, struct scan_mosaic_result *res, char *err, size_t errlen);
+
+#endif

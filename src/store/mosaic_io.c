@@ -1,0 +1,484 @@
+/* mosaic_io.c - the mosaic's files in the scan directory (mosaic_io.h) and
+ * the one entry point that loads a scan, builds its mosaic and writes it. */
+#include <errno.h>
+#include <jansson.h>
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/stat.h>
+#include <time.h>
+
+#include "store/mosaic_private.h"
+#include "store/store_private.h"
+#include "tofmosaic/mosaic_io.h"
+#include "tofmosaic/store.h"
+
+#define POSE_MATCH_S 5e-4   /* a TUM timestamp within this of a frame's utime is that frame's */
+
+static double ms_now(void)
+{
+	struct timespec ts;
+	clock_gettime(CLOCK_MONOTONIC, &ts);
+	return (double)ts.tv_sec * 1e3 + (double)ts.tv_nsec * 1e-6;
+}
+
+static bool put(json_t *obj, const char *key, json_t *v)
+{
+	return v && json_object_set_new(obj, key, v) == 0;
+}
+
+static json_t *vec3(const double v[3])
+{
+	return json_pack("[fff]", v[0], v[1], v[2]);
+}
+
+static uint16_t to_u16(double v)
+{
+	if (!(v > 0))
+		return 0;
+	return v >= 65535.0 ? 65535 : (uint16_t)lround(v);
+}
+
+static int write_file(const char *dir, const char *rel, const void *data, size_t len, bool do_fsync,
+		      char *err, size_t errlen)
+{
+	char path[1400];
+	snprintf(path, sizeof(path), "%s/%s", dir, rel);
+	int r = store_write_atomic(path, data, len, do_fsync);
+	if (r < 0)
+		store_seterr(err, errlen, "%s: %s", path, strerror(-r));
+	return r;
+}
+
+static int write_png16(const char *dir, const char *rel, const uint16_t *px, int w, int h, bool do_fsync,
+		       char *err, size_t errlen)
+{
+	void *buf = NULL;
+	size_t len = 0;
+	int r = png16_encode(px, w, h, &buf, &len);
+	if (r < 0) {
+		store_seterr(err, errlen, "%s/%s: cannot encode: %s", dir, rel, strerror(-r));
+		return r;
+	}
+	r = write_file(dir, rel, buf, len, do_fsync, err, errlen);
+	free(buf);
+	return r;
+}
+
+/* Little-endian on every host. */
+static void put_f32(unsigned char *p, float f)
+{
+	uint32_t u;
+	memcpy(&u, &f, 4);
+	p[0] = (unsigned char)u;
+	p[1] = (unsigned char)(u >> 8);
+	p[2] = (unsigned char)(u >> 16);
+	p[3] = (unsigned char)(u >> 24);
+}
+
+static void put_u16(unsigned char *p, unsigned v)
+{
+	p[0] = (unsigned char)v;
+	p[1] = (unsigned char)(v >> 8);
+}
+
+#define PLY_VERTEX 20   /* 4 floats + 2 ushorts */
+
+static int write_ply(const char *dir, const struct mosaic *m, bool do_fsync, char *err, size_t errlen)
+{
+	const struct mosaic_geom *g = &m->g;
+	size_t np = (size_t)g->width * (size_t)g->height, n = 0;
+	for (size_t i = 0; i < np; i++)
+		n += m->range[i] > 0;
+	char head[512];
+	int hl = snprintf(head, sizeof(head),
+			  "ply\nformat binary_little_endian 1.0\n"
+			  "comment tofmosaic %s mosaic, reference frame (frame 0's camera: x right, y down, "
+			  "z forward), metres\n"
+			  "element vertex %zu\nproperty float x\nproperty float y\nproperty float z\n"
+			  "property float amplitude\nproperty ushort u\nproperty ushort v\nend_header\n",
+			  mosaic_projection_name(g->projection), n);
+	size_t len = (size_t)hl + n * PLY_VERTEX;
+	unsigned char *buf = malloc(len);
+	if (!buf) {
+		store_seterr(err, errlen, "%s/mosaic/cloud.ply: out of memory", dir);
+		return -ENOMEM;
+	}
+	memcpy(buf, head, (size_t)hl);
+	unsigned char *p = buf + hl;
+	for (int v = 0; v < g->height; v++)
+		for (int u = 0; u < g->width; u++) {
+			size_t i = (size_t)v * (size_t)g->width + (size_t)u;
+			if (!(m->range[i] > 0))
+				continue;
+			double q[3];
+			if (mosaic_pixel_point(g, u, v, m->range[i], q) < 0) {
+				free(buf);
+				store_seterr(err, errlen, "%s/mosaic/cloud.ply: the mosaic's geometry is broken", dir);
+				return -EINVAL;
+			}
+			put_f32(p, (float)q[0]);
+			put_f32(p + 4, (float)q[1]);
+			put_f32(p + 8, (float)q[2]);
+			put_f32(p + 12, m->amplitude[i]);
+			put_u16(p + 16, (unsigned)u);
+			put_u16(p + 18, (unsigned)v);
+			p += PLY_VERTEX;
+		}
+	int r = write_file(dir, "mosaic/cloud.ply", buf, len, do_fsync, err, errlen);
+	free(buf);
+	return r;
+}
+
+static json_t *mosaic_json(const struct mosaic *m, const struct mosaic_save_info *info)
+{
+	const struct mosaic_geom *g = &m->g;
+	json_t *root = json_object(), *used = json_array(), *out = json_array(), *gains = json_array();
+	json_t *files = json_pack("{ssssssss}", "depth", "mosaic/depth.png", "amplitude", "mosaic/amplitude.png",
+				  "preview", "mosaic/preview.png", "cloud", "mosaic/cloud.ply");
+	bool ok = root && used && out && gains && files;
+	for (int i = 0; ok && i < m->nframes; i++) {
+		const struct mosaic_frame_report *f = &m->frames[i];
+		if (f->status == MOSAIC_FRAME_USED) {
+			ok = json_array_append_new(used, json_integer(f->index)) == 0 &&
+			     json_array_append_new(gains, json_real(f->gain)) == 0;
+		} else {
+			ok = json_array_append_new(out, json_pack("{sIss}", "index", (json_int_t)f->index, "reason",
+								  mosaic_frame_status_name(f->status))) == 0;
+		}
+	}
+	ok = ok && put(root, "format", json_string(MOSAIC_FORMAT)) &&
+	     put(root, "version", json_integer(MOSAIC_VERSION)) &&
+	     put(root, "projection", json_string(mosaic_projection_name(g->projection))) &&
+	     put(root, "width", json_integer(g->width)) && put(root, "height", json_integer(g->height)) &&
+	     put(root, "full_turn", json_boolean(g->full_turn)) && put(root, "centre", vec3(g->centre)) &&
+	     put(root, "axis", vec3(g->axis)) && put(root, "forward", vec3(g->forward)) &&
+	     put(root, "u0", json_real(g->u0)) && put(root, "du", json_real(g->du)) &&
+	     put(root, "v0", json_real(g->v0)) && put(root, "dv", json_real(g->dv)) &&
+	     put(root, "pixel_deg", json_real(m->pixel_rad * 57.29577951308232)) &&
+	     put(root, "range_unit", json_string("mm from centre along the pixel's ray, 0 = empty")) &&
+	     put(root, "axis_source", json_string(mosaic_axis_source_name(m->axis_source))) &&
+	     put(root, "axis_fit_rms_m", json_real(m->axis_fit_rms_m)) &&
+	     put(root, "poses", json_string(info && info->poses ? info->poses : "")) &&
+	     put(root, "frames_used", json_incref(used)) && put(root, "frames_left_out", json_incref(out)) &&
+	     put(root, "gains", json_incref(gains)) && put(root, "valid_pixels", json_integer(m->valid)) &&
+	     put(root, "files", json_incref(files));
+	json_decref(used);
+	json_decref(out);
+	json_decref(gains);
+	json_decref(files);
+	if (!ok) {
+		json_decref(root);
+		return NULL;
+	}
+	return root;
+}
+
+int mosaic_save(const char *dir, const struct mosaic *m, const struct mosaic_save_info *info, char *err,
+		size_t errlen)
+{
+	if (!dir || !m || !m->range || !m->amplitude || m->g.width < 1 || m->g.height < 1) {
+		store_seterr(err, errlen, "mosaic: nothing to save");
+		return -EINVAL;
+	}
+	if (strlen(dir) > 1000) {
+		store_seterr(err, errlen, "%.64s...: directory name too long", dir);
+		return -ENAMETOOLONG;
+	}
+	bool do_fsync = info ? info->do_fsync : true;
+	char sub[1100];
+	snprintf(sub, sizeof(sub), "%s/mosaic", dir);
+	if (mkdir(sub, 0755) < 0 && errno != EEXIST) {
+		int e = errno;
+		store_seterr(err, errlen, "%s: %s", sub, strerror(e));
+		return -e;
+	}
+	store_clean_temporaries(sub);
+	const struct mosaic_geom *g = &m->g;
+	size_t np = (size_t)g->width * (size_t)g->height;
+	uint16_t *px = malloc(np * sizeof(uint16_t));
+	if (!px) {
+		store_seterr(err, errlen, "%s: out of memory", sub);
+		return -ENOMEM;
+	}
+	for (size_t i = 0; i < np; i++) {
+		uint16_t mm = to_u16(m->range[i] * 1000.0);
+		px[i] = m->range[i] > 0 && mm == 0 ? 1 : mm;   /* a range under 0.5 mm is still a range */
+	}
+	int r = write_png16(dir, "mosaic/depth.png", px, g->width, g->height, do_fsync, err, errlen);
+	for (size_t i = 0; r == 0 && i < np; i++)
+		px[i] = m->range[i] > 0 ? to_u16(m->amplitude[i]) : 0;
+	if (r == 0)
+		r = write_png16(dir, "mosaic/amplitude.png", px, g->width, g->height, do_fsync, err, errlen);
+	free(px);
+	if (r == 0) {
+		void *png = NULL;
+		size_t len = 0;
+		char title[256];
+		snprintf(title, sizeof(title), "%s%s%s %dx%d, %d of %d frames, %.3f deg/px",
+			 info && info->scan_id ? info->scan_id : "", info && info->scan_id ? "  " : "",
+			 mosaic_projection_name(g->projection), g->width, g->height, m->frames_used, m->nframes,
+			 m->pixel_rad * 57.29577951308232);
+		r = mosaic_preview_png(m, title, &png, &len);
+		if (r < 0)
+			store_seterr(err, errlen, "%s/preview.png: cannot render: %s", sub, strerror(-r));
+		else
+			r = write_file(dir, "mosaic/preview.png", png, len, do_fsync, err, errlen);
+		free(png);
+	}
+	if (r == 0)
+		r = write_ply(dir, m, do_fsync, err, errlen);
+	if (r < 0)
+		return r;
+	json_t *root = mosaic_json(m, info);
+	char *text = root ? json_dumps(root, JSON_INDENT(2) | JSON_REAL_PRECISION(17)) : NULL;
+	json_decref(root);
+	if (!text) {
+		store_seterr(err, errlen, "%s/mosaic.json: out of memory", dir);
+		return -ENOMEM;
+	}
+	size_t len = strlen(text);
+	char *full = realloc(text, len + 2);
+	if (!full) {
+		free(text);
+		store_seterr(err, errlen, "%s/mosaic.json: out of memory", dir);
+		return -ENOMEM;
+	}
+	full[len++] = '\n';
+	full[len] = '\0';
+	r = write_file(dir, "mosaic.json", full, len, do_fsync, err, errlen);
+	free(full);
+	return r;
+}
+
+/* --- reading ------------------------------------------------------------- */
+
+static int get_num(json_t *root, const char *key, double *out, const char *path, char *err, size_t errlen)
+{
+	json_t *v = json_object_get(root, key);
+	if (!v || !json_is_number(v) || !isfinite(json_number_value(v))) {
+		store_seterr(err, errlen, "%s: %s: %s", path, key, v ? "expected a finite number" : "missing");
+		return -EINVAL;
+	}
+	*out = json_number_value(v);
+	return 0;
+}
+
+static int get_vec(json_t *root, const char *key, double out[3], const char *path, char *err, size_t errlen)
+{
+	json_t *v = json_object_get(root, key);
+	if (!v || !json_is_array(v) || json_array_size(v) != 3) {
+		store_seterr(err, errlen, "%s: %s: %s", path, key, v ? "expected 3 numbers" : "missing");
+		return -EINVAL;
+	}
+	for (size_t k = 0; k < 3; k++) {
+		json_t *x = json_array_get(v, k);
+		if (!json_is_number(x) || !isfinite(json_number_value(x))) {
+			store_seterr(err, errlen, "%s: %s[%zu]: expected a finite number", path, key, k);
+			return -EINVAL;
+		}
+		out[k] = json_number_value(x);
+	}
+	return 0;
+}
+
+int mosaic_load_geom(const char *dir, struct mosaic_geom *g, char *err, size_t errlen)
+{
+	char path[1100];
+	if (!dir || strlen(dir) > 1000) {
+		store_seterr(err, errlen, "mosaic: bad directory name");
+		return -EINVAL;
+	}
+	snprintf(path, sizeof(path), "%s/mosaic.json", dir);
+	char *text = NULL;
+	size_t len = 0;
+	int r = store_read_file(path, STORE_MAX_FILE, &text, &len);
+	if (r < 0) {
+		store_seterr(err, errlen, "%s: %s", path, r == -EFBIG ? "too large, refused as damaged" : strerror(-r));
+		return r;
+	}
+	json_error_t jerr;
+	json_t *root = json_loadb(text, len, JSON_REJECT_DUPLICATES, &jerr);
+	free(text);
+	if (!root || !json_is_object(root)) {
+		store_seterr(err, errlen, "%s:%d: %s", path, root ? 1 : jerr.line, root ? "not an object" : jerr.text);
+		json_decref(root);
+		return -EINVAL;
+	}
+	memset(g, 0, sizeof(*g));
+	r = -EINVAL;
+	json_t *fmt = json_object_get(root, "format"), *ver = json_object_get(root, "version");
+	json_t *proj = json_object_get(root, "projection"), *w = json_object_get(root, "width");
+	json_t *h = json_object_get(root, "height"), *full = json_object_get(root, "full_turn");
+	if (!json_is_string(fmt) || strcmp(json_string_value(fmt), MOSAIC_FORMAT) != 0)
+		store_seterr(err, errlen, "%s: format: expected \"%s\"", path, MOSAIC_FORMAT);
+	else if (!json_is_integer(ver) || json_integer_value(ver) != MOSAIC_VERSION)
+		store_seterr(err, errlen, "%s: version: expected %d", path, MOSAIC_VERSION);
+	else if (!json_is_string(proj) || mosaic_projection_parse(json_string_value(proj), &g->projection) < 0)
+		store_seterr(err, errlen, "%s: projection: expected cylindrical, spherical or planar", path);
+	else if (!json_is_integer(w) || json_integer_value(w) < 1 || json_integer_value(w) > STORE_MAX_SIDE)
+		store_seterr(err, errlen, "%s: width: expected an integer 1..%d", path, STORE_MAX_SIDE);
+	else if (!json_is_integer(h) || json_integer_value(h) < 1 || json_integer_value(h) > STORE_MAX_SIDE)
+		store_seterr(err, errlen, "%s: height: expected an integer 1..%d", path, STORE_MAX_SIDE);
+	else if (!json_is_boolean(full))
+		store_seterr(err, errlen, "%s: full_turn: expected a boolean", path);
+	else if (get_vec(root, "centre", g->centre, path, err, errlen) == 0 &&
+		 get_vec(root, "axis", g->axis, path, err, errlen) == 0 &&
+		 get_vec(root, "forward", g->forward, path, err, errlen) == 0 &&
+		 get_num(root, "u0", &g->u0, path, err, errlen) == 0 && get_num(root, "du", &g->du, path, err, errlen) == 0 &&
+		 get_num(root, "v0", &g->v0, path, err, errlen) == 0 && get_num(root, "dv", &g->dv, path, err, errlen) == 0) {
+		g->width = (int)json_integer_value(w);
+		g->height = (int)json_integer_value(h);
+		g->full_turn = json_is_true(full);
+		double d[3];
+		if (mosaic_pixel_ray(g, 0, 0, d) < 0)
+			store_seterr(err, errlen, "%s: the geometry does not give rays (axis and forward must be "
+				     "perpendicular unit vectors, du and dv not 0)", path);
+		else
+			r = 0;
+	}
+	json_decref(root);
+	return r;
+}
+
+int mosaic_load_range(const char *dir, const struct mosaic_geom *g, uint16_t *mm, char *err, size_t errlen)
+{
+	char path[1100];
+	if (!dir || strlen(dir) > 1000 || !g || !mm) {
+		store_seterr(err, errlen, "mosaic: bad arguments");
+		return -EINVAL;
+	}
+	snprintf(path, sizeof(path), "%s/mosaic/depth.png", dir);
+	char *buf = NULL;
+	size_t len = 0;
+	int r = store_read_file(path, STORE_MAX_FILE, &buf, &len);
+	if (r < 0) {
+		store_seterr(err, errlen, "%s: %s", path, r == -EFBIG ? "too large, refused as damaged" : strerror(-r));
+		return r;
+	}
+	char why[256] = "";
+	r = png16_decode(buf, len, g->width, g->height, mm, why, sizeof(why));
+	free(buf);
+	if (r < 0)
+		store_seterr(err, errlen, "%s: %s", path, why);
+	return r;
+}
+
+/* --- the entry point ------------------------------------------------------ */
+
+int scan_mosaic(const char *dir, const char *poses_path, const struct mosaic_params *p, bool do_fsync,
+		struct mosaic **keep, struct scan_mosaic_result *res, char *err, size_t errlen)
+{
+	double t0 = ms_now();
+	if (keep)
+		*keep = NULL;
+	struct scan_mosaic_result dummy;
+	if (!res)
+		res = &dummy;
+	memset(res, 0, sizeof(*res));
+	char ppath[1100];
+	if (!dir || strlen(dir) > 1000) {
+		store_seterr(err, errlen, "mosaic: bad directory name");
+		return -EINVAL;
+	}
+	if (poses_path)
+		snprintf(ppath, sizeof(ppath), "%s", poses_path);
+	else
+		snprintf(ppath, sizeof(ppath), "%s/poses.txt", dir);
+
+	int r = 0;
+	struct scan *s = NULL;
+	struct tm_frame **frames = NULL;
+	struct mosaic_input *in = NULL;
+	struct tum_entry *te = NULL;
+	struct mosaic *m = NULL;
+	int nte = 0, nf = 0;
+	char why[1200];
+
+	s = scan_open(dir, why, sizeof(why));
+	if (!s) {
+		r = -errno;
+		store_seterr(err, errlen, "%s", why);
+		goto out;
+	}
+	r = tum_read(ppath, &te, &nte, why, sizeof(why));
+	if (r < 0) {
+		store_seterr(err, errlen, "%s", why);
+		goto out;
+	}
+	nf = s->nframes;
+	frames = calloc((size_t)(nf > 0 ? nf : 1), sizeof(*frames));
+	in = calloc((size_t)(nf > 0 ? nf : 1), sizeof(*in));
+	if (!frames || !in) {
+		r = -ENOMEM;
+		store_seterr(err, errlen, "%s: out of memory", dir);
+		goto out;
+	}
+	for (int i = 0; i < nf; i++) {
+		frames[i] = tm_frame_new(s->intr.width, s->intr.height, true);
+		if (!frames[i]) {
+			r = -ENOMEM;
+			store_seterr(err, errlen, "%s: out of memory", dir);
+			goto out;
+		}
+		r = scan_load_frame(s, i, frames[i], why, sizeof(why));
+		if (r < 0) {
+			store_seterr(err, errlen, "%s", why);
+			goto out;
+		}
+		in[i].frame = frames[i];
+		in[i].missing = true;
+	}
+	/* each pose line to the frame it names */
+	for (int k = 0; k < nte; k++) {
+		int best = -1;
+		double bd = POSE_MATCH_S;
+		for (int i = 0; i < nf; i++) {
+			double d = fabs(te[k].timestamp - (double)frames[i]->utime * 1e-6);
+			if (d <= bd) {
+				bd = d;
+				best = i;
+			}
+		}
+		if (best < 0) {
+			res->poses_unmatched++;
+			continue;
+		}
+		in[best].pose = te[k].pose;
+		in[best].missing = false;
+	}
+	double tb = ms_now();
+	r = mosaic_build(&s->intr, in, nf, p, &m, why, sizeof(why));
+	res->build_ms = ms_now() - tb;
+	if (r < 0) {
+		store_seterr(err, errlen, "%s: %s", dir, why);
+		goto out;
+	}
+	const char *base = strrchr(dir, '/');
+	base = base && base[1] ? base + 1 : dir;
+	const char *pname = poses_path ? poses_path : "poses.txt";
+	struct mosaic_save_info info = { .scan_id = base, .poses = pname, .do_fsync = do_fsync };
+	r = mosaic_save(dir, m, &info, err, errlen);
+	if (r < 0)
+		goto out;
+	snprintf(res->preview, sizeof(res->preview), "%s/mosaic/preview.png", dir);
+	res->width = m->g.width;
+	res->height = m->g.height;
+	res->frames = m->nframes;
+	res->frames_used = m->frames_used;
+	if (keep) {
+		*keep = m;
+		m = NULL;
+	}
+out:
+	mosaic_free(m);
+	for (int i = 0; frames && i < nf; i++)
+		tm_frame_free(frames[i]);
+	free(frames);
+	free(in);
+	free(te);
+	scan_close(s);
+	res->total_ms = ms_now() - t0;
+	return r;
+}
