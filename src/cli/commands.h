@@ -5,5 +5,7 @@
 #define TOFMOSAIC_CLI_COMMANDS_H
 
 int cmd_info(int argc, char **argv);
+int cmd_mosaic(int argc, char **argv);
+int cmd_pixel(int argc, char **argv);
 
 #endif

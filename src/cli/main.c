@@ -14,6 +14,8 @@ static const struct command {
 	int (*run)(int argc, char **argv);
 } commands[] = {
 	{ "info", "SCAN_DIR", "check a scan directory (every file) and summarise it", cmd_info },
+	{ "mosaic", "SCAN_DIR", "the depth mosaic from the scan's poses (--poses FILE, --projection P)", cmd_mosaic },
+	{ "pixel", "SCAN_DIR U V", "the 3D point of mosaic pixel (U, V)", cmd_pixel },
 };
 
 static void usage(FILE *out)
