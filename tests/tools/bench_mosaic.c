@@ -1,0 +1,324 @@
+/* bench_mosaic - the mosaic's figures on simulated scans (DESIGN.md's
+ * Targets: speed on one thread, point-to-surface RMS below one frame's).
+ *
+ *   bench_mosaic [--stops N] [--step DEG] [--projection P] [--repeat K]
+ *                [--set SECTION.KEY=VALUE]... [--quiet]
+ *
+ * The scan is rendered in this process by the simulated SR4000 of the
+ * daemon's config (defaults, then each --set), with the table exactly at
+ * k * step: every frame then carries its true pose in the simulator's world
+ * (the turntable frame at angle 0), which ground_truth.txt does not have for
+ * frame 0 (it is relative to frame 0). The mosaic is built from the true
+ * poses relative to frame 0, as `tofmosaic mosaic --poses ground_truth.txt`
+ * would, K times; the median wall time is reported.
+ *
+ * Truth. Each valid mosaic pixel's ray goes from the mosaic centre into the
+ * world (frame 0's true pose) and scene_raycast() gives the true range along
+ * it; error = mosaic range - true range (along the ray; "normal" is the same
+ * times |cos| of the incidence: the distance to the true surface's tangent
+ * plane). For one raw frame the same: each valid pixel's ray (through the
+ * lens) from the camera centre, measured range = z-depth / z of the ray.
+ * "all" is every valid pixel; "in" leaves out the pixels more than 10 cm off
+ * (range wrap, flying pixels, edges) and says how many those were.
+ *
+ * Coverage: valid pixels of the mosaic, and of the pixels whose true surface
+ * point some frame saw (inside its image), those that have a range.
+ * Seams: neighbouring valid pixels fused from different frame sets (where
+ * mosaic->frame_lo/hi change) against those fused from the same set: RMS of
+ * the difference of their errors, pairs across a true depth step (> 5 cm)
+ * left out. A seam step shows as seam RMS above the interior RMS. */
+#include <errno.h>
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "sim/lens.h"
+#include "sim/scene.h"
+#include "tofmosaic/camera.h"
+#include "tofmosaic/config.h"
+#include "tofmosaic/geom.h"
+#include "tofmosaic/mosaic.h"
+#include "tofmosaic/sim_rig.h"
+#include "tofmosaic/store.h"
+
+struct stats {
+	double ss, ss_n, ss_in, sabs;
+	long n, n_in;
+};
+
+static void stat_add(struct stats *s, double e, double cosi)
+{
+	s->ss += e * e;
+	s->ss_n += e * e * cosi * cosi;
+	s->n++;
+	if (fabs(e) < 0.10) {
+		s->ss_in += e * e;
+		s->n_in++;
+	}
+}
+
+static double rms(double ss, long n)
+{
+	return n ? sqrt(ss / (double)n) : NAN;
+}
+
+static int cmp_double(const void *a, const void *b)
+{
+	double x = *(const double *)a, y = *(const double *)b;
+	return x < y ? -1 : x > y;
+}
+
+static int set_key(struct tm_config *cfg, const char *arg)
+{
+	char buf[256], err[256];
+	snprintf(buf, sizeof(buf), "%s", arg);
+	char *dot = strchr(buf, '.'), *eq = strchr(buf, '=');
+	if (!dot || !eq || eq < dot) {
+		fprintf(stderr, "bench_mosaic: --set %s: expected SECTION.KEY=VALUE\n", arg);
+		return -1;
+	}
+	*dot = *eq = '\0';
+	if (cfg_set(cfg, buf, dot + 1, eq + 1, err, sizeof(err)) < 0) {
+		fprintf(stderr, "bench_mosaic: --set %s: %s\n", arg, err);
+		return -1;
+	}
+	return 0;
+}
+
+int main(int argc, char **argv)
+{
+	struct tm_config cfg;
+	cfg_defaults(&cfg);
+	int stops = 8, repeat = 15;
+	double step = 10;
+	bool quiet = false;
+	const char *dump = NULL;
+	struct mosaic_params p;
+	mosaic_params_default(&p);
+	for (int i = 1; i < argc; i++) {
+		if (strcmp(argv[i], "--stops") == 0 && i + 1 < argc)
+			stops = atoi(argv[++i]);
+		else if (strcmp(argv[i], "--step") == 0 && i + 1 < argc)
+			step = atof(argv[++i]);
+		else if (strcmp(argv[i], "--repeat") == 0 && i + 1 < argc)
+			repeat = atoi(argv[++i]);
+		else if (strcmp(argv[i], "--projection") == 0 && i + 1 < argc) {
+			if (mosaic_projection_parse(argv[++i], &p.projection) < 0) {
+				fprintf(stderr, "bench_mosaic: unknown projection %s\n", argv[i]);
+				return 2;
+			}
+		} else if (strcmp(argv[i], "--set") == 0 && i + 1 < argc) {
+			if (set_key(&cfg, argv[++i]) < 0)
+				return 2;
+		} else if (strcmp(argv[i], "--dump") == 0 && i + 1 < argc)
+			dump = argv[++i];
+		else if (strcmp(argv[i], "--quiet") == 0)
+			quiet = true;
+		else {
+			fprintf(stderr, "usage: bench_mosaic [--stops N] [--step DEG] [--projection P] [--repeat K] "
+					"[--set SECTION.KEY=VALUE]... [--quiet]\n");
+			return 2;
+		}
+	}
+	if (stops < 1 || stops > 360 || repeat < 1) {
+		fprintf(stderr, "bench_mosaic: --stops 1..360, --repeat >= 1\n");
+		return 2;
+	}
+	snprintf(cfg.camera.backend, sizeof(cfg.camera.backend), "sim");
+	char err[512];
+	struct sim_rig *rig = sim_rig_new();
+	struct cam *cam = rig ? cam_create(&cfg, rig, err, sizeof(err)) : NULL;
+	struct scene *sc = scene_create(cfg.sim.scene, cfg.sim.seed);
+	if (!cam || !sc) {
+		fprintf(stderr, "bench_mosaic: %s\n", cam ? "scene" : err);
+		return 1;
+	}
+	const struct tm_intrinsics *intr = &cam_get_info(cam)->intr;
+	struct tm_frame **f = calloc((size_t)stops, sizeof(*f));
+	struct mosaic_input *in = calloc((size_t)stops, sizeof(*in));
+	struct tm_pose inv0;
+	for (int k = 0; k < stops; k++) {
+		f[k] = tm_frame_new(intr->width, intr->height, true);
+		sim_rig_set_angle(rig, k * step);
+		if (!f[k] || cam_grab(cam, f[k]) < 0) {
+			fprintf(stderr, "bench_mosaic: grab %d failed\n", k);
+			return 1;
+		}
+		f[k]->index = (uint32_t)k;
+		f[k]->has_angle = true;
+		f[k]->angle_deg = k * step;
+		if (k == 0)
+			geom_pose_inverse(&f[0]->truth, &inv0);
+		in[k].frame = f[k];
+		geom_pose_compose(&inv0, &f[k]->truth, &in[k].pose);
+	}
+
+	double *ms = calloc((size_t)repeat, sizeof(double));
+	struct mosaic *m = NULL;
+	for (int r = 0; r < repeat; r++) {
+		mosaic_free(m);
+		m = NULL;
+		if (mosaic_build(intr, in, stops, &p, &m, err, sizeof(err)) < 0) {
+			fprintf(stderr, "bench_mosaic: %s\n", err);
+			return 1;
+		}
+		ms[r] = m->ms;
+	}
+	qsort(ms, (size_t)repeat, sizeof(double), cmp_double);
+	const struct mosaic_geom *g = &m->g;
+	const int W = g->width, H = g->height;
+	const size_t np = (size_t)W * (size_t)H;
+
+	/* the mosaic against the truth */
+	double R0[9], cw[3];
+	geom_quat_to_mat(f[0]->truth.q, R0);
+	geom_pose_apply(&f[0]->truth, g->centre, cw);
+	double *err_px = malloc(np * sizeof(double)), *tru = malloc(np * sizeof(double));
+	struct stats sm = { 0 };
+	long seen = 0, seen_valid = 0;
+	for (int v = 0; v < H; v++)
+		for (int u = 0; u < W; u++) {
+			size_t i = (size_t)v * (size_t)W + (size_t)u;
+			err_px[i] = NAN;
+			tru[i] = NAN;
+			double d[3], dw[3];
+			mosaic_pixel_ray(g, u, v, d);
+			geom_mat_vec(R0, d, dw);
+			struct scene_hit hit;
+			if (!scene_raycast(sc, cw, dw, &hit))
+				continue;
+			tru[i] = hit.dist;
+			/* did a frame see this surface point? */
+			bool s = false;
+			for (int k = 0; k < stops && !s; k++) {
+				struct tm_pose ik;
+				double pc[3], uv[2];
+				geom_pose_inverse(&f[k]->truth, &ik);
+				geom_pose_apply(&ik, hit.point, pc);
+				if (pc[2] <= 0.05)
+					continue;
+				lens_project(intr, pc, uv);
+				s = uv[0] >= -0.5 && uv[0] <= intr->width - 0.5 && uv[1] >= -0.5 && uv[1] <= intr->height - 0.5;
+			}
+			seen += s;
+			if (!(m->range[i] > 0))
+				continue;
+			seen_valid += s;
+			double e = m->range[i] - hit.dist;
+			err_px[i] = e;
+			double cosi = fabs(hit.normal[0] * dw[0] + hit.normal[1] * dw[1] + hit.normal[2] * dw[2]);
+			stat_add(&sm, e, cosi);
+		}
+	/* single raw frames against the truth: frame 0, and all frames pooled */
+	struct stats s0 = { 0 }, sa = { 0 };
+	for (int k = 0; k < stops; k++) {
+		double Rk[9];
+		geom_quat_to_mat(f[k]->truth.q, Rk);
+		for (int y = 0; y < intr->height; y++)
+			for (int x = 0; x < intr->width; x++) {
+				size_t i = (size_t)y * (size_t)intr->width + (size_t)x;
+				uint16_t dmm = f[k]->depth[i];
+				if (!dmm || f[k]->confidence[i] < p.min_confidence)
+					continue;
+				double ray[3], dw[3];
+				if (lens_unproject(intr, x, y, ray) < 0)
+					continue;
+				geom_mat_vec(Rk, ray, dw);
+				struct scene_hit hit;
+				if (!scene_raycast(sc, f[k]->truth.t, dw, &hit))
+					continue;
+				double e = dmm * 1e-3 / ray[2] - hit.dist;
+				double cosi = fabs(hit.normal[0] * dw[0] + hit.normal[1] * dw[1] + hit.normal[2] * dw[2]);
+				if (k == 0)
+					stat_add(&s0, e, cosi);
+				stat_add(&sa, e, cosi);
+			}
+	}
+	/* seams */
+	double ss_seam = 0, ss_int = 0;
+	long n_seam = 0, n_int = 0;
+	for (int v = 0; v < H; v++)
+		for (int u = 0; u < W; u++) {
+			size_t i = (size_t)v * (size_t)W + (size_t)u;
+			if (isnan(err_px[i]))
+				continue;
+			size_t nb[2];
+			int nn = 0;
+			if (u + 1 < W || g->full_turn)
+				nb[nn++] = (size_t)v * (size_t)W + (size_t)((u + 1) % W);
+			if (v + 1 < H)
+				nb[nn++] = i + (size_t)W;
+			for (int k = 0; k < nn; k++) {
+				size_t j = nb[k];
+				if (isnan(err_px[j]) || fabs(tru[i] - tru[j]) > 0.05)
+					continue;
+				double dd = err_px[i] - err_px[j];
+				if (fabs(dd) > 0.2)
+					continue;   /* an edge pixel, not a seam */
+				bool seam = m->frame_lo[i] != m->frame_lo[j] || m->frame_hi[i] != m->frame_hi[j];
+				if (seam) {
+					ss_seam += dd * dd;
+					n_seam++;
+				} else {
+					ss_int += dd * dd;
+					n_int++;
+				}
+			}
+		}
+
+	if (dump) {
+		/* |error| as grey, 0 .. 20 mm; no data black */
+		uint16_t *px = calloc(np, sizeof(uint16_t));
+		for (size_t i = 0; i < np; i++)
+			px[i] = isnan(err_px[i]) ? 0 : (uint16_t)fmin(65535, 8000 + fabs(err_px[i]) / 0.02 * 57535);
+		void *buf;
+		size_t len;
+		if (png16_encode(px, W, H, &buf, &len) == 0) {
+			store_write_atomic(dump, buf, len, false);
+			free(buf);
+		}
+		free(px);
+	}
+	double med = ms[repeat / 2];
+	printf("scan: %d x %.1f deg, scene %s seed %u, %s %dx%d%s, %d of %d frames, axis from %s\n", stops, step,
+	       cfg.sim.scene, cfg.sim.seed, mosaic_projection_name(g->projection), W, H,
+	       g->full_turn ? " (full turn)" : "", m->frames_used, m->nframes, mosaic_axis_source_name(m->axis_source));
+	printf("time: %.2f ms per mosaic (median of %d, one thread; min %.2f, max %.2f)\n", med, repeat, ms[0],
+	       ms[repeat - 1]);
+	printf("coverage: %.1f %% of the mosaic, %.1f %% of what the frames saw (%ld of %ld pixels empty)\n",
+	       100.0 * (double)m->valid / (double)np, seen ? 100.0 * (double)seen_valid / (double)seen : 0.0,
+	       seen - seen_valid, seen);
+	printf("rms mosaic:  all %.2f mm (normal %.2f mm), in %.2f mm, %.2f %% of %ld pixels beyond 10 cm\n",
+	       1e3 * rms(sm.ss, sm.n), 1e3 * rms(sm.ss_n, sm.n), 1e3 * rms(sm.ss_in, sm.n_in),
+	       100.0 * (double)(sm.n - sm.n_in) / (double)(sm.n ? sm.n : 1), sm.n);
+	printf("rms frame 0: all %.2f mm (normal %.2f mm), in %.2f mm, %.2f %% of %ld pixels beyond 10 cm\n",
+	       1e3 * rms(s0.ss, s0.n), 1e3 * rms(s0.ss_n, s0.n), 1e3 * rms(s0.ss_in, s0.n_in),
+	       100.0 * (double)(s0.n - s0.n_in) / (double)(s0.n ? s0.n : 1), s0.n);
+	printf("rms frames:  all %.2f mm (normal %.2f mm), in %.2f mm, %.2f %% of %ld pixels beyond 10 cm\n",
+	       1e3 * rms(sa.ss, sa.n), 1e3 * rms(sa.ss_n, sa.n), 1e3 * rms(sa.ss_in, sa.n_in),
+	       100.0 * (double)(sa.n - sa.n_in) / (double)(sa.n ? sa.n : 1), sa.n);
+	printf("ratio mosaic / frames: all %.3f, normal %.3f, in %.3f (below 1: the mosaic is less noisy)\n",
+	       rms(sm.ss, sm.n) / rms(sa.ss, sa.n), rms(sm.ss_n, sm.n) / rms(sa.ss_n, sa.n),
+	       rms(sm.ss_in, sm.n_in) / rms(sa.ss_in, sa.n_in));
+	printf("seams: step rms %.2f mm over %ld pixel pairs across frame borders, %.2f mm over %ld inside\n",
+	       1e3 * rms(ss_seam, n_seam), n_seam, 1e3 * rms(ss_int, n_int), n_int);
+	if (!quiet) {
+		printf("gains:");
+		for (int k = 0; k < m->nframes; k++)
+			printf(" %.3f", m->frames[k].gain);
+		printf("\nrejected hits: %d\n", m->rejected_hits);
+	}
+	free(err_px);
+	free(tru);
+	free(ms);
+	mosaic_free(m);
+	for (int k = 0; k < stops; k++)
+		tm_frame_free(f[k]);
+	free(f);
+	free(in);
+	scene_free(sc);
+	cam_destroy(cam);
+	sim_rig_free(rig);
+	return 0;
+}
