@@ -53,9 +53,15 @@ double now_ms()
 	return ts.tv_sec * 1e3 + ts.tv_nsec * 1e-6;
 }
 
-// wrap into [-pi, pi)
+// wrap into [-pi, pi); the hot paths pass |a| < 3 pi and need no fmod
 inline double wrap_pi(double a)
 {
+	if (a >= -kPi && a < kPi)
+		return a;
+	if (a >= kPi && a < 3 * kPi)
+		return a - kTwoPi;
+	if (a < -kPi && a >= -3 * kPi)
+		return a + kTwoPi;
 	a = std::fmod(a + kPi, kTwoPi);
 	if (a < 0)
 		a += kTwoPi;
@@ -69,6 +75,43 @@ inline double wrap_2pi(double a)
 	if (a < 0)
 		a += kTwoPi;
 	return a >= kTwoPi ? 0.0 : a;
+}
+
+// floor and ceil without libm calls (x86-64 without SSE4.1 has no rounding
+// instruction); |x| < 2^31
+inline int ifloor(float x)
+{
+	int i = (int)x;
+	return i - (x < (float)i);
+}
+
+inline int iceil(float x)
+{
+	int i = (int)x;
+	return i + (x > (float)i);
+}
+
+// atan2 by Cephes' atanf (range reduction to |x| < tan(pi/8), a degree-9
+// polynomial): within 2e-7 rad, several times faster than libm's.
+inline float fast_atan2(float y, float x)
+{
+	const float ax = std::fabs(x), ay = std::fabs(y);
+	const float mx = std::max(ax, ay), mn = std::min(ax, ay);
+	if (!(mx > 0))
+		return 0.0f;
+	float t = mn / mx, base = 0.0f;
+	if (t > 0.4142135623730950f) {
+		base = (float)(kPi / 4);
+		t = (t - 1.0f) / (t + 1.0f);
+	}
+	float z = t * t;
+	float a = base + (((8.05374449538e-2f * z - 1.38776856032e-1f) * z + 1.99777106478e-1f) * z -
+			  3.33329491539e-1f) * z * t + t;
+	if (ay > ax)
+		a = (float)(kPi / 2) - a;
+	if (x < 0)
+		a = (float)kPi - a;
+	return y < 0 ? -a : a;
 }
 
 void seterr(char *err, size_t errlen, const char *fmt, ...) __attribute__((format(printf, 3, 4)));
@@ -112,11 +155,11 @@ bool undistort(const tm_intrinsics &in, double u, double v, double &x, double &y
 	const double xd = (u - in.cx) / in.fx, yd = (v - in.cy) / in.fy;
 	x = xd;
 	y = yd;
-	for (int it = 0; it < 50; it++) {
+	for (int it = 0; it < 20; it++) {
 		double fx, fy, J[4];
 		distort(in, x, y, fx, fy, J);
 		double ex = fx - xd, ey = fy - yd;
-		if (ex * ex + ey * ey < 1e-24)
+		if (ex * ex + ey * ey < 1e-22)
 			break;
 		double det = J[0] * J[3] - J[1] * J[2];
 		if (!(det > 1e-6))
@@ -150,7 +193,9 @@ void build_lens(const tm_intrinsics &in, const mosaic_params &p, Lens &L)
 			L.xn[i] = (float)xu;
 			L.yn[i] = (float)yu;
 			double cosang = 1.0 / std::sqrt(1 + xu * xu + yu * yu);
-			L.fall[i] = p.falloff_power > 0 ? (float)std::pow(cosang, p.falloff_power) : 1.0f;
+			double c2 = cosang * cosang;
+			L.fall[i] = p.falloff_power == 4 ? (float)(c2 * c2)
+				    : p.falloff_power > 0 ? (float)std::pow(cosang, p.falloff_power) : 1.0f;
 			if (p.feather_px > 0) {
 				int d = std::min(std::min(x, L.w - 1 - x), std::min(y, L.h - 1 - y));
 				L.feather[i] = (float)std::min(1.0, (1.0 + d) / p.feather_px);
@@ -259,16 +304,6 @@ Axis fit_axis(const std::vector<Mat3> &R, const std::vector<Vec3> &t, const mosa
 
 // --- per-frame vertices ------------------------------------------------------
 
-struct Grid {
-	mosaic_projection proj;
-	int W = 0, H = 0;
-	bool full = false;
-	double u0 = 0, du = 0, v0 = 0, dv = 0;
-	double theta_mid = 0;             // partial cylindrical/spherical: azimuth of the middle column
-	std::vector<float> cs, cc;        // per column: sin, cos (planar: x)
-	std::vector<float> rh, rn;        // per row: h / sin(phi) / y, and |D| / cos(phi)
-};
-
 struct Used {
 	int input;                        // position in in[]
 	const tm_frame *f;
@@ -292,8 +327,40 @@ struct Ctx {
 	Lens lens;
 	Mat3 B;                           // rows: right, down, forward (reference -> mosaic basis)
 	Vec3 c;                           // centre, reference frame
-	Mat3 Rbasis;                      // planar: identity; else B
 };
+
+// The native coordinates of q (mosaic basis); false where the projection
+// cannot show it.
+inline bool native(mosaic_projection proj, float qx, float qy, float qz, float &n1, float &n2)
+{
+	static const float hmax = (float)std::tan(kCylMaxDeg * kPi / 180.0);
+	static const float pmax = (float)std::tan(kPlanarMaxDeg * kPi / 180.0) * 1.2f;  // margin: clipped later
+	static const float sphmax = (float)(kSphMaxDeg * kPi / 180.0);
+	if (proj == MOSAIC_PLANAR) {
+		float r2 = qx * qx + qy * qy + qz * qz;
+		if (!(qz > 0) || !(qz * qz > 0.0025f * r2))
+			return false;
+		n1 = qx / qz;
+		n2 = qy / qz;
+		return std::fabs(n1) <= pmax && std::fabs(n2) <= pmax;
+	}
+	float rho = std::sqrt(qx * qx + qz * qz);
+	if (!(rho > 1e-4f))
+		return false;
+	n1 = fast_atan2(qx, qz);
+	if (proj == MOSAIC_CYLINDRICAL) {
+		n2 = qy / rho;
+		return std::fabs(n2) <= hmax;
+	}
+	n2 = fast_atan2(qy, rho);
+	return std::fabs(n2) <= sphmax;
+}
+
+inline bool pixel_valid(const Ctx &C, const tm_frame *f, size_t i)
+{
+	uint16_t cf = f->confidence ? f->confidence[i] : 0xffff;
+	return f->depth[i] && !(f->amplitude[i] & TM_AMP_SATURATED) && cf >= C.p->min_confidence && C.lens.ok[i];
+}
 
 // The vertices of one frame; returns how many triangles survived.
 long frame_vertices(const Ctx &C, const Used &u, Verts &V)
@@ -315,47 +382,20 @@ long frame_vertices(const Ctx &C, const Used &u, Verts &V)
 	const float A[9] = { (float)u.A(0, 0), (float)u.A(0, 1), (float)u.A(0, 2), (float)u.A(1, 0), (float)u.A(1, 1),
 			     (float)u.A(1, 2), (float)u.A(2, 0), (float)u.A(2, 1), (float)u.A(2, 2) };
 	const float b[3] = { (float)u.b(0), (float)u.b(1), (float)u.b(2) };
-	const float hmax = (float)std::tan(kCylMaxDeg * kPi / 180.0);
-	const float pmax = (float)std::tan(kPlanarMaxDeg * kPi / 180.0) * 1.2f;  // margin: clipped later
-	const float sphmax = (float)(kSphMaxDeg * kPi / 180.0);
-	const float minconf = (float)p.min_confidence;
 	const float sfloor = (float)p.sigma_floor_m;
 	for (size_t i = 0; i < n; i++) {
 		V.z[i] = 0;
-		uint16_t d = f->depth[i];
-		uint16_t a = f->amplitude[i];
-		uint16_t cf = f->confidence ? f->confidence[i] : 0xffff;
-		if (!d || (a & TM_AMP_SATURATED) || cf < minconf || !C.lens.ok[i])
+		if (!pixel_valid(C, f, i))
 			continue;
-		float z = d * 1e-3f;
+		uint16_t cf = f->confidence ? f->confidence[i] : 0xffff;
+		float z = f->depth[i] * 1e-3f;
 		float X = z * C.lens.xn[i], Y = z * C.lens.yn[i];
 		float qx = A[0] * X + A[1] * Y + A[2] * z + b[0];
 		float qy = A[3] * X + A[4] * Y + A[5] * z + b[1];
 		float qz = A[6] * X + A[7] * Y + A[8] * z + b[2];
 		float n1, n2;
-		if (C.p->projection == MOSAIC_PLANAR) {
-			float r = std::sqrt(qx * qx + qy * qy + qz * qz);
-			if (!(qz > 0.05f * r))
-				continue;
-			n1 = qx / qz;
-			n2 = qy / qz;
-			if (std::fabs(n1) > pmax || std::fabs(n2) > pmax)
-				continue;
-		} else {
-			float rho = std::sqrt(qx * qx + qz * qz);
-			if (!(rho > 1e-4f))
-				continue;
-			n1 = std::atan2(qx, qz);
-			if (C.p->projection == MOSAIC_CYLINDRICAL) {
-				n2 = qy / rho;
-				if (std::fabs(n2) > hmax)
-					continue;
-			} else {
-				n2 = std::atan2(qy, rho);
-				if (std::fabs(n2) > sphmax)
-					continue;
-			}
-		}
+		if (!native(p.projection, qx, qy, qz, n1, n2))
+			continue;
 		V.qx[i] = qx;
 		V.qy[i] = qy;
 		V.qz[i] = qz;
@@ -366,7 +406,7 @@ long frame_vertices(const Ctx &C, const Used &u, Verts &V)
 		// half where sigma = 5 cm, 0xFFFF / (1 + (sigma / 5 cm)^2)
 		float s = cf >= 65535 ? 0.0f : 0.05f * std::sqrt(65535.0f / std::max<float>(cf, 1.0f) - 1.0f);
 		V.sig[i] = std::max(s, sfloor);
-		V.amp[i] = (float)(a & 0x7fff) / C.lens.fall[i];
+		V.amp[i] = (float)(f->amplitude[i] & 0x7fff) / C.lens.fall[i];
 	}
 	long ntri = 0;
 	const float er = (float)p.edge_rel, ea = (float)p.edge_abs_m;
@@ -396,234 +436,155 @@ long frame_vertices(const Ctx &C, const Used &u, Verts &V)
 	return ntri;
 }
 
-// --- the extent -----------------------------------------------------------------
+// --- the grid ------------------------------------------------------------------
+//
+// Frames are rasterised on a provisional grid whose pixel size is final
+// and whose phase is fixed by a reference (a_ref, b_ref): provisional pixel
+// (I, J) has native coordinates (a_ref + I du, b_ref + J dv) (planar: I / f
+// + a_ref). Which pixels the hits cover then gives the extent exactly (no
+// empty margin, nothing clipped), and a hit's final pixel is an integer
+// shift of its provisional one (modulo the width for a full turn).
 
-struct Extent {
-	// cylindrical/spherical: histogram of azimuths with the extreme values per bin
-	std::vector<uint8_t> hit;
-	std::vector<double> lo, hi;
-	double n2min = INFINITY, n2max = -INFINITY;
-	double n1min = INFINITY, n1max = -INFINITY;  // planar
-	double first_rel_min = INFINITY;  // the first frame: azimuth of its left edge, relative to its axis
-	double first_axis = 0;
-	bool any = false;
-	Extent() : hit(kHistBins, 0), lo(kHistBins, INFINITY), hi(kHistBins, -INFINITY) {}
+struct Grid {
+	mosaic_projection proj;
+	bool full = false;
+	bool clip = false;                // extent_set: clip to [0, W) x [0, H)
+	int W = 0, H = 0;                 // full turn or clip: known in advance
+	double a_ref = 0, b_ref = 0;
+	double du = 0, dv = 0;            // angles [rad] (cylindrical dv: slope); planar: 1 / f
+	double f = 0;                     // planar focal length [px]
 };
 
-void extent_add(const Ctx &C, const Verts &V, const Used &u, bool first, Extent &E)
+// Coarse azimuth coverage of every frame (every third pixel), to tell a
+// full turn and where a partial one leaves its gap.
+void coarse_cover(const Ctx &C, const Used &u, std::vector<uint8_t> &hist)
 {
-	const size_t n = V.z.size();
-	for (size_t i = 0; i < n; i++) {
-		if (!V.used[i])
-			continue;
-		E.any = true;
-		double a = V.n1[i], b = V.n2[i];
-		E.n2min = std::min(E.n2min, b);
-		E.n2max = std::max(E.n2max, b);
-		if (C.p->projection == MOSAIC_PLANAR) {
-			E.n1min = std::min(E.n1min, a);
-			E.n1max = std::max(E.n1max, a);
-			continue;
+	const tm_frame *f = u.f;
+	const int w = C.lens.w, h = C.lens.h;
+	for (int y = 0; y < h; y += (y + 3 < h || y == h - 1) ? 3 : h - 1 - y)
+		for (int x = 0; x < w; x += (x + 3 < w || x == w - 1) ? 3 : w - 1 - x) {
+			size_t i = (size_t)y * (size_t)w + (size_t)x;
+			if (!pixel_valid(C, f, i))
+				continue;
+			double z = f->depth[i] * 1e-3;
+			Vec3 q = u.A * Vec3(z * C.lens.xn[i], z * C.lens.yn[i], z) + u.b;
+			double th = std::atan2(q.x(), q.z());
+			int bin = (int)((th + kPi) / kTwoPi * kHistBins);
+			hist[(size_t)std::min(std::max(bin, 0), kHistBins - 1)] = 1;
+			if (x == w - 1)
+				break;
 		}
-		int bin = (int)((a + kPi) / kTwoPi * kHistBins);
-		bin = std::min(std::max(bin, 0), kHistBins - 1);
-		E.hit[bin] = 1;
-		E.lo[bin] = std::min(E.lo[bin], a);
-		E.hi[bin] = std::max(E.hi[bin], a);
-		if (first)
-			E.first_rel_min = std::min(E.first_rel_min, wrap_pi(a - u.theta_axis));
-	}
-	if (first)
-		E.first_axis = u.theta_axis;
 }
 
-int make_grid(const Ctx &C, const Extent &E, Grid &G, double pix, char *err, size_t errlen)
+int plan_grid(const Ctx &C, const std::vector<Used> &live, double pix, Grid &G, char *err, size_t errlen)
 {
 	const mosaic_params &p = *C.p;
-	G.proj = p.projection;
 	const double d2r = kPi / 180.0;
-	double n1lo = 0, n1hi = 0, n2lo = 0, n2hi = 0;
-	bool full = false;
+	G.proj = p.projection;
 	if (p.projection == MOSAIC_PLANAR) {
-		double lim = std::tan(kPlanarMaxDeg * d2r);
+		G.f = 1.0 / std::tan(pix);
+		G.du = G.dv = 1.0 / G.f;
 		if (p.extent_set) {
-			n1lo = std::tan(p.az_min_deg * d2r);
-			n1hi = std::tan(p.az_max_deg * d2r);
-			n2lo = std::tan(p.el_min_deg * d2r);
-			n2hi = std::tan(p.el_max_deg * d2r);
-		} else {
-			n1lo = E.n1min;
-			n1hi = E.n1max;
-			n2lo = E.n2min;
-			n2hi = E.n2max;
+			double lim = kPlanarMaxDeg;
+			double a0 = std::tan(std::max(p.az_min_deg, -lim) * d2r), a1 = std::tan(std::min(p.az_max_deg, lim) * d2r);
+			double b0 = std::tan(std::max(p.el_min_deg, -lim) * d2r), b1 = std::tan(std::min(p.el_max_deg, lim) * d2r);
+			G.clip = true;
+			G.W = std::max(1, (int)std::ceil((a1 - a0) * G.f - 1e-9));
+			G.H = std::max(1, (int)std::ceil((b1 - b0) * G.f - 1e-9));
+			G.a_ref = a0 + 0.5 / G.f;
+			G.b_ref = b0 + 0.5 / G.f;
 		}
-		n1lo = std::max(n1lo, -lim);
-		n1hi = std::min(n1hi, lim);
-		n2lo = std::max(n2lo, -lim);
-		n2hi = std::min(n2hi, lim);
-	} else {
-		if (p.extent_set) {
-			n1lo = p.az_min_deg * d2r;
-			n1hi = p.az_max_deg * d2r;
-			if (p.projection == MOSAIC_CYLINDRICAL) {
-				n2lo = std::tan(std::max(p.el_min_deg, -kCylMaxDeg) * d2r);
-				n2hi = std::tan(std::min(p.el_max_deg, kCylMaxDeg) * d2r);
-			} else {
-				n2lo = std::max(p.el_min_deg, -kSphMaxDeg) * d2r;
-				n2hi = std::min(p.el_max_deg, kSphMaxDeg) * d2r;
-			}
-			full = p.full_turn == 1 || n1hi - n1lo >= kTwoPi - 1e-9;
+		return 0;
+	}
+	G.dv = pix;
+	if (p.extent_set) {
+		double span = (p.az_max_deg - p.az_min_deg) * d2r;
+		G.full = p.full_turn == 1 || span >= kTwoPi - 1e-9;
+		double el0 = p.el_min_deg, el1 = p.el_max_deg;
+		double lim = p.projection == MOSAIC_CYLINDRICAL ? kCylMaxDeg : kSphMaxDeg;
+		el0 = std::max(el0, -lim);
+		el1 = std::min(el1, lim);
+		double b0 = p.projection == MOSAIC_CYLINDRICAL ? std::tan(el0 * d2r) : el0 * d2r;
+		double b1 = p.projection == MOSAIC_CYLINDRICAL ? std::tan(el1 * d2r) : el1 * d2r;
+		G.clip = true;
+		G.H = std::max(1, (int)std::ceil((b1 - b0) / G.dv - 1e-9));
+		G.b_ref = b0 + 0.5 * G.dv;
+		if (G.full) {
+			G.W = std::max(3, (int)std::lround(kTwoPi / pix));
+			G.du = kTwoPi / G.W;
+			G.a_ref = p.az_min_deg * d2r + 0.5 * G.du;
 		} else {
-			n2lo = E.n2min;
-			n2hi = E.n2max;
-			// the largest run of empty azimuth bins, circularly
-			int best_len = 0, best_start = -1;
-			int start = -1;
-			for (int k = 0; k < 2 * kHistBins; k++) {
-				int b = k % kHistBins;
-				if (!E.hit[b]) {
-					if (start < 0)
-						start = k;
-					int len = k - start + 1;
-					if (len > best_len && len <= kHistBins) {
-						best_len = len;
-						best_start = start % kHistBins;
-					}
-				} else {
-					start = -1;
-				}
+			G.du = pix;
+			G.W = std::max(1, (int)std::ceil(span / G.du - 1e-9));
+			G.a_ref = p.az_min_deg * d2r + 0.5 * G.du;
+		}
+		return 0;
+	}
+	std::vector<uint8_t> hist(kHistBins, 0);
+	for (const Used &u : live)
+		coarse_cover(C, u, hist);
+	// the largest run of empty bins, circularly
+	int best_len = 0, best_start = 0, start = -1;
+	for (int k = 0; k < 2 * kHistBins; k++) {
+		if (!hist[(size_t)(k % kHistBins)]) {
+			if (start < 0)
+				start = k;
+			int len = k - start + 1;
+			if (len > best_len && len <= kHistBins) {
+				best_len = len;
+				best_start = start % kHistBins;
 			}
-			if (best_len >= kHistBins) {
-				seterr(err, errlen, "mosaic: no frame has a surface to show");
-				return -EINVAL;
-			}
-			// a gap narrower than two pixels is sampling, not an edge of the scan
-			double gap = best_len * kTwoPi / kHistBins;
-			full = p.full_turn == 1 || (p.full_turn == -1 && gap < 2 * pix);
-			if (!full) {
-				int after = (best_start + best_len) % kHistBins;
-				int before = (best_start + kHistBins - 1) % kHistBins;
-				n1lo = E.lo[after];
-				n1hi = E.hi[before];
-				if (n1hi < n1lo)
-					n1hi += kTwoPi;   // across +-pi
-			}
+		} else {
+			start = -1;
 		}
 	}
-	if (!(n2hi > n2lo) && !(n2hi == n2lo)) {
-		seterr(err, errlen, "mosaic: the extent is empty");
+	if (best_len >= kHistBins) {
+		seterr(err, errlen, "mosaic: no frame has a surface to show");
 		return -EINVAL;
 	}
-	double dv;
-	if (p.projection == MOSAIC_PLANAR) {
-		// the camera's pixel at the centre of the plane: focal 1/tan(pix)
-		double fpx = 1.0 / std::tan(pix);
-		double wspan = (n1hi - n1lo) * fpx, hspan = (n2hi - n2lo) * fpx;
-		if (!(wspan >= 0) || !(hspan >= 0)) {
-			seterr(err, errlen, "mosaic: the extent is empty");
-			return -EINVAL;
-		}
-		if (wspan > p.max_width || hspan > p.max_height) {
-			seterr(err, errlen, "mosaic: %.0f x %.0f pixels is over the limit %d x %d (a larger pixel_deg?)",
-			       wspan, hspan, p.max_width, p.max_height);
-			return -E2BIG;
-		}
-		G.W = std::max(1, (int)std::ceil(wspan - 1e-9));
-		G.H = std::max(1, (int)std::ceil(hspan - 1e-9));
-		G.du = G.dv = fpx;
-		// centre the grid on the extent
-		G.u0 = -(0.5 * (n1lo + n1hi)) * fpx + 0.5 * (G.W - 1);
-		G.v0 = -(0.5 * (n2lo + n2hi)) * fpx + 0.5 * (G.H - 1);
+	// gaps up to this are the coarse sampling (and a scan that stopped a
+	// hair short of a whole turn): they wrap
+	double gap = best_len * kTwoPi / kHistBins;
+	double wrap_gap = std::max(1.5 * d2r, 6 * pix);
+	G.full = p.full_turn == 1 || (p.full_turn == -1 && gap <= wrap_gap);
+	if (G.full) {
+		G.W = std::max(3, (int)std::lround(kTwoPi / pix));
+		G.du = kTwoPi / G.W;
+		G.a_ref = live[0].theta_axis;
 	} else {
-		dv = pix;
-		double hspan = (n2hi - n2lo) / dv;
-		if (full) {
-			double wf = std::round(kTwoPi / pix);
-			if (wf > p.max_width || hspan > p.max_height) {
-				seterr(err, errlen, "mosaic: %.0f x %.0f pixels is over the limit %d x %d (a larger pixel_deg?)",
-				       wf, hspan, p.max_width, p.max_height);
-				return -E2BIG;
-			}
-			G.W = std::max(3, (int)wf);
-			G.du = kTwoPi / G.W;
-			// column 0 starts where the first frame starts: the scan reads left to right
-			double start = E.first_rel_min < INFINITY ? E.first_axis + E.first_rel_min : -kPi;
-			if (p.extent_set)
-				start = n1lo;
-			G.u0 = wrap_pi(start + 0.5 * G.du);
-			G.theta_mid = G.u0;
-		} else {
-			double wspan = (n1hi - n1lo) / pix;
-			if (!(wspan >= 0)) {
-				seterr(err, errlen, "mosaic: the extent is empty");
-				return -EINVAL;
-			}
-			if (wspan > p.max_width || hspan > p.max_height) {
-				seterr(err, errlen, "mosaic: %.0f x %.0f pixels is over the limit %d x %d (a larger pixel_deg?)",
-				       wspan, hspan, p.max_width, p.max_height);
-				return -E2BIG;
-			}
-			G.W = std::max(1, (int)std::ceil(wspan - 1e-9));
-			G.du = pix;
-			G.theta_mid = wrap_pi(0.5 * (n1lo + n1hi));
-			G.u0 = wrap_pi(G.theta_mid - 0.5 * (G.W - 1) * G.du);
-		}
-		G.H = std::max(1, (int)std::ceil(hspan - 1e-9));
-		G.dv = dv;
-		G.v0 = 0.5 * (n2lo + n2hi) - 0.5 * (G.H - 1) * dv;
+		G.du = pix;
+		double gap_mid = -kPi + (best_start + 0.5 * best_len) * kTwoPi / kHistBins;
+		G.a_ref = wrap_pi(gap_mid + kPi);   // the covered arc never crosses +-pi about it
 	}
-	G.full = full;
-	G.cs.resize((size_t)G.W);
-	G.cc.resize((size_t)G.W);
-	G.rh.resize((size_t)G.H);
-	G.rn.resize((size_t)G.H);
-	for (int i = 0; i < G.W; i++) {
-		if (p.projection == MOSAIC_PLANAR) {
-			G.cs[(size_t)i] = (float)((i - G.u0) / G.du);
-			G.cc[(size_t)i] = 1;
-		} else {
-			double th = G.u0 + i * G.du;
-			G.cs[(size_t)i] = (float)std::sin(th);
-			G.cc[(size_t)i] = (float)std::cos(th);
-		}
-	}
-	for (int j = 0; j < G.H; j++) {
-		if (p.projection == MOSAIC_PLANAR) {
-			G.rh[(size_t)j] = (float)((j - G.v0) / G.dv);
-			G.rn[(size_t)j] = 1;
-		} else if (p.projection == MOSAIC_CYLINDRICAL) {
-			double hh = G.v0 + j * G.dv;
-			G.rh[(size_t)j] = (float)hh;
-			G.rn[(size_t)j] = (float)std::sqrt(1 + hh * hh);
-		} else {
-			double ph = G.v0 + j * G.dv;
-			G.rh[(size_t)j] = (float)std::sin(ph);
-			G.rn[(size_t)j] = (float)std::cos(ph);
-		}
-	}
+	G.b_ref = 0;
 	return 0;
 }
 
 // --- rasterisation ------------------------------------------------------------
 
+// One frame's hit at one mosaic pixel, gathered for the fusion.
 struct Hit {
-	uint32_t pix;
-	uint16_t frame;   // position among the used frames
+	uint16_t frame;   // position among the live frames
 	float r, sig, amp, w;
 };
 
+// One frame's z-buffer over the part of the provisional grid it covers.
+// Kept for the fusion: about 16 bytes per pixel of the frame's footprint.
 struct Window {
 	int i0 = 0, j0 = 0, bw = 0, bh = 0;
+	int hi0 = 0, hi1 = -1, hj0 = 0, hj1 = -1;  // bounding box of the pixels hit
 	std::vector<float> r, sig, amp, w;
+	std::vector<float> cs, cc;        // per window column: sin, cos of theta (planar: x, 1)
+	std::vector<float> rh, rn;        // per window row: h, |D| (sph: sin, cos of phi; planar: y, 1)
 };
 
 struct Tv {
-	float u, v;       // mosaic pixel coordinates (unwrapped for the frame)
+	float u, v;       // provisional pixel coordinates
 	float x, y, z;    // mosaic basis
 	float sig, amp, fe;
 };
 
-inline void raster_tri(const Grid &G, Window &Wd, const Tv &a, const Tv &b, const Tv &c)
+inline void raster_tri(mosaic_projection proj, Window &Wd, const Tv &a, const Tv &b, const Tv &c)
 {
 	float area = (b.u - a.u) * (c.v - a.v) - (b.v - a.v) * (c.u - a.u);
 	if (!(std::fabs(area) > 1e-12f))
@@ -632,12 +593,8 @@ inline void raster_tri(const Grid &G, Window &Wd, const Tv &a, const Tv &b, cons
 	float vmin = std::min(a.v, std::min(b.v, c.v)), vmax = std::max(a.v, std::max(b.v, c.v));
 	if (umax - umin > kMaxTriPx || vmax - vmin > kMaxTriPx)
 		return;
-	int i0 = (int)std::ceil(umin), i1 = (int)std::floor(umax);
-	int j0 = (int)std::ceil(vmin), j1 = (int)std::floor(vmax);
-	i0 = std::max(i0, Wd.i0);
-	j0 = std::max(j0, Wd.j0);
-	i1 = std::min(i1, Wd.i0 + Wd.bw - 1);
-	j1 = std::min(j1, Wd.j0 + Wd.bh - 1);
+	int i0 = std::max(iceil(umin), Wd.i0), i1 = std::min(ifloor(umax), Wd.i0 + Wd.bw - 1);
+	int j0 = std::max(iceil(vmin), Wd.j0), j1 = std::min(ifloor(vmax), Wd.j0 + Wd.bh - 1);
 	if (i0 > i1 || j0 > j1)
 		return;
 	// the triangle's plane, n . q = k, in the mosaic basis
@@ -646,10 +603,10 @@ inline void raster_tri(const Grid &G, Window &Wd, const Tv &a, const Tv &b, cons
 	float nx = e1y * e2z - e1z * e2y, ny = e1z * e2x - e1x * e2z, nz = e1x * e2y - e1y * e2x;
 	float k = nx * a.x + ny * a.y + nz * a.z;
 	float inv = 1.0f / area;
-	const bool planar = G.proj == MOSAIC_PLANAR, sph = G.proj == MOSAIC_SPHERICAL;
 	for (int j = j0; j <= j1; j++) {
 		float pv = (float)j;
-		float rh = G.rh[(size_t)j], rn = G.rn[(size_t)j];
+		size_t jr = (size_t)(j - Wd.j0);
+		float rh = Wd.rh[jr], rn = Wd.rn[jr];
 		for (int i = i0; i <= i1; i++) {
 			float pu = (float)i;
 			float l0 = ((b.u - pu) * (c.v - pv) - (b.v - pv) * (c.u - pu)) * inv;
@@ -657,28 +614,20 @@ inline void raster_tri(const Grid &G, Window &Wd, const Tv &a, const Tv &b, cons
 			float l2 = 1.0f - l0 - l1;
 			if (l0 < 0 || l1 < 0 || l2 < -1e-6f)
 				continue;
-			int g = i;
-			if (G.full) {
-				g %= G.W;
-				if (g < 0)
-					g += G.W;
-			}
-			float dx, dy, dz, dn;
-			if (planar) {
-				dx = G.cs[(size_t)g];
-				dy = rh;
-				dz = 1;
-				dn = std::sqrt(dx * dx + dy * dy + 1);
-			} else if (sph) {
-				dx = rn * G.cs[(size_t)g];
-				dy = rh;
-				dz = rn * G.cc[(size_t)g];
+			size_t ic = (size_t)(i - Wd.i0);
+			float dx, dy = rh, dz, dn;
+			if (proj == MOSAIC_CYLINDRICAL) {
+				dx = Wd.cs[ic];
+				dz = Wd.cc[ic];
+				dn = rn;
+			} else if (proj == MOSAIC_SPHERICAL) {
+				dx = rn * Wd.cs[ic];
+				dz = rn * Wd.cc[ic];
 				dn = 1;
 			} else {
-				dx = G.cs[(size_t)g];
-				dy = rh;
-				dz = G.cc[(size_t)g];
-				dn = rn;
+				dx = Wd.cs[ic];
+				dz = 1;
+				dn = std::sqrt(dx * dx + dy * dy + 1);
 			}
 			float den = nx * dx + ny * dy + nz * dz;
 			if (den == 0)
@@ -687,7 +636,7 @@ inline void raster_tri(const Grid &G, Window &Wd, const Tv &a, const Tv &b, cons
 			if (!(t > 0))
 				continue;
 			float r = t * dn;
-			size_t o = (size_t)(j - Wd.j0) * (size_t)Wd.bw + (size_t)(i - Wd.i0);
+			size_t o = jr * (size_t)Wd.bw + ic;
 			if (r < Wd.r[o]) {
 				Wd.r[o] = r;
 				Wd.sig[o] = l0 * a.sig + l1 * b.sig + l2 * c.sig;
@@ -699,8 +648,9 @@ inline void raster_tri(const Grid &G, Window &Wd, const Tv &a, const Tv &b, cons
 }
 
 // Rasterises one frame into its window and appends its hits.
-int raster_frame(const Ctx &C, const Grid &G, const Used &u, uint16_t fpos, Verts &V, Window &Wd,
-		 std::vector<float> &uu, std::vector<float> &vv, std::vector<Hit> &hits)
+// Rasterises one frame into Wd; false when nothing was hit.
+bool raster_frame(const Ctx &C, const Grid &G, const Used &u, const Verts &V, Window &Wd, std::vector<float> &uu,
+		  std::vector<float> &vv)
 {
 	const int w = C.lens.w, h = C.lens.h;
 	const size_t n = (size_t)w * (size_t)h;
@@ -708,22 +658,21 @@ int raster_frame(const Ctx &C, const Grid &G, const Used &u, uint16_t fpos, Vert
 	vv.resize(n);
 	float umin = INFINITY, umax = -INFINITY, vmin = INFINITY, vmax = -INFINITY;
 	const bool planar = G.proj == MOSAIC_PLANAR;
-	double uref = 0;
-	if (G.full)
-		uref = wrap_2pi(u.theta_axis - G.u0) / G.du;
+	// a full turn: continuous about the frame's own axis
+	double uaxis = G.full ? wrap_pi(u.theta_axis - G.a_ref) / G.du : 0;
 	for (size_t i = 0; i < n; i++) {
 		if (!V.used[i])
 			continue;
 		float pu, pv;
 		if (planar) {
-			pu = (float)(G.u0 + G.du * V.n1[i]);
-			pv = (float)(G.v0 + G.dv * V.n2[i]);
+			pu = (float)((V.n1[i] - G.a_ref) * G.f);
+			pv = (float)((V.n2[i] - G.b_ref) * G.f);
 		} else {
 			if (G.full)
-				pu = (float)(uref + wrap_pi(V.n1[i] - u.theta_axis) / G.du);
+				pu = (float)(uaxis + wrap_pi(V.n1[i] - u.theta_axis) / G.du);
 			else
-				pu = (float)(wrap_pi(V.n1[i] - G.theta_mid) / G.du + 0.5 * (G.W - 1));
-			pv = (float)((V.n2[i] - G.v0) / G.dv);
+				pu = (float)(wrap_pi(V.n1[i] - G.a_ref) / G.du);
+			pv = (float)((V.n2[i] - G.b_ref) / G.dv);
 		}
 		uu[i] = pu;
 		vv[i] = pv;
@@ -733,17 +682,21 @@ int raster_frame(const Ctx &C, const Grid &G, const Used &u, uint16_t fpos, Vert
 		vmax = std::max(vmax, pv);
 	}
 	if (!(umin <= umax))
-		return 0;
+		return false;
 	int i0 = (int)std::ceil(umin), i1 = (int)std::floor(umax);
-	int j0 = std::max(0, (int)std::ceil(vmin)), j1 = std::min(G.H - 1, (int)std::floor(vmax));
-	if (!G.full) {
-		i0 = std::max(i0, 0);
-		i1 = std::min(i1, G.W - 1);
-	} else if (i1 - i0 + 1 > G.W) {
-		i1 = i0 + G.W - 1;
+	int j0 = (int)std::ceil(vmin), j1 = (int)std::floor(vmax);
+	if (G.clip) {
+		j0 = std::max(j0, 0);
+		j1 = std::min(j1, G.H - 1);
+		if (!G.full) {
+			i0 = std::max(i0, 0);
+			i1 = std::min(i1, G.W - 1);
+		}
 	}
+	if (G.full && i1 - i0 + 1 > G.W)
+		i1 = i0 + G.W - 1;
 	if (i0 > i1 || j0 > j1)
-		return 0;
+		return false;
 	Wd.i0 = i0;
 	Wd.j0 = j0;
 	Wd.bw = i1 - i0 + 1;
@@ -753,6 +706,36 @@ int raster_frame(const Ctx &C, const Grid &G, const Used &u, uint16_t fpos, Vert
 	Wd.sig.resize(nb);
 	Wd.amp.resize(nb);
 	Wd.w.resize(nb);
+	Wd.cs.resize((size_t)Wd.bw);
+	Wd.cc.resize((size_t)Wd.bw);
+	Wd.rh.resize((size_t)Wd.bh);
+	Wd.rn.resize((size_t)Wd.bh);
+	for (int i = 0; i < Wd.bw; i++) {
+		int I = i + i0;
+		if (planar) {
+			Wd.cs[(size_t)i] = (float)(G.a_ref + I / G.f);
+			Wd.cc[(size_t)i] = 1;
+		} else {
+			double th = G.a_ref + I * G.du;
+			Wd.cs[(size_t)i] = (float)std::sin(th);
+			Wd.cc[(size_t)i] = (float)std::cos(th);
+		}
+	}
+	for (int j = 0; j < Wd.bh; j++) {
+		int J = j + j0;
+		if (planar) {
+			Wd.rh[(size_t)j] = (float)(G.b_ref + J / G.f);
+			Wd.rn[(size_t)j] = 1;
+		} else if (G.proj == MOSAIC_CYLINDRICAL) {
+			double hh = G.b_ref + J * G.dv;
+			Wd.rh[(size_t)j] = (float)hh;
+			Wd.rn[(size_t)j] = (float)std::sqrt(1 + hh * hh);
+		} else {
+			double ph = G.b_ref + J * G.dv;
+			Wd.rh[(size_t)j] = (float)std::sin(ph);
+			Wd.rn[(size_t)j] = (float)std::cos(ph);
+		}
+	}
 	auto tv = [&](size_t i) {
 		return Tv{ uu[i], vv[i], V.qx[i], V.qy[i], V.qz[i], V.sig[i], V.amp[i], C.lens.feather[i] };
 	};
@@ -765,33 +748,23 @@ int raster_frame(const Ctx &C, const Grid &G, const Used &u, uint16_t fpos, Vert
 			size_t ib = ia + 1, ic = ia + (size_t)w, id = ic + 1;
 			Tv B = tv(ib), Cc = tv(ic);
 			if (t & 1)
-				raster_tri(G, Wd, tv(ia), B, Cc);
+				raster_tri(G.proj, Wd, tv(ia), B, Cc);
 			if (t & 2)
-				raster_tri(G, Wd, B, tv(id), Cc);
+				raster_tri(G.proj, Wd, B, tv(id), Cc);
 		}
-	int nh = 0;
+	Wd.hi0 = INT32_MAX;
+	Wd.hi1 = INT32_MIN;
+	Wd.hj0 = INT32_MAX;
+	Wd.hj1 = INT32_MIN;
 	for (int j = 0; j < Wd.bh; j++)
-		for (int i = 0; i < Wd.bw; i++) {
-			size_t o = (size_t)j * (size_t)Wd.bw + (size_t)i;
-			if (!(Wd.r[o] < kInf))
-				continue;
-			int g = i + Wd.i0;
-			if (G.full) {
-				g %= G.W;
-				if (g < 0)
-					g += G.W;
+		for (int i = 0; i < Wd.bw; i++)
+			if (Wd.r[(size_t)j * (size_t)Wd.bw + (size_t)i] < kInf) {
+				Wd.hi0 = std::min(Wd.hi0, i + Wd.i0);
+				Wd.hi1 = std::max(Wd.hi1, i + Wd.i0);
+				Wd.hj0 = std::min(Wd.hj0, j + Wd.j0);
+				Wd.hj1 = std::max(Wd.hj1, j + Wd.j0);
 			}
-			Hit hh;
-			hh.pix = (uint32_t)((size_t)(j + Wd.j0) * (size_t)G.W + (size_t)g);
-			hh.frame = fpos;
-			hh.r = Wd.r[o];
-			hh.sig = Wd.sig[o];
-			hh.amp = Wd.amp[o];
-			hh.w = Wd.w[o];
-			hits.push_back(hh);
-			nh++;
-		}
-	return nh;
+	return Wd.hi0 <= Wd.hi1;
 }
 
 // --- fusion -----------------------------------------------------------------------
@@ -865,7 +838,10 @@ int build(const tm_intrinsics &intr, const mosaic_input *in, int n, const mosaic
 	if (!(p.pixel_deg >= 0 && p.pixel_deg <= 10) || !(p.edge_rel >= 0) || !(p.edge_abs_m >= 0) ||
 	    !(p.gate_sigma > 0) || !(p.gate_abs_m >= 0) || !(p.sigma_floor_m > 0) || !(p.feather_px >= 0) ||
 	    !(p.falloff_power >= 0 && p.falloff_power <= 16) || p.max_width < 1 || p.max_height < 1 ||
-	    (p.extent_set && !(p.az_max_deg > p.az_min_deg && p.el_max_deg > p.el_min_deg))) {
+	    (p.extent_set && !(p.az_max_deg > p.az_min_deg && p.el_max_deg > p.el_min_deg &&
+			       std::isfinite(p.az_min_deg) && std::isfinite(p.az_max_deg) &&
+			       std::isfinite(p.el_min_deg) && std::isfinite(p.el_max_deg) &&
+			       p.az_max_deg - p.az_min_deg <= 360 + 1e-9))) {
 		seterr(err, errlen, "mosaic: a parameter is out of range");
 		return -EINVAL;
 	}
@@ -951,72 +927,86 @@ int build(const tm_intrinsics &intr, const mosaic_input *in, int n, const mosaic
 
 	build_lens(intr, p, C.lens);
 	double pix = p.pixel_deg > 0 ? p.pixel_deg * kPi / 180.0 : std::atan(1.0 / intr.fx);
-
-	// pass 1: surfaces and the extent
-	Verts V;
-	Extent E;
-	std::vector<Used> live;
-	bool first = true;
-	for (const Used &u : used) {
-		if (frame_vertices(C, u, V) == 0) {
-			m->frames[u.input].status = MOSAIC_FRAME_NO_SURFACE;
-			continue;
-		}
-		extent_add(C, V, u, first, E);
-		first = false;
-		live.push_back(u);
-	}
-	if (live.empty() || !E.any) {
-		seterr(err, errlen, "mosaic: none of the %zu frames with a pose has a valid surface", used.size());
-		return -EINVAL;
-	}
 	Grid G;
-	int rc = make_grid(C, E, G, pix, err, errlen);
+	int rc = plan_grid(C, used, pix, G, err, errlen);
 	if (rc < 0)
 		return rc;
 
-	// pass 2: rasterise
-	std::vector<Hit> hits;
-	hits.reserve(std::min<size_t>((size_t)live.size() * (size_t)intr.width * (size_t)intr.height, (size_t)1 << 22));
-	Window Wd;
+	// every frame's surface into the provisional grid, one window each
+	Verts V;
 	std::vector<float> uu, vv;
-	for (size_t k = 0; k < live.size(); k++) {
-		frame_vertices(C, live[k], V);
-		raster_frame(C, G, live[k], (uint16_t)k, V, Wd, uu, vv, hits);
+	std::vector<Used> live;
+	std::vector<Window> wins;
+	for (const Used &u : used) {
+		Window Wd;
+		if (frame_vertices(C, u, V) == 0 || !raster_frame(C, G, u, V, Wd, uu, vv)) {
+			m->frames[u.input].status = MOSAIC_FRAME_NO_SURFACE;
+			continue;
+		}
+		live.push_back(u);
+		wins.push_back(std::move(Wd));
 	}
-
-	// fusion: hits sorted by pixel (counting sort)
-	const size_t np = (size_t)G.W * (size_t)G.H;
-	std::vector<uint32_t> off(np + 1, 0);
-	for (const Hit &h : hits)
-		off[h.pix + 1]++;
-	for (size_t i = 0; i < np; i++)
-		off[i + 1] += off[i];
-	std::vector<Hit> sorted(hits.size());
-	{
-		std::vector<uint32_t> pos(off.begin(), off.end() - 1);
-		for (const Hit &h : hits)
-			sorted[pos[h.pix]++] = h;
+	if (live.empty()) {
+		seterr(err, errlen, "mosaic: none of the %zu frames with a pose has a valid surface%s", used.size(),
+		       G.clip ? " inside the extent" : "");
+		return -EINVAL;
 	}
-	std::vector<Hit>().swap(hits);
-	std::vector<uint8_t> inl(sorted.size(), 0);
-
-	m->g.projection = p.projection;
-	m->g.width = G.W;
-	m->g.height = G.H;
-	m->g.full_turn = G.full;
+	// the extent: what the hits cover
+	int imin = INT32_MAX, imax = INT32_MIN, jmin = INT32_MAX, jmax = INT32_MIN;
+	for (const Window &Wd : wins) {
+		imin = std::min(imin, Wd.hi0);
+		imax = std::max(imax, Wd.hi1);
+		jmin = std::min(jmin, Wd.hj0);
+		jmax = std::max(jmax, Wd.hj1);
+	}
+	int W, H, ishift, jshift;
+	if (G.clip) {
+		W = G.W;
+		H = G.H;
+		ishift = 0;
+		jshift = 0;
+	} else {
+		H = jmax - jmin + 1;
+		jshift = jmin;
+		if (G.full) {
+			W = G.W;
+			ishift = wins[0].hi0;   // column 0: where the first frame begins
+		} else {
+			W = imax - imin + 1;
+			ishift = imin;
+		}
+	}
+	if ((long)W > p.max_width || (long)H > p.max_height) {
+		seterr(err, errlen, "mosaic: %d x %d pixels is over the limit %d x %d (a larger pixel_deg?)", W, H,
+		       p.max_width, p.max_height);
+		return -E2BIG;
+	}
+	mosaic_geom &g = m->g;
+	g.projection = p.projection;
+	g.width = W;
+	g.height = H;
+	g.full_turn = G.full;
 	for (int k = 0; k < 3; k++) {
-		m->g.centre[k] = C.c(k);
-		m->g.axis[k] = down(k);
-		m->g.forward[k] = fwd(k);
+		g.centre[k] = C.c(k);
+		g.axis[k] = down(k);
+		g.forward[k] = fwd(k);
 	}
-	m->g.u0 = G.u0;
-	m->g.du = G.du;
-	m->g.v0 = G.v0;
-	m->g.dv = G.dv;
+	if (p.projection == MOSAIC_PLANAR) {
+		// x = a_ref + I / f and u = I - ishift: u0 = -ishift - a_ref f
+		g.du = g.dv = G.f;
+		g.u0 = -ishift - G.a_ref * G.f;
+		g.v0 = -jshift - G.b_ref * G.f;
+	} else {
+		g.du = G.du;
+		g.dv = G.dv;
+		g.u0 = G.full ? wrap_pi(G.a_ref + ishift * G.du) : G.a_ref + ishift * G.du;
+		g.v0 = G.b_ref + jshift * G.dv;
+	}
+
 	m->axis_source = ax.source;
 	m->axis_fit_rms_m = ax.rms;
 	m->pixel_rad = pix;
+	const size_t np = (size_t)W * (size_t)H;
 	m->range = (float *)calloc(np, sizeof(float));
 	m->amplitude = (float *)calloc(np, sizeof(float));
 	m->count = (uint8_t *)calloc(np, 1);
@@ -1025,51 +1015,104 @@ int build(const tm_intrinsics &intr, const mosaic_input *in, int n, const mosaic
 	if (!m->range || !m->amplitude || !m->count || !m->frame_lo || !m->frame_hi)
 		return -ENOMEM;
 
+	// which windows cover each mosaic column, and at which window column
 	const size_t nl = live.size();
+	std::vector<uint32_t> coff((size_t)W + 1, 0);
+	auto win_col = [&](const Window &Wd, int u) {   // window column of mosaic column u, or -1
+		int I = u + ishift;
+		if (G.full) {
+			I = Wd.i0 + ((I - Wd.i0) % W + W) % W;
+		}
+		int c = I - Wd.i0;
+		return c >= 0 && c < Wd.bw ? c : -1;
+	};
+	for (size_t k = 0; k < nl; k++)
+		for (int u = 0; u < W; u++)
+			coff[(size_t)u + 1] += win_col(wins[k], u) >= 0;
+	for (int u = 0; u < W; u++)
+		coff[(size_t)u + 1] += coff[(size_t)u];
+	std::vector<uint16_t> cwin(coff[(size_t)W]);
+	std::vector<int32_t> ccol(coff[(size_t)W]);
+	{
+		std::vector<uint32_t> pos(coff.begin(), coff.end() - 1);
+		for (size_t k = 0; k < nl; k++)
+			for (int u = 0; u < W; u++) {
+				int c = win_col(wins[k], u);
+				if (c < 0)
+					continue;
+				cwin[pos[(size_t)u]] = (uint16_t)k;
+				ccol[pos[(size_t)u]++] = c;
+			}
+	}
+	// the hits of pixel (u, v), in a fixed order
+	std::vector<Hit> hs(nl);
+	auto gather = [&](int u, int v) {
+		int n_ = 0, J = v + jshift;
+		for (uint32_t e = coff[(size_t)u]; e < coff[(size_t)u + 1]; e++) {
+			const Window &Wd = wins[cwin[e]];
+			int rr = J - Wd.j0;
+			if (rr < 0 || rr >= Wd.bh)
+				continue;
+			size_t o = (size_t)rr * (size_t)Wd.bw + (size_t)ccol[e];
+			float r = Wd.r[o];
+			if (!(r < kInf))
+				continue;
+			hs[(size_t)n_++] = Hit{ cwin[e], r, Wd.sig[o], Wd.amp[o], Wd.w[o] };
+		}
+		return n_;
+	};
+
 	const bool gains = p.exposure && nl >= 2 && nl <= (size_t)kMaxGainFrames;
-	Eigen::MatrixXd Lsum, Ncnt;
+	std::vector<double> Lsum, Ncnt;
 	if (gains) {
-		Lsum = Eigen::MatrixXd::Zero((Eigen::Index)nl, (Eigen::Index)nl);
-		Ncnt = Eigen::MatrixXd::Zero((Eigen::Index)nl, (Eigen::Index)nl);
+		Lsum.assign(nl * nl, 0.0);
+		Ncnt.assign(nl * nl, 0.0);
 	}
 	std::vector<int> contrib(nl, 0);
+	std::vector<uint8_t> inl(nl);
+	std::vector<float> la(nl);
 	int rejected = 0, valid = 0;
-	for (size_t px = 0; px < np; px++) {
-		uint32_t a = off[px], b = off[px + 1];
-		if (a == b)
-			continue;
-		const Hit *hs = &sorted[a];
-		int cnt = (int)(b - a);
-		float r = fuse_pixel(hs, cnt, p, &inl[a]);
-		int ni = 0;
-		uint16_t lo = 0xffff, hi = 0;
-		for (int j = 0; j < cnt; j++) {
-			if (!inl[a + (uint32_t)j]) {
-				rejected++;
+	for (int v = 0; v < H; v++)
+		for (int u = 0; u < W; u++) {
+			int cnt = gather(u, v);
+			if (!cnt)
 				continue;
-			}
-			ni++;
-			contrib[hs[j].frame]++;
-			lo = std::min(lo, hs[j].frame);
-			hi = std::max(hi, hs[j].frame);
-			if (!gains || hs[j].amp < 1)
-				continue;
-			for (int q = j + 1; q < cnt; q++) {
-				if (!inl[a + (uint32_t)q] || hs[q].amp < 1)
+			size_t px = (size_t)v * (size_t)W + (size_t)u;
+			float r = fuse_pixel(hs.data(), cnt, p, inl.data());
+			int ni = 0;
+			uint16_t lo = 0xffff, hi = 0;
+			for (int j = 0; j < cnt; j++) {
+				if (!inl[(size_t)j]) {
+					rejected++;
 					continue;
-				double lr = std::log((double)hs[j].amp / hs[q].amp);
-				if (std::fabs(lr) > 1.5)
-					continue;   // a specular glint or a mismatch, not exposure
-				Lsum(hs[j].frame, hs[q].frame) += lr;
-				Ncnt(hs[j].frame, hs[q].frame) += 1;
+				}
+				ni++;
+				contrib[hs[(size_t)j].frame]++;
+				lo = std::min(lo, hs[(size_t)j].frame);
+				hi = std::max(hi, hs[(size_t)j].frame);
+				la[(size_t)j] = hs[(size_t)j].amp >= 1 ? std::log(hs[(size_t)j].amp) : NAN;
 			}
+			if (gains && ni >= 2)
+				for (int j = 0; j < cnt; j++) {
+					if (!inl[(size_t)j] || std::isnan(la[(size_t)j]))
+						continue;
+					for (int q = j + 1; q < cnt; q++) {
+						if (!inl[(size_t)q] || std::isnan(la[(size_t)q]))
+							continue;
+						float lr = la[(size_t)j] - la[(size_t)q];
+						if (std::fabs(lr) > 1.5f)
+							continue;   // a glint or a mismatch, not exposure
+						size_t e = (size_t)hs[(size_t)j].frame * nl + hs[(size_t)q].frame;
+						Lsum[e] += lr;
+						Ncnt[e] += 1;
+					}
+				}
+			m->range[px] = r;
+			m->count[px] = (uint8_t)std::min(ni, 255);
+			m->frame_lo[px] = (uint16_t)live[lo].input;
+			m->frame_hi[px] = (uint16_t)live[hi].input;
+			valid++;
 		}
-		m->range[px] = r;
-		m->count[px] = (uint8_t)std::min(ni, 255);
-		m->frame_lo[px] = (uint16_t)live[lo].input;
-		m->frame_hi[px] = (uint16_t)live[hi].input;
-		valid++;
-	}
 	m->valid = valid;
 	m->rejected_hits = rejected;
 
@@ -1082,10 +1125,10 @@ int build(const tm_intrinsics &intr, const mosaic_input *in, int n, const mosaic
 		double total = 0;
 		for (Eigen::Index i = 0; i < N; i++)
 			for (Eigen::Index j = 0; j < N; j++) {
-				double c = Ncnt(i, j);
+				double c = Ncnt[(size_t)(i * N + j)];
 				if (c <= 0)
 					continue;
-				double mlr = Lsum(i, j) / c;
+				double mlr = Lsum[(size_t)(i * N + j)] / c;
 				M(i, i) += c;
 				M(j, j) += c;
 				M(i, j) -= c;
@@ -1099,10 +1142,10 @@ int build(const tm_intrinsics &intr, const mosaic_input *in, int n, const mosaic
 			for (Eigen::Index i = 0; i < N; i++)
 				M(i, i) += ridge;   // frames with no overlap keep gain 1
 			M(0, 0) += 1e3 * total;  // the first frame used is the reference
-			Eigen::VectorXd g = M.ldlt().solve(rhs);
-			if (g.allFinite())
+			Eigen::VectorXd gv = M.ldlt().solve(rhs);
+			if (gv.allFinite())
 				for (Eigen::Index i = 0; i < N; i++)
-					gain[(size_t)i] = std::exp(std::max(-5.0, std::min(5.0, g(i))));
+					gain[(size_t)i] = std::exp(std::max(-5.0, std::min(5.0, gv(i))));
 		}
 	}
 	for (size_t k = 0; k < nl; k++) {
@@ -1113,18 +1156,29 @@ int build(const tm_intrinsics &intr, const mosaic_input *in, int n, const mosaic
 	}
 	m->frames_used = (int)nl;
 	// the amplitude, with the gains, feathered
-	for (size_t px = 0; px < np; px++) {
-		uint32_t a = off[px], b = off[px + 1];
-		double sw = 0, swa = 0;
-		for (uint32_t j = a; j < b; j++) {
-			if (!inl[j])
+	std::vector<float> igain(nl);
+	for (size_t k = 0; k < nl; k++)
+		igain[k] = (float)(1.0 / gain[k]);
+	// the hits that agree with the fused range (the fusion's last test)
+	const float gk = (float)p.gate_sigma, gab = (float)p.gate_abs_m;
+	for (int v = 0; v < H; v++)
+		for (int u = 0; u < W; u++) {
+			size_t px = (size_t)v * (size_t)W + (size_t)u;
+			float r = m->range[px];
+			if (!(r > 0))
 				continue;
-			double wj = std::max(sorted[j].w, 1e-3f);
-			sw += wj;
-			swa += wj * sorted[j].amp / gain[sorted[j].frame];
+			int cnt = gather(u, v);
+			float sw = 0, swa = 0;
+			for (int j = 0; j < cnt; j++) {
+				const Hit &h = hs[(size_t)j];
+				if (!(std::fabs(h.r - r) <= gk * h.sig + gab + 1e-4f))
+					continue;
+				float wj = std::max(h.w, 1e-3f);
+				sw += wj;
+				swa += wj * h.amp * igain[h.frame];
+			}
+			m->amplitude[px] = sw > 0 ? swa / sw : 0.0f;
 		}
-		m->amplitude[px] = sw > 0 ? (float)(swa / sw) : 0.0f;
-	}
 	m->ms = now_ms() - t_start;
 	*out = m.release();
 	return 0;

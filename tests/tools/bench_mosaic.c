@@ -32,6 +32,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <time.h>
 
 #include "sim/lens.h"
 #include "sim/scene.h"
@@ -154,18 +155,23 @@ int main(int argc, char **argv)
 		geom_pose_compose(&inv0, &f[k]->truth, &in[k].pose);
 	}
 
-	double *ms = calloc((size_t)repeat, sizeof(double));
+	double *ms = calloc((size_t)repeat, sizeof(double)), *cpu = calloc((size_t)repeat, sizeof(double));
 	struct mosaic *m = NULL;
 	for (int r = 0; r < repeat; r++) {
 		mosaic_free(m);
 		m = NULL;
+		struct timespec c0, c1;
+		clock_gettime(CLOCK_THREAD_CPUTIME_ID, &c0);
 		if (mosaic_build(intr, in, stops, &p, &m, err, sizeof(err)) < 0) {
 			fprintf(stderr, "bench_mosaic: %s\n", err);
 			return 1;
 		}
+		clock_gettime(CLOCK_THREAD_CPUTIME_ID, &c1);
 		ms[r] = m->ms;
+		cpu[r] = (double)(c1.tv_sec - c0.tv_sec) * 1e3 + (double)(c1.tv_nsec - c0.tv_nsec) * 1e-6;
 	}
 	qsort(ms, (size_t)repeat, sizeof(double), cmp_double);
+	qsort(cpu, (size_t)repeat, sizeof(double), cmp_double);
 	const struct mosaic_geom *g = &m->g;
 	const int W = g->width, H = g->height;
 	const size_t np = (size_t)W * (size_t)H;
@@ -284,8 +290,8 @@ int main(int argc, char **argv)
 	printf("scan: %d x %.1f deg, scene %s seed %u, %s %dx%d%s, %d of %d frames, axis from %s\n", stops, step,
 	       cfg.sim.scene, cfg.sim.seed, mosaic_projection_name(g->projection), W, H,
 	       g->full_turn ? " (full turn)" : "", m->frames_used, m->nframes, mosaic_axis_source_name(m->axis_source));
-	printf("time: %.2f ms per mosaic (median of %d, one thread; min %.2f, max %.2f)\n", med, repeat, ms[0],
-	       ms[repeat - 1]);
+	printf("time: %.2f ms per mosaic, thread CPU time (median of %d; min %.2f); wall %.2f ms (min %.2f)\n",
+	       cpu[repeat / 2], repeat, cpu[0], med, ms[0]);
 	printf("coverage: %.1f %% of the mosaic, %.1f %% of what the frames saw (%ld of %ld pixels empty)\n",
 	       100.0 * (double)m->valid / (double)np, seen ? 100.0 * (double)seen_valid / (double)seen : 0.0,
 	       seen - seen_valid, seen);
@@ -312,6 +318,7 @@ int main(int argc, char **argv)
 	free(err_px);
 	free(tru);
 	free(ms);
+	free(cpu);
 	mosaic_free(m);
 	for (int k = 0; k < stops; k++)
 		tm_frame_free(f[k]);
