@@ -10,6 +10,8 @@
 
 #include "tofmosaic/frame.h"
 
+struct mosaic;
+
 struct bus;
 
 #define BUS_MAX_PARTS 8
@@ -53,5 +55,10 @@ void bus_channel(const struct bus *b, const char *suffix, char *out, size_t len)
 int bus_publish_frame(struct bus *b, const char *scan_id, int planned, const struct tm_frame *f,
 		      const struct tm_intrinsics *intr, bool zlib);
 int bus_publish_status(struct bus *b, const struct bus_status *st);
+/* mosaic_t on PREFIX_MOSAIC: the range [mm] and the amplitude as zlib'd
+ * GRAY16 with the projection (mosaic.h). *bytes (if not NULL) gets the size
+ * of the encoded message: about 0.6 MB for a full turn at the camera's
+ * pixel, under udpm's practical limit (fragmented; see DESIGN.md on rmem). */
+int bus_publish_mosaic(struct bus *b, const char *scan_id, const struct mosaic *m, size_t *bytes);
 
 #endif

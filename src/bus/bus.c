@@ -2,6 +2,7 @@
  * thread's; nothing here is called from the worker. */
 #include <errno.h>
 #include <lcm/lcm.h>
+#include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -9,7 +10,9 @@
 #include "bus/image.h"
 #include "tofmosaic/bus.h"
 #include "tofmosaic/clock.h"
+#include "tofmosaic/mosaic.h"
 #include "tofmosaic_frame_t.h"
+#include "tofmosaic_mosaic_t.h"
 #include "tofmosaic_status_t.h"
 
 struct bus {
@@ -134,4 +137,53 @@ int bus_publish_status(struct bus *b, const struct bus_status *st)
 	char ch[96];
 	bus_channel(b, "STATUS", ch, sizeof(ch));
 	return tofmosaic_status_t_publish(b->lcm, ch, &m) < 0 ? -EIO : 0;
+}
+
+int bus_publish_mosaic(struct bus *b, const char *scan_id, const struct mosaic *m, size_t *bytes)
+{
+	if (!b || !m || !m->range || !m->amplitude || m->g.width < 1 || m->g.height < 1)
+		return -EINVAL;
+	const struct mosaic_geom *g = &m->g;
+	size_t np = (size_t)g->width * (size_t)g->height;
+	uint16_t *px = malloc(np * sizeof(uint16_t));
+	if (!px)
+		return -ENOMEM;
+	tofmosaic_mosaic_t msg;
+	memset(&msg, 0, sizeof(msg));
+	msg.utime = clock_utime();
+	msg.scan_id = (char *)(scan_id ? scan_id : "");
+	msg.frames_used = m->frames_used;
+	msg.frames_total = m->nframes;
+	msg.projection = (int8_t)g->projection;
+	memcpy(msg.centre, g->centre, sizeof(msg.centre));
+	memcpy(msg.axis, g->axis, sizeof(msg.axis));
+	memcpy(msg.forward, g->forward, sizeof(msg.forward));
+	msg.u0 = g->u0;
+	msg.du = g->du;
+	msg.v0 = g->v0;
+	msg.dv = g->dv;
+	msg.full_turn = g->full_turn;
+	/* the same millimetres as mosaic/depth.png */
+	for (size_t i = 0; i < np; i++) {
+		double mm = m->range[i] * 1000.0;
+		px[i] = !(m->range[i] > 0) ? 0 : mm >= 65535.0 ? 65535 : mm < 1.0 ? 1 : (uint16_t)lround(mm);
+	}
+	int rc = image_pack16(&msg.range, px, g->width, g->height, true);
+	for (size_t i = 0; rc == 0 && i < np; i++) {
+		double a = m->amplitude[i];
+		px[i] = !(m->range[i] > 0) || !(a > 0) ? 0 : a >= 65535.0 ? 65535 : (uint16_t)lround(a);
+	}
+	if (rc == 0)
+		rc = image_pack16(&msg.amplitude, px, g->width, g->height, true);
+	free(px);
+	if (rc == 0) {
+		if (bytes)
+			*bytes = (size_t)tofmosaic_mosaic_t_encoded_size(&msg);
+		char ch[96];
+		bus_channel(b, "MOSAIC", ch, sizeof(ch));
+		rc = tofmosaic_mosaic_t_publish(b->lcm, ch, &msg) < 0 ? -EIO : 0;
+	}
+	image_release(&msg.range);
+	image_release(&msg.amplitude);
+	return rc;
 }
