@@ -648,8 +648,9 @@ inline void raster_tri(mosaic_projection proj, Window &Wd, const Tv &a, const Tv
 }
 
 // Rasterises one frame into its window and appends its hits.
-// Rasterises one frame into Wd; false when nothing was hit.
-bool raster_frame(const Ctx &C, const Grid &G, const Used &u, const Verts &V, Window &Wd, std::vector<float> &uu,
+// Rasterises one frame into Wd: 1, 0 when nothing was hit, -E2BIG when its
+// window alone would be over the size limits.
+int raster_frame(const Ctx &C, const Grid &G, const Used &u, const Verts &V, Window &Wd, std::vector<float> &uu,
 		  std::vector<float> &vv)
 {
 	const int w = C.lens.w, h = C.lens.h;
@@ -682,7 +683,9 @@ bool raster_frame(const Ctx &C, const Grid &G, const Used &u, const Verts &V, Wi
 		vmax = std::max(vmax, pv);
 	}
 	if (!(umin <= umax))
-		return false;
+		return 0;
+	if (umax - umin > C.p->max_width || vmax - vmin > C.p->max_height)
+		return -E2BIG;
 	int i0 = (int)std::ceil(umin), i1 = (int)std::floor(umax);
 	int j0 = (int)std::ceil(vmin), j1 = (int)std::floor(vmax);
 	if (G.clip) {
@@ -696,7 +699,7 @@ bool raster_frame(const Ctx &C, const Grid &G, const Used &u, const Verts &V, Wi
 	if (G.full && i1 - i0 + 1 > G.W)
 		i1 = i0 + G.W - 1;
 	if (i0 > i1 || j0 > j1)
-		return false;
+		return 0;
 	Wd.i0 = i0;
 	Wd.j0 = j0;
 	Wd.bw = i1 - i0 + 1;
@@ -764,7 +767,7 @@ bool raster_frame(const Ctx &C, const Grid &G, const Used &u, const Verts &V, Wi
 				Wd.hj0 = std::min(Wd.hj0, j + Wd.j0);
 				Wd.hj1 = std::max(Wd.hj1, j + Wd.j0);
 			}
-	return Wd.hi0 <= Wd.hi1;
+	return Wd.hi0 <= Wd.hi1 ? 1 : 0;
 }
 
 // --- fusion -----------------------------------------------------------------------
@@ -939,7 +942,13 @@ int build(const tm_intrinsics &intr, const mosaic_input *in, int n, const mosaic
 	std::vector<Window> wins;
 	for (const Used &u : used) {
 		Window Wd;
-		if (frame_vertices(C, u, V) == 0 || !raster_frame(C, G, u, V, Wd, uu, vv)) {
+		int got = frame_vertices(C, u, V) == 0 ? 0 : raster_frame(C, G, u, V, Wd, uu, vv);
+		if (got == -E2BIG) {
+			seterr(err, errlen, "mosaic: frame %u alone is over the limit %d x %d pixels (a larger pixel_deg?)",
+			       u.f->index, p.max_width, p.max_height);
+			return -E2BIG;
+		}
+		if (got == 0) {
 			m->frames[u.input].status = MOSAIC_FRAME_NO_SURFACE;
 			continue;
 		}

@@ -12,6 +12,8 @@
 #include "tm_test.h"
 
 #include "bus/image.h"
+#include "helpers/sim_scan.h"
+#include "tofmosaic/mosaic.h"
 #include "tofmosaic/bus.h"
 #include "tofmosaic_command_t.h"
 #include "tofmosaic_frame_t.h"
@@ -221,6 +223,62 @@ static void test_other_types_round_trip(void **state)
 	tofmosaic_mosaic_t_decode_cleanup(&m2);
 }
 
+static void on_mosaic(const lcm_recv_buf_t *rb, const char *ch, const tofmosaic_mosaic_t *m, void *ud)
+{
+	tofmosaic_mosaic_t **out = ud;
+	*out = tofmosaic_mosaic_t_copy(m);
+}
+
+/* A full turn at the camera's own pixel, published and received: under
+ * 1 MB (udpm carries it fragmented), every field and pixel intact. */
+static void test_mosaic_through_memq(void **state)
+{
+	struct sim_scan *s = sim_scan_make("room", 24, 15, NULL);
+	assert_non_null(s);
+	struct mosaic_params p;
+	mosaic_params_default(&p);
+	struct mosaic *m = NULL;
+	char err[256];
+	assert_int_equal(mosaic_build(&s->intr, s->in, s->n, &p, &m, err, sizeof(err)), 0);
+	assert_true(m->g.full_turn);
+
+	struct bus *b = bus_open("memq://", "BOX7", err, sizeof(err));
+	assert_non_null(b);
+	tofmosaic_mosaic_t *got = NULL;
+	tofmosaic_mosaic_t_subscription_t *sub = tofmosaic_mosaic_t_subscribe(bus_lcm(b), "BOX7_MOSAIC", on_mosaic, &got);
+	size_t bytes = 0;
+	assert_int_equal(bus_publish_mosaic(b, "20261213-101010", m, &bytes), 0);
+	while (lcm_handle_timeout(bus_lcm(b), 0) > 0)
+		;
+	assert_non_null(got);
+	print_message("full turn %dx%d: %zu bytes on the bus\n", m->g.width, m->g.height, bytes);
+	assert_true(bytes < 1000000);
+	assert_string_equal(got->scan_id, "20261213-101010");
+	assert_int_equal(got->projection, TOFMOSAIC_MOSAIC_T_PROJECTION_CYLINDRICAL);
+	assert_int_equal(got->frames_used, 24);
+	assert_int_equal(got->frames_total, 24);
+	assert_true(got->full_turn);
+	assert_near(got->du, m->g.du, 0);
+	assert_near(got->forward[2], m->g.forward[2], 0);
+	assert_near(got->centre[0], m->g.centre[0], 0);
+	assert_int_equal(got->range.compression, TOFMOSAIC_IMAGE_T_COMPRESSION_ZLIB);
+	size_t np = (size_t)m->g.width * (size_t)m->g.height;
+	uint16_t *px = malloc(np * sizeof(uint16_t));
+	assert_int_equal(image_unpack16(&got->range, m->g.width, m->g.height, px, err, sizeof(err)), 0);
+	for (size_t i = 0; i < np; i++) {
+		assert_true((px[i] != 0) == (m->range[i] > 0));
+		if (px[i])
+			assert_near(px[i], m->range[i] * 1000, 0.5);
+	}
+	assert_int_equal(image_unpack16(&got->amplitude, m->g.width, m->g.height, px, err, sizeof(err)), 0);
+	free(px);
+	tofmosaic_mosaic_t_destroy(got);
+	tofmosaic_mosaic_t_unsubscribe(bus_lcm(b), sub);
+	bus_close(b);
+	mosaic_free(m);
+	sim_scan_free(s);
+}
+
 int main(void)
 {
 	const struct CMUnitTest tests[] = {
@@ -229,6 +287,7 @@ int main(void)
 		cmocka_unit_test(test_image_refuses_lies),
 		cmocka_unit_test(test_frame_and_status_through_memq),
 		cmocka_unit_test(test_other_types_round_trip),
+		cmocka_unit_test(test_mosaic_through_memq),
 	};
 	return cmocka_run_group_tests(tests, NULL, NULL);
 }
