@@ -1,0 +1,89 @@
+#!/bin/bash
+# The mosaic from the command line: a simulated scan, `tofmosaic mosaic` on
+# its ground truth in each projection, the files it writes, `tofmosaic pixel`
+# against mosaic/cloud.ply read back by an independent reader (plyfile, in a
+# venv under build/ with the versions of requirements-ply.txt), and frames
+# left out when their poses are missing.
+. "$(dirname "$0")/lib.bash"
+
+VENV=$PWD/build/venv-ply
+if [ ! -x "$VENV/bin/python" ] || ! cmp -s tests/system/requirements-ply.txt "$VENV/requirements-ply.txt"; then
+  rm -rf "$VENV"
+  python3 -m venv "$VENV" || fail "python3 -m venv (Debian: python3-venv)"
+  "$VENV/bin/pip" install -q --disable-pip-version-check -r tests/system/requirements-ply.txt \
+    || fail "pip install -r tests/system/requirements-ply.txt"
+  cp tests/system/requirements-ply.txt "$VENV/"
+fi
+
+make_config "$T/demo.conf" lcm.url=memq:// sim_turntable.time_scale=1000 store.fsync=false
+dir=$("$DAEMON" --config "$T/demo.conf" --scan-once 2>"$T/daemon.log") || { cat "$T/daemon.log"; fail "scan failed"; }
+[ -d "$dir" ] || fail "no scan directory"
+ok "scan $dir"
+
+for proj in spherical planar cylindrical; do
+  out=$("$CLI" mosaic "$dir" --poses "$dir/ground_truth.txt" --projection $proj --no-fsync 2>"$T/mosaic.log") \
+    || { cat "$T/mosaic.log"; fail "tofmosaic mosaic --projection $proj"; }
+  [ "$out" = "$dir/mosaic/preview.png" ] || fail "printed '$out', expected the preview's path"
+  grep -q "\"projection\": \"$proj\"" "$dir/mosaic.json" || fail "mosaic.json is not $proj"
+done
+for f in mosaic/depth.png mosaic/amplitude.png mosaic/preview.png mosaic/cloud.ply mosaic.json; do
+  [ -s "$dir/$f" ] || fail "missing $f"
+done
+! ls "$dir" "$dir/mosaic" | grep -q '\.tmp-' || fail "temporary files left behind"
+ok "three projections, five files, $(head -1 "$T/mosaic.log")"
+
+# the cloud, read by plyfile, against `tofmosaic pixel` (which reads
+# mosaic.json and depth.png: range in whole mm, so within 0.6 mm)
+"$VENV/bin/python" - "$dir" "$CLI" <<'PY' || fail "cloud.ply does not agree with tofmosaic pixel"
+import json, subprocess, sys
+import numpy as np
+from plyfile import PlyData
+d, cli = sys.argv[1], sys.argv[2]
+meta = json.load(open(f"{d}/mosaic.json"))
+ply = PlyData.read(f"{d}/mosaic/cloud.ply")
+v = ply["vertex"]
+assert ply.text is False and ply.byte_order == "<", "not binary little-endian"
+names = [p.name for p in v.properties]
+assert names[:4] == ["x", "y", "z", "amplitude"], names
+assert v.count == meta["valid_pixels"], (v.count, meta["valid_pixels"])
+xyz = np.stack([v["x"], v["y"], v["z"]], axis=1)
+assert np.all(np.isfinite(xyz)) and 0.3 < np.median(np.linalg.norm(xyz, axis=1)) < 8
+rng = np.random.default_rng(1)
+for k in rng.choice(v.count, 12, replace=False):
+    u, vv = int(v["u"][k]), int(v["v"][k])
+    out = subprocess.run([cli, "pixel", d, str(u), str(vv)], capture_output=True, text=True, check=True).stdout
+    p = np.array([float(t) for t in out.split("\n")[0].split()])
+    err = np.linalg.norm(p - xyz[k])
+    assert err < 6e-4 + 1e-4, (u, vv, p, xyz[k], err)
+print(f"ok: {v.count} vertices, 12 pixels agree with tofmosaic pixel")
+PY
+ok "cloud.ply read back by plyfile agrees with tofmosaic pixel"
+
+# an empty pixel says so (exit 1), a pixel outside is a usage error (exit 2)
+rc=0; "$CLI" pixel "$dir" 99999 0 >/dev/null 2>&1 || rc=$?
+[ $rc -eq 2 ] || fail "a pixel outside the mosaic: exit $rc, expected 2"
+rc=0; out=$("$CLI" pixel "$dir" 0 0 2>&1) || rc=$?
+case $rc in
+  0) ;;
+  1) [[ $out == empty* ]] || fail "pixel 0 0: exit 1 without saying empty: $out" ;;
+  *) fail "pixel 0 0: exit $rc" ;;
+esac
+
+# poses missing for two frames: left out, and mosaic.json says so
+grep -v '^#' "$dir/ground_truth.txt" | sed '3d;6d' >"$dir/poses.txt"
+"$CLI" mosaic "$dir" --no-fsync >/dev/null 2>"$T/mosaic.log" || { cat "$T/mosaic.log"; fail "mosaic with missing poses"; }
+python3 - "$dir/mosaic.json" <<'PY' || fail "mosaic.json does not list the frames left out"
+import json, sys
+m = json.load(open(sys.argv[1]))
+assert m["frames_used"] == [0, 1, 3, 4, 6, 7], m["frames_used"]
+assert m["frames_left_out"] == [{"index": 2, "reason": "no pose"}, {"index": 5, "reason": "no pose"}], m["frames_left_out"]
+assert m["poses"] == "poses.txt"
+PY
+grep -q "frame 2 left out: no pose" "$T/mosaic.log" || fail "the CLI did not say which frames were left out"
+ok "frames without a pose are left out and listed"
+
+# no poses at all: a clear error
+: >"$dir/poses.txt"
+"$CLI" mosaic "$dir" --no-fsync >/dev/null 2>"$T/mosaic.log" && fail "a mosaic without poses"
+grep -q "usable pose" "$T/mosaic.log" || fail "unclear error: $(cat "$T/mosaic.log")"
+ok "no poses: $(cat "$T/mosaic.log")"
