@@ -112,13 +112,13 @@ int render(const mosaic *m, const char *title, void **out, size_t *len)
 			img.at<cv::Vec3b>(v, u) = c;
 		}
 	// enlarged so that a person can see pixels and read the text
-	int scale = std::max(1, std::min(4, 1000 / W));
+	int scale = std::max(1, std::min(4, (int)std::lround(1000.0 / W)));
 	while (scale > 1 && H * scale > 1400)
 		scale--;
 	cv::Mat big;
 	cv::resize(img, big, cv::Size(W * scale, H * scale), 0, 0, cv::INTER_NEAREST);
 
-	const int cw = std::max(big.cols, 720), legend_h = 96, pad = 12;
+	const int cw = std::max(big.cols, 720), legend_h = 112, pad = 16;
 	cv::Mat canvas(big.rows + legend_h, cw, CV_8UC3, kBackground);
 	big.copyTo(canvas(cv::Rect((cw - big.cols) / 2, 0, big.cols, big.rows)));
 	int y0 = big.rows;

@@ -23,9 +23,13 @@
  *
  * Coverage: valid pixels of the mosaic, and of the pixels whose true surface
  * point some frame saw (inside its image), those that have a range.
- * Seams: neighbouring valid pixels fused from different frame sets (where
- * mosaic->frame_lo/hi change) against those fused from the same set: RMS of
- * the difference of their errors, pairs across a true depth step (> 5 cm)
+ * Surfaces farther than the modulation's non-ambiguity range (5 m at
+ * 30 MHz) from the camera that saw them come back wrapped (d - 5 m): those
+ * pixels are counted apart and left out of every RMS, frame and mosaic alike.
+ * Seams: neighbouring valid pixels between which some frame's image border
+ * passes (the sets of frames whose image holds their true points differ)
+ * against all other neighbours: RMS of the difference of their errors, pairs
+ * across a true depth step (> 5 cm) or differing by > 20 cm (an edge pixel)
  * left out. A seam step shows as seam RMS above the interior RMS. */
 #include <errno.h>
 #include <math.h>
@@ -181,8 +185,12 @@ int main(int argc, char **argv)
 	geom_quat_to_mat(f[0]->truth.q, R0);
 	geom_pose_apply(&f[0]->truth, g->centre, cw);
 	double *err_px = malloc(np * sizeof(double)), *tru = malloc(np * sizeof(double));
+	uint64_t *foot = calloc(np, sizeof(uint64_t));
 	struct stats sm = { 0 };
-	long seen = 0, seen_valid = 0;
+	long seen = 0, seen_valid = 0, beyond_m = 0, beyond_f = 0;
+	/* surfaces past the non-ambiguity range come back wrapped by the sensor:
+	 * reported apart, not mixed into the noise */
+	const double nar = 299792458.0 / (2.0 * cfg.camera.modulation_mhz * 1e6);
 	for (int v = 0; v < H; v++)
 		for (int u = 0; u < W; u++) {
 			size_t i = (size_t)v * (size_t)W + (size_t)u;
@@ -195,9 +203,9 @@ int main(int argc, char **argv)
 			if (!scene_raycast(sc, cw, dw, &hit))
 				continue;
 			tru[i] = hit.dist;
-			/* did a frame see this surface point? */
-			bool s = false;
-			for (int k = 0; k < stops && !s; k++) {
+			/* which frames saw this surface point (inside their image)? */
+			bool s = false, far = false;
+			for (int k = 0; k < stops; k++) {
 				struct tm_pose ik;
 				double pc[3], uv[2];
 				geom_pose_inverse(&f[k]->truth, &ik);
@@ -205,12 +213,20 @@ int main(int argc, char **argv)
 				if (pc[2] <= 0.05)
 					continue;
 				lens_project(intr, pc, uv);
-				s = uv[0] >= -0.5 && uv[0] <= intr->width - 0.5 && uv[1] >= -0.5 && uv[1] <= intr->height - 0.5;
+				if (uv[0] >= -0.5 && uv[0] <= intr->width - 0.5 && uv[1] >= -0.5 && uv[1] <= intr->height - 0.5) {
+					s = true;
+					foot[i] |= (uint64_t)1 << (k % 64);
+					far = far || sqrt(pc[0] * pc[0] + pc[1] * pc[1] + pc[2] * pc[2]) > nar;
+				}
 			}
 			seen += s;
 			if (!(m->range[i] > 0))
 				continue;
 			seen_valid += s;
+			if (far) {
+				beyond_m++;
+				continue;
+			}
 			double e = m->range[i] - hit.dist;
 			err_px[i] = e;
 			double cosi = fabs(hit.normal[0] * dw[0] + hit.normal[1] * dw[1] + hit.normal[2] * dw[2]);
@@ -234,6 +250,10 @@ int main(int argc, char **argv)
 				struct scene_hit hit;
 				if (!scene_raycast(sc, f[k]->truth.t, dw, &hit))
 					continue;
+				if (hit.dist > nar) {
+					beyond_f++;
+					continue;
+				}
 				double e = dmm * 1e-3 / ray[2] - hit.dist;
 				double cosi = fabs(hit.normal[0] * dw[0] + hit.normal[1] * dw[1] + hit.normal[2] * dw[2]);
 				if (k == 0)
@@ -262,7 +282,8 @@ int main(int argc, char **argv)
 				double dd = err_px[i] - err_px[j];
 				if (fabs(dd) > 0.2)
 					continue;   /* an edge pixel, not a seam */
-				bool seam = m->frame_lo[i] != m->frame_lo[j] || m->frame_hi[i] != m->frame_hi[j];
+				/* a frame's image border passes between the two */
+				bool seam = foot[i] != foot[j];
 				if (seam) {
 					ss_seam += dd * dd;
 					n_seam++;
@@ -295,6 +316,8 @@ int main(int argc, char **argv)
 	printf("coverage: %.1f %% of the mosaic, %.1f %% of what the frames saw (%ld of %ld pixels empty)\n",
 	       100.0 * (double)m->valid / (double)np, seen ? 100.0 * (double)seen_valid / (double)seen : 0.0,
 	       seen - seen_valid, seen);
+	printf("past the %.2f m non-ambiguity range (wrapped by the sensor, left out): %ld mosaic pixels, %ld frame pixels\n",
+	       nar, beyond_m, beyond_f);
 	printf("rms mosaic:  all %.2f mm (normal %.2f mm), in %.2f mm, %.2f %% of %ld pixels beyond 10 cm\n",
 	       1e3 * rms(sm.ss, sm.n), 1e3 * rms(sm.ss_n, sm.n), 1e3 * rms(sm.ss_in, sm.n_in),
 	       100.0 * (double)(sm.n - sm.n_in) / (double)(sm.n ? sm.n : 1), sm.n);
@@ -316,6 +339,7 @@ int main(int argc, char **argv)
 		printf("\nrejected hits: %d\n", m->rejected_hits);
 	}
 	free(err_px);
+	free(foot);
 	free(tru);
 	free(ms);
 	free(cpu);
