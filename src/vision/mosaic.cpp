@@ -324,7 +324,8 @@ struct Verts {
 struct Ctx {
 	const tm_intrinsics *in;
 	const mosaic_params *p;
-	Lens lens;
+	const Lens *lensp = nullptr;
+	const Lens &lens() const { return *lensp; }
 	Mat3 B;                           // rows: right, down, forward (reference -> mosaic basis)
 	Vec3 c;                           // centre, reference frame
 };
@@ -359,14 +360,14 @@ inline bool native(mosaic_projection proj, float qx, float qy, float qz, float &
 inline bool pixel_valid(const Ctx &C, const tm_frame *f, size_t i)
 {
 	uint16_t cf = f->confidence ? f->confidence[i] : 0xffff;
-	return f->depth[i] && !(f->amplitude[i] & TM_AMP_SATURATED) && cf >= C.p->min_confidence && C.lens.ok[i];
+	return f->depth[i] && !(f->amplitude[i] & TM_AMP_SATURATED) && cf >= C.p->min_confidence && C.lens().ok[i];
 }
 
 // The vertices of one frame; returns how many triangles survived.
 long frame_vertices(const Ctx &C, const Used &u, Verts &V)
 {
 	const tm_frame *f = u.f;
-	const int w = C.lens.w, h = C.lens.h;
+	const int w = C.lens().w, h = C.lens().h;
 	const size_t n = (size_t)w * (size_t)h;
 	V.qx.resize(n);
 	V.qy.resize(n);
@@ -389,7 +390,7 @@ long frame_vertices(const Ctx &C, const Used &u, Verts &V)
 			continue;
 		uint16_t cf = f->confidence ? f->confidence[i] : 0xffff;
 		float z = f->depth[i] * 1e-3f;
-		float X = z * C.lens.xn[i], Y = z * C.lens.yn[i];
+		float X = z * C.lens().xn[i], Y = z * C.lens().yn[i];
 		float qx = A[0] * X + A[1] * Y + A[2] * z + b[0];
 		float qy = A[3] * X + A[4] * Y + A[5] * z + b[1];
 		float qz = A[6] * X + A[7] * Y + A[8] * z + b[2];
@@ -406,7 +407,7 @@ long frame_vertices(const Ctx &C, const Used &u, Verts &V)
 		// half where sigma = 5 cm, 0xFFFF / (1 + (sigma / 5 cm)^2)
 		float s = cf >= 65535 ? 0.0f : 0.05f * std::sqrt(65535.0f / std::max<float>(cf, 1.0f) - 1.0f);
 		V.sig[i] = std::max(s, sfloor);
-		V.amp[i] = (float)(f->amplitude[i] & 0x7fff) / C.lens.fall[i];
+		V.amp[i] = (float)(f->amplitude[i] & 0x7fff) / C.lens().fall[i];
 	}
 	long ntri = 0;
 	const float er = (float)p.edge_rel, ea = (float)p.edge_abs_m;
@@ -460,14 +461,14 @@ struct Grid {
 void coarse_cover(const Ctx &C, const Used &u, std::vector<uint8_t> &hist)
 {
 	const tm_frame *f = u.f;
-	const int w = C.lens.w, h = C.lens.h;
+	const int w = C.lens().w, h = C.lens().h;
 	for (int y = 0; y < h; y += (y + 3 < h || y == h - 1) ? 3 : h - 1 - y)
 		for (int x = 0; x < w; x += (x + 3 < w || x == w - 1) ? 3 : w - 1 - x) {
 			size_t i = (size_t)y * (size_t)w + (size_t)x;
 			if (!pixel_valid(C, f, i))
 				continue;
 			double z = f->depth[i] * 1e-3;
-			Vec3 q = u.A * Vec3(z * C.lens.xn[i], z * C.lens.yn[i], z) + u.b;
+			Vec3 q = u.A * Vec3(z * C.lens().xn[i], z * C.lens().yn[i], z) + u.b;
 			double th = std::atan2(q.x(), q.z());
 			int bin = (int)((th + kPi) / kTwoPi * kHistBins);
 			hist[(size_t)std::min(std::max(bin, 0), kHistBins - 1)] = 1;
@@ -653,7 +654,7 @@ inline void raster_tri(mosaic_projection proj, Window &Wd, const Tv &a, const Tv
 int raster_frame(const Ctx &C, const Grid &G, const Used &u, const Verts &V, Window &Wd, std::vector<float> &uu,
 		  std::vector<float> &vv)
 {
-	const int w = C.lens.w, h = C.lens.h;
+	const int w = C.lens().w, h = C.lens().h;
 	const size_t n = (size_t)w * (size_t)h;
 	uu.resize(n);
 	vv.resize(n);
@@ -740,7 +741,7 @@ int raster_frame(const Ctx &C, const Grid &G, const Used &u, const Verts &V, Win
 		}
 	}
 	auto tv = [&](size_t i) {
-		return Tv{ uu[i], vv[i], V.qx[i], V.qy[i], V.qz[i], V.sig[i], V.amp[i], C.lens.feather[i] };
+		return Tv{ uu[i], vv[i], V.qx[i], V.qy[i], V.qz[i], V.sig[i], V.amp[i], C.lens().feather[i] };
 	};
 	for (int y = 0; y + 1 < h; y++)
 		for (int x = 0; x + 1 < w; x++) {
@@ -780,15 +781,19 @@ float fuse_pixel(const Hit *hs, int n, const mosaic_params &p, uint8_t *inl)
 		inl[0] = 1;
 		return hs[0].r;
 	}
+	// |r_i - r_j| <= k sqrt(s_i^2 + s_j^2) + ab, without the square root
+	const float k2 = k * k;
+	auto agree = [&](const Hit &x, const Hit &y) {
+		float d = std::fabs(x.r - y.r) - ab;
+		return d <= 0 || d * d <= k2 * (x.sig * x.sig + y.sig * y.sig);
+	};
 	int best = 0;
 	float best_s = -1;
 	for (int i = 0; i < n; i++) {
 		float s = 0;
-		for (int j = 0; j < n; j++) {
-			float g = k * std::sqrt(hs[i].sig * hs[i].sig + hs[j].sig * hs[j].sig) + ab;
-			if (std::fabs(hs[j].r - hs[i].r) <= g)
+		for (int j = 0; j < n; j++)
+			if (agree(hs[i], hs[j]))
 				s += 1.0f / (hs[j].sig * hs[j].sig);
-		}
 		// more support wins; on a near tie the nearer surface
 		if (s > best_s * 1.0001f || (s >= best_s * 0.9999f && hs[i].r < hs[best].r)) {
 			best_s = s;
@@ -800,9 +805,12 @@ float fuse_pixel(const Hit *hs, int n, const mosaic_params &p, uint8_t *inl)
 	for (int pass = 0; pass < 2; pass++) {
 		double sw = 0, swr = 0;
 		for (int j = 0; j < n; j++) {
-			float g = pass == 0 ? k * std::sqrt(hs[best].sig * hs[best].sig + hs[j].sig * hs[j].sig) + ab
-					    : k * hs[j].sig + ab;
-			inl[j] = std::fabs(hs[j].r - mean) <= g;
+			float d = std::fabs(hs[j].r - mean) - ab;
+			if (pass == 0)   // about the consensus hit, with both sigmas
+				inl[j] = j == best || d <= 0 ||
+					 d * d <= k2 * (hs[best].sig * hs[best].sig + hs[j].sig * hs[j].sig);
+			else             // about the mean, with the hit's own
+				inl[j] = d <= k * hs[j].sig;
 			if (!inl[j])
 				continue;
 			double wj = std::max(hs[j].w, 1e-3f) / ((double)hs[j].sig * hs[j].sig);
@@ -928,7 +936,21 @@ int build(const tm_intrinsics &intr, const mosaic_input *in, int n, const mosaic
 		u.theta_axis = std::atan2(zc.x(), zc.z());
 	}
 
-	build_lens(intr, p, C.lens);
+	// the lens table, kept per thread for the next mosaic of the same camera
+	// (the worker makes one per scan): about 17 bytes per camera pixel
+	static thread_local Lens lens_cache;
+	static thread_local tm_intrinsics lens_intr;
+	static thread_local double lens_fall = -1, lens_feather = -1;
+	if (lens_cache.w != intr.width || lens_cache.h != intr.height ||
+	    memcmp(&lens_intr, &intr, sizeof(intr)) != 0 || lens_fall != p.falloff_power ||
+	    lens_feather != p.feather_px) {
+		lens_cache = Lens();
+		build_lens(intr, p, lens_cache);
+		lens_intr = intr;
+		lens_fall = p.falloff_power;
+		lens_feather = p.feather_px;
+	}
+	C.lensp = &lens_cache;
 	double pix = p.pixel_deg > 0 ? p.pixel_deg * kPi / 180.0 : std::atan(1.0 / intr.fx);
 	Grid G;
 	int rc = plan_grid(C, used, pix, G, err, errlen);
