@@ -8,5 +8,7 @@ int cmd_info(int argc, char **argv);
 int cmd_process(int argc, char **argv);
 int cmd_import(int argc, char **argv);
 int cmd_calibrate(int argc, char **argv);
+int cmd_mosaic(int argc, char **argv);
+int cmd_pixel(int argc, char **argv);
 
 #endif

@@ -19,6 +19,8 @@ static const struct command {
 	  cmd_import },
 	{ "calibrate", "SCAN_DIR", "fit the turntable axis to a processed scan's poses (--out FILE, --in-scan)",
 	  cmd_calibrate },
+	{ "mosaic", "SCAN_DIR", "the depth mosaic from the scan's poses (--poses FILE, --projection P)", cmd_mosaic },
+	{ "pixel", "SCAN_DIR U V", "the 3D point of mosaic pixel (U, V)", cmd_pixel },
 };
 
 static void usage(FILE *out)
