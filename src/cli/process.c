@@ -11,15 +11,20 @@
 #include "cli/commands.h"
 #include "tofmosaic/calib.h"
 #include "tofmosaic/geom.h"
+#include "tofmosaic/mosaic.h"
+#include "tofmosaic/mosaic_io.h"
 #include "tofmosaic/registration.h"
 #include "tofmosaic/scanreg.h"
 #include "tofmosaic/store.h"
 
 static void usage(FILE *out)
 {
-	fprintf(out, "usage: tofmosaic process [--rigid] [--calibration FILE] [--quiet] SCAN_DIR\n"
+	fprintf(out, "usage: tofmosaic process [--rigid] [--calibration FILE] [--projection P] [--no-mosaic]\n"
+		     "                         [--quiet] SCAN_DIR\n"
 		     "  registers the frames of SCAN_DIR, writes SCAN_DIR/poses.txt and\n"
-		     "  SCAN_DIR/registration.json\n"
+		     "  SCAN_DIR/registration.json, then the mosaic (SCAN_DIR/mosaic/, mosaic.json)\n"
+		     "  --projection P       cylindrical (default) | spherical | planar\n"
+		     "  --no-mosaic          registration only\n"
 		     "  --rigid              fix the scale to 1 (a 6-parameter rigid transform)\n"
 		     "  --calibration FILE   the turntable calibration for the priors (tofmosaic\n"
 		     "                       calibrate); default: the scan's own \"turntable\" in\n"
@@ -32,6 +37,8 @@ int cmd_process(int argc, char **argv)
 		{ "rigid", no_argument, NULL, 'r' },
 		{ "quiet", no_argument, NULL, 'q' },
 		{ "calibration", required_argument, NULL, 'c' },
+		{ "projection", required_argument, NULL, 'p' },
+		{ "no-mosaic", no_argument, NULL, 'n' },
 		{ "help", no_argument, NULL, 'h' },
 		{ NULL, 0, NULL, 0 },
 	};
@@ -39,10 +46,20 @@ int cmd_process(int argc, char **argv)
 	vis_params_default(&params);
 	bool quiet = false;
 	const char *calib_path = NULL;
+	struct mosaic_params mp;
+	mosaic_params_default(&mp);
+	bool want_mosaic = true;
 	int opt;
 	optind = 1;
-	while ((opt = getopt_long(argc, argv, "rqc:h", opts, NULL)) != -1) {
+	while ((opt = getopt_long(argc, argv, "rqc:p:nh", opts, NULL)) != -1) {
 		switch (opt) {
+		case 'p':
+			if (mosaic_projection_parse(optarg, &mp.projection) < 0) {
+				fprintf(stderr, "tofmosaic: --projection %s: cylindrical, spherical or planar\n", optarg);
+				return 2;
+			}
+			break;
+		case 'n': want_mosaic = false; break;
 		case 'r': params.rigid = true; break;
 		case 'c': calib_path = optarg; break;
 		case 'q': quiet = true; break;
@@ -121,6 +138,15 @@ int cmd_process(int argc, char **argv)
 		       res.calib.axis[0], res.calib.axis[1], res.calib.axis[2]);
 	printf("registered %d of %d frames in %.1f ms (%d flagged, %d left out): %s/poses.txt, %s/registration.json\n",
 	       res.nposes, s->nframes, res.total_ms, flagged, skipped, s->dir, s->dir);
+	if (want_mosaic) {
+		struct scan_mosaic_result mres;
+		if (res.calib.valid)
+			mp.turntable = res.calib;
+		if (scan_mosaic(s->dir, NULL, &mp, true, NULL, &mres, err, sizeof(err)) < 0)
+			goto fail;
+		printf("mosaic %dx%d from %d of %d frames in %.1f ms: %s\n", mres.width, mres.height, mres.frames_used,
+		       mres.frames, mres.build_ms, mres.preview);
+	}
 	status = 0;
 	goto out;
 fail:

@@ -274,6 +274,22 @@ static void on_worker_result(const struct worker_result *r, void *ud)
 		}
 		return;
 	}
+	if (r->kind == WORKER_MOSAIC) {
+		if (r->rc < 0) {
+			snprintf(c->last_error, sizeof(c->last_error), "mosaic: %s", r->err);
+			log_err("scan %s: %s", c->id, c->last_error);
+		} else {
+			log_info("scan %s: mosaic %dx%d from %d of %d frames in %.1f ms: %s", c->id, r->mres.width,
+				 r->mres.height, r->mres.frames_used, r->mres.frames, r->mres.build_ms, r->mres.preview);
+			size_t bytes = 0;
+			if (c->p.bus && bus_publish_mosaic(c->p.bus, c->id, r->mosaic, &bytes) < 0)
+				log_warn("scan %s: publishing the mosaic (%zu bytes) failed, ignoring", c->id, bytes);
+		}
+		mosaic_free(r->mosaic);
+		set_state(c, SCAN_IDLE);
+		close_scan(c, true);
+		return;
+	}
 	/* WORKER_DONE: the frames are whole on disk whatever happens here */
 	bool ok = r->rc == 0;
 	if (!ok) {
@@ -289,12 +305,25 @@ static void on_worker_result(const struct worker_result *r, void *ud)
 		if (rc < 0) {
 			snprintf(c->last_error, sizeof(c->last_error), "store: %s", err);
 			log_err("scan %s: %s", c->id, c->last_error);
+			ok = false;
 		} else if (r->res.loop_closed) {
 			log_info("scan %s: loop closed: %.3f° / %.1f mm -> %.3f° / %.1f mm", c->id, r->res.loop.before_deg,
 				 r->res.loop.before_m * 1000, r->res.loop.after_deg, r->res.loop.after_m * 1000);
 		}
 	}
-	scanreg_free(r->reg);
+	if (ok) {
+		/* the mosaic follows the last pose, in the worker */
+		struct mosaic_params mp;
+		mosaic_params_default(&mp);
+		if (r->res.calib.valid)
+			mp.turntable = r->res.calib;
+		scanreg_free(r->reg);
+		if (worker_mosaic(c->worker, c->dir, &mp, c->p.cfg->store.fsync) == 0)
+			return;
+		log_err("scan %s: mosaic: cannot queue it", c->id);
+	} else {
+		scanreg_free(r->reg);
+	}
 	set_state(c, SCAN_IDLE);
 	close_scan(c, true);
 }

@@ -26,7 +26,7 @@
 #include "daemon/worker.h"
 #include "tofmosaic/clock.h"
 
-enum job_kind { JOB_BEGIN, JOB_FRAME, JOB_FINISH, JOB_QUIT };
+enum job_kind { JOB_BEGIN, JOB_FRAME, JOB_FINISH, JOB_MOSAIC, JOB_QUIT };
 
 struct job {
 	enum job_kind kind;
@@ -36,6 +36,9 @@ struct job {
 	struct vis_params params;
 	struct vis_turntable calib;
 	bool has_calib;
+	struct mosaic_params mosaic;
+	bool do_fsync;
+	char dir[1024];
 };
 
 #define QUEUE_EXTRA 4   /* control jobs / results beyond one per slot */
@@ -73,6 +76,7 @@ static void push_result(struct worker *w, const struct worker_result *r)
 	} else if (r->kind == WORKER_DONE) {
 		/* cannot happen with the bounds above; never leak the scan */
 		scanreg_free(r->reg);
+		mosaic_free(r->mosaic);
 	}
 	pthread_mutex_unlock(&w->lock);
 	uint64_t one = 1;
@@ -121,6 +125,14 @@ static void run_job(struct worker *w, struct job *j)
 			r.reg = w->reg;   /* the main thread's now, even on error */
 			w->reg = NULL;
 		}
+		push_result(w, &r);
+		break;
+	case JOB_MOSAIC:
+		/* the one place the worker touches files: the frames are read back
+		 * from the scan directory rather than kept, so a long scan costs no
+		 * memory, and the main thread never waits on the disk for it */
+		r.kind = WORKER_MOSAIC;
+		r.rc = scan_mosaic(j->dir, NULL, &j->mosaic, j->do_fsync, &r.mosaic, &r.mres, r.err, sizeof(r.err));
 		push_result(w, &r);
 		break;
 	case JOB_QUIT:
@@ -192,6 +204,7 @@ static int on_results(sd_event_source *s, int fd, uint32_t revents, void *ud)
 		pthread_mutex_unlock(&w->lock);
 		if (r.scan_seq != want) {
 			scanreg_free(r.reg);
+			mosaic_free(r.mosaic);
 			continue;
 		}
 		w->fn(&r, w->ud);
@@ -258,8 +271,10 @@ void worker_free(struct worker *w)
 		(void)push_job(w, &q);
 		pthread_join(w->thread, NULL);
 	}
-	for (int i = 0; i < w->res_len; i++)
+	for (int i = 0; i < w->res_len; i++) {
 		scanreg_free(w->results[(w->res_head + i) % w->res_cap].reg);
+		mosaic_free(w->results[(w->res_head + i) % w->res_cap].mosaic);
+	}
 	sd_event_source_unref(w->src);
 	if (w->efd >= 0)
 		close(w->efd);
@@ -340,6 +355,17 @@ int worker_finish(struct worker *w)
 	uint64_t seq = w->seq;
 	pthread_mutex_unlock(&w->lock);
 	struct job j = { .kind = JOB_FINISH, .seq = seq };
+	return push_job(w, &j);
+}
+
+int worker_mosaic(struct worker *w, const char *dir, const struct mosaic_params *p, bool do_fsync)
+{
+	pthread_mutex_lock(&w->lock);
+	uint64_t seq = w->seq;
+	pthread_mutex_unlock(&w->lock);
+	struct job j = { .kind = JOB_MOSAIC, .seq = seq, .mosaic = *p, .do_fsync = do_fsync };
+	if (snprintf(j.dir, sizeof(j.dir), "%s", dir) >= (int)sizeof(j.dir))
+		return -ENAMETOOLONG;
 	return push_job(w, &j);
 }
 

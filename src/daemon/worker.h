@@ -12,6 +12,8 @@
 #include <stdint.h>
 #include <systemd/sd-event.h>
 
+#include "tofmosaic/mosaic.h"
+#include "tofmosaic/mosaic_io.h"
 #include "tofmosaic/scanreg.h"
 
 struct worker;
@@ -19,6 +21,7 @@ struct worker;
 enum worker_result_kind {
 	WORKER_STEP,    /* one frame registered (or left out: err set) */
 	WORKER_DONE,    /* the scan's registration is finished: reg is the caller's now */
+	WORKER_MOSAIC,  /* the mosaic is on disk: mosaic is the caller's now (or rc < 0) */
 };
 
 struct worker_result {
@@ -28,6 +31,8 @@ struct worker_result {
 	struct scanreg_step step;    /* WORKER_STEP */
 	struct scanreg *reg;         /* WORKER_DONE: free with scanreg_free */
 	struct scanreg_result res;   /* WORKER_DONE: points into reg */
+	struct mosaic *mosaic;       /* WORKER_MOSAIC: free with mosaic_free */
+	struct scan_mosaic_result mres;
 	char err[256];
 };
 
@@ -52,6 +57,9 @@ void worker_release(struct worker *w, struct tm_frame *slot);
 int worker_submit(struct worker *w, struct tm_frame *slot);
 /* After the last frame: close the loop and report WORKER_DONE. */
 int worker_finish(struct worker *w);
+/* After WORKER_DONE and poses.txt on disk: ray-cast DIR's mosaic, write its
+ * files and report WORKER_MOSAIC. 0 or -ENOBUFS / -ENAMETOOLONG. */
+int worker_mosaic(struct worker *w, const char *dir, const struct mosaic_params *p, bool do_fsync);
 /* Drops the scan under way; its results are not reported. */
 void worker_cancel(struct worker *w);
 /* The worker thread answered within max_age_us (for the watchdog). */

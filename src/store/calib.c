@@ -246,41 +246,6 @@ static bool fill_object(json_t *o, const struct vis_turntable *t)
 	       put(o, "tilt_deg", json_real(calib_tilt_deg(t))) && put(o, "lever_m", json_real(calib_lever_m(t)));
 }
 
-/* The fewest digits (15..17) that read back the same, as scan_write.c. */
-static char *dump(const json_t *root)
-{
-	for (int prec = 15;; prec++) {
-		char *s = json_dumps(root, JSON_INDENT(2) | JSON_REAL_PRECISION(prec));
-		if (!s || prec == 17)
-			return s;
-		json_t *back = json_loads(s, 0, NULL);
-		bool same = back && json_equal(root, back);
-		json_decref(back);
-		if (same)
-			return s;
-		free(s);
-	}
-}
-
-static int write_json(const char *path, const json_t *root, bool do_fsync, char *err, size_t errlen)
-{
-	char *text = root ? dump(root) : NULL;
-	size_t len = text ? strlen(text) : 0;
-	char *full = text ? realloc(text, len + 2) : NULL;
-	if (!full) {
-		free(text);
-		store_seterr(err, errlen, "%s: out of memory", path);
-		return -ENOMEM;
-	}
-	full[len++] = '\n';
-	full[len] = '\0';
-	int r = store_write_atomic(path, full, len, do_fsync);
-	free(full);
-	if (r < 0)
-		store_seterr(err, errlen, "%s: %s", path, strerror(-r));
-	return r;
-}
-
 static bool writable(const struct vis_turntable *t)
 {
 	if (!t || !t->valid)
@@ -301,7 +266,7 @@ int calib_save(const char *path, const struct vis_turntable *t, bool do_fsync, c
 	json_t *root = json_object();
 	bool ok = root && put(root, "format", json_string(CALIB_FORMAT)) &&
 		  put(root, "version", json_integer(CALIB_VERSION)) && fill_object(root, t);
-	int r = write_json(path, ok ? root : NULL, do_fsync, err, errlen);
+	int r = store_write_json(path, ok ? root : NULL, do_fsync, err, errlen);
 	json_decref(root);
 	return r;
 }
@@ -342,7 +307,7 @@ int calib_save_scan(const char *dir, const struct vis_turntable *t, bool do_fsyn
 		store_seterr(err, errlen, "%s: out of memory", path);
 		return -ENOMEM;
 	}
-	r = write_json(path, root, do_fsync, err, errlen);
+	r = store_write_json(path, root, do_fsync, err, errlen);
 	json_decref(root);
 	return r;
 }

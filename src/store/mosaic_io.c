@@ -232,23 +232,10 @@ int mosaic_save(const char *dir, const struct mosaic *m, const struct mosaic_sav
 	if (r < 0)
 		return r;
 	json_t *root = mosaic_json(m, info);
-	char *text = root ? json_dumps(root, JSON_INDENT(2) | JSON_REAL_PRECISION(17)) : NULL;
+	char path[1400];
+	snprintf(path, sizeof(path), "%s/mosaic.json", dir);
+	r = store_write_json(path, root, do_fsync, err, errlen);
 	json_decref(root);
-	if (!text) {
-		store_seterr(err, errlen, "%s/mosaic.json: out of memory", dir);
-		return -ENOMEM;
-	}
-	size_t len = strlen(text);
-	char *full = realloc(text, len + 2);
-	if (!full) {
-		free(text);
-		store_seterr(err, errlen, "%s/mosaic.json: out of memory", dir);
-		return -ENOMEM;
-	}
-	full[len++] = '\n';
-	full[len] = '\0';
-	r = write_file(dir, "mosaic.json", full, len, do_fsync, err, errlen);
-	free(full);
 	return r;
 }
 

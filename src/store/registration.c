@@ -78,23 +78,8 @@ int registration_write_json(const char *path, const struct scanreg_result *res, 
 				 "icp_iterations", p->icp_iterations, "min_confidence", p->min_confidence,
 				 "turntable", turntable_json(res), "pairs", pairs, "loop_closure", loop,
 				 "total_ms", res->total_ms, "finish_ms", res->finish_ms);
-	char *text = root ? json_dumps(root, JSON_INDENT(2) | JSON_REAL_PRECISION(10)) : NULL;
+	int rc = store_write_json(path, root, do_fsync, err, errlen);
 	json_decref(root);
-	if (!text) {
-		store_seterr(err, errlen, "%s: out of memory", path);
-		return -ENOMEM;
-	}
-	size_t len = strlen(text);
-	char *full = realloc(text, len + 2);
-	if (!full) {
-		free(text);
-		return -ENOMEM;
-	}
-	full[len] = '\n';
-	int rc = store_write_atomic(path, full, len + 1, do_fsync);
-	free(full);
-	if (rc < 0)
-		store_seterr(err, errlen, "%s: %s", path, strerror(-rc));
 	return rc;
 }
 

@@ -123,48 +123,13 @@ static json_t *scan_json(const struct scan_writer *w, bool complete)
 	return root;
 }
 
-/* Pretty text for root with the fewest significant digits (15, 16 or 17, one
- * choice for the whole file) that read back to the same values, so that
- * 250.0 and -0.85 stay readable and nothing is lost. */
-static char *dump(const json_t *root)
-{
-	for (int prec = 15;; prec++) {
-		char *s = json_dumps(root, JSON_INDENT(2) | JSON_REAL_PRECISION(prec));
-		if (!s || prec == 17)
-			return s;
-		json_t *back = json_loads(s, 0, NULL);
-		bool same = back && json_equal(root, back);
-		json_decref(back);
-		if (same)
-			return s;
-		free(s);
-	}
-}
-
 static int write_scan_json(const struct scan_writer *w, bool complete, char *err, size_t errlen)
 {
 	char path[sizeof(w->dir) + sizeof("/scan.json")];
 	snprintf(path, sizeof(path), "%s/scan.json", w->dir);
 	json_t *root = scan_json(w, complete);
-	char *text = root ? dump(root) : NULL;
+	int r = store_write_json(path, root, w->do_fsync, err, errlen);
 	json_decref(root);
-	if (!text) {
-		store_seterr(err, errlen, "%s: out of memory", path);
-		return -ENOMEM;
-	}
-	size_t len = strlen(text);
-	char *full = realloc(text, len + 2);
-	if (!full) {
-		free(text);
-		store_seterr(err, errlen, "%s: out of memory", path);
-		return -ENOMEM;
-	}
-	full[len++] = '\n';
-	full[len] = '\0';
-	int r = store_write_atomic(path, full, len, w->do_fsync);
-	free(full);
-	if (r < 0)
-		store_seterr(err, errlen, "%s: %s", path, strerror(-r));
 	return r;
 }
 

@@ -3,6 +3,7 @@
 #ifndef TOFMOSAIC_STORE_PRIVATE_H
 #define TOFMOSAIC_STORE_PRIVATE_H
 
+#include <stdbool.h>
 #include <stddef.h>
 
 #include "tofmosaic/frame.h"
@@ -22,5 +23,12 @@ int scan_check_intrinsics(const struct tm_intrinsics *intr, char *err, size_t er
  * than the scan_frame_entry fields, not absolute, no ".." component.
  * Returns NULL if good, else why not. */
 const char *scan_check_path(const char *path);
+
+struct json_t;
+
+/* Writes root as pretty JSON (2-space indent, reals with the fewest digits
+ * that read back to the same values) plus a newline, atomically, to path.
+ * 0 or -errno with "PATH: why" in err. root stays the caller's. */
+int store_write_json(const char *path, const struct json_t *root, bool do_fsync, char *err, size_t errlen);
 
 #endif

@@ -27,7 +27,7 @@ ok "scan.json complete, 8 PNG triples, ground truth"
 
 summary=$("$TOOLS/lcm_log_check" "$T/bus.lcmlog" "$dir") || fail "bus check: $summary"
 echo "$summary"
-[[ $summary == "frames 8 poses 8 "* ]] || fail "expected 8 frames and 8 poses on the bus: $summary"
+[[ $summary == "frames 8 poses 8 mosaics 1 "* ]] || fail "expected 8 frames, 8 poses and a mosaic on the bus: $summary"
 for s in homing moving settling capturing idle; do
   [[ $summary == *"$s"* ]] || fail "status never said $s: $summary"
 done
@@ -38,6 +38,11 @@ ok "8 frames, 8 poses and the state changes on LCM, frames equal to the PNGs"
 [ "$(grep -cv '^#' "$dir/poses.txt")" = 8 ] || fail "poses.txt should have 8 poses"
 grep -q '"format": "tofmosaic-registration"' "$dir/registration.json" || fail "registration.json missing"
 cp "$dir/poses.txt" "$T/live-poses.txt"
+for f in mosaic.json mosaic/depth.png mosaic/amplitude.png mosaic/preview.png mosaic/cloud.ply; do
+  [ -s "$dir/$f" ] || fail "the daemon wrote no $f"
+done
+cp "$dir/mosaic/depth.png" "$T/live-depth.png"
 "$CLI" process --quiet "$dir" >"$T/process.txt" || { cat "$T/process.txt"; fail "tofmosaic process failed"; }
 cmp -s "$T/live-poses.txt" "$dir/poses.txt" || { diff "$T/live-poses.txt" "$dir/poses.txt" | head; fail "offline poses differ from the daemon's"; }
-ok "poses.txt and registration.json written live; tofmosaic process agrees: $(tail -1 "$T/process.txt")"
+cmp -s "$T/live-depth.png" "$dir/mosaic/depth.png" || fail "offline mosaic differs from the daemon's"
+ok "poses, registration and mosaic written live; tofmosaic process makes the same: $(tail -1 "$T/process.txt")"

@@ -3,7 +3,7 @@
  * frame's images unpack, and (with a scan directory) each frame equals the
  * PNGs written for it. Prints one summary line:
  *
- *   frames N poses P statuses M states a,b,c...
+ *   frames N poses P mosaics K statuses M states a,b,c...
  *
  * Exit 0 when everything decoded and matched, 1 otherwise. */
 #include <lcm/eventlog.h>
@@ -14,6 +14,7 @@
 #include "bus/image.h"
 #include "tofmosaic/store.h"
 #include "tofmosaic_frame_t.h"
+#include "tofmosaic_mosaic_t.h"
 #include "tofmosaic_pose_t.h"
 #include "tofmosaic_status_t.h"
 
@@ -45,7 +46,7 @@ int main(int argc, char **argv)
 		}
 		disk = tm_frame_new(scan->intr.width, scan->intr.height, true);
 	}
-	int frames = 0, poses = 0, statuses = 0, bad = 0, last_state = -1;
+	int frames = 0, poses = 0, mosaics = 0, statuses = 0, bad = 0, last_state = -1;
 	char states[512] = "";
 	lcm_eventlog_event_t *ev;
 	while ((ev = lcm_eventlog_read_next_event(log))) {
@@ -81,6 +82,22 @@ int main(int argc, char **argv)
 				free(c);
 				frames++;
 				tofmosaic_frame_t_decode_cleanup(&m);
+			}
+		} else if (ends_with(ev->channel, "_MOSAIC")) {
+			tofmosaic_mosaic_t m;
+			if (tofmosaic_mosaic_t_decode(ev->data, 0, ev->datalen, &m) < 0) {
+				fprintf(stderr, "mosaic message %lld does not decode\n", (long long)ev->eventnum);
+				bad++;
+			} else {
+				size_t n = (size_t)m.range.width * (size_t)m.range.height;
+				uint16_t *px = malloc(n * 2 + 2);
+				if (!px || image_unpack16(&m.range, m.range.width, m.range.height, px, err, sizeof(err)) < 0) {
+					fprintf(stderr, "mosaic: %s\n", err);
+					bad++;
+				}
+				free(px);
+				mosaics++;
+				tofmosaic_mosaic_t_decode_cleanup(&m);
 			}
 		} else if (ends_with(ev->channel, "_POSE")) {
 			tofmosaic_pose_t m;
@@ -118,6 +135,6 @@ int main(int argc, char **argv)
 	lcm_eventlog_destroy(log);
 	tm_frame_free(disk);
 	scan_close(scan);
-	printf("frames %d poses %d statuses %d states %s\n", frames, poses, statuses, states);
+	printf("frames %d poses %d mosaics %d statuses %d states %s\n", frames, poses, mosaics, statuses, states);
 	return bad ? 1 : 0;
 }

@@ -3,7 +3,6 @@
  * on a synthetic scan whose poses.txt comes from a known turntable. The
  * same command on a simulated scan is tests/system/calibrate_sim.sh. */
 #include <errno.h>
-#include <ftw.h>
 #include <math.h>
 #include <setjmp.h>
 #include <stdarg.h>
@@ -17,6 +16,8 @@
 
 #include <cmocka.h>
 
+#include "helpers/tmpdir.h"
+
 #include "tm_test.h"
 
 #include "cli/calibrate.c"
@@ -29,43 +30,6 @@
 
 /* --- fixtures and helpers ------------------------------------------------------ */
 
-static int rm_one(const char *path, const struct stat *st, int flag, struct FTW *ftw)
-{
-	(void)st;
-	(void)flag;
-	(void)ftw;
-	return remove(path);
-}
-
-static int setup(void **state)
-{
-	char tmpl[] = "/tmp/test_calib.XXXXXX";
-	if (!mkdtemp(tmpl))
-		return -1;
-	*state = strdup(tmpl);
-	return *state ? 0 : -1;
-}
-
-static int teardown(void **state)
-{
-	char *dir = *state;
-	(void)nftw(dir, rm_one, 16, FTW_DEPTH | FTW_PHYS);
-	free(dir);
-	return 0;
-}
-
-static char *pathf(const char *fmt, ...) __attribute__((format(printf, 1, 2)));
-static char *pathf(const char *fmt, ...)
-{
-	static char buf[8][2048];
-	static int k;
-	char *p = buf[k++ & 7];
-	va_list ap;
-	va_start(ap, fmt);
-	vsnprintf(p, sizeof(buf[0]), fmt, ap);
-	va_end(ap);
-	return p;
-}
 
 static void write_text(const char *path, const char *text)
 {
@@ -130,7 +94,7 @@ static void test_file_round_trip(void **state)
 {
 	const char *dir = *state;
 	struct vis_turntable t = rig(), back;
-	const char *path = pathf("%s/turntable.json", dir);
+	const char *path = tmpdir_pathf("%s/turntable.json", dir);
 	char err[512];
 	assert_int_equal(calib_save(path, &t, false, err, sizeof(err)), 0);
 	assert_int_equal(calib_load(path, &back, err, sizeof(err)), 0);
@@ -151,8 +115,8 @@ static void test_file_round_trip(void **state)
 	free(text);
 	/* an invalid calibration is not written */
 	t.valid = false;
-	assert_int_equal(calib_save(pathf("%s/no.json", dir), &t, false, err, sizeof(err)), -EINVAL);
-	assert_int_equal(access(pathf("%s/no.json", dir), F_OK), -1);
+	assert_int_equal(calib_save(tmpdir_pathf("%s/no.json", dir), &t, false, err, sizeof(err)), -EINVAL);
+	assert_int_equal(access(tmpdir_pathf("%s/no.json", dir), F_OK), -1);
 
 	/* only the geometry is required; the axis is renormalised, the point
 	 * moved along the axis to the one nearest the camera centre */
@@ -172,7 +136,7 @@ static void test_file_refusals(void **state)
 	snprintf(p, sizeof(p), "%s/c.json", dir);
 	const char *head = "{\"format\": \"tofmosaic-turntable\", \"version\": 1, ";
 	char text[1024];
-	assert_load_refused(pathf("%s/missing.json", dir), "No such file");
+	assert_load_refused(tmpdir_pathf("%s/missing.json", dir), "No such file");
 	assert_load_refused(dir, "directory");
 	write_text(p, "{\"axis\": [0, 1, 0");
 	assert_load_refused(p, "not valid JSON: line 1");
@@ -256,7 +220,7 @@ static void test_in_scan_json(void **state)
 	assert_near(back.angle_scale, 0.999, 0);
 	char *text = NULL;
 	size_t len = 0;
-	assert_int_equal(store_read_file(pathf("%s/scan.json", dir), 1 << 20, &text, &len), 0);
+	assert_int_equal(store_read_file(tmpdir_pathf("%s/scan.json", dir), 1 << 20, &text, &len), 0);
 	char *first = strstr(text, "\"turntable\"");
 	assert_non_null(first);
 	assert_null(strstr(first + 1, "\"turntable\""));
@@ -266,13 +230,13 @@ static void test_in_scan_json(void **state)
 	char bad[1024];
 	snprintf(bad, sizeof(bad), "%s/bad", (const char *)*state);
 	assert_int_equal(mkdir(bad, 0755), 0);
-	write_text(pathf("%s/scan.json", bad), "{\"turntable\": {\"point\": [0, 0, 0], \"angle_scale\": 1}}");
+	write_text(tmpdir_pathf("%s/scan.json", bad), "{\"turntable\": {\"point\": [0, 0, 0], \"angle_scale\": 1}}");
 	assert_true(calib_load_scan(bad, &back, err, sizeof(err)) < 0);
-	assert_string_equal(err, pathf("%s/scan.json: turntable.axis: missing", bad));
+	assert_string_equal(err, tmpdir_pathf("%s/scan.json: turntable.axis: missing", bad));
 	/* nothing is written into a file that is not a scan */
 	assert_true(calib_save_scan(bad, &t, false, err, sizeof(err)) < 0);
-	assert_true(strncmp(err, pathf("%s/scan.json: ", bad), strlen(bad) + 12) == 0);
-	assert_true(calib_save_scan(pathf("%s/none", (const char *)*state), &t, false, err, sizeof(err)) < 0);
+	assert_true(strncmp(err, tmpdir_pathf("%s/scan.json: ", bad), strlen(bad) + 12) == 0);
+	assert_true(calib_save_scan(tmpdir_pathf("%s/none", (const char *)*state), &t, false, err, sizeof(err)) < 0);
 	assert_non_null(strstr(err, "No such file"));
 }
 
@@ -308,7 +272,7 @@ static void write_poses(const char *dir, const struct vis_turntable *t, int n, d
 		vis_turntable_prior(&exact, 0.0, step * i, &e[k].pose);
 		k++;
 	}
-	assert_int_equal(tum_write(pathf("%s/poses.txt", dir), e, k, false), 0);
+	assert_int_equal(tum_write(tmpdir_pathf("%s/poses.txt", dir), e, k, false), 0);
 }
 
 static void test_cli_calibrate(void **state)
@@ -321,7 +285,7 @@ static void test_cli_calibrate(void **state)
 	write_poses(dir, &t, 13, 30, -1);
 	assert_int_equal(run_calibrate(dir, NULL), 0);
 	char err[512];
-	if (calib_load(pathf("%s/turntable.json", dir), &back, err, sizeof(err)) < 0)
+	if (calib_load(tmpdir_pathf("%s/turntable.json", dir), &back, err, sizeof(err)) < 0)
 		fail_msg("%s", err);
 	/* poses.txt has 9 decimals: the fit is as exact as that */
 	assert_same_calib(&back, &t, 1e-6);
@@ -332,7 +296,7 @@ static void test_cli_calibrate(void **state)
 	/* elsewhere, and into scan.json */
 	char out[1024];
 	snprintf(out, sizeof(out), "%s/elsewhere.json", (const char *)*state);
-	assert_int_equal(run_calibrate("--out", out, pathf("%s/", dir), "--in-scan", NULL), 0);
+	assert_int_equal(run_calibrate("--out", out, tmpdir_pathf("%s/", dir), "--in-scan", NULL), 0);
 	assert_int_equal(calib_load(out, &back, err, sizeof(err)), 0);
 	assert_same_calib(&back, &t, 1e-6);
 	assert_int_equal(calib_load_scan(dir, &back, err, sizeof(err)), 0);
@@ -342,20 +306,20 @@ static void test_cli_calibrate(void **state)
 	write_poses(dir, &t, 13, 30, -1);
 	char *text = NULL;
 	size_t len = 0;
-	assert_int_equal(store_read_file(pathf("%s/poses.txt", dir), 1 << 20, &text, &len), 0);
+	assert_int_equal(store_read_file(tmpdir_pathf("%s/poses.txt", dir), 1 << 20, &text, &len), 0);
 	char *line = strstr(text, "\n1700000000.250123");
 	assert_non_null(line);
 	memcpy(line + 1, "1600000000", 10);
-	write_text(pathf("%s/poses.txt", dir), text);
+	write_text(tmpdir_pathf("%s/poses.txt", dir), text);
 	free(text);
 	assert_int_equal(run_calibrate(dir, NULL), 1);
 	/* too few poses with an angle (an imported scan has none) */
 	write_poses(dir, &t, 2, 30, -1);
 	assert_int_equal(run_calibrate(dir, NULL), 1);
 	/* poses.txt missing, scan missing */
-	assert_int_equal(unlink(pathf("%s/poses.txt", dir)), 0);
+	assert_int_equal(unlink(tmpdir_pathf("%s/poses.txt", dir)), 0);
 	assert_int_equal(run_calibrate(dir, NULL), 1);
-	assert_int_equal(run_calibrate(pathf("%s/none", (const char *)*state), NULL), 1);
+	assert_int_equal(run_calibrate(tmpdir_pathf("%s/none", (const char *)*state), NULL), 1);
 	/* usage */
 	assert_int_equal(run_calibrate(NULL), 2);
 	assert_int_equal(run_calibrate(dir, dir, NULL), 2);
@@ -366,10 +330,10 @@ static void test_cli_calibrate(void **state)
 int main(void)
 {
 	const struct CMUnitTest tests[] = {
-		cmocka_unit_test_setup_teardown(test_file_round_trip, setup, teardown),
-		cmocka_unit_test_setup_teardown(test_file_refusals, setup, teardown),
-		cmocka_unit_test_setup_teardown(test_in_scan_json, setup, teardown),
-		cmocka_unit_test_setup_teardown(test_cli_calibrate, setup, teardown),
+		cmocka_unit_test_setup_teardown(test_file_round_trip, tmpdir_setup, tmpdir_teardown),
+		cmocka_unit_test_setup_teardown(test_file_refusals, tmpdir_setup, tmpdir_teardown),
+		cmocka_unit_test_setup_teardown(test_in_scan_json, tmpdir_setup, tmpdir_teardown),
+		cmocka_unit_test_setup_teardown(test_cli_calibrate, tmpdir_setup, tmpdir_teardown),
 	};
 	return cmocka_run_group_tests(tests, NULL, NULL);
 }

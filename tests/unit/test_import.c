@@ -8,7 +8,6 @@
  * ../shared/data/sr4000/ relative to the project root (tests run there);
  * without that folder their test says so and passes. */
 #include <errno.h>
-#include <ftw.h>
 #include <math.h>
 #include <setjmp.h>
 #include <stdarg.h>
@@ -21,6 +20,8 @@
 #include <unistd.h>
 
 #include <cmocka.h>
+
+#include "helpers/tmpdir.h"
 
 #include "tm_test.h"
 
@@ -198,43 +199,6 @@ static void write_mesa(const char *path, const struct synth *s, double stamp_ms,
 
 /* --- fixtures ---------------------------------------------------------------- */
 
-static int rm_one(const char *path, const struct stat *st, int flag, struct FTW *ftw)
-{
-	(void)st;
-	(void)flag;
-	(void)ftw;
-	return remove(path);
-}
-
-static int setup(void **state)
-{
-	char tmpl[] = "/tmp/test_import.XXXXXX";
-	if (!mkdtemp(tmpl))
-		return -1;
-	*state = strdup(tmpl);
-	return *state ? 0 : -1;
-}
-
-static int teardown(void **state)
-{
-	char *dir = *state;
-	(void)nftw(dir, rm_one, 16, FTW_DEPTH | FTW_PHYS);
-	free(dir);
-	return 0;
-}
-
-static char *pathf(const char *fmt, ...) __attribute__((format(printf, 1, 2)));
-static char *pathf(const char *fmt, ...)
-{
-	static char buf[8][2048];
-	static int k;
-	char *p = buf[k++ & 7];
-	va_list ap;
-	va_start(ap, fmt);
-	vsnprintf(p, sizeof(buf[0]), fmt, ap);
-	va_end(ap);
-	return p;
-}
 
 static bool exists(const char *path)
 {
@@ -276,7 +240,7 @@ static void test_bdat_round_trip(void **state)
 	const char *dir = *state;
 	static struct synth s;
 	make_synth(&s, 1);
-	const char *path = pathf("%s/frame.bdat", dir);
+	const char *path = tmpdir_pathf("%s/frame.bdat", dir);
 	write_bdat(path, &s);
 
 	struct imp_record r;
@@ -325,7 +289,7 @@ static void test_mesa_round_trip(void **state)
 	static struct synth s;
 	make_synth(&s, 2);
 	for (int crlf = 0; crlf < 2; crlf++) {
-		const char *path = pathf("%s/frm_%d.dat", dir, crlf);
+		const char *path = tmpdir_pathf("%s/frm_%d.dat", dir, crlf);
 		write_mesa(path, &s, crlf ? 94 : 1234.5, crlf);
 		struct imp_record r;
 		char err[512];
@@ -360,7 +324,7 @@ static void test_mesa_round_trip(void **state)
 		imp_record_free(&r);
 	}
 	/* without a time stamp section */
-	const char *path = pathf("%s/nostamp.dat", dir);
+	const char *path = tmpdir_pathf("%s/nostamp.dat", dir);
 	write_mesa(path, &s, -1, false);
 	struct imp_record r;
 	char err[512];
@@ -374,7 +338,7 @@ static void test_fit_needs_opencv_axes(void **state)
 	const char *dir = *state;
 	static struct synth s;
 	make_synth(&s, 3);
-	const char *path = pathf("%s/frame.bdat", dir);
+	const char *path = tmpdir_pathf("%s/frame.bdat", dir);
 	write_bdat(path, &s);
 	struct imp_record r;
 	char err[512];
@@ -478,7 +442,7 @@ static void test_damaged_files_refused(void **state)
 	const char *dir = *state;
 	static struct synth s;
 	make_synth(&s, 4);
-	const char *bdat = pathf("%s/good.bdat", dir), *mesa = pathf("%s/good.dat", dir);
+	const char *bdat = tmpdir_pathf("%s/good.bdat", dir), *mesa = tmpdir_pathf("%s/good.dat", dir);
 	write_bdat(bdat, &s);
 	write_mesa(mesa, &s, 10, false);
 	size_t blen, mlen;
@@ -486,28 +450,28 @@ static void test_damaged_files_refused(void **state)
 	assert_int_equal(blen, IMP_BDAT_SIZE);
 
 	/* bdat: short, long, garbled */
-	const char *p = pathf("%s/short.bdat", dir);
+	const char *p = tmpdir_pathf("%s/short.bdat", dir);
 	write_bytes(p, b, blen - 2);
 	assert_refused(IMP_BDAT, p, "405502 bytes, expected 405504");
-	p = pathf("%s/long.bdat", dir);
+	p = tmpdir_pathf("%s/long.bdat", dir);
 	FILE *f = fopen(p, "wb");
 	assert_non_null(f);
 	fwrite(b, 1, blen, f);
 	fputc(0, f);
 	fclose(f);
 	assert_refused(IMP_BDAT, p, "larger than 405504 bytes");
-	p = pathf("%s/garbled.bdat", dir);
+	p = tmpdir_pathf("%s/garbled.bdat", dir);
 	memset(b + 4 * (W * 50 + 20), 0x7e, 4); /* z = 8.4e37 m */
 	write_bytes(p, b, blen);
 	assert_refused(IMP_BDAT, p, "pixel (20, 50): z = ");
-	p = pathf("%s/text.bdat", dir);
+	p = tmpdir_pathf("%s/text.bdat", dir);
 	write_bytes(p, m, IMP_BDAT_SIZE); /* a mesa-dat file cut to bdat's size */
 	assert_refused(IMP_BDAT, p, "no SR4000 reading");
-	assert_refused(IMP_BDAT, pathf("%s/missing.bdat", dir), "No such file");
+	assert_refused(IMP_BDAT, tmpdir_pathf("%s/missing.bdat", dir), "No such file");
 	assert_refused(IMP_BDAT, dir, "directory");
 
 	/* mesa-dat: cut short inside the third section */
-	p = pathf("%s/cut.dat", dir);
+	p = tmpdir_pathf("%s/cut.dat", dir);
 	const char *third = strstr(m, "% Calibrated yVector");
 	assert_non_null(third);
 	const char *cut = third;
@@ -522,7 +486,7 @@ static void test_damaged_files_refused(void **state)
 	assert_true(imp_read_file(IMP_MESA_DAT, p, &r, err, sizeof(err)) < 0);
 	assert_true(strncmp(err, p, strlen(p)) == 0);
 	/* garbled numbers, with the line and column */
-	p = pathf("%s/garbled.dat", dir);
+	p = tmpdir_pathf("%s/garbled.dat", dir);
 	edit_copy(mesa, p, "\n", "\n1.2x\t");
 	assert_refused(IMP_MESA_DAT, p, ":2: column 1: \"1.2x\" is not a number");
 	edit_copy(mesa, p, "% Amplitude\n", "% Amplitude\n7\t");
@@ -547,7 +511,7 @@ static void test_damaged_files_refused(void **state)
 	edit_copy(mesa, p, first, "% Calibrated Distance\n1e9\t");
 	assert_refused(IMP_MESA_DAT, p, ":2: column 1: 1e+09 m is no SR4000 reading");
 	/* NUL bytes and binary junk */
-	p = pathf("%s/binary.dat", dir);
+	p = tmpdir_pathf("%s/binary.dat", dir);
 	write_bytes(p, b, 1000);
 	assert_refused(IMP_MESA_DAT, p, "");
 	write_bytes(p, "", 0);
@@ -565,10 +529,10 @@ static void test_cli_import(void **state)
 	const char *files[3];
 	for (int i = 0; i < 3; i++) {
 		make_synth(&s[i], 10 + i);
-		files[i] = pathf("%s/frm_%d.dat", dir, i);
+		files[i] = tmpdir_pathf("%s/frm_%d.dat", dir, i);
 		write_mesa(files[i], &s[i], 100.0 + 31.5 * i, i == 1);
 	}
-	const char *out = pathf("%s/scan", dir);
+	const char *out = tmpdir_pathf("%s/scan", dir);
 	assert_int_equal(run_import("--from", "mesa-dat", files[0], files[1], files[2], "--out", out, NULL), 0);
 
 	char err[1024];
@@ -601,10 +565,10 @@ static void test_cli_import(void **state)
 	scan_close(sc);
 
 	/* bdat has no time stamps: the file order, 1 s apart */
-	const char *b0 = pathf("%s/a.bdat", dir), *b1 = pathf("%s/b.bdat", dir);
+	const char *b0 = tmpdir_pathf("%s/a.bdat", dir), *b1 = tmpdir_pathf("%s/b.bdat", dir);
 	write_bdat(b0, &s[0]);
 	write_bdat(b1, &s[1]);
-	const char *out2 = pathf("%s/scan2", dir);
+	const char *out2 = tmpdir_pathf("%s/scan2", dir);
 	assert_int_equal(run_import("--out", out2, "--from=bdat", b0, b1, NULL), 0);
 	sc = scan_open(out2, err, sizeof(err));
 	assert_non_null(sc);
@@ -619,7 +583,7 @@ static void test_cli_import(void **state)
 	tm_frame_free(f);
 
 	/* a damaged file anywhere: refused before anything is written */
-	const char *bad = pathf("%s/bad.bdat", dir), *out3 = pathf("%s/scan3", dir);
+	const char *bad = tmpdir_pathf("%s/bad.bdat", dir), *out3 = tmpdir_pathf("%s/scan3", dir);
 	write_bytes(bad, "short", 5);
 	assert_int_equal(run_import("--from", "bdat", b0, b1, bad, "--out", out3, NULL), 1);
 	assert_false(exists(out3));
@@ -679,7 +643,7 @@ static void test_real_recordings(void **state)
 	assert_near(in.dist[3], 0.0, 0.005);
 	assert_near(in.dist[4], 0.27, 0.15);
 
-	const char *out = pathf("%s/pair", dir);
+	const char *out = tmpdir_pathf("%s/pair", dir);
 	assert_int_equal(run_import("--from", "bdat", p0, p1, "--out", out, NULL), 0);
 	char err[1024];
 	struct scan *sc = scan_open(out, err, sizeof(err));
@@ -707,7 +671,7 @@ static void test_real_recordings(void **state)
 	/* ualr_translation: mesa-dat text, another camera unit at 30 MHz */
 	const char *y1[4];
 	for (int i = 0; i < 4; i++)
-		y1[i] = pathf(REAL_DATA "/ualr_translation/Y1/frm_%04d.dat", i + 1);
+		y1[i] = tmpdir_pathf(REAL_DATA "/ualr_translation/Y1/frm_%04d.dat", i + 1);
 	fit_file(IMP_MESA_DAT, y1[0], &in, &rms);
 	printf("ualr_translation Y1 fit: fx %.3f fy %.3f cx %.3f cy %.3f k1 %.4f k2 %.4f p1 %.5f p2 %.5f k3 %.4f, "
 	       "%.3f px RMS\n",
@@ -717,7 +681,7 @@ static void test_real_recordings(void **state)
 	assert_near(in.fy, 250, 5);
 	assert_near(in.cx, 89.5, 3);
 	assert_near(in.cy, 71.5, 3);
-	out = pathf("%s/y1", dir);
+	out = tmpdir_pathf("%s/y1", dir);
 	assert_int_equal(run_import("--from", "mesa-dat", y1[0], y1[1], y1[2], y1[3], "--out", out, NULL), 0);
 	sc = scan_open(out, err, sizeof(err));
 	assert_non_null(sc);
@@ -739,12 +703,12 @@ static void test_real_recordings(void **state)
 int main(void)
 {
 	const struct CMUnitTest tests[] = {
-		cmocka_unit_test_setup_teardown(test_bdat_round_trip, setup, teardown),
-		cmocka_unit_test_setup_teardown(test_mesa_round_trip, setup, teardown),
-		cmocka_unit_test_setup_teardown(test_fit_needs_opencv_axes, setup, teardown),
-		cmocka_unit_test_setup_teardown(test_damaged_files_refused, setup, teardown),
-		cmocka_unit_test_setup_teardown(test_cli_import, setup, teardown),
-		cmocka_unit_test_setup_teardown(test_real_recordings, setup, teardown),
+		cmocka_unit_test_setup_teardown(test_bdat_round_trip, tmpdir_setup, tmpdir_teardown),
+		cmocka_unit_test_setup_teardown(test_mesa_round_trip, tmpdir_setup, tmpdir_teardown),
+		cmocka_unit_test_setup_teardown(test_fit_needs_opencv_axes, tmpdir_setup, tmpdir_teardown),
+		cmocka_unit_test_setup_teardown(test_damaged_files_refused, tmpdir_setup, tmpdir_teardown),
+		cmocka_unit_test_setup_teardown(test_cli_import, tmpdir_setup, tmpdir_teardown),
+		cmocka_unit_test_setup_teardown(test_real_recordings, tmpdir_setup, tmpdir_teardown),
 	};
 	return cmocka_run_group_tests(tests, NULL, NULL);
 }

@@ -4,7 +4,6 @@
 #include <dirent.h>
 #include <errno.h>
 #include <fcntl.h>
-#include <ftw.h>
 #include <math.h>
 #include <setjmp.h>
 #include <signal.h>
@@ -19,6 +18,8 @@
 #include <unistd.h>
 
 #include <cmocka.h>
+
+#include "helpers/tmpdir.h"
 #include <jansson.h>
 #include <zlib.h>
 
@@ -32,43 +33,6 @@
 
 /* --- helpers --------------------------------------------------------------- */
 
-static int rm_one(const char *path, const struct stat *st, int flag, struct FTW *ftw)
-{
-	(void)st;
-	(void)flag;
-	(void)ftw;
-	return remove(path);
-}
-
-static int setup(void **state)
-{
-	char tmpl[] = "/tmp/test_store.XXXXXX";
-	if (!mkdtemp(tmpl))
-		return -1;
-	*state = strdup(tmpl);
-	return *state ? 0 : -1;
-}
-
-static int teardown(void **state)
-{
-	char *dir = *state;
-	(void)nftw(dir, rm_one, 16, FTW_DEPTH | FTW_PHYS);
-	free(dir);
-	return 0;
-}
-
-static char *pathf(const char *fmt, ...) __attribute__((format(printf, 1, 2)));
-static char *pathf(const char *fmt, ...)
-{
-	static char buf[4][2048];
-	static int k;
-	char *p = buf[k++ & 3];
-	va_list ap;
-	va_start(ap, fmt);
-	vsnprintf(p, sizeof(buf[0]), fmt, ap);
-	va_end(ap);
-	return p;
-}
 
 static void write_file(const char *path, const void *data, size_t len)
 {
@@ -104,7 +68,7 @@ static int count_tmp_in(const char *dir)
 
 static int count_tmp(const char *dir)
 {
-	return count_tmp_in(dir) + count_tmp_in(pathf("%s/frames", dir));
+	return count_tmp_in(dir) + count_tmp_in(tmpdir_pathf("%s/frames", dir));
 }
 
 static bool file_exists(const char *path)
@@ -245,9 +209,9 @@ static void test_round_trip(void **state)
 		const struct scan_frame_entry *e = &s->frames[i];
 		assert_int_equal(e->index, i);
 		assert_int_equal(e->utime, fr[i]->utime);
-		assert_string_equal(e->depth, pathf("frames/%04d_depth.png", i));
-		assert_string_equal(e->amplitude, pathf("frames/%04d_amplitude.png", i));
-		assert_string_equal(e->confidence, i == 1 ? "" : pathf("frames/%04d_confidence.png", i));
+		assert_string_equal(e->depth, tmpdir_pathf("frames/%04d_depth.png", i));
+		assert_string_equal(e->amplitude, tmpdir_pathf("frames/%04d_amplitude.png", i));
+		assert_string_equal(e->confidence, i == 1 ? "" : tmpdir_pathf("frames/%04d_confidence.png", i));
 		assert_int_equal(e->has_angle, i != 1);
 
 		memset(in->depth, 0x55, NPX * 2);
@@ -289,7 +253,7 @@ static void test_json_layout(void **state)
 	const char *dir = *state;
 	struct tm_frame *fr[3];
 	write_scan3(dir, fr, true);
-	char *text = slurp(pathf("%s/scan.json", dir), NULL);
+	char *text = slurp(tmpdir_pathf("%s/scan.json", dir), NULL);
 	/* stable key order, 2-space indent, readable reals */
 	const char *keys[] = { "\"format\"", "\"version\"", "\"camera\"", "\"frames\"", "\"planned\"",
 			       "\"complete\"" };
@@ -390,7 +354,7 @@ static void test_complete_flag(void **state)
 	assert_non_null(s);
 	assert_int_equal(s->frames[1].utime, 42);
 	scan_close(s);
-	assert_false(file_exists(pathf("%s/ground_truth.txt", c)));
+	assert_false(file_exists(tmpdir_pathf("%s/ground_truth.txt", c)));
 	tm_frame_free(f);
 }
 
@@ -405,9 +369,9 @@ static void test_writer_refuses(void **state)
 	char d[2048];
 	snprintf(d, sizeof(d), "%s/s", dir);
 	assert_int_equal(mkdir(d, 0755), 0);
-	assert_int_equal(mkdir(pathf("%s/frames", d), 0755), 0);
-	write_file(pathf("%s/scan.json.tmp-abcdef", d), "x", 1);
-	write_file(pathf("%s/frames/0000_depth.png.tmp-123456", d), "x", 1);
+	assert_int_equal(mkdir(tmpdir_pathf("%s/frames", d), 0755), 0);
+	write_file(tmpdir_pathf("%s/scan.json.tmp-abcdef", d), "x", 1);
+	write_file(tmpdir_pathf("%s/frames/0000_depth.png.tmp-123456", d), "x", 1);
 	struct scan_writer *w = scan_writer_create(d, &intr, 2, false, err, sizeof(err));
 	assert_non_null(w);
 	assert_int_equal(count_tmp(d), 0);
@@ -423,15 +387,15 @@ static void test_writer_refuses(void **state)
 	/* frames/ gone under the writer: the error names the file, scan.json
 	 * still lists nothing, and no temporary is left */
 	f->has_angle = false;
-	assert_int_equal(rmdir(pathf("%s/frames", d)), 0);
+	assert_int_equal(rmdir(tmpdir_pathf("%s/frames", d)), 0);
 	assert_int_equal(scan_writer_add_frame(w, f, err, sizeof(err)), -ENOENT);
-	assert_string_equal(err, pathf("%s/frames/0000_depth.png: No such file or directory", d));
+	assert_string_equal(err, tmpdir_pathf("%s/frames/0000_depth.png: No such file or directory", d));
 	int n;
 	assert_false(scan_complete(d, &n));
 	assert_int_equal(n, 0);
 	assert_int_equal(count_tmp(d), 0);
 	/* and the writer goes on once it is back */
-	assert_int_equal(mkdir(pathf("%s/frames", d), 0755), 0);
+	assert_int_equal(mkdir(tmpdir_pathf("%s/frames", d), 0755), 0);
 	assert_int_equal(scan_writer_add_frame(w, f, err, sizeof(err)), 0);
 	assert_false(scan_complete(d, &n));
 	assert_int_equal(n, 1);
@@ -439,18 +403,18 @@ static void test_writer_refuses(void **state)
 	tm_frame_free(f);
 
 	/* a file where the directory should be */
-	write_file(pathf("%s/file", dir), "x", 1);
+	write_file(tmpdir_pathf("%s/file", dir), "x", 1);
 	errno = 0;
-	assert_null(scan_writer_create(pathf("%s/file", dir), &intr, 2, false, err, sizeof(err)));
+	assert_null(scan_writer_create(tmpdir_pathf("%s/file", dir), &intr, 2, false, err, sizeof(err)));
 	assert_int_equal(errno, ENOTDIR);
 	assert_non_null(strstr(err, "cannot create"));
 	/* a bad camera model */
 	intr.fx = -1;
-	assert_null(scan_writer_create(pathf("%s/x", dir), &intr, 2, false, err, sizeof(err)));
+	assert_null(scan_writer_create(tmpdir_pathf("%s/x", dir), &intr, 2, false, err, sizeof(err)));
 	assert_int_equal(errno, EINVAL);
 	assert_non_null(strstr(err, "camera.fx"));
 	tm_intrinsics_sr4000(&intr);
-	assert_null(scan_writer_create(pathf("%s/x", dir), &intr, 0, false, err, sizeof(err)));
+	assert_null(scan_writer_create(tmpdir_pathf("%s/x", dir), &intr, 0, false, err, sizeof(err)));
 	assert_int_equal(errno, EINVAL);
 }
 
@@ -495,7 +459,7 @@ static void test_ground_truth(void **state)
 
 	/* relative to frame 0: R0^T (t1 - t0) = R_y(-90°) (0, 0, 1) = (-1, 0, 0),
 	 * a further 90° about y; frame 2: R_y(-90°) (0, -2, 0), no rotation */
-	char *text = slurp(pathf("%s/ground_truth.txt", dir), NULL);
+	char *text = slurp(tmpdir_pathf("%s/ground_truth.txt", dir), NULL);
 	assert_string_equal(text,
 			    "# timestamp tx ty tz qx qy qz qw\n"
 			    "1000000.500000 0.000000000 0.000000000 0.000000000 0.000000000 0.000000000 0.000000000 1.000000000\n"
@@ -505,7 +469,7 @@ static void test_ground_truth(void **state)
 
 	struct tum_entry *e;
 	int n;
-	assert_int_equal(tum_read(pathf("%s/ground_truth.txt", dir), &e, &n, err, sizeof(err)), 0);
+	assert_int_equal(tum_read(tmpdir_pathf("%s/ground_truth.txt", dir), &e, &n, err, sizeof(err)), 0);
 	assert_int_equal(n, 3);
 	assert_true(fabs(e[1].pose.t[0] + 1.0) < 1e-9);
 	free(e);
@@ -526,7 +490,7 @@ static void test_no_ground_truth_without_all_truth(void **state)
 	f->has_truth = false;
 	assert_int_equal(scan_writer_add_frame(w, f, err, sizeof(err)), 0);
 	assert_int_equal(scan_writer_finish(w, true, err, sizeof(err)), 0);
-	assert_false(file_exists(pathf("%s/ground_truth.txt", dir)));
+	assert_false(file_exists(tmpdir_pathf("%s/ground_truth.txt", dir)));
 	int n;
 	assert_true(scan_complete(dir, &n));
 	scan_writer_free(w);
@@ -568,10 +532,10 @@ static void test_truncated_png(void **state)
 	assert_int_equal(truncate(p, 0), 0);
 	expect_load_error(dir, 0, "frames/0000_depth.png", "not a PNG file");
 	/* missing file */
-	assert_int_equal(unlink(pathf("%s/frames/0002_confidence.png", dir)), 0);
+	assert_int_equal(unlink(tmpdir_pathf("%s/frames/0002_confidence.png", dir)), 0);
 	expect_load_error(dir, 2, "frames/0002_confidence.png", "No such file or directory");
 	/* larger than any frame could be (sparse, costs no disk) */
-	assert_int_equal(truncate(pathf("%s/frames/0001_amplitude.png", dir), 17 << 20), 0);
+	assert_int_equal(truncate(tmpdir_pathf("%s/frames/0001_amplitude.png", dir), 17 << 20), 0);
 	expect_load_error(dir, 1, "frames/0001_amplitude.png", "larger than 16 MB");
 	free3(fr);
 }
@@ -583,12 +547,12 @@ static void test_8bit_png(void **state)
 	write_scan3(dir, fr, true);
 	size_t len;
 	unsigned char *png = make_png(W, H, 8, 0, &len);
-	write_file(pathf("%s/frames/0001_amplitude.png", dir), png, len);
+	write_file(tmpdir_pathf("%s/frames/0001_amplitude.png", dir), png, len);
 	free(png);
 	expect_load_error(dir, 1, "frames/0001_amplitude.png", "8-bit, expected 16-bit");
 
 	png = make_png(W, H, 16, 2, &len);
-	write_file(pathf("%s/frames/0001_amplitude.png", dir), png, len);
+	write_file(tmpdir_pathf("%s/frames/0001_amplitude.png", dir), png, len);
 	free(png);
 	expect_load_error(dir, 1, "frames/0001_amplitude.png", "colour type 2 (RGB), expected 0 (grey)");
 	free3(fr);
@@ -603,7 +567,7 @@ static void test_wrong_size_png(void **state)
 	void *png;
 	size_t len;
 	assert_int_equal(png16_encode(px, 100, 100, &png, &len), 0);
-	write_file(pathf("%s/frames/0002_depth.png", dir), png, len);
+	write_file(tmpdir_pathf("%s/frames/0002_depth.png", dir), png, len);
 	free(png);
 	expect_load_error(dir, 2, "frames/0002_depth.png", "100x100, expected 176x144");
 	free3(fr);
@@ -740,19 +704,19 @@ static void test_json_missing_keys(void **state)
 	for (size_t i = 0; i < sizeof(top) / sizeof(top[0]); i++) {
 		json_t *d = base_doc();
 		json_object_del(d, top[i]);
-		expect_refused(d, pathf("%s: missing", top[i]));
+		expect_refused(d, tmpdir_pathf("%s: missing", top[i]));
 	}
 	const char *cam[] = { "width", "height", "fx", "fy", "cx", "cy", "distortion" };
 	for (size_t i = 0; i < sizeof(cam) / sizeof(cam[0]); i++) {
 		json_t *d = base_doc();
 		json_object_del(json_object_get(d, "camera"), cam[i]);
-		expect_refused(d, pathf("camera.%s: missing", cam[i]));
+		expect_refused(d, tmpdir_pathf("camera.%s: missing", cam[i]));
 	}
 	const char *fr[] = { "index", "utime", "depth", "amplitude" };
 	for (size_t i = 0; i < sizeof(fr) / sizeof(fr[0]); i++) {
 		json_t *d = base_doc();
 		json_object_del(frame_of(d, 1), fr[i]);
-		expect_refused(d, pathf("frames[1].%s: missing", fr[i]));
+		expect_refused(d, tmpdir_pathf("frames[1].%s: missing", fr[i]));
 	}
 }
 
@@ -898,7 +862,7 @@ static void test_json_paths(void **state)
 	for (size_t i = 0; i < sizeof(bad) / sizeof(bad[0]); i++) {
 		json_t *d = base_doc();
 		json_object_set_new(frame_of(d, 1), "depth", json_string(bad[i].path));
-		expect_refused(d, pathf("frames[1].depth: \"%s\": %s", bad[i].path, bad[i].why));
+		expect_refused(d, tmpdir_pathf("frames[1].depth: \"%s\": %s", bad[i].path, bad[i].why));
 	}
 	json_t *d = base_doc();
 	json_object_set_new(frame_of(d, 0), "confidence", json_string("/etc/shadow"));
@@ -953,32 +917,32 @@ static void test_scan_open_errors(void **state)
 	errno = 0;
 	assert_null(scan_open(dir, err, sizeof(err)));
 	assert_int_equal(errno, ENOENT);
-	assert_string_equal(err, pathf("%s/scan.json: No such file or directory", dir));
+	assert_string_equal(err, tmpdir_pathf("%s/scan.json: No such file or directory", dir));
 
 	json_t *d = base_doc();
 	json_object_del(frame_of(d, 1), "depth");
-	assert_int_equal(json_dump_file(d, pathf("%s/scan.json", dir), JSON_INDENT(2)), 0);
+	assert_int_equal(json_dump_file(d, tmpdir_pathf("%s/scan.json", dir), JSON_INDENT(2)), 0);
 	json_decref(d);
 	errno = 0;
 	assert_null(scan_open(dir, err, sizeof(err)));
 	assert_int_equal(errno, EINVAL);
-	assert_string_equal(err, pathf("%s/scan.json: frames[1].depth: missing", dir));
+	assert_string_equal(err, tmpdir_pathf("%s/scan.json: frames[1].depth: missing", dir));
 
-	write_file(pathf("%s/scan.json", dir), "{\"format\": \"tofmosaic-scan\"\n,,", 31);
+	write_file(tmpdir_pathf("%s/scan.json", dir), "{\"format\": \"tofmosaic-scan\"\n,,", 31);
 	assert_null(scan_open(dir, err, sizeof(err)));
-	assert_non_null(strstr(err, pathf("%s/scan.json: not valid JSON: line 2, column", dir)));
+	assert_non_null(strstr(err, tmpdir_pathf("%s/scan.json: not valid JSON: line 2, column", dir)));
 
 	/* scan.json that is a directory, or huge */
-	assert_int_equal(unlink(pathf("%s/scan.json", dir)), 0);
-	assert_int_equal(mkdir(pathf("%s/scan.json", dir), 0755), 0);
+	assert_int_equal(unlink(tmpdir_pathf("%s/scan.json", dir)), 0);
+	assert_int_equal(mkdir(tmpdir_pathf("%s/scan.json", dir), 0755), 0);
 	assert_null(scan_open(dir, err, sizeof(err)));
 	assert_int_equal(errno, EISDIR);
-	assert_int_equal(rmdir(pathf("%s/scan.json", dir)), 0);
-	write_file(pathf("%s/scan.json", dir), "{}", 2);
-	assert_int_equal(truncate(pathf("%s/scan.json", dir), 17 << 20), 0);
+	assert_int_equal(rmdir(tmpdir_pathf("%s/scan.json", dir)), 0);
+	write_file(tmpdir_pathf("%s/scan.json", dir), "{}", 2);
+	assert_int_equal(truncate(tmpdir_pathf("%s/scan.json", dir), 17 << 20), 0);
 	assert_null(scan_open(dir, err, sizeof(err)));
 	assert_int_equal(errno, EFBIG);
-	assert_string_equal(err, pathf("%s/scan.json: larger than 16 MB, refused as damaged", dir));
+	assert_string_equal(err, tmpdir_pathf("%s/scan.json: larger than 16 MB, refused as damaged", dir));
 }
 
 /* --- files ----------------------------------------------------------------- */
@@ -1005,12 +969,12 @@ static void test_atomic_write(void **state)
 	free(t);
 
 	/* a directory that does not exist */
-	assert_int_equal(store_write_atomic(pathf("%s/nodir/f.txt", dir), "x", 1, true), -ENOENT);
-	assert_false(file_exists(pathf("%s/nodir", dir)));
+	assert_int_equal(store_write_atomic(tmpdir_pathf("%s/nodir/f.txt", dir), "x", 1, true), -ENOENT);
+	assert_false(file_exists(tmpdir_pathf("%s/nodir", dir)));
 	/* the target is a directory: rename fails, the temporary goes */
-	assert_int_equal(mkdir(pathf("%s/sub", dir), 0755), 0);
-	write_file(pathf("%s/sub/keep", dir), "k", 1);
-	assert_true(store_write_atomic(pathf("%s/sub", dir), "x", 1, false) < 0);
+	assert_int_equal(mkdir(tmpdir_pathf("%s/sub", dir), 0755), 0);
+	write_file(tmpdir_pathf("%s/sub/keep", dir), "k", 1);
+	assert_true(store_write_atomic(tmpdir_pathf("%s/sub", dir), "x", 1, false) < 0);
 	assert_int_equal(count_tmp_in(dir), 0);
 }
 
@@ -1057,32 +1021,32 @@ static void test_read_file(void **state)
 	free(buf);
 	assert_int_equal(store_read_file(p, 4, &buf, &len), -EFBIG);
 	assert_null(buf);
-	assert_int_equal(store_read_file(pathf("%s/none", dir), 4, &buf, &len), -ENOENT);
+	assert_int_equal(store_read_file(tmpdir_pathf("%s/none", dir), 4, &buf, &len), -ENOENT);
 	assert_int_equal(store_read_file(dir, 4, &buf, &len), -EISDIR);
-	assert_int_equal(mkfifo(pathf("%s/fifo", dir), 0600), 0);
-	assert_int_equal(store_read_file(pathf("%s/fifo", dir), 4, &buf, &len), -EINVAL);
+	assert_int_equal(mkfifo(tmpdir_pathf("%s/fifo", dir), 0600), 0);
+	assert_int_equal(store_read_file(tmpdir_pathf("%s/fifo", dir), 4, &buf, &len), -EINVAL);
 }
 
 static void test_clean_temporaries(void **state)
 {
 	const char *dir = *state;
-	assert_int_equal(mkdir(pathf("%s/frames", dir), 0755), 0);
-	write_file(pathf("%s/scan.json.tmp-Ab12Cd", dir), "x", 1);
-	write_file(pathf("%s/scan.json", dir), "x", 1);
-	write_file(pathf("%s/frames/0003_depth.png.tmp-zzzzzz", dir), "x", 1);
-	write_file(pathf("%s/frames/0003_depth.png", dir), "x", 1);
-	assert_int_equal(mkdir(pathf("%s/frames/odd.tmp-dir", dir), 0755), 0);
+	assert_int_equal(mkdir(tmpdir_pathf("%s/frames", dir), 0755), 0);
+	write_file(tmpdir_pathf("%s/scan.json.tmp-Ab12Cd", dir), "x", 1);
+	write_file(tmpdir_pathf("%s/scan.json", dir), "x", 1);
+	write_file(tmpdir_pathf("%s/frames/0003_depth.png.tmp-zzzzzz", dir), "x", 1);
+	write_file(tmpdir_pathf("%s/frames/0003_depth.png", dir), "x", 1);
+	assert_int_equal(mkdir(tmpdir_pathf("%s/frames/odd.tmp-dir", dir), 0755), 0);
 	assert_int_equal(store_clean_temporaries(dir), 2);
-	assert_true(file_exists(pathf("%s/scan.json", dir)));
-	assert_true(file_exists(pathf("%s/frames/0003_depth.png", dir)));
-	assert_true(file_exists(pathf("%s/frames/odd.tmp-dir", dir)));
-	assert_false(file_exists(pathf("%s/scan.json.tmp-Ab12Cd", dir)));
+	assert_true(file_exists(tmpdir_pathf("%s/scan.json", dir)));
+	assert_true(file_exists(tmpdir_pathf("%s/frames/0003_depth.png", dir)));
+	assert_true(file_exists(tmpdir_pathf("%s/frames/odd.tmp-dir", dir)));
+	assert_false(file_exists(tmpdir_pathf("%s/scan.json.tmp-Ab12Cd", dir)));
 	assert_int_equal(store_clean_temporaries(dir), 0);
-	assert_int_equal(store_clean_temporaries(pathf("%s/none", dir)), -ENOENT);
+	assert_int_equal(store_clean_temporaries(tmpdir_pathf("%s/none", dir)), -ENOENT);
 	/* no frames/ is fine */
-	assert_int_equal(mkdir(pathf("%s/bare", dir), 0755), 0);
-	write_file(pathf("%s/bare/x.tmp-1", dir), "x", 1);
-	assert_int_equal(store_clean_temporaries(pathf("%s/bare", dir)), 1);
+	assert_int_equal(mkdir(tmpdir_pathf("%s/bare", dir), 0755), 0);
+	write_file(tmpdir_pathf("%s/bare/x.tmp-1", dir), "x", 1);
+	assert_int_equal(store_clean_temporaries(tmpdir_pathf("%s/bare", dir)), 1);
 }
 
 /* --- TUM ------------------------------------------------------------------- */
@@ -1179,22 +1143,22 @@ static void test_tum_bad_lines(void **state)
 	assert_true(e[0].pose.q[3] == 1.0);
 	free(e);
 
-	assert_int_equal(tum_read(pathf("%s/none.txt", dir), &e, &n, err, sizeof(err)), -ENOENT);
-	assert_string_equal(err, pathf("%s/none.txt: No such file or directory", dir));
+	assert_int_equal(tum_read(tmpdir_pathf("%s/none.txt", dir), &e, &n, err, sizeof(err)), -ENOENT);
+	assert_string_equal(err, tmpdir_pathf("%s/none.txt: No such file or directory", dir));
 }
 
 int main(void)
 {
 	const struct CMUnitTest tests[] = {
-		cmocka_unit_test_setup_teardown(test_round_trip, setup, teardown),
-		cmocka_unit_test_setup_teardown(test_json_layout, setup, teardown),
-		cmocka_unit_test_setup_teardown(test_complete_flag, setup, teardown),
-		cmocka_unit_test_setup_teardown(test_writer_refuses, setup, teardown),
-		cmocka_unit_test_setup_teardown(test_ground_truth, setup, teardown),
-		cmocka_unit_test_setup_teardown(test_no_ground_truth_without_all_truth, setup, teardown),
-		cmocka_unit_test_setup_teardown(test_truncated_png, setup, teardown),
-		cmocka_unit_test_setup_teardown(test_8bit_png, setup, teardown),
-		cmocka_unit_test_setup_teardown(test_wrong_size_png, setup, teardown),
+		cmocka_unit_test_setup_teardown(test_round_trip, tmpdir_setup, tmpdir_teardown),
+		cmocka_unit_test_setup_teardown(test_json_layout, tmpdir_setup, tmpdir_teardown),
+		cmocka_unit_test_setup_teardown(test_complete_flag, tmpdir_setup, tmpdir_teardown),
+		cmocka_unit_test_setup_teardown(test_writer_refuses, tmpdir_setup, tmpdir_teardown),
+		cmocka_unit_test_setup_teardown(test_ground_truth, tmpdir_setup, tmpdir_teardown),
+		cmocka_unit_test_setup_teardown(test_no_ground_truth_without_all_truth, tmpdir_setup, tmpdir_teardown),
+		cmocka_unit_test_setup_teardown(test_truncated_png, tmpdir_setup, tmpdir_teardown),
+		cmocka_unit_test_setup_teardown(test_8bit_png, tmpdir_setup, tmpdir_teardown),
+		cmocka_unit_test_setup_teardown(test_wrong_size_png, tmpdir_setup, tmpdir_teardown),
 		cmocka_unit_test(test_png16_direct),
 		cmocka_unit_test(test_json_valid),
 		cmocka_unit_test(test_json_missing_keys),
@@ -1205,13 +1169,13 @@ int main(void)
 		cmocka_unit_test(test_json_paths),
 		cmocka_unit_test(test_json_duplicate_index),
 		cmocka_unit_test(test_json_huge_frame_count),
-		cmocka_unit_test_setup_teardown(test_scan_open_errors, setup, teardown),
-		cmocka_unit_test_setup_teardown(test_atomic_write, setup, teardown),
-		cmocka_unit_test_setup_teardown(test_atomic_write_full, setup, teardown),
-		cmocka_unit_test_setup_teardown(test_read_file, setup, teardown),
-		cmocka_unit_test_setup_teardown(test_clean_temporaries, setup, teardown),
-		cmocka_unit_test_setup_teardown(test_tum_round_trip, setup, teardown),
-		cmocka_unit_test_setup_teardown(test_tum_bad_lines, setup, teardown),
+		cmocka_unit_test_setup_teardown(test_scan_open_errors, tmpdir_setup, tmpdir_teardown),
+		cmocka_unit_test_setup_teardown(test_atomic_write, tmpdir_setup, tmpdir_teardown),
+		cmocka_unit_test_setup_teardown(test_atomic_write_full, tmpdir_setup, tmpdir_teardown),
+		cmocka_unit_test_setup_teardown(test_read_file, tmpdir_setup, tmpdir_teardown),
+		cmocka_unit_test_setup_teardown(test_clean_temporaries, tmpdir_setup, tmpdir_teardown),
+		cmocka_unit_test_setup_teardown(test_tum_round_trip, tmpdir_setup, tmpdir_teardown),
+		cmocka_unit_test_setup_teardown(test_tum_bad_lines, tmpdir_setup, tmpdir_teardown),
 	};
 	return cmocka_run_group_tests(tests, NULL, NULL);
 }
