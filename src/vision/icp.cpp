@@ -110,9 +110,13 @@ Pass one_pass(const vis_view &prev, const vis_view &cur, const Iso3 &T, double g
 				ps.cost += k2;
 				continue;
 			}
-			Vec3 P = gp.p[j].cast<double>(), n = gp.n[j].cast<double>();
+			/* prev's plane through its smoothed point: the raw point's noise
+			 * would be drawn afresh whenever the estimate moves it to
+			 * another pixel, and the iterations would wander by it */
+			Vec3 P = gp.ps[j].cast<double>(), n = gp.n[j].cast<double>();
+			const double sp = gp.sigma_s[j];
 			Vec3 d = q - P;
-			double s2 = (double)gp.sigma[j] * gp.sigma[j] + (double)gc.sigma[i] * gc.sigma[i];
+			double s2 = sp * sp + (double)gc.sigma[i] * gc.sigma[i];
 			/* the gate on the distance, widened by the pair's own noise */
 			double g = gate_m + 3.0 * std::sqrt(s2);
 			if (d.squaredNorm() > g * g || n.dot(R * gc.n[i].cast<double>()) < ip.normal_cos) {
@@ -213,10 +217,11 @@ IcpResult icp_point_to_plane(const vis_view &prev, const vis_view &cur, const Is
 	Iso3 T = T_start;
 	double gate = ip.dist0_m;
 	int fine_done = 0;
+	bool coarse_done = false;
 	Pass ps;
 	for (int it = 0; it < ip.iterations; it++) {
-		/* coarse while far, every pixel for the last steps */
-		bool fine = it >= ip.iterations - ip.fine_iterations || gate <= ip.dist_min_m;
+		/* coarse while the gate shrinks, then every pixel until converged */
+		bool fine = it >= ip.iterations - ip.fine_iterations || coarse_done;
 		int stride = fine ? 1 : ip.stride;
 		ps = one_pass(prev, cur, T, gate, ip, stride, true);
 		res.iterations = it + 1;
@@ -248,14 +253,30 @@ IcpResult icp_point_to_plane(const vis_view &prev, const vis_view &cur, const Is
 		res.weak = weak;
 		res.min_eig_ratio = es.eigenvalues()(0) / std::max(1e-300, es.eigenvalues()(5));
 		Mat6 A = Hs + lreg * Mat6::Identity();
-		Vec6 xs = -A.ldlt().solve(bs + lreg * xs0);
+		Vec6 bp = bs + lreg * xs0;
+		if (ip.t_prior && ip.prior_sigma_t > 0) {
+			/* the turntable's translation: t' = t - [t]x w + dt after the step */
+			const Vec3 tc = T.translation();
+			Mat3 tx;
+			tx << 0, -tc.z(), tc.y(), tc.z(), 0, -tc.x(), -tc.y(), tc.x(), 0;
+			Eigen::Matrix<double, 3, 6> J;
+			J.leftCols<3>() = -tx / L;   /* scaled rotation variables */
+			J.rightCols<3>() = Mat3::Identity();
+			const double wp = 1.0 / (ip.prior_sigma_t * ip.prior_sigma_t);
+			A.noalias() += wp * J.transpose() * J;
+			bp.noalias() += wp * J.transpose() * (tc - ip.t_prior->translation());
+		}
+		Vec6 xs = -A.ldlt().solve(bp);
 		Vec6 x = sc.asDiagonal() * xs;
 		T = se3_exp(x) * T;
 		gate = std::max(ip.dist_min_m, gate * 0.6);
-		if (x.head<3>().norm() < ip.min_step_rad && x.tail<3>().norm() < ip.min_step_m && fine)
-			break;
-		if (fine && ++fine_done >= ip.fine_iterations)
-			break;
+		const bool small = x.head<3>().norm() < ip.min_step_rad && x.tail<3>().norm() < ip.min_step_m;
+		if (fine) {
+			if (++fine_done >= ip.fine_iterations && (small || fine_done >= ip.fine_max))
+				break;
+		} else if (small && gate <= ip.dist_min_m) {
+			coarse_done = true;
+		}
 	}
 	/* the figures of the result itself */
 	ps = one_pass(prev, cur, T, gate, ip, 1, false);

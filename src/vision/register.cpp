@@ -233,6 +233,11 @@ DenseOut dense_step(const vis_view &prev, const vis_view &cur, const Iso3 &start
 	ip.ties = ties;
 	ip.iterations = p.icp_iterations;
 	ip.dist0_m = from_prior ? std::max(0.1, p.gate_trans_m + 2.0 * p.gate_rot_deg * M_PI / 180.0) : 0.05;
+	/* the table's lever arm is unknown but short: the translation the
+	 * prior predicts is off by about lever x step angle */
+	const double th = rot_angle(prior.linear());
+	ip.t_prior = &prior;
+	ip.prior_sigma_t = 0.05 * th + 0.003;   /* [m]: 5 cm of lever, 3 mm of play */
 	IcpResult r = icp_point_to_plane(prev, cur, start, ip);
 	q->dense_points = r.points;
 	q->dense_rms_m = r.rms;
@@ -268,7 +273,7 @@ extern "C" void vis_params_default(struct vis_params *p)
 	p->gate_rot_deg = 4.0;
 	p->gate_trans_m = 0.08;
 	p->min_tiepoints = 12;
-	p->icp_iterations = 15;
+	p->icp_iterations = 30;
 	p->min_confidence = 8000;
 }
 

@@ -171,6 +171,10 @@ void build_grid(const Lens &lens, const tm_frame &f, const vis_params &p, Grid *
 		*out = Vec3f(s[0], s[1], s[2]) / s[3];
 		return true;
 	};
+	cv::Mat sm3;
+	cv::blur(acc, sm3, cv::Size(3, 3), cv::Point(-1, -1), cv::BORDER_CONSTANT);
+	g->ps.assign(n, Vec3f::Zero());
+	g->sigma_s.assign(n, INFINITY);
 	const int d = 2;
 	for (int v = d; v < h - d; v++)
 		for (int u = d; u < w - d; u++) {
@@ -190,6 +194,17 @@ void build_grid(const Lens &lens, const tm_frame &f, const vis_params &p, Grid *
 				nn = -nn;
 			g->n[i] = nn;
 			g->flags[i] |= PX_NORMAL;
+			/* the average of the valid points of the 3 x 3 window: on the
+			 * pixel's plane, its noise that of the mean */
+			const cv::Vec4f &sa = sm3.at<cv::Vec4f>(v, u);
+			g->ps[i] = Vec3f(sa[0], sa[1], sa[2]) / sa[3];
+			g->sigma_s[i] = g->sigma[i] / std::sqrt(9.0f * sa[3]);
+			/* off the pixel's own plane by more than its noise (a crease, a
+			 * step the edge mask let through): the raw point */
+			if (std::fabs(nn.dot(g->p[i] - g->ps[i])) > 2.0f * g->sigma[i]) {
+				g->ps[i] = g->p[i];
+				g->sigma_s[i] = g->sigma[i];
+			}
 		}
 }
 

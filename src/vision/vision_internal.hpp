@@ -103,6 +103,8 @@ struct Grid {
 	std::vector<Vec3f> n;       /* unit normal facing the camera, where PX_NORMAL */
 	std::vector<float> sigma;   /* depth noise [m] (1 sigma) */
 	std::vector<uint8_t> flags;
+	std::vector<Vec3f> ps;      /* the 3 x 3 average about the pixel, where PX_NORMAL: on its plane, 3x less noisy */
+	std::vector<float> sigma_s; /* its noise along the normal [m] */
 	int valid = 0;
 	size_t idx(int u, int v) const { return (size_t)v * (size_t)w + (size_t)u; }
 };
@@ -229,16 +231,19 @@ struct Tie {
 struct IcpParams {
 	int iterations = 12;
 	int stride = 2;              /* source subsampling (pixels) while the gate shrinks */
-	int fine_iterations = 2;     /* then this many over every pixel */
+	int fine_iterations = 2;     /* then at least this many over every pixel */
+	int fine_max = 4;            /* ... and at most this many */
 	double dist0_m = 0.10;       /* correspondence distance gate at the start */
 	double dist_min_m = 0.02;    /* ... shrinking to (plus 3 sigma) */
 	double kernel_k = 3.0;       /* Geman-McClure scale, in sigmas */
 	double normal_cos = 0.7;     /* source and target normals must agree this well */
 	double hold_m = 0.05;        /* the start's weight: directions the data fix worse than this keep it */
 	double weak_m = 0.005;       /* directions the data fix worse than this are reported weak */
-	double min_step_rad = 2e-6, min_step_m = 2e-6;
+	double min_step_rad = 2e-5, min_step_m = 3e-5;   /* converged: a step smaller than both */
 	const std::vector<Tie> *ties = nullptr;   /* inlier tiepoints held in the solution, or none */
 	double tie_sigma_scale = 1.0;   /* > 1 trusts the keypoints less than their noise model says */
+	const Iso3 *t_prior = nullptr;  /* the turntable's prediction: its translation held, softly, */
+	double prior_sigma_t = 0;       /* ... to this [m] (0: not at all) */
 };
 
 struct IcpResult {

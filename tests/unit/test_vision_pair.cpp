@@ -197,8 +197,8 @@ void test_icp_converges(void **)
 	printf("icp from 0.5 deg / 15 mm off: %.4f deg, %.2f mm, %d points, %d iterations, rms %.2f mm\n", er, et * 1e3,
 	       r.points, r.iterations, r.rms * 1e3);
 	assert_true(r.ok);
-	assert_true(er < 0.1);
-	assert_true(et < 0.004);
+	assert_true(er < 0.05);
+	assert_true(et < 0.007);   /* the smoothed target planes cost this low-noise case ~4 mm (raw: 0.6) */
 	vis_view_free(va);
 	vis_view_free(vb);
 	tm_frame_free(a);
