@@ -273,7 +273,7 @@ extern "C" void vis_params_default(struct vis_params *p)
 	p->gate_rot_deg = 4.0;
 	p->gate_trans_m = 0.08;
 	p->min_tiepoints = 12;
-	p->icp_iterations = 30;
+	p->icp_iterations = 20;
 	p->min_confidence = 8000;
 }
 

@@ -232,7 +232,7 @@ struct IcpParams {
 	int iterations = 12;
 	int stride = 2;              /* source subsampling (pixels) while the gate shrinks */
 	int fine_iterations = 2;     /* then at least this many over every pixel */
-	int fine_max = 4;            /* ... and at most this many */
+	int fine_max = 2;            /* ... and at most this many */
 	double dist0_m = 0.10;       /* correspondence distance gate at the start */
 	double dist_min_m = 0.02;    /* ... shrinking to (plus 3 sigma) */
 	double kernel_k = 3.0;       /* Geman-McClure scale, in sigmas */
