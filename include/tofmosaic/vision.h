@@ -27,6 +27,8 @@ struct vis_params {
 	int min_tiepoints;        /* fewer inlier tiepoints: the features do not decide */
 	int icp_iterations;       /* dense refinement, at most */
 	double min_confidence;    /* pixels below this confidence (0..65535) are not used */
+	bool prior_unknown;       /* the prior is only a starting point (frames without a
+				     commanded angle): nothing is held to it */
 };
 
 /* The defaults: gates wide enough for an uncalibrated turntable (DESIGN.md:

@@ -236,8 +236,10 @@ DenseOut dense_step(const vis_view &prev, const vis_view &cur, const Iso3 &start
 	/* the table's lever arm is unknown but short: the translation the
 	 * prior predicts is off by about lever x step angle */
 	const double th = rot_angle(prior.linear());
-	ip.t_prior = &prior;
-	ip.prior_sigma_t = 0.05 * th + 0.003;   /* [m]: 5 cm of lever, 3 mm of play */
+	if (!p.prior_unknown) {
+		ip.t_prior = &prior;
+		ip.prior_sigma_t = 0.05 * th + 0.003;   /* [m]: 5 cm of lever, 3 mm of play */
+	}
 	IcpResult r = icp_point_to_plane(prev, cur, start, ip);
 	q->dense_points = r.points;
 	q->dense_rms_m = r.rms;
@@ -275,6 +277,7 @@ extern "C" void vis_params_default(struct vis_params *p)
 	p->min_tiepoints = 12;
 	p->icp_iterations = 20;
 	p->min_confidence = 8000;
+	p->prior_unknown = false;
 }
 
 extern "C" const char *vis_method_name(enum vis_method m)

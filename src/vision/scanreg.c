@@ -144,6 +144,7 @@ static void prior_between(const struct scanreg *r, int a, double angle_b, bool h
 void scanreg_pair_params(const struct vis_params *base, bool prior_known, struct vis_params *out)
 {
 	*out = *base;
+	out->prior_unknown = !prior_known;
 	if (!prior_known) {
 		out->gate_rot_deg = fmax(base->gate_rot_deg, UNKNOWN_PRIOR_GATE_DEG);
 		out->gate_trans_m = fmax(base->gate_trans_m, UNKNOWN_PRIOR_GATE_M);
