@@ -44,7 +44,7 @@ def main(argv):
         if not sc:
             print(f"{'':<14} (no Open3D run for this scan)")
             continue
-        for method in sc["summary"]:
+        for method in sc["pairs"][0]["methods"] if sc["pairs"] else []:
             r = [p["methods"][method] for p in sc["pairs"]]
             oms = statistics.median(x["stream_ms"] for x in r)
             orot = [x["rot_err_deg"] for x in r]
