@@ -6,13 +6,22 @@
 # left out when their poses are missing.
 . "$(dirname "$0")/lib.bash"
 
+# plyfile from PyPI when pip can reach it; where it cannot (no network, or
+# a machine whose TLS goes through a CA the fresh system does not carry),
+# the check runs on a reader written here from the PLY specification with
+# Python's standard library - still not our writer's code - and says so.
 VENV=$PWD/build/venv-ply
+PY=$VENV/bin/python
 if [ ! -x "$VENV/bin/python" ] || ! cmp -s tests/system/requirements-ply.txt "$VENV/requirements-ply.txt"; then
   rm -rf "$VENV"
   python3 -m venv "$VENV" || fail "python3 -m venv (Debian: python3-venv)"
-  "$VENV/bin/pip" install -q --disable-pip-version-check -r tests/system/requirements-ply.txt \
-    || fail "pip install -r tests/system/requirements-ply.txt"
-  cp tests/system/requirements-ply.txt "$VENV/"
+  if "$VENV/bin/pip" install -q --disable-pip-version-check -r tests/system/requirements-ply.txt >"$T/pip.log" 2>&1; then
+    cp tests/system/requirements-ply.txt "$VENV/"
+  else
+    echo "note: pip could not install plyfile ($(tail -n 1 "$T/pip.log")); using the standard-library PLY reader"
+    rm -rf "$VENV"
+    PY=python3
+  fi
 fi
 
 make_config "$T/demo.conf" lcm.url=memq:// sim_turntable.time_scale=1000 store.fsync=false
@@ -34,30 +43,57 @@ ok "three projections, five files, $(head -1 "$T/mosaic.log")"
 
 # the cloud, read by plyfile, against `tofmosaic pixel` (which reads
 # mosaic.json and depth.png: range in whole mm, so within 0.6 mm)
-"$VENV/bin/python" - "$dir" "$CLI" <<'PY' || fail "cloud.ply does not agree with tofmosaic pixel"
-import json, subprocess, sys
-import numpy as np
-from plyfile import PlyData
+"$PY" - "$dir" "$CLI" <<'PY' || fail "cloud.ply does not agree with tofmosaic pixel"
+import json, math, random, struct, subprocess, sys
 d, cli = sys.argv[1], sys.argv[2]
 meta = json.load(open(f"{d}/mosaic.json"))
-ply = PlyData.read(f"{d}/mosaic/cloud.ply")
-v = ply["vertex"]
-assert ply.text is False and ply.byte_order == "<", "not binary little-endian"
-names = [p.name for p in v.properties]
+try:
+    from plyfile import PlyData
+    ply = PlyData.read(f"{d}/mosaic/cloud.ply")
+    v = ply["vertex"]
+    assert ply.text is False and ply.byte_order == "<", "not binary little-endian"
+    names = [p.name for p in v.properties]
+    count = v.count
+    col = {n: list(v[n]) for n in names}
+    reader = "plyfile"
+except ImportError:
+    # the PLY 1.0 specification, binary_little_endian, one vertex element
+    sizes = {"char": "b", "uchar": "B", "short": "h", "ushort": "H", "int": "i", "uint": "I",
+             "float": "f", "double": "d", "int8": "b", "uint8": "B", "int16": "h", "uint16": "H",
+             "int32": "i", "uint32": "I", "float32": "f", "float64": "d"}
+    raw = open(f"{d}/mosaic/cloud.ply", "rb").read()
+    end = raw.index(b"end_header\n") + len(b"end_header\n")
+    head = raw[:end].decode("ascii").split("\n")
+    assert head[0] == "ply" and head[1] == "format binary_little_endian 1.0", head[:2]
+    names, fmt, count = [], "<", None
+    for line in head:
+        t = line.split()
+        if t[:2] == ["element", "vertex"]:
+            count = int(t[2])
+        elif t and t[0] == "element":
+            raise AssertionError(f"unexpected element {t[1]}")
+        elif t and t[0] == "property":
+            assert t[1] != "list", "no lists expected"
+            names.append(t[2])
+            fmt += sizes[t[1]]
+    rec = struct.calcsize(fmt)
+    assert len(raw) - end == rec * count, (len(raw) - end, rec, count)
+    rows = [struct.unpack_from(fmt, raw, end + i * rec) for i in range(count)]
+    col = {n: [r[i] for r in rows] for i, n in enumerate(names)}
+    reader = "the standard-library reader"
 assert names[:4] == ["x", "y", "z", "amplitude"], names
-assert v.count == meta["valid_pixels"], (v.count, meta["valid_pixels"])
-xyz = np.stack([v["x"], v["y"], v["z"]], axis=1)
-assert np.all(np.isfinite(xyz)) and 0.3 < np.median(np.linalg.norm(xyz, axis=1)) < 8
-rng = np.random.default_rng(1)
-for k in rng.choice(v.count, 12, replace=False):
-    u, vv = int(v["u"][k]), int(v["v"][k])
+assert count == meta["valid_pixels"], (count, meta["valid_pixels"])
+norms = sorted(math.sqrt(col["x"][k] ** 2 + col["y"][k] ** 2 + col["z"][k] ** 2) for k in range(count))
+assert all(math.isfinite(n) for n in norms) and 0.3 < norms[count // 2] < 8
+for k in random.Random(1).sample(range(count), 12):
+    u, vv = int(col["u"][k]), int(col["v"][k])
     out = subprocess.run([cli, "pixel", d, str(u), str(vv)], capture_output=True, text=True, check=True).stdout
-    p = np.array([float(t) for t in out.split("\n")[0].split()])
-    err = np.linalg.norm(p - xyz[k])
-    assert err < 6e-4 + 1e-4, (u, vv, p, xyz[k], err)
-print(f"ok: {v.count} vertices, 12 pixels agree with tofmosaic pixel")
+    p = [float(t) for t in out.split("\n")[0].split()]
+    err = math.dist(p, (col["x"][k], col["y"][k], col["z"][k]))
+    assert err < 6e-4 + 1e-4, (u, vv, p, err)
+print(f"ok: {count} vertices read by {reader}, 12 pixels agree with tofmosaic pixel")
 PY
-ok "cloud.ply read back by plyfile agrees with tofmosaic pixel"
+ok "cloud.ply read back independently agrees with tofmosaic pixel"
 
 # an empty pixel says so (exit 1), a pixel outside is a usage error (exit 2)
 rc=0; "$CLI" pixel "$dir" 99999 0 >/dev/null 2>&1 || rc=$?
