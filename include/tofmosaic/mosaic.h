@@ -110,6 +110,7 @@ struct mosaic_params {
 	double feather_px;        /* weight taper at frame borders [camera px], 0 = none */
 	double falloff_power;     /* cos^N falloff compensation, 0 = none */
 	bool exposure;            /* estimate per-frame gains from the overlaps */
+	bool wrap_reject;         /* leave out pixels whose amplitude says their range wrapped */
 	int max_width, max_height; /* a larger mosaic is refused (-E2BIG) */
 };
 

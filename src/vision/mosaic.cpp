@@ -317,6 +317,7 @@ struct Verts {
 	std::vector<float> n1, n2;        // native coordinates (theta, h | theta, phi | x/z, y/z)
 	std::vector<float> z;             // camera z-depth [m], 0 = invalid
 	std::vector<float> sig, amp;
+	std::vector<float> refl, vals;     // wrap test: reflectance proxy per pixel, and its sample
 	std::vector<uint8_t> tri;         // per quad (x, y): bit 0 (a b c), bit 1 (b d c)
 	std::vector<uint8_t> used;        // vertex of at least one triangle
 };
@@ -384,9 +385,38 @@ long frame_vertices(const Ctx &C, const Used &u, Verts &V)
 			     (float)u.A(1, 2), (float)u.A(2, 0), (float)u.A(2, 1), (float)u.A(2, 2) };
 	const float b[3] = { (float)u.b(0), (float)u.b(1), (float)u.b(2) };
 	const float sfloor = (float)p.sigma_floor_m;
+	// Range wrap (as the registration's view, view.cpp): past the
+	// non-ambiguity range a surface reads nearer than it is while its
+	// amplitude stays that of the far surface, so amplitude x range^2 /
+	// falloff (the reflectance) comes out far below the frame's: below 1/40
+	// of its upper quartile no real surface of the simulated room falls,
+	// every wrapped pixel does. Several frames agree on the same wrong
+	// range, so fusion alone cannot reject them.
+	std::vector<float> &refl = V.refl;
+	float wrap_thr = 0;
+	if (p.wrap_reject) {
+		refl.assign(n, 0.0f);
+		std::vector<float> &vals = V.vals;
+		vals.clear();
+		for (size_t i = 0; i < n; i++) {
+			if (!pixel_valid(C, f, i))
+				continue;
+			float z = f->depth[i] * 1e-3f, xn = C.lens().xn[i], yn = C.lens().yn[i];
+			float r2 = z * z * (1.0f + xn * xn + yn * yn);
+			refl[i] = (float)(f->amplitude[i] & 0x7fff) * r2 / C.lens().fall[i];
+			vals.push_back(refl[i]);
+		}
+		if (!vals.empty()) {
+			size_t q = (vals.size() * 3) / 4;
+			std::nth_element(vals.begin(), vals.begin() + (std::ptrdiff_t)q, vals.end());
+			wrap_thr = vals[q] / 40.0f;
+		}
+	}
 	for (size_t i = 0; i < n; i++) {
 		V.z[i] = 0;
 		if (!pixel_valid(C, f, i))
+			continue;
+		if (wrap_thr > 0 && refl[i] < wrap_thr)
 			continue;
 		uint16_t cf = f->confidence ? f->confidence[i] : 0xffff;
 		float z = f->depth[i] * 1e-3f;
@@ -1292,6 +1322,7 @@ void mosaic_params_default(struct mosaic_params *p)
 	p->feather_px = 8;
 	p->falloff_power = 4;
 	p->exposure = true;
+	p->wrap_reject = true;
 	p->max_width = 4096;
 	p->max_height = 4096;
 }
