@@ -40,6 +40,7 @@
 
 #include "sim/lens.h"
 #include "sim/scene.h"
+#include "stats.h"
 #include "tofmosaic/camera.h"
 #include "tofmosaic/config.h"
 #include "tofmosaic/geom.h"
@@ -66,12 +67,6 @@ static void stat_add(struct stats *s, double e, double cosi)
 static double rms(double ss, long n)
 {
 	return n ? sqrt(ss / (double)n) : NAN;
-}
-
-static int cmp_double(const void *a, const void *b)
-{
-	double x = *(const double *)a, y = *(const double *)b;
-	return x < y ? -1 : x > y;
 }
 
 static int set_key(struct tm_config *cfg, const char *arg)
@@ -174,8 +169,8 @@ int main(int argc, char **argv)
 		ms[r] = m->ms;
 		cpu[r] = (double)(c1.tv_sec - c0.tv_sec) * 1e3 + (double)(c1.tv_nsec - c0.tv_nsec) * 1e-6;
 	}
-	qsort(ms, (size_t)repeat, sizeof(double), cmp_double);
-	qsort(cpu, (size_t)repeat, sizeof(double), cmp_double);
+	qsort(ms, (size_t)repeat, sizeof(double), stats_cmp_double);
+	qsort(cpu, (size_t)repeat, sizeof(double), stats_cmp_double);
 	const struct mosaic_geom *g = &m->g;
 	const int W = g->width, H = g->height;
 	const size_t np = (size_t)W * (size_t)H;

@@ -16,38 +16,12 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "stats.h"
 #include "tofmosaic/clock.h"
 #include "tofmosaic/geom.h"
 #include "tofmosaic/scanreg.h"
 #include "tofmosaic/store.h"
 #include "tofmosaic/vision.h"
-
-static int cmp_double(const void *a, const void *b)
-{
-	double x = *(const double *)a, y = *(const double *)b;
-	return x < y ? -1 : x > y;
-}
-
-static double median(const double *v, int n)
-{
-	if (n == 0)
-		return NAN;
-	double *s = malloc((size_t)n * sizeof(*s));
-	memcpy(s, v, (size_t)n * sizeof(*s));
-	qsort(s, (size_t)n, sizeof(*s), cmp_double);
-	double m = n % 2 ? s[n / 2] : 0.5 * (s[n / 2 - 1] + s[n / 2]);
-	free(s);
-	return m;
-}
-
-static double maxv(const double *v, int n)
-{
-	double m = n ? v[0] : NAN;
-	for (int i = 1; i < n; i++)
-		if (v[i] > m)
-			m = v[i];
-	return m;
-}
 
 /* The pose of b in a, from two poses in frame 0. */
 static void relative(const struct tm_pose *a, const struct tm_pose *b, struct tm_pose *out)
@@ -204,10 +178,10 @@ int main(int argc, char **argv)
 	}
 
 	printf("  pairs: %d; ms per pair median %.2f max %.2f (view %.2f + register %.2f median; first view %.2f)\n", np,
-	       median(ms_pair, np), maxv(ms_pair, np), median(ms_view, np), median(ms_reg, np), first_view_ms);
+	       stats_median(ms_pair, np), stats_max(ms_pair, np), stats_median(ms_view, np), stats_median(ms_reg, np), first_view_ms);
 	if (truth)
 		printf("  pair error: rotation median %.4f° max %.4f°; translation median %.2f mm max %.2f mm\n",
-		       median(err_rot, np), maxv(err_rot, np), median(err_tr, np), maxv(err_tr, np));
+		       stats_median(err_rot, np), stats_max(err_rot, np), stats_median(err_tr, np), stats_max(err_tr, np));
 	printf("  decided by: features %d, dense %d, prior %d (flagged %d)\n", methods[VIS_METHOD_FEATURES],
 	       methods[VIS_METHOD_DENSE], methods[VIS_METHOD_PRIOR], flagged);
 	printf("  scan: %.1f ms registration in all; last frame %.2f ms + finish %.2f ms after it\n", res.total_ms,
@@ -227,9 +201,9 @@ int main(int argc, char **argv)
 			    "\"after_last_frame_ms\": %.3f, \"loop_closed\": %s, \"loop_before_deg\": %.6f, "
 			    "\"loop_after_deg\": %.6f, \"chain_last_deg\": %.6f, \"final_last_deg\": %.6f, "
 			    "\"final_last_mm\": %.4f, \"final_max_deg\": %.6f, \"final_max_mm\": %.4f}\n}\n",
-			np, median(ms_pair, np), maxv(ms_pair, np), median(ms_view, np), median(ms_reg, np),
-			truth ? median(err_rot, np) : -1, truth ? maxv(err_rot, np) : -1,
-			truth ? median(err_tr, np) : -1, truth ? maxv(err_tr, np) : -1,
+			np, stats_median(ms_pair, np), stats_max(ms_pair, np), stats_median(ms_view, np), stats_median(ms_reg, np),
+			truth ? stats_median(err_rot, np) : -1, truth ? stats_max(err_rot, np) : -1,
+			truth ? stats_median(err_tr, np) : -1, truth ? stats_max(err_tr, np) : -1,
 			methods[VIS_METHOD_FEATURES], methods[VIS_METHOD_DENSE], methods[VIS_METHOD_PRIOR], flagged,
 			res.total_ms, last_frame_ms + res.finish_ms, res.loop_closed ? "true" : "false",
 			res.loop.before_deg, res.loop.after_deg, truth ? chain_last_deg : -1, truth ? final_last_deg : -1,

@@ -20,6 +20,7 @@
 #include <string.h>
 #include <time.h>
 
+#include "stats.h"
 #include "tofmosaic/geom.h"
 #include "tofmosaic/store.h"
 #include "tofmosaic/vision.h"
@@ -29,35 +30,6 @@ static double now_ms(void)
 	struct timespec ts;
 	clock_gettime(CLOCK_MONOTONIC, &ts);
 	return ts.tv_sec * 1e3 + ts.tv_nsec * 1e-6;
-}
-
-static int cmp_double(const void *a, const void *b)
-{
-	double x = *(const double *)a, y = *(const double *)b;
-	return x < y ? -1 : x > y;
-}
-
-static double median(const double *v, int n)
-{
-	if (n <= 0)
-		return NAN;
-	double *c = malloc((size_t)n * sizeof(*c));
-	if (!c)
-		return NAN;
-	memcpy(c, v, (size_t)n * sizeof(*c));
-	qsort(c, (size_t)n, sizeof(*c), cmp_double);
-	double m = n % 2 ? c[n / 2] : 0.5 * (c[n / 2 - 1] + c[n / 2]);
-	free(c);
-	return m;
-}
-
-static double maxv(const double *v, int n)
-{
-	double m = n ? v[0] : NAN;
-	for (int i = 1; i < n; i++)
-		if (v[i] > m)
-			m = v[i];
-	return m;
 }
 
 static void usage(void)
@@ -195,10 +167,10 @@ int main(int argc, char **argv)
 	}
 	printf("summary: %d pairs; ms per pair: view median %.2f max %.2f, register median %.2f max %.2f, "
 	       "total median %.2f max %.2f\n",
-	       npairs, median(ms_view, npairs), maxv(ms_view, npairs), median(ms_reg, npairs), maxv(ms_reg, npairs),
-	       median(ms_tot, npairs), maxv(ms_tot, npairs));
+	       npairs, stats_median(ms_view, npairs), stats_max(ms_view, npairs), stats_median(ms_reg, npairs), stats_max(ms_reg, npairs),
+	       stats_median(ms_tot, npairs), stats_max(ms_tot, npairs));
 	printf("summary: rotation error median %.4f max %.4f deg; translation error median %.3f max %.3f mm\n",
-	       median(erot, npairs), maxv(erot, npairs), median(etr, npairs), maxv(etr, npairs));
+	       stats_median(erot, npairs), stats_max(erot, npairs), stats_median(etr, npairs), stats_max(etr, npairs));
 	printf("summary: methods features %d, dense %d, prior %d; flagged %d\n", counts[1], counts[2], counts[3],
 	       flagged);
 out:
