@@ -115,6 +115,10 @@ int cfg_load_string_each(struct tm_config *cfg, const char *text, const char *na
 int cfg_set(struct tm_config *cfg, const char *section, const char *name, const char *value,
 	    char *err, size_t errlen);
 
+/* cfg_set for the text "SECTION.KEY=VALUE" (the daemon's and the tool's
+ * --set). 0 or -EINVAL with the reason in err. */
+int cfg_set_assignment(struct tm_config *cfg, const char *assignment, char *err, size_t errlen);
+
 /* Writes every key with its effective value, grouped by section, as a valid
  * config file. */
 void cfg_print(const struct tm_config *cfg, FILE *out);

@@ -10,5 +10,6 @@ int cmd_import(int argc, char **argv);
 int cmd_calibrate(int argc, char **argv);
 int cmd_mosaic(int argc, char **argv);
 int cmd_pixel(int argc, char **argv);
+int cmd_selftest(int argc, char **argv);
 
 #endif

@@ -21,6 +21,8 @@ static const struct command {
 	  cmd_calibrate },
 	{ "mosaic", "SCAN_DIR", "the depth mosaic from the scan's poses (--poses FILE, --projection P)", cmd_mosaic },
 	{ "pixel", "SCAN_DIR U V", "the 3D point of mosaic pixel (U, V)", cmd_pixel },
+	{ "selftest", "", "check every configured part of the box and say how to fix a failure",
+	  cmd_selftest },
 };
 
 static void usage(FILE *out)

@@ -609,6 +609,22 @@ int cfg_set(struct tm_config *cfg, const char *section, const char *name, const 
 	return 0;
 }
 
+int cfg_set_assignment(struct tm_config *cfg, const char *assignment, char *err, size_t errlen)
+{
+	char buf[CFG_STR_MAX + 128];
+	if (snprintf(buf, sizeof(buf), "%s", assignment) >= (int)sizeof(buf)) {
+		snprintf(err, errlen, "%.40s...: too long", assignment);
+		return -EINVAL;
+	}
+	char *dot = strchr(buf, '.'), *eq = strchr(buf, '=');
+	if (!dot || !eq || dot > eq) {
+		snprintf(err, errlen, "%s: expected SECTION.KEY=VALUE", assignment);
+		return -EINVAL;
+	}
+	*dot = *eq = '\0';
+	return cfg_set(cfg, buf, dot + 1, eq + 1, err, errlen);
+}
+
 static void print(const struct tm_config *cfg, FILE *out, bool documented)
 {
 	char val[CFG_STR_MAX + 32], range[128];

@@ -62,16 +62,9 @@ static void usage(FILE *out)
 
 static int apply_set(struct tm_config *cfg, const char *arg)
 {
-	char buf[512], err[512];
-	snprintf(buf, sizeof(buf), "%s", arg);
-	char *dot = strchr(buf, '.'), *eq = strchr(buf, '=');
-	if (!dot || !eq || dot > eq) {
-		fprintf(stderr, "tofmosaicd: --set %s: expected SECTION.KEY=VALUE\n", arg);
-		return -EINVAL;
-	}
-	*dot = *eq = '\0';
-	if (cfg_set(cfg, buf, dot + 1, eq + 1, err, sizeof(err)) < 0) {
-		fprintf(stderr, "tofmosaicd: --set %s: %s\n", arg, err);
+	char err[512];
+	if (cfg_set_assignment(cfg, arg, err, sizeof(err)) < 0) {
+		fprintf(stderr, "tofmosaicd: --set %s\n", err);
 		return -EINVAL;
 	}
 	return 0;

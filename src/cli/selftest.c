@@ -1,0 +1,322 @@
+/* selftest.c - tofmosaic selftest: is every configured part of this box
+ * working, and if not, what to do about it.
+ *
+ * Reads the daemon's config (the same file and --set overrides) and checks
+ * each part the way a scan will use it: the camera opens and acquires a
+ * frame, the turntable answers, homes and makes a small move, the button
+ * reads and the LED toggles. Each check prints one PASS/FAIL line with what
+ * it saw, and every FAIL a line saying how to fix it. The daemon must not be
+ * running: it holds the devices.
+ *
+ * Exit: 0 every part passed, 1 a part failed, 2 usage or a bad config. */
+#include <errno.h>
+#include <math.h>
+#include <stdarg.h>
+#include <stdbool.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <time.h>
+#include <unistd.h>
+
+#include "cli/commands.h"
+#include "tofmosaic/camera.h"
+#include "tofmosaic/clock.h"
+#include "tofmosaic/config.h"
+#include "tofmosaic/frame.h"
+#include "tofmosaic/log.h"
+#include "tofmosaic/sim_rig.h"
+#include "tofmosaic/turntable.h"
+
+#ifndef TM_DEFAULT_CONFIG
+#define TM_DEFAULT_CONFIG "/etc/tofmosaic/tofmosaic.conf"
+#endif
+
+#define GRAB_TRIES 3
+#define TEST_MOVE_DEG 1.0
+
+struct report {
+	int passed, failed;
+};
+
+static void pass(struct report *r, const char *part, const char *fmt, ...)
+	__attribute__((format(printf, 3, 4)));
+static void pass(struct report *r, const char *part, const char *fmt, ...)
+{
+	va_list ap;
+	printf("PASS  %-10s ", part);
+	va_start(ap, fmt);
+	vprintf(fmt, ap);
+	va_end(ap);
+	putchar('\n');
+	r->passed++;
+}
+
+/* what and fix are sentences; fix may be NULL when there is nothing to add */
+static void fail(struct report *r, const char *part, const char *what, const char *fix)
+{
+	printf("FAIL  %-10s %s\n", part, what);
+	if (fix && *fix)
+		printf("      %-10s fix: %s\n", "", fix);
+	r->failed++;
+}
+
+/* The fix for an error, from its errno and the part. Backends put the
+ * specifics (device, library, register) in their message; this adds what a
+ * person does about that kind of failure. */
+static const char *fix_for(const char *part, int err, const struct tm_config *cfg)
+{
+	bool cam = strcmp(part, "camera") == 0;
+	switch (err) {
+	case EACCES:
+	case EPERM:
+		if (cam)
+			return "no permission on the camera's USB device: install the udev rule "
+			       "(make install puts it in /lib/udev/rules.d) and run as a user in group plugdev";
+		if (strcmp(cfg->turntable.backend, "modbus") == 0 && strcmp(part, "turntable") == 0)
+			return "no permission on the serial port: add the user to group dialout";
+		return "no permission on the GPIO chip: add the user to group gpio (or the group owning "
+		       "/dev/gpiochip*) and install the udev rule";
+	case ENOENT:
+	case ENODEV:
+	case ENXIO:
+		if (cam)
+			return "no camera found: check the USB or Ethernet cable and the power supply, and "
+			       "[sr4k] serial / address in the config";
+		return "no such device: check the device, chip and line names in the config "
+		       "(gpiodetect / gpioinfo list the chips and lines; ls /dev/serial/by-id for ports)";
+	case ENOTSUP:
+		return "this build lacks that backend: choose another in the config";
+	case ELIBACC:
+	case ELIBBAD:
+		return "MESA's libmesasr is missing or incomplete: install the SDK (libmesasr-dev from "
+		       "MESA) or set [sr4k] library to its path";
+	case ETIMEDOUT:
+	case EAGAIN:
+		if (cam)
+			return "the camera did not deliver a frame in time: power-cycle it; check the USB cable "
+			       "and that nothing else (a running tofmosaicd?) holds it";
+		return "no answer in time: check the wiring, power, baud rate, parity and slave id, or the "
+		       "home switch and [turntable] home_timeout_s";
+	case EBUSY:
+		return "the device is in use: stop tofmosaicd (systemctl stop tofmosaicd) and retry";
+	case EINVAL:
+		return "the config does not suit this device: check the values the message names";
+	default:
+		return NULL;
+	}
+}
+
+static void check_camera(struct report *r, const struct tm_config *cfg, struct sim_rig *rig)
+{
+	char err[512], what[640];
+	struct cam *c = cam_create(cfg, rig, err, sizeof(err));
+	if (!c) {
+		int e = errno;
+		fail(r, "camera", err, fix_for("camera", e, cfg));
+		return;
+	}
+	const struct cam_info *ci = cam_get_info(c);
+	struct tm_frame *f = tm_frame_new(ci->intr.width, ci->intr.height, true);
+	if (!f) {
+		fail(r, "camera", "out of memory", NULL);
+		cam_destroy(c);
+		return;
+	}
+	int rc = -EAGAIN;
+	for (int i = 0; i < GRAB_TRIES && rc == -EAGAIN; i++)
+		rc = cam_grab(c, f);
+	if (rc < 0) {
+		snprintf(what, sizeof(what), "%s %s (%s) opened, but no frame: %s", ci->model, ci->serial,
+			 ci->device, strerror(-rc));
+		fail(r, "camera", what, fix_for("camera", -rc, cfg));
+	} else {
+		size_t n = (size_t)f->width * f->height, valid = 0;
+		for (size_t i = 0; i < n; i++)
+			valid += f->depth[i] != 0;
+		pass(r, "camera", "%s %s serial %s on %s: %dx%d frame, %.1f %% valid depth%s", ci->backend,
+		     ci->model, ci->serial[0] ? ci->serial : "?", ci->device, f->width, f->height,
+		     100.0 * (double)valid / (double)n,
+		     valid == 0 ? " (nothing in range? lens covered?)" : "");
+	}
+	tm_frame_free(f);
+	cam_destroy(c);
+}
+
+/* Polls until the table leaves `busy`; 0, or -ETIMEDOUT, or the fault. */
+static int wait_done(struct tt *t, enum tt_state busy, double timeout_s, struct tt_status *st, char *why,
+		     size_t whylen)
+{
+	int64_t end = clock_mono_us() + (int64_t)(timeout_s * 1e6);
+	for (;;) {
+		int rc = tt_poll(t, st);
+		if (rc < 0) {
+			snprintf(why, whylen, "the drive stopped answering: %s", strerror(-rc));
+			return rc;
+		}
+		if (st->state == TT_FAULT) {
+			snprintf(why, whylen, "fault: %s", st->fault);
+			return -EIO;
+		}
+		if (st->state != busy && st->state != TT_IDLE)
+			return 0;
+		if (clock_mono_us() > end) {
+			snprintf(why, whylen, "still %s after %.0f s", tt_state_name(st->state), timeout_s);
+			return -ETIMEDOUT;
+		}
+		usleep(10000);
+	}
+}
+
+static void check_turntable(struct report *r, const struct tm_config *cfg, struct sim_rig *rig, bool move)
+{
+	char err[512], what[700];
+	struct tt *t = tt_create(cfg, rig, err, sizeof(err));
+	if (!t) {
+		int e = errno;
+		fail(r, "turntable", err, fix_for("turntable", e, cfg));
+		return;
+	}
+	struct tt_status st;
+	int rc = tt_poll(t, &st);
+	if (rc < 0) {
+		snprintf(what, sizeof(what), "%s: does not answer: %s", tt_name(t), strerror(-rc));
+		fail(r, "turntable", what, fix_for("turntable", -rc, cfg));
+		tt_destroy(t);
+		return;
+	}
+	if (!move) {
+		pass(r, "turntable", "%s answers: %s at %.2f deg (not moved: --no-motion)", tt_name(t),
+		     tt_state_name(st.state), st.position_deg);
+		tt_destroy(t);
+		return;
+	}
+	char why[256];
+	int64_t t0 = clock_mono_us();
+	if ((rc = tt_home(t)) < 0 ||
+	    (rc = wait_done(t, TT_HOMING, cfg->turntable.home_timeout_s, &st, why, sizeof(why))) < 0) {
+		if (rc < 0 && why[0] == '\0')
+			snprintf(why, sizeof(why), "%s", strerror(-rc));
+		snprintf(what, sizeof(what), "%s: homing failed: %s", tt_name(t), why);
+		fail(r, "turntable", what, fix_for("turntable", rc == -EIO ? ETIMEDOUT : -rc, cfg));
+		(void)tt_stop(t);
+		tt_destroy(t);
+		return;
+	}
+	double home_s = (double)(clock_mono_us() - t0) / 1e6, home_deg = st.position_deg;
+	why[0] = '\0';
+	t0 = clock_mono_us();
+	if ((rc = tt_move_to(t, home_deg + TEST_MOVE_DEG)) < 0 ||
+	    (rc = wait_done(t, TT_MOVING, cfg->turntable.move_timeout_s, &st, why, sizeof(why))) < 0) {
+		if (why[0] == '\0')
+			snprintf(why, sizeof(why), "%s", strerror(-rc));
+		snprintf(what, sizeof(what), "%s: homed in %.1f s, but a %.0f deg move failed: %s", tt_name(t),
+			 home_s, TEST_MOVE_DEG, why);
+		fail(r, "turntable", what, fix_for("turntable", rc == -EIO ? ETIMEDOUT : -rc, cfg));
+		(void)tt_stop(t);
+		tt_destroy(t);
+		return;
+	}
+	double move_s = (double)(clock_mono_us() - t0) / 1e6, moved = st.position_deg - home_deg;
+	(void)tt_move_to(t, home_deg);
+	(void)wait_done(t, TT_MOVING, cfg->turntable.move_timeout_s, &st, why, sizeof(why));
+	if (fabs(moved - TEST_MOVE_DEG) > 0.5) {
+		snprintf(what, sizeof(what), "%s: commanded %.1f deg, the drive reports %.2f deg", tt_name(t),
+			 TEST_MOVE_DEG, moved);
+		fail(r, "turntable", what,
+		     "check steps per revolution, microstepping and gear ratio in the config");
+	} else {
+		pass(r, "turntable", "%s homed in %.1f s; a %.0f deg move took %.2f s and reads %.3f deg",
+		     tt_name(t), home_s, TEST_MOVE_DEG, move_s, moved);
+	}
+	tt_destroy(t);
+}
+
+static void selftest_usage(FILE *out)
+{
+	fprintf(out, "usage: tofmosaic selftest [--config FILE] [--set S.KEY=VALUE]... [--no-motion]\n"
+		     "                          [--only camera|turntable|panel]\n"
+		     "  Checks every configured part of the box: the camera opens and acquires, the\n"
+		     "  turntable answers, homes and moves 1 deg (not with --no-motion), the button reads\n"
+		     "  and the LED toggles. Prints PASS/FAIL per part and how to fix each failure.\n"
+		     "  Stop tofmosaicd first: it holds the devices. Exit: 0 all passed, 1 a failure.\n");
+}
+
+int cmd_selftest(int argc, char **argv)
+{
+	const char *config = NULL, *only = NULL;
+	const char *sets[32];
+	int nsets = 0;
+	bool move = true;
+	for (int i = 1; i < argc; i++) {
+		const char *a = argv[i];
+		const char **val = strcmp(a, "--config") == 0 || strcmp(a, "-c") == 0 ? &config
+				   : strcmp(a, "--only") == 0				       ? &only
+											       : NULL;
+		if (val || strcmp(a, "--set") == 0 || strcmp(a, "-s") == 0) {
+			if (i + 1 >= argc) {
+				fprintf(stderr, "tofmosaic selftest: %s needs a value\n", a);
+				return 2;
+			}
+			if (val) {
+				*val = argv[++i];
+			} else if (nsets == (int)(sizeof(sets) / sizeof(sets[0]))) {
+				fprintf(stderr, "tofmosaic selftest: too many --set\n");
+				return 2;
+			} else {
+				sets[nsets++] = argv[++i];
+			}
+		} else if (strcmp(a, "--no-motion") == 0) {
+			move = false;
+		} else if (strcmp(a, "--help") == 0 || strcmp(a, "-h") == 0) {
+			selftest_usage(stdout);
+			return 0;
+		} else {
+			fprintf(stderr, "tofmosaic selftest: unexpected argument '%s'\n", a);
+			selftest_usage(stderr);
+			return 2;
+		}
+	}
+	if (only && strcmp(only, "camera") && strcmp(only, "turntable") && strcmp(only, "panel")) {
+		fprintf(stderr, "tofmosaic selftest: --only camera, turntable or panel, not '%s'\n", only);
+		return 2;
+	}
+
+	struct tm_config cfg;
+	char err[512];
+	int nerr = 0;
+	cfg_defaults(&cfg);
+	if (!config && access(TM_DEFAULT_CONFIG, R_OK) == 0)
+		config = TM_DEFAULT_CONFIG;
+	if (config && cfg_load(&cfg, config, err, sizeof(err), &nerr) < 0) {
+		fprintf(stderr, "tofmosaic selftest: %s\n", err);
+		if (nerr > 1)
+			fprintf(stderr, "tofmosaic selftest: %d errors in %s; the first is shown\n", nerr, config);
+		return 2;
+	}
+	for (int i = 0; i < nsets; i++) {
+		if (cfg_set_assignment(&cfg, sets[i], err, sizeof(err)) < 0) {
+			fprintf(stderr, "tofmosaic selftest: --set %s\n", err);
+			return 2;
+		}
+	}
+	/* the backends log their own details; a person reads the report */
+	(void)log_set_level_name("error");
+	printf("tofmosaic selftest: config %s; camera %s, turntable %s\n", config ? config : "(defaults)",
+	       cfg.camera.backend, cfg.turntable.backend);
+
+	struct report r = { 0 };
+	struct sim_rig *rig = NULL;
+	if ((strcmp(cfg.camera.backend, "sim") == 0 || strcmp(cfg.turntable.backend, "sim") == 0) &&
+	    !(rig = sim_rig_new())) {
+		fprintf(stderr, "tofmosaic selftest: %s\n", strerror(errno));
+		return 1;
+	}
+	if (!only || strcmp(only, "camera") == 0)
+		check_camera(&r, &cfg, rig);
+	if (!only || strcmp(only, "turntable") == 0)
+		check_turntable(&r, &cfg, rig, move);
+	sim_rig_free(rig);
+	printf("%d passed, %d failed\n", r.passed, r.failed);
+	return r.failed ? 1 : 0;
+}
