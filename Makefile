@@ -47,7 +47,13 @@ endif
 
 # Libraries. Deferred (=) so that a Makefile parsed before tools/install-deps
 # ran does not freeze empty flags; the recursive $(MAKE) after it sees them.
-PKGS          = lcm inih jansson libsystemd zlib
+PKGS          = lcm inih jansson libsystemd zlib $(GPIOD_PKG)
+# libgpiod: the v1 API (1.6, Debian 12) or the request API (2.x, Debian 13),
+# told apart here; src/common/gpio_gpiod1.c or gpio_gpiod2.c compiles. Without
+# it the GPIO seam has only its fake chip.
+GPIOD_API     = $(shell $(PKG_CONFIG) --atleast-version=2 libgpiod 2>/dev/null && echo 2 || \
+                  { $(PKG_CONFIG) --exists libgpiod 2>/dev/null && echo 1; })
+GPIOD_PKG     = $(if $(GPIOD_API),libgpiod)
 PKG_CFLAGS    = $(shell $(PKG_CONFIG) --cflags $(PKGS) 2>/dev/null)
 PKG_LIBS      = $(shell $(PKG_CONFIG) --libs $(PKGS) 2>/dev/null)
 # Debian's split OpenCV -dev packages (what a capture box can afford) ship no
@@ -61,7 +67,8 @@ WARN      := -Wall -Wextra -Wshadow -Wpointer-arith -Wcast-align -Wwrite-strings
              -Wformat=2 -Wundef -Wvla -Wno-unused-parameter
 CWARN     := $(WARN) -Wstrict-prototypes -Wmissing-prototypes -Wold-style-definition
 OPT       ?= -O2 -g
-CPPFLAGS  += -Iinclude -Isrc -I$(O)/gen -D_GNU_SOURCE -DTM_VERSION='"$(VERSION)"' -MMD -MP
+CPPFLAGS  += -Iinclude -Isrc -I$(O)/gen -D_GNU_SOURCE -DTM_VERSION='"$(VERSION)"' -MMD -MP \
+             $(if $(GPIOD_API),-DTM_LIBGPIOD_API=$(GPIOD_API))
 CFLAGS    ?=
 CXXFLAGS  ?=
 ALL_CFLAGS   = -std=c11 $(OPT) $(CWARN) $(SAN_FLAGS) $(PKG_CFLAGS) $(CFLAGS)
