@@ -65,6 +65,34 @@ struct tm_config {
 		double angle_noise_deg;   /* sigma of where a move really stops */
 		double home_offset_deg;   /* where the table sits at power-on, before homing */
 	} sim_turntable;
+	struct {
+		char chip[CFG_STR_MAX];   /* path, name, number or label; fake:NAME in tests */
+		char step_line[64], dir_line[64], enable_line[64], home_line[64]; /* offset or name; "" = none */
+		bool enable_active_low;
+		bool home_active_low;
+		char home_pull[8];        /* none | up | down */
+		int steps_per_rev;        /* full steps of the motor */
+		int microsteps;
+		double gear_ratio;        /* motor turns per table turn */
+		bool invert_direction;    /* false: positive angles drive DIR high */
+		int step_pulse_us;
+		int dir_setup_us;
+		char home_direction[12];  /* negative | positive */
+		double home_speed_dps, home_slow_dps, home_backoff_deg, home_search_deg;
+		double home_offset_deg;   /* table angle at the home switch */
+		double backlash_deg;      /* overshoot, so every stop is approached from one side */
+		char approach[12];        /* positive | negative */
+		int realtime_priority;    /* SCHED_FIFO priority of the pulse thread, 0 = none */
+	} gpio_stepper;
+	struct {
+		char chip[CFG_STR_MAX];   /* "" = no panel */
+		char button_line[64], led_line[64];
+		bool button_active_low, led_active_low;
+		char button_pull[8];      /* none | up | down */
+		int debounce_ms;
+		int long_press_ms;
+		double done_s;            /* the LED stays solid this long after a scan */
+	} panel;
 };
 
 enum cfg_type { CFG_BOOL, CFG_INT, CFG_UINT, CFG_DOUBLE, CFG_STRING, CFG_ENUM };

@@ -66,6 +66,8 @@ static const char *const compressions[] = { "none", "zlib", NULL };
 static const char *const cam_backends[] = { "sim", "sr4k", "replay", NULL };
 static const char *const scenes[] = { "room", "lowtex", "wall", NULL };
 static const char *const tt_backends[] = { "sim", "gpio", "modbus", NULL };
+static const char *const pulls[] = { "none", "up", "down", NULL };
+static const char *const directions[] = { "negative", "positive", NULL };
 
 static const char *check_url(const char *v)
 {
@@ -174,6 +176,61 @@ const struct cfg_key cfg_keys[] = {
 	      "Sigma of where a move really stops [deg]"),
 	K_DBL(sim_turntable, home_offset_deg, "37", -360, 360, RESTART,
 	      "Table angle at power-on, before homing [deg]"),
+
+	/* [gpio_stepper]: the turntable backend "gpio", a step/dir driver */
+	K_STR(gpio_stepper, chip, "gpiochip0", RESTART,
+	      "GPIO chip: path, name, number or label (Pi 5: pinctrl-rp1); fake:NAME is the test-only fake chip",
+	      check_not_empty),
+	K_STR(gpio_stepper, step_line, "GPIO20", RESTART, "Step line: offset or name", check_not_empty),
+	K_STR(gpio_stepper, dir_line, "GPIO21", RESTART, "Direction line: offset or name", check_not_empty),
+	K_STR(gpio_stepper, enable_line, "GPIO16", RESTART,
+	      "Driver enable line: offset or name (empty: none, the driver is always on)", NULL),
+	K_BOOL(gpio_stepper, enable_active_low, "true", RESTART,
+	       "The enable line is active low (A4988, DRV8825, TMC2209 EN pins are)"),
+	K_STR(gpio_stepper, home_line, "GPIO26", RESTART,
+	      "Home switch line: offset or name (empty: none, homing takes the present position as home)", NULL),
+	K_BOOL(gpio_stepper, home_active_low, "true", RESTART,
+	       "The home switch pulls its line low when made (a switch to ground with a pull-up)"),
+	K_ENUM(gpio_stepper, home_pull, "up", pulls, RESTART, "Bias on the home switch line"),
+	K_INT(gpio_stepper, steps_per_rev, "200", 1, 100000, RESTART, "Full steps per motor revolution"),
+	K_INT(gpio_stepper, microsteps, "16", 1, 256, RESTART, "Microsteps per full step, as set on the driver"),
+	K_DBL(gpio_stepper, gear_ratio, "1", 0.01, 1000, RESTART, "Motor revolutions per table revolution [1]"),
+	K_BOOL(gpio_stepper, invert_direction, "false", RESTART,
+	       "false: a positive (clockwise from above) turn drives the direction line high; true: low"),
+	K_INT(gpio_stepper, step_pulse_us, "5", 1, 1000, RESTART, "Width of a step pulse [us]"),
+	K_INT(gpio_stepper, dir_setup_us, "20", 0, 10000, RESTART,
+	      "Wait between a direction change and the next step pulse [us]"),
+	K_ENUM(gpio_stepper, home_direction, "negative", directions, RESTART,
+	       "Which way homing seeks the switch"),
+	K_DBL(gpio_stepper, home_speed_dps, "20", 0.1, 720, RESTART, "Speed of the first seek for the switch [deg/s]"),
+	K_DBL(gpio_stepper, home_slow_dps, "2", 0.01, 100, RESTART,
+	      "Speed of the slow re-seek that fixes the home position [deg/s]"),
+	K_DBL(gpio_stepper, home_backoff_deg, "3", 0, 90, RESTART,
+	      "Back off this far past the switch's release before the slow re-seek [deg]"),
+	K_DBL(gpio_stepper, home_search_deg, "400", 1, 3600, RESTART,
+	      "The switch must be found within this much travel [deg]"),
+	K_DBL(gpio_stepper, home_offset_deg, "0", -360, 360, RESTART, "Table angle at the home switch [deg]"),
+	K_DBL(gpio_stepper, backlash_deg, "0.5", 0, 10, RESTART,
+	      "Overshoot so that every stop is approached from the same side (0: off) [deg]"),
+	K_ENUM(gpio_stepper, approach, "positive", directions, RESTART,
+	       "The side every stop is approached from"),
+	K_INT(gpio_stepper, realtime_priority, "0", 0, 99, RESTART,
+	      "SCHED_FIFO priority of the step pulse thread (0: normal scheduling; needs CAP_SYS_NICE)"),
+
+	/* [panel]: the operator's button and status LED */
+	K_STR(panel, chip, "", RESTART,
+	      "GPIO chip of the button and LED (empty: no panel); fake:NAME[:FILE] is the test-only fake chip",
+	      NULL),
+	K_STR(panel, button_line, "GPIO5", RESTART, "Button line: offset or name (empty: none)", NULL),
+	K_BOOL(panel, button_active_low, "true", RESTART, "The button pulls its line low when pressed"),
+	K_ENUM(panel, button_pull, "up", pulls, RESTART, "Bias on the button line"),
+	K_STR(panel, led_line, "GPIO6", RESTART, "Status LED line: offset or name (empty: none)", NULL),
+	K_BOOL(panel, led_active_low, "false", RESTART, "The LED lights when its line is low"),
+	K_INT(panel, debounce_ms, "30", 0, 1000, RESTART,
+	      "Button debounce [ms] (by the kernel with libgpiod 2.x, else in software)"),
+	K_INT(panel, long_press_ms, "1500", 100, 20000, RESTART,
+	      "A press this long aborts a scan, or homes the table when idle [ms]"),
+	K_DBL(panel, done_s, "5", 0, 600, RESTART, "The LED stays on this long after a complete scan [s]"),
 
 	{ 0 }
 };

@@ -12,7 +12,7 @@ static const struct {
 	const char *missing;
 } backends[] = {
 	{ "sim", &tt_sim_ops, NULL },
-	{ "gpio", NULL, "the GPIO stepper backend (libgpiod) is not part of this build yet" },
+	{ "gpio", &tt_gpio_ops, NULL },
 	{ "modbus", NULL, "the Modbus drive backend (libmodbus) is not part of this build yet" },
 };
 
