@@ -14,6 +14,7 @@
 #include <systemd/sd-daemon.h>
 #include <systemd/sd-event.h>
 
+#include "daemon/panel_glue.h"
 #include "daemon/scan.h"
 #include "tofmosaic/bus.h"
 #include "tofmosaic/calib.h"
@@ -38,6 +39,7 @@ struct daemon {
 	struct tt *tt;
 	struct bus *bus;
 	struct scan_ctl *scan;
+	struct daemon_panel *panel;   /* [panel]: button and LED, NULL without */
 	struct vis_turntable calib;   /* [turntable] calibration, valid false when none */
 	sd_event_source *status_timer, *bus_io;
 };
@@ -80,6 +82,7 @@ static int apply_set(struct tm_config *cfg, const char *arg)
 static void on_scan_done(struct scan_ctl *ctl, bool complete, const char *dir, void *ud)
 {
 	struct daemon *d = ud;
+	dpanel_scan_done(d->panel, complete);
 	if (complete)
 		log_info("scan complete: %s", dir);
 	else
@@ -220,6 +223,10 @@ static int setup(struct daemon *d)
 		log_err("scan: %s", strerror(errno));
 		return -errno;
 	}
+	if (d->cfg.panel.chip[0] && !(d->panel = dpanel_new(d->ev, &d->cfg, d->scan, d->tt, err, sizeof(err)))) {
+		log_err("%s", err);
+		return -errno;
+	}
 	rc = sd_event_add_time_relative(d->ev, &d->status_timer, CLOCK_MONOTONIC,
 					(uint64_t)(d->cfg.lcm.status_period_s * 1e6), 10000, on_status_timer, d);
 	if (rc < 0)
@@ -230,6 +237,7 @@ static int setup(struct daemon *d)
 
 static void teardown(struct daemon *d)
 {
+	dpanel_free(d->panel);
 	scanctl_free(d->scan);
 	sd_event_source_unref(d->status_timer);
 	sd_event_source_unref(d->bus_io);

@@ -56,6 +56,8 @@ struct scan_ctl {
 	int last_reg_index;      /* the frame the next pose is relative to */
 
 	int scans_completed, scans_failed, frames_published, frames_dropped;
+	scan_state_fn observer;
+	void *observer_ud;
 };
 
 const char *scan_state_name(enum scan_state s)
@@ -72,6 +74,8 @@ static void set_state(struct scan_ctl *c, enum scan_state s)
 	log_debug("scan %s: %s -> %s", c->id, scan_state_name(c->state), scan_state_name(s));
 	c->state = s;
 	scanctl_publish_status(c);
+	if (c->observer)
+		c->observer(c, s, c->next, c->planned, c->observer_ud);
 }
 
 static void arm(struct scan_ctl *c, uint64_t usec)
@@ -540,6 +544,12 @@ void scanctl_abort(struct scan_ctl *c, const char *reason)
 enum scan_state scanctl_state(const struct scan_ctl *c)
 {
 	return c->state;
+}
+
+void scanctl_set_observer(struct scan_ctl *c, scan_state_fn fn, void *ud)
+{
+	c->observer = fn;
+	c->observer_ud = ud;
 }
 
 void scanctl_publish_status(struct scan_ctl *c)

@@ -53,6 +53,10 @@ int scanctl_start(struct scan_ctl *ctl, const struct scan_request *req, char *wh
 /* Stops the table first, then closes the scan as incomplete. No-op when idle. */
 void scanctl_abort(struct scan_ctl *ctl, const char *reason);
 enum scan_state scanctl_state(const struct scan_ctl *ctl);
+/* Called on every state change with the progress (frames done of planned),
+ * e.g. for the panel's LED. One observer; fn NULL removes it. */
+typedef void (*scan_state_fn)(struct scan_ctl *ctl, enum scan_state s, int done, int planned, void *ud);
+void scanctl_set_observer(struct scan_ctl *ctl, scan_state_fn fn, void *ud);
 const char *scan_state_name(enum scan_state s);
 /* Publishes status_t now (on change and from the periodic timer). */
 void scanctl_publish_status(struct scan_ctl *ctl);
