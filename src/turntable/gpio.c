@@ -16,8 +16,8 @@
  * stretch and the speed drift low); with absolute deadlines one late wake-up
  * delays one pulse, and the next is on time again. The jitter that is left
  * (the kernel's wake-up latency) is measured on the fake chip by
- * build/testtools/bench_gpio_pulses. realtime_priority puts the thread in
- * SCHED_FIFO where that matters.
+ * build/testtools/bench_gpio_pulses. The thread asks for no timer slack;
+ * realtime_priority puts it in SCHED_FIFO where other load would delay it.
  *
  * Homing: seek the switch at home_speed_dps (decelerating after it makes),
  * back off until it releases and home_backoff_deg further, then re-seek at
@@ -39,10 +39,12 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/prctl.h>
 #include <time.h>
 
 #include "tofmosaic/config.h"
 #include "tofmosaic/gpio.h"
+#include "tofmosaic/sim_rig.h"
 #include "turntable/turntable_private.h"
 
 enum job { JOB_NONE, JOB_HOME, JOB_MOVE, JOB_QUIT };
@@ -52,6 +54,7 @@ enum seek { SEEK_NONE, SEEK_MAKE, SEEK_RELEASE };
 struct tt_gpio {
 	struct tt base;
 	const struct tm_config *cfg;
+	struct sim_rig *rig;             /* a simulated camera looks from where the table is */
 	struct gpio_chip *chip;
 	struct gpio_line *step, *dir, *enable, *home;
 	double steps_per_deg;
@@ -83,6 +86,16 @@ static int64_t mono_ns(void)
 	struct timespec ts;
 	clock_gettime(CLOCK_MONOTONIC, &ts);
 	return (int64_t)ts.tv_sec * 1000000000 + ts.tv_nsec;
+}
+
+/* The high time of a step pulse is a few microseconds: shorter than a
+ * sleep's own wake-up cost, so it is waited out on the clock. */
+#define SPIN_BELOW_NS 100000
+
+static void spin_until(int64_t t_ns)
+{
+	while (mono_ns() < t_ns)
+		;
 }
 
 static void sleep_until(int64_t t_ns)
@@ -216,7 +229,13 @@ static enum seg_end run_segment(struct tt_gpio *g, int sign, int64_t n, double v
 		sleep_until(due);
 		if (gpio_line_set(g->step, 1) < 0)
 			return SEG_FAILED;
-		sleep_until(due + pulse_ns);
+		/* the width counts from when the line went high: a late wake-up
+		 * must not shorten the pulse below what the driver needs */
+		int64_t high = mono_ns();
+		if (pulse_ns < SPIN_BELOW_NS)
+			spin_until(high + pulse_ns);
+		else
+			sleep_until(high + pulse_ns);
 		if (gpio_line_set(g->step, 0) < 0)
 			return SEG_FAILED;
 		pthread_mutex_lock(&g->lock);
@@ -339,6 +358,9 @@ static void do_move(struct tt_gpio *g, int64_t target)
 static void *pulse_main(void *arg)
 {
 	struct tt_gpio *g = arg;
+	/* a normal thread's timer slack (50 us) would let the kernel wake it
+	 * up to that late on purpose; a pulse train wants none */
+	(void)prctl(PR_SET_TIMERSLACK, 1UL, 0UL, 0UL, 0UL);
 	for (;;) {
 		pthread_mutex_lock(&g->lock);
 		while (g->job == JOB_NONE)
@@ -426,6 +448,8 @@ static int gpio_poll(struct tt *t, struct tt_status *out)
 	out->position_deg = (double)g->pos / g->steps_per_deg;
 	snprintf(out->fault, sizeof(out->fault), "%s", g->fault);
 	pthread_mutex_unlock(&g->lock);
+	if (g->rig)
+		sim_rig_set_angle(g->rig, out->position_deg);
 	return 0;
 }
 
@@ -487,6 +511,7 @@ static struct tt *gpio_create(const struct tm_config *cfg, struct sim_rig *rig, 
 		return NULL;
 	}
 	g->cfg = cfg;
+	g->rig = rig;
 	pthread_mutex_init(&g->lock, NULL);
 	pthread_cond_init(&g->cond, NULL);
 	g->steps_per_deg = (double)c->steps_per_rev * c->microsteps * c->gear_ratio / 360.0;
