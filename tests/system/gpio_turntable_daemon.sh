@@ -20,3 +20,15 @@ ok "a complete scan on the GPIO stepper, $n of 7 pairs registered by features"
 grep -q "turntable gpio: step line: GPIO line 'GPIO77' on fake-stepper \[fake:stepper\]: no line has that name" "$T/bad.log" ||
   { cat "$T/bad.log"; fail "no clear error for a missing step line"; }
 ok "a missing line: $(grep -o 'turntable gpio:.*' "$T/bad.log")"
+
+# the example config loads, and on a machine without that chip the daemon
+# says which chip it looked for and what there is
+"$DAEMON" --config conf/examples/pi-gpio-stepper.conf --print-config >"$T/example.txt" 2>&1 ||
+  { cat "$T/example.txt"; fail "conf/examples/pi-gpio-stepper.conf does not load"; }
+if ! ls /dev/gpiochip* >/dev/null 2>&1; then
+  "$DAEMON" --config conf/examples/pi-gpio-stepper.conf --set store.root="$T/ex" --set lcm.url=memq:// \
+    --scan-once >/dev/null 2>"$T/ex.log" && fail "the Pi example started without a GPIO chip"
+  grep -q "turntable gpio: GPIO chip 'pinctrl-rp1': no chip has that name or label (this machine has no GPIO chips in /dev)" "$T/ex.log" ||
+    { cat "$T/ex.log"; fail "no clear error for a missing chip"; }
+  ok "the Pi example on this machine: $(grep -o 'turntable gpio:.*' "$T/ex.log")"
+fi
