@@ -14,9 +14,11 @@
  * sleeps to it with clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME). Relative
  * sleeps would add every wake-up delay to all later pulses (the profile would
  * stretch and the speed drift low); with absolute deadlines one late wake-up
- * delays one pulse, and the next is on time again. The jitter that is left
- * (the kernel's wake-up latency) is measured on the fake chip by
- * build/testtools/bench_gpio_pulses. The thread asks for no timer slack;
+ * delays one pulse, and the next is on time again. A wake-up later than a
+ * quarter of a step's interval shifts the rest of the segment instead
+ * (counted as a slip), so that the motor is never asked for a burst. The
+ * jitter that is left (the kernel's wake-up latency) is measured on the
+ * fake chip by build/testtools/bench_gpio_pulses. The thread asks for no timer slack;
  * realtime_priority puts it in SCHED_FIFO where other load would delay it.
  *
  * Homing: seek the switch at home_speed_dps (decelerating after it makes),
@@ -70,11 +72,13 @@ struct tt_gpio {
 	/* under lock */
 	enum job job;
 	int64_t job_target;              /* steps */
+	double job_timeout_s;            /* homing; read on the main thread, which reloads the config */
 	enum tt_state state;
 	bool homed;
 	double commanded_deg;
 	int64_t pos;                     /* steps; pos / steps_per_deg is the angle */
 	char fault[128];
+	struct tt_gpio_timing timing;    /* under lock */
 	/* pulse thread only */
 	int dir_level;                   /* -1 unknown */
 	int last_dir;                    /* the direction of the last step, 0 none yet */
@@ -136,6 +140,13 @@ static double profile_time(const struct profile *p, double s)
 	return p->total - sqrt(2 * (r > 0 ? r : 0) / p->a);
 }
 
+double tt_gpio_profile_time(int64_t n, double vmax, double a, double s)
+{
+	struct profile p;
+	profile_init(&p, n, vmax, a);
+	return profile_time(&p, s);
+}
+
 static double profile_speed(const struct profile *p, double s)
 {
 	if (s <= p->sa)
@@ -189,6 +200,7 @@ static enum seg_end run_segment(struct tt_gpio *g, int sign, int64_t n, double v
 	/* after a stop or a find: the deceleration from speed v at step base,
 	 * time tb [s] (counted from t0) */
 	bool braking = false;
+	double prev_ts = 0;
 	double bv = 0, btb = 0;
 	int64_t bbase = 0, bn = 0;
 	int64_t pulse_ns = (int64_t)cfg->gpio_stepper.step_pulse_us * 1000;
@@ -227,6 +239,18 @@ static enum seg_end run_segment(struct tt_gpio *g, int sign, int64_t n, double v
 		}
 		int64_t due = t0 + (int64_t)llround(ts * 1e9);
 		sleep_until(due);
+		/* late by more than a quarter of this step's interval (the machine
+		 * was busy): shift the rest of the segment instead of firing the
+		 * overdue steps back to back, which would ask the motor for a burst
+		 * of speed it cannot follow */
+		int64_t late = mono_ns() - due, interval = (int64_t)((ts - prev_ts) * 1e9);
+		prev_ts = ts;
+		if (late > interval / 4) {
+			t0 += late;
+			pthread_mutex_lock(&g->lock);
+			g->timing.slips++;
+			pthread_mutex_unlock(&g->lock);
+		}
 		if (gpio_line_set(g->step, 1) < 0)
 			return SEG_FAILED;
 		/* the width counts from when the line went high: a late wake-up
@@ -240,6 +264,7 @@ static enum seg_end run_segment(struct tt_gpio *g, int sign, int64_t n, double v
 			return SEG_FAILED;
 		pthread_mutex_lock(&g->lock);
 		g->pos += sign;
+		g->timing.steps++;
 		pthread_mutex_unlock(&g->lock);
 		g->last_dir = sign;
 		if (g->home_deadline_ns && mono_ns() > g->home_deadline_ns && !braking) {
@@ -281,7 +306,10 @@ static void do_home(struct tt_gpio *g)
 	int64_t backoff = (int64_t)llround(cfg->gpio_stepper.home_backoff_deg * g->steps_per_deg);
 	int64_t at = 0;
 	enum seg_end e = SEG_FAILED;
-	g->home_deadline_ns = mono_ns() + (int64_t)(cfg->turntable.home_timeout_s * 1e9);
+	pthread_mutex_lock(&g->lock);
+	double timeout_s = g->job_timeout_s;
+	pthread_mutex_unlock(&g->lock);
+	g->home_deadline_ns = mono_ns() + (int64_t)(timeout_s * 1e9);
 
 	int made = home_made(g);
 	if (made < 0)
@@ -314,8 +342,7 @@ ended:
 	if (e == SEG_STOPPED) {
 		finish(g, TT_IDLE, false);
 	} else if (e == SEG_TIMEOUT) {
-		set_fault(g, "home switch %s not found within %.0f s", gpio_line_describe(g->home),
-			  cfg->turntable.home_timeout_s);
+		set_fault(g, "home switch %s not found within %.0f s", gpio_line_describe(g->home), timeout_s);
 	} else if (e == SEG_DONE) {
 		set_fault(g, "home switch %s not found within %.0f° of travel", gpio_line_describe(g->home),
 			  cfg->gpio_stepper.home_search_deg);
@@ -393,6 +420,7 @@ static int post(struct tt_gpio *g, enum job job, int64_t target, enum tt_state s
 	atomic_store(&g->stop_req, false);
 	g->job = job;
 	g->job_target = target;
+	g->job_timeout_s = g->cfg->turntable.home_timeout_s;
 	g->state = st;
 	g->fault[0] = '\0';
 	if (job == JOB_HOME)
@@ -555,6 +583,17 @@ fail:
 	gpio_destroy(&g->base);
 	errno = rc ? rc : EIO;
 	return NULL;
+}
+
+int tt_gpio_timing(struct tt *t, struct tt_gpio_timing *out)
+{
+	if (t->ops != &tt_gpio_ops)
+		return -EINVAL;
+	struct tt_gpio *g = container_of(t, struct tt_gpio, base);
+	pthread_mutex_lock(&g->lock);
+	*out = g->timing;
+	pthread_mutex_unlock(&g->lock);
+	return 0;
 }
 
 const struct tt_ops tt_gpio_ops = {

@@ -4,6 +4,7 @@
 #define TOFMOSAIC_TURNTABLE_PRIVATE_H
 
 #include <stddef.h>
+#include <stdint.h>
 
 #include "tofmosaic/turntable.h"
 
@@ -27,5 +28,16 @@ struct tt {
 
 extern const struct tt_ops tt_sim_ops;
 extern const struct tt_ops tt_gpio_ops;
+
+/* The GPIO stepper's pulse statistics, for the bench: steps made, and
+ * slips (wake-ups so late that the rest of the segment was shifted). */
+struct tt_gpio_timing {
+	long steps, slips;
+};
+/* 0, or -EINVAL if t is not a gpio table. */
+int tt_gpio_timing(struct tt *t, struct tt_gpio_timing *out);
+/* The plan: when step s (1..n) of an n-step trapezoid from rest to rest
+ * at vmax [steps/s] and a [steps/s^2] is due [s after the start]. */
+double tt_gpio_profile_time(int64_t n, double vmax, double a, double s);
 
 #endif

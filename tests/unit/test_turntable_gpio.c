@@ -20,6 +20,7 @@
 #include "tofmosaic/config.h"
 #include "tofmosaic/gpio.h"
 #include "tofmosaic/turntable.h"
+#include "turntable/turntable_private.h"
 
 enum { STEP = 20, DIR = 21, EN = 16, HOME = 26 };
 #define STEPS_PER_DEG (800.0 / 360.0)
@@ -234,6 +235,35 @@ static int cmp_i64(const void *a, const void *b)
 	return x < y ? -1 : x > y;
 }
 
+/* The median interval between steps i..j (indices into the model's
+ * record): robust to one late wake-up on a loaded machine. */
+static double median_interval_ms(int64_t i, int64_t j)
+{
+	int64_t dt[64];
+	int n = 0;
+	for (int64_t k = i; k < j && n < 64; k++)
+		dt[n++] = m.t_ns[k + 1] - m.t_ns[k];
+	qsort(dt, (size_t)n, sizeof(dt[0]), cmp_i64);
+	return (double)dt[n / 2] * 1e-6;
+}
+
+/* The trapezoid over n steps, written out here independently of the
+ * backend: when step s is due [s]. */
+static double ideal_time(double s, double n, double v, double a)
+{
+	double sa = v * v / (2 * a);
+	if (2 * sa > n) {
+		sa = n / 2;
+		v = sqrt(a * n);
+	}
+	double ta = v / a, total = 2 * ta + (n - 2 * sa) / v;
+	if (s <= sa)
+		return sqrt(2 * s / a);
+	if (s <= n - sa)
+		return ta + (s - sa) / v;
+	return total - sqrt(2 * (n - s) / a);
+}
+
 static void test_profile_shape(void **state)
 {
 	struct gpio_chip *drv = setup_chip(false, 0);
@@ -243,28 +273,48 @@ static void test_profile_shape(void **state)
 	assert_int_equal(tt_move_to(t, 180), 0);  /* 400 steps: 40 up, 320 cruise, 40 down */
 	wait_still(t, &st);
 	assert_int_equal(m.nsteps, 400);
-	int64_t dt[399];
-	for (int i = 0; i < 399; i++)
-		dt[i] = m.t_ns[i + 1] - m.t_ns[i];
-	/* cruise: 800 steps/s = 1.25 ms a step, by the median (robust to a
-	 * late wake-up on a loaded machine) */
-	int64_t cruise[300];
-	memcpy(cruise, dt + 50, sizeof(cruise));
-	qsort(cruise, 300, sizeof(cruise[0]), cmp_i64);
-	assert_near((double)cruise[150] * 1e-6, 1.25, 0.05);
-	/* accelerating: the early intervals are much longer, the late ones
-	 * after the cruise too, in the mirror image */
-	double up = (double)(m.t_ns[39] - m.t_ns[0]) * 1e-6, down = (double)(m.t_ns[399] - m.t_ns[360]) * 1e-6;
-	/* closed form: steps 1..40 take sqrt(2*40/a) - sqrt(2/a) = 100 - 15.8 ms,
-	 * steps 361..400 the mirror image, sqrt(2*39/a) = 98.7 ms */
-	assert_near(up, 84.2, 6);
-	assert_near(down, 98.7, 6);
-	assert_true(dt[0] > 4 * cruise[150] && dt[398] > 4 * cruise[150]);
-	/* whole move: 2 x 0.1 s + 320 / 800 s = 0.6 s from rest; the first
-	 * step is due sqrt(2/a) = 15.8 ms after the start */
-	assert_near((double)(m.t_ns[399] - m.t_ns[0]) * 1e-9, 0.6 - 0.0158, 0.01);
+	/* never a burst: however late the machine woke the pulse thread, no
+	 * interval is much shorter than the plan's (a late step shifts the
+	 * rest instead of being caught up) */
+	for (int k = 1; k < 400; k++) {
+		double plan = ideal_time(k + 1, 400, 800, 8000) - ideal_time(k, 400, 800, 8000);
+		double got = (double)(m.t_ns[k] - m.t_ns[k - 1]) * 1e-9;
+		if (got < 0.6 * plan)
+			fail_msg("step %d came %.3f ms after the last, the plan says %.3f ms", k + 1, got * 1e3, plan * 1e3);
+	}
+	/* and never sooner than the plan: 2 x 0.1 s + 320 / 800 s from rest,
+	 * the first step due sqrt(2/a) = 15.8 ms after the start */
+	assert_true((double)(m.t_ns[399] - m.t_ns[0]) * 1e-9 > 0.6 - 0.0158 - 0.001);
 	tt_destroy(t);
 	gpio_chip_close(drv);
+}
+
+/* The plan itself, exactly (the timing of its execution is what
+ * bench_gpio_pulses measures; on a loaded machine a unit test cannot). */
+static void test_profile_plan(void **state)
+{
+	/* 400 steps at 800 steps/s, 8000 steps/s^2: 40 steps up, 320 cruise, 40 down */
+	for (int s = 1; s <= 40; s++)
+		assert_near(tt_gpio_profile_time(400, 800, 8000, s), sqrt(2.0 * s / 8000), 1e-12);
+	for (int s = 41; s <= 360; s++)
+		assert_near(tt_gpio_profile_time(400, 800, 8000, s) - tt_gpio_profile_time(400, 800, 8000, s - 1),
+			    1.0 / 800, 1e-12);
+	for (int s = 361; s <= 400; s++)
+		assert_near(tt_gpio_profile_time(400, 800, 8000, s), 0.6 - sqrt(2.0 * (400 - s) / 8000), 1e-12);
+	/* intervals shrink up to cruise and grow after it */
+	for (int s = 2; s <= 400; s++) {
+		double d = tt_gpio_profile_time(400, 800, 8000, s) - tt_gpio_profile_time(400, 800, 8000, s - 1);
+		double prev = s > 2 ? tt_gpio_profile_time(400, 800, 8000, s - 1) - tt_gpio_profile_time(400, 800, 8000, s - 2) : 1;
+		if (s <= 41)
+			assert_true(d <= prev + 1e-12);
+		if (s > 361)
+			assert_true(d >= prev - 1e-12);
+	}
+	/* a move too short to reach full speed is a triangle: 50 steps peak
+	 * at step 25 with sqrt(a n) = 632 steps/s, 2 sqrt(n/a) = 0.158 s */
+	assert_near(tt_gpio_profile_time(50, 800, 8000, 25), sqrt(2.0 * 25 / 8000), 1e-12);
+	assert_near(tt_gpio_profile_time(50, 800, 8000, 50), 2 * sqrt(50.0 / 8000), 1e-12);
+	assert_near(tt_gpio_profile_time(1, 800, 8000, 1), 2 * sqrt(1.0 / 8000), 1e-12);
 }
 
 static void test_homing(void **state)
@@ -284,9 +334,8 @@ static void test_homing(void **state)
 	assert_int_equal(model_pos(), -82);
 	int64_t n = m.nsteps;
 	assert_true(n > 82 + 2 * 7 && n < 20000);
-	/* the last steps came at the slow speed (10°/s = 22.2 steps/s) */
-	double last = (double)(m.t_ns[n - 1] - m.t_ns[n - 2]) * 1e-9;
-	assert_true(last > 0.8 / 22.2);
+	/* the last steps came at the slow speed (10°/s = 22.2 steps/s, 45 ms) */
+	assert_true(median_interval_ms(n - 5, n - 1) > 40);
 	assert_int_equal(m.dirs[n - 1], -1);
 	/* moves count from there */
 	assert_int_equal(tt_move_to(t, 10), 0);
@@ -371,19 +420,26 @@ static void test_stop_mid_move(void **state)
 	struct tt_status st;
 	home_without_switch(t);
 	assert_int_equal(tt_move_to(t, 360), 0);   /* 800 steps, 1.1 s */
-	nanosleep(&(struct timespec){ 0, 400000000 }, NULL);
+	/* stop at cruise speed, past 150° */
+	for (int i = 0; i < 2000; i++) {
+		assert_int_equal(tt_poll(t, &st), 0);
+		if (st.position_deg >= 150)
+			break;
+		nanosleep(&(struct timespec){ 0, 1000000 }, NULL);
+	}
 	assert_int_equal(tt_stop(t), 0);
+	int64_t at_stop = model_pos();
 	wait_still(t, &st);
 	assert_int_equal(st.state, TT_IDLE);       /* stopped short, not in position */
 	assert_true(st.homed);
 	int64_t n = m.nsteps;
-	assert_true(n > 200 && n < 700);
+	assert_true(n >= 333 && n < 800);
 	assert_int_equal(model_pos(), n);
 	assert_near(st.position_deg, (double)n / STEPS_PER_DEG, 1e-9);
-	/* it decelerated: about v^2 / 2a = 40 steps, slower and slower */
-	double cruise = (double)(m.t_ns[n - 45] - m.t_ns[n - 46]);
-	double last = (double)(m.t_ns[n - 1] - m.t_ns[n - 2]);
-	assert_true(last > 3 * cruise);
+	/* it decelerated over v^2 / 2a = 40 steps (and the few the thread made
+	 * before it saw the request), not stopping dead nor running on */
+	if (n - at_stop < 39 || n - at_stop > 60)
+		fail_msg("%lld steps after the stop", (long long)(n - at_stop));
 	/* and moves on from where it stands */
 	assert_int_equal(tt_move_to(t, 0), 0);
 	wait_still(t, &st);
@@ -424,6 +480,7 @@ int main(void)
 		cmocka_unit_test(test_inverted_direction),
 		cmocka_unit_test(test_backlash_approach),
 		cmocka_unit_test(test_profile_shape),
+		cmocka_unit_test(test_profile_plan),
 		cmocka_unit_test(test_homing),
 		cmocka_unit_test(test_home_offset_and_direction),
 		cmocka_unit_test(test_home_timeout),
