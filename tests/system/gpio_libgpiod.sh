@@ -49,8 +49,10 @@ done
 g=$PWD/$BUILD/gpiod2
 mkdir -p "$g"
 if [ ! -f "$g/libgpiod.a" ]; then
-  if ! pip download --no-binary :all: --no-deps --no-build-isolation -q -d "$g" "gpiod==$GPIOD_PY_VERSION" >"$g/pip.log" 2>&1 &&
-     ! python3 -m pip download --no-binary :all: --no-deps -q -d "$g" "gpiod==$GPIOD_PY_VERSION" >>"$g/pip.log" 2>&1; then
+  # pip from a venv of its own: a fresh Debian 12 has python3-venv (install-deps) but no pip
+  [ -x "$g/venv/bin/pip" ] || python3 -m venv "$g/venv" >"$g/venv.log" 2>&1 ||
+    { cat "$g/venv.log"; fail "python3 -m venv failed"; }
+  if ! "$g/venv/bin/pip" download --no-binary :all: --no-deps -q -d "$g" "gpiod==$GPIOD_PY_VERSION" >"$g/pip.log" 2>&1; then
     echo "SKIP: libgpiod 2.x check: pip cannot download gpiod==$GPIOD_PY_VERSION from PyPI:"
     tail -n 3 "$g/pip.log"
     exit 0
