@@ -56,6 +56,11 @@ const char *panel_mode_name(enum panel_mode m);
 /* Whether the kernel debounces the button (else this module does). */
 bool panel_kernel_debounce(const struct panel *p);
 
+/* For tofmosaic selftest: reads the button and toggles the LED four times
+ * (about 0.6 s), reading each level back. 0 with what was seen in what, or
+ * -errno with what failed. The LED's pattern resumes at the next tick. */
+int panel_check(struct panel *p, char *what, size_t whatlen);
+
 /* The pattern itself: the LED level of mode at t_us after it started, and
  * in *next_us when it changes next (INT64_MAX: never). done_us is the
  * length of "done". */

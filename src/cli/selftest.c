@@ -25,6 +25,7 @@
 #include "tofmosaic/config.h"
 #include "tofmosaic/frame.h"
 #include "tofmosaic/log.h"
+#include "tofmosaic/panel.h"
 #include "tofmosaic/sim_rig.h"
 #include "tofmosaic/turntable.h"
 
@@ -96,8 +97,14 @@ static const char *fix_for(const char *part, int err, const struct tm_config *cf
 		if (cam)
 			return "the camera did not deliver a frame in time: power-cycle it; check the USB cable "
 			       "and that nothing else (a running tofmosaicd?) holds it";
-		return "no answer in time: check the wiring, power, baud rate, parity and slave id, or the "
-		       "home switch and [turntable] home_timeout_s";
+		if (strcmp(part, "turntable") == 0 && strcmp(cfg->turntable.backend, "gpio") == 0)
+			return "the table did not get there: check the home switch's wiring and polarity "
+			       "([gpio_stepper] home_line, home_active_low), the driver's power and enable line, "
+			       "and [turntable] home_timeout_s";
+		if (strcmp(part, "turntable") == 0 && strcmp(cfg->turntable.backend, "modbus") == 0)
+			return "the drive did not answer or get there: check the wiring, power, baud rate, "
+			       "parity and slave id (a wrong slave id looks like silence), and the drive's alarm";
+		return "no answer in time: check the wiring and power";
 	case EBUSY:
 		return "the device is in use: stop tofmosaicd (systemctl stop tofmosaicd) and retry";
 	case EINVAL:
@@ -232,6 +239,27 @@ static void check_turntable(struct report *r, const struct tm_config *cfg, struc
 	tt_destroy(t);
 }
 
+static void check_panel(struct report *r, const struct tm_config *cfg)
+{
+	char err[512], what[640];
+	if (!cfg->panel.chip[0]) {
+		printf("SKIP  %-10s no panel configured ([panel] chip is empty)\n", "panel");
+		return;
+	}
+	struct panel *p = panel_new(cfg, NULL, NULL, clock_mono_us(), err, sizeof(err));
+	if (!p) {
+		int e = errno;
+		fail(r, "panel", err, fix_for("panel", e, cfg));
+		return;
+	}
+	int rc = panel_check(p, what, sizeof(what));
+	if (rc < 0)
+		fail(r, "panel", what, fix_for("panel", -rc, cfg));
+	else
+		pass(r, "panel", "%s", what);
+	panel_free(p);
+}
+
 static void selftest_usage(FILE *out)
 {
 	fprintf(out, "usage: tofmosaic selftest [--config FILE] [--set S.KEY=VALUE]... [--no-motion]\n"
@@ -316,6 +344,8 @@ int cmd_selftest(int argc, char **argv)
 		check_camera(&r, &cfg, rig);
 	if (!only || strcmp(only, "turntable") == 0)
 		check_turntable(&r, &cfg, rig, move);
+	if (!only || strcmp(only, "panel") == 0)
+		check_panel(&r, &cfg);
 	sim_rig_free(rig);
 	printf("%d passed, %d failed\n", r.passed, r.failed);
 	return r.failed ? 1 : 0;

@@ -6,6 +6,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <unistd.h>
 
 #include "tofmosaic/config.h"
 #include "tofmosaic/gpio.h"
@@ -311,4 +312,45 @@ void panel_free(struct panel *p)
 	gpio_line_release(p->button);
 	gpio_chip_close(p->chip);
 	free(p);
+}
+
+int panel_check(struct panel *p, char *what, size_t whatlen)
+{
+	char button[96] = "no button configured", led[160] = "no LED configured";
+	int rc = 0;
+	if (p->button) {
+		int v = gpio_line_get(p->button);
+		if (v < 0) {
+			snprintf(what, whatlen, "button %s: cannot read it: %s", gpio_line_describe(p->button),
+				 strerror(-v));
+			return v;
+		}
+		snprintf(button, sizeof(button), "button %s reads %s%s", gpio_line_describe(p->button),
+			 v ? "pressed" : "released", v ? " (held now, or wired the other way round?)" : "");
+	}
+	if (p->led) {
+		/* on, off, on, off, each read back: a line another consumer drives
+		 * or a chip that ignores us shows here */
+		for (int i = 0; i < 4 && rc == 0; i++) {
+			int want = !(i & 1);
+			if ((rc = gpio_line_set(p->led, want)) == 0) {
+				int got = gpio_line_get(p->led);
+				if (got < 0)
+					rc = got;
+				else if (got != want)
+					rc = -EIO;
+			}
+			if (rc == 0)
+				(void)usleep(150000);
+		}
+		p->led_level = -1;   /* the pattern sets it again at its next tick */
+		if (rc < 0) {
+			snprintf(what, whatlen, "%s; LED %s: toggling it failed: %s", button,
+				 gpio_line_describe(p->led), rc == -EIO ? "it does not read back" : strerror(-rc));
+			return rc;
+		}
+		snprintf(led, sizeof(led), "LED %s toggled on, off, on, off", gpio_line_describe(p->led));
+	}
+	snprintf(what, whatlen, "%s; %s%s", button, led, panel_kernel_debounce(p) ? " (kernel debounce)" : "");
+	return 0;
 }

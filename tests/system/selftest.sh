@@ -28,6 +28,16 @@ grep -q '^FAIL  turntable ' "$T/out" && grep -q '^ *fix: ' "$T/out" || fail "no 
 grep -q '^PASS  camera ' "$T/out" || fail "the camera was not checked after the turntable failed"
 ok "failing part named with a fix: $(grep -A1 '^FAIL' "$T/out" | tr -s ' ' | tr '\n' ' ')"
 
+# the panel on the fake chip: the button reads, the LED toggles and reads back
+"$CLI" selftest --config "$T/box.conf" --only panel --set panel.chip=fake:box --set panel.button_line=3 \
+  --set panel.led_line=4 >"$T/out" || fail "panel: $(cat "$T/out")"
+grep -q '^PASS  panel .*button fake:box:3 reads released; LED fake:box:4 toggled' "$T/out" || fail "panel: $(cat "$T/out")"
+"$CLI" selftest --config "$T/box.conf" --only panel >"$T/out" && grep -q '^SKIP  panel' "$T/out" ||
+  fail "no panel configured is not a skip: $(cat "$T/out")"
+rc=0; "$CLI" selftest --config "$T/box.conf" --only panel --set panel.chip=/dev/gpiochip77 >"$T/out" || rc=$?
+[ $rc = 1 ] && grep -q 'gpiochip77' "$T/out" && grep -q 'fix: ' "$T/out" || fail "missing chip: $(cat "$T/out")"
+ok "panel: fake chip passes, no panel skips, a missing chip fails with a fix"
+
 rc=0; "$CLI" selftest --only lens >/dev/null 2>&1 || rc=$?; [ $rc = 2 ] || fail "bad --only exits $rc"
 printf '[scan]\nstops = many\n' >"$T/bad.conf"
 rc=0; "$CLI" selftest --config "$T/bad.conf" 2>"$T/err" || rc=$?
