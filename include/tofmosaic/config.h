@@ -65,6 +65,33 @@ struct tm_config {
 		double angle_noise_deg;   /* sigma of where a move really stops */
 		double home_offset_deg;   /* where the table sits at power-on, before homing */
 	} sim_turntable;
+	struct {                      /* [turntable] backend = modbus */
+		char profile[16];         /* oriental-az | cia402 | generic */
+		char transport[8];        /* rtu | tcp */
+		char device[CFG_STR_MAX]; /* RTU: serial device */
+		int baud;
+		char parity[8];           /* none | even | odd */
+		int data_bits, stop_bits;
+		char serial_mode[8];      /* keep | rs232 | rs485 */
+		char host[CFG_STR_MAX];   /* TCP: host name or address */
+		int port;
+		int slave;                /* unit id */
+		int response_timeout_ms;
+		int retries;              /* after the first try of a transaction */
+		int steps_per_rev;        /* motor steps (drive resolution) per motor turn */
+		double gear_ratio;        /* motor turns per table turn */
+		char word_order[16];      /* high-first | low-first (cia402, generic) */
+		int az_current;           /* oriental-az operating current [0.1 %] */
+		/* generic: register addresses (-1: none) and bit numbers (-1: none) */
+		int generic_status_reg, generic_ready_bit, generic_moving_bit, generic_in_position_bit,
+		    generic_alarm_bit, generic_home_end_bit;
+		int generic_alarm_reg, generic_position_reg, generic_target_reg, generic_speed_reg,
+		    generic_accel_reg;
+		int generic_command_reg, generic_start_bit, generic_home_bit, generic_stop_bit,
+		    generic_reset_bit;
+		bool generic_wide;        /* position, target, speed, acceleration are 32-bit */
+		double generic_speed_scale; /* register units per step/s (and per step/s^2) */
+	} modbus;
 };
 
 enum cfg_type { CFG_BOOL, CFG_INT, CFG_UINT, CFG_DOUBLE, CFG_STRING, CFG_ENUM };

@@ -66,6 +66,11 @@ static const char *const compressions[] = { "none", "zlib", NULL };
 static const char *const cam_backends[] = { "sim", "sr4k", "replay", NULL };
 static const char *const scenes[] = { "room", "lowtex", "wall", NULL };
 static const char *const tt_backends[] = { "sim", "gpio", "modbus", NULL };
+static const char *const mb_profiles[] = { "oriental-az", "cia402", "generic", NULL };
+static const char *const mb_transports[] = { "rtu", "tcp", NULL };
+static const char *const mb_parities[] = { "none", "even", "odd", NULL };
+static const char *const mb_serial_modes[] = { "keep", "rs232", "rs485", NULL };
+static const char *const mb_word_orders[] = { "high-first", "low-first", NULL };
 
 static const char *check_url(const char *v)
 {
@@ -174,6 +179,54 @@ const struct cfg_key cfg_keys[] = {
 	      "Sigma of where a move really stops [deg]"),
 	K_DBL(sim_turntable, home_offset_deg, "37", -360, 360, RESTART,
 	      "Table angle at power-on, before homing [deg]"),
+
+	/* [modbus]: the Modbus drive (turntable backend = modbus). Addresses are
+	 * decimal register numbers, 0-based as on the wire. */
+	K_ENUM(modbus, profile, "oriental-az", mb_profiles, RESTART,
+	       "Register map: Oriental Motor AZ direct data, CiA-402 over Modbus, or generic (all from the generic_* keys)"),
+	K_ENUM(modbus, transport, "rtu", mb_transports, RESTART, "Modbus RTU on a serial line or Modbus TCP"),
+	K_STR(modbus, device, "/dev/ttyUSB0", RESTART, "RTU: serial device", check_not_empty),
+	K_INT(modbus, baud, "115200", 1200, 4000000, RESTART, "RTU: bit rate [bit/s]"),
+	K_ENUM(modbus, parity, "even", mb_parities, RESTART, "RTU: parity (the AZ's default is 8E1)"),
+	K_INT(modbus, data_bits, "8", 7, 8, RESTART, "RTU: data bits"),
+	K_INT(modbus, stop_bits, "1", 1, 2, RESTART, "RTU: stop bits"),
+	K_ENUM(modbus, serial_mode, "keep", mb_serial_modes, RESTART,
+	       "RTU: set the port to RS-232 or RS-485 mode (a failure, as on a pty, is logged and ignored), or keep it"),
+	K_STR(modbus, host, "127.0.0.1", RESTART, "TCP: the drive's host name or address", check_not_empty),
+	K_INT(modbus, port, "502", 1, 65535, RESTART, "TCP: port"),
+	K_INT(modbus, slave, "1", 1, 247, RESTART, "Slave (unit) id of the drive"),
+	K_INT(modbus, response_timeout_ms, "100", 10, 1000, RESTART,
+	      "Wait this long for each answer [ms]; (retries + 1) x 2 x this must stay within 2000"),
+	K_INT(modbus, retries, "2", 0, 5, RESTART,
+	      "Tries after the first of one transaction before the table faults (exception answers are not retried)"),
+	K_INT(modbus, steps_per_rev, "10000", 1, 10000000, RESTART,
+	      "Drive steps per motor turn (the AZ's default resolution is 10000)"),
+	K_DBL(modbus, gear_ratio, "1", 0.001, 1000, RESTART, "Motor turns per table turn [1]"),
+	K_ENUM(modbus, word_order, "high-first", mb_word_orders, RESTART,
+	       "32-bit values: which register holds the upper word (cia402 and generic; the AZ is always high-first)"),
+	K_INT(modbus, az_current, "1000", 0, 1000, RESTART, "oriental-az: operating current [0.1 %]"),
+	K_INT(modbus, generic_status_reg, "-1", -1, 65535, RESTART, "generic: status register (required)"),
+	K_INT(modbus, generic_ready_bit, "-1", -1, 15, RESTART, "generic: status bit READY (-1: none)"),
+	K_INT(modbus, generic_moving_bit, "-1", -1, 15, RESTART, "generic: status bit MOVING (required)"),
+	K_INT(modbus, generic_in_position_bit, "-1", -1, 15, RESTART, "generic: status bit IN-POSITION (required)"),
+	K_INT(modbus, generic_alarm_bit, "-1", -1, 15, RESTART, "generic: status bit ALARM (-1: none)"),
+	K_INT(modbus, generic_home_end_bit, "-1", -1, 15, RESTART,
+	      "generic: status bit HOME-END (-1: homing ends when the motion does)"),
+	K_INT(modbus, generic_alarm_reg, "-1", -1, 65535, RESTART, "generic: alarm code register (-1: none)"),
+	K_INT(modbus, generic_position_reg, "-1", -1, 65535, RESTART, "generic: actual position register [steps] (required)"),
+	K_INT(modbus, generic_target_reg, "-1", -1, 65535, RESTART, "generic: target position register [steps] (required)"),
+	K_INT(modbus, generic_speed_reg, "-1", -1, 65535, RESTART, "generic: speed register (required)"),
+	K_INT(modbus, generic_accel_reg, "-1", -1, 65535, RESTART, "generic: acceleration register (-1: none)"),
+	K_INT(modbus, generic_command_reg, "-1", -1, 65535, RESTART,
+	      "generic: command register; a bit below is set, then cleared (required)"),
+	K_INT(modbus, generic_start_bit, "-1", -1, 15, RESTART, "generic: command bit START (required)"),
+	K_INT(modbus, generic_home_bit, "-1", -1, 15, RESTART, "generic: command bit HOME (required)"),
+	K_INT(modbus, generic_stop_bit, "-1", -1, 15, RESTART, "generic: command bit STOP (required)"),
+	K_INT(modbus, generic_reset_bit, "-1", -1, 15, RESTART, "generic: command bit ALARM-RESET (-1: none)"),
+	K_BOOL(modbus, generic_wide, "true", RESTART,
+	       "generic: position, target, speed and acceleration are 32-bit (two registers), else 16-bit"),
+	K_DBL(modbus, generic_speed_scale, "1", 1e-6, 1e6, RESTART,
+	      "generic: register units per step/s (and per step/s^2 for the acceleration) [1]"),
 
 	{ 0 }
 };
