@@ -13,7 +13,7 @@ static const struct {
 } backends[] = {
 	{ "sim", &tt_sim_ops, NULL },
 	{ "gpio", NULL, "the GPIO stepper backend (libgpiod) is not part of this build yet" },
-	{ "modbus", NULL, "the Modbus drive backend (libmodbus) is not part of this build yet" },
+	{ "modbus", &tt_modbus_ops, NULL },
 };
 
 struct tt *tt_create(const struct tm_config *cfg, struct sim_rig *rig, char *err, size_t errlen)

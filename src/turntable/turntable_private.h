@@ -26,5 +26,6 @@ struct tt {
 };
 
 extern const struct tt_ops tt_sim_ops;
+extern const struct tt_ops tt_modbus_ops;
 
 #endif

@@ -1,0 +1,451 @@
+/* modbus.c - a stepper drive over Modbus RTU or TCP (libmodbus), its
+ * register map a named profile (modbus_profiles.c).
+ *
+ * Timing. Every transaction waits at most [modbus] response_timeout_ms for
+ * its answer and is tried retries + 1 times; a poll is one status read and
+ * one position read, so no call blocks longer than
+ * (retries + 1) x 2 x the timeout, which create holds within 2 s (far below
+ * half of any sensible watchdog period). A command (home, move, stop) is a
+ * few writes and returns without waiting for the motion.
+ *
+ * Faults. A transaction that fails every try, an exception answer (not
+ * retried: the drive has decided), or an alarm that the drive reports puts
+ * the table in TT_FAULT with the reason in tt_status.fault; tt_home() resets
+ * the drive's alarm and starts again. A link that dropped (TCP reset, serial
+ * device gone) is closed and reopened by the next try. */
+#include <errno.h>
+#include <math.h>
+#include <stdarg.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include <modbus.h>
+
+#include "tofmosaic/config.h"
+#include "tofmosaic/log.h"
+#include "tofmosaic/sim_rig.h"
+#include "turntable/modbus_private.h"
+#include "turntable/turntable_private.h"
+
+#define MAX_BLOCKING_MS 2000   /* the longest any call may wait on the bus */
+
+struct mb_drive {
+	struct tt base;
+	const struct tm_config *cfg;
+	const struct mb_profile *prof;
+	struct sim_rig *rig;       /* the sim camera looks where the drive is, if given */
+	modbus_t *ctx;
+	bool connected;
+	char where[96];            /* "slave 1 on /dev/ttyUSB0" */
+	char why[128];             /* the last transaction's failure */
+	int scratch[4];
+
+	double steps_per_deg;
+	enum tt_state state;
+	bool homed;
+	bool seen_motion;          /* the drive said MOVE since the last command */
+	int32_t target_steps;
+	double commanded_deg, position_deg;
+	char fault[128];
+};
+
+const struct tm_config *mb_config(const struct mb_drive *d)
+{
+	return d->cfg;
+}
+
+bool mb_high_first(const struct mb_drive *d)
+{
+	return strcmp(d->cfg->modbus.word_order, "high-first") == 0;
+}
+
+int *mb_scratch(struct mb_drive *d)
+{
+	return d->scratch;
+}
+
+void mb_put32(const struct mb_drive *d, uint16_t *w, uint32_t v)
+{
+	bool hf = d->prof == &mb_profile_oriental_az || mb_high_first(d);
+	w[hf ? 0 : 1] = (uint16_t)(v >> 16);
+	w[hf ? 1 : 0] = (uint16_t)(v & 0xffff);
+}
+
+uint32_t mb_get32(const struct mb_drive *d, const uint16_t *w)
+{
+	bool hf = d->prof == &mb_profile_oriental_az || mb_high_first(d);
+	return (uint32_t)w[hf ? 0 : 1] << 16 | w[hf ? 1 : 0];
+}
+
+/* --- the link ------------------------------------------------------------ */
+
+static bool is_exception(int e)
+{
+	return e >= EMBXILFUN && e <= EMBXGTAR;
+}
+
+/* The link is unusable and must be reopened (as opposed to one bad frame). */
+static bool is_link_error(int e)
+{
+	return e == ECONNRESET || e == EPIPE || e == ECONNREFUSED || e == ENOTCONN || e == EBADF ||
+	       e == EIO || e == ENXIO || e == ENODEV || e == ECONNABORTED || e == EHOSTUNREACH ||
+	       e == ENETUNREACH;
+}
+
+static void link_close(struct mb_drive *d)
+{
+	if (d->connected)
+		modbus_close(d->ctx);
+	d->connected = false;
+}
+
+static int link_open(struct mb_drive *d)
+{
+	if (d->connected)
+		return 0;
+	if (modbus_connect(d->ctx) < 0)
+		return -errno;
+	d->connected = true;
+	const char *mode = d->cfg->modbus.serial_mode;
+	if (strcmp(d->cfg->modbus.transport, "rtu") == 0 && strcmp(mode, "keep") != 0) {
+		int m = strcmp(mode, "rs485") == 0 ? MODBUS_RTU_RS485 : MODBUS_RTU_RS232;
+		/* a pseudo-terminal or a plain UART has no RS-485 ioctl; the line
+		 * still works as it is wired */
+		if (modbus_rtu_set_serial_mode(d->ctx, m) < 0)
+			log_warn("tt modbus: %s: setting %s mode: %s, ignoring", d->where, mode,
+				 modbus_strerror(errno));
+	}
+	return 0;
+}
+
+/* One transaction with the retry policy. op returns what libmodbus does
+ * (-1 with errno on failure). */
+typedef int (*xfer_fn)(modbus_t *ctx, int addr, int n, uint16_t *buf);
+
+static int xfer_read(modbus_t *ctx, int addr, int n, uint16_t *buf)
+{
+	return modbus_read_registers(ctx, addr, n, buf);
+}
+
+static int xfer_write(modbus_t *ctx, int addr, int n, uint16_t *buf)
+{
+	return n == 1 ? modbus_write_register(ctx, addr, buf[0]) : modbus_write_registers(ctx, addr, n, buf);
+}
+
+static int xfer(struct mb_drive *d, xfer_fn op, const char *verb, int addr, int n, uint16_t *buf,
+		const char *what)
+{
+	int tries = d->cfg->modbus.retries + 1, e = 0, i;
+	for (i = 0; i < tries; i++) {
+		if ((e = -link_open(d)) != 0) {
+			snprintf(d->why, sizeof(d->why), "cannot open %s: %s", d->where, modbus_strerror(e));
+			continue;
+		}
+		if (op(d->ctx, addr, n, buf) >= 0)
+			return 0;
+		e = errno;
+		if (is_exception(e)) {
+			snprintf(d->why, sizeof(d->why), "%s %s 0x%04X: exception %02X (%s)", verb, what, addr,
+				 e - MODBUS_ENOBASE, modbus_strerror(e));
+			return -EPROTO;
+		}
+		if (is_link_error(e)) {
+			link_close(d);
+		} else {
+			/* a late or damaged answer must not be taken for the next
+			 * one; on TCP the stream itself may be out of step */
+			(void)modbus_flush(d->ctx);
+			if (strcmp(d->cfg->modbus.transport, "tcp") == 0 && e != ETIMEDOUT)
+				link_close(d);
+		}
+	}
+	snprintf(d->why, sizeof(d->why), "%s %s 0x%04X: %s (%d %s)", verb, what, addr,
+		 e == ETIMEDOUT ? "no answer" : modbus_strerror(e), tries, tries == 1 ? "try" : "tries");
+	return e == ETIMEDOUT ? -ETIMEDOUT : -EIO;
+}
+
+int mb_read(struct mb_drive *d, int addr, int n, uint16_t *out, const char *what)
+{
+	return xfer(d, xfer_read, "read", addr, n, out, what);
+}
+
+int mb_write(struct mb_drive *d, int addr, int n, const uint16_t *v, const char *what)
+{
+	uint16_t buf[MODBUS_MAX_WRITE_REGISTERS];
+	if (n < 1 || n > MODBUS_MAX_WRITE_REGISTERS)
+		return -EINVAL;
+	memcpy(buf, v, (size_t)n * sizeof(*v));
+	return xfer(d, xfer_write, "write", addr, n, buf, what);
+}
+
+int mb_write1(struct mb_drive *d, int addr, uint16_t v, const char *what)
+{
+	return mb_write(d, addr, 1, &v, what);
+}
+
+void mb_why(struct mb_drive *d, const char *fmt, ...)
+{
+	va_list ap;
+	va_start(ap, fmt);
+	vsnprintf(d->why, sizeof(d->why), fmt, ap);
+	va_end(ap);
+}
+
+/* --- the turntable ------------------------------------------------------- */
+
+static void set_fault(struct mb_drive *d, const char *fmt, ...) __attribute__((format(printf, 2, 3)));
+static void set_fault(struct mb_drive *d, const char *fmt, ...)
+{
+	va_list ap;
+	va_start(ap, fmt);
+	vsnprintf(d->fault, sizeof(d->fault), fmt, ap);
+	va_end(ap);
+	d->state = TT_FAULT;
+}
+
+static void alarm_fault(struct mb_drive *d, uint32_t code)
+{
+	const char *text = d->prof->alarm_text(code);
+	if (text)
+		set_fault(d, "drive alarm 0x%02X: %s", code, text);
+	else
+		set_fault(d, "drive alarm 0x%02X", code);
+}
+
+static struct tt *mb_create(const struct tm_config *cfg, struct sim_rig *rig, char *err, size_t errlen)
+{
+	const struct mb_profile *prof = mb_profile_find(cfg->modbus.profile);
+	struct mb_drive *d = NULL;
+	int e;
+	if (!prof) {
+		snprintf(err, errlen, "turntable modbus: unknown profile '%s'", cfg->modbus.profile);
+		e = EINVAL;
+		goto fail;
+	}
+	long worst = (long)(cfg->modbus.retries + 1) * 2 * cfg->modbus.response_timeout_ms;
+	if (worst > MAX_BLOCKING_MS) {
+		snprintf(err, errlen,
+			 "turntable modbus: (retries + 1) x 2 x response_timeout_ms = %ld ms, more than the %d ms a poll may block",
+			 worst, MAX_BLOCKING_MS);
+		e = EINVAL;
+		goto fail;
+	}
+	if (prof->check && prof->check(cfg, err, errlen) < 0) {
+		e = EINVAL;
+		goto fail;
+	}
+	if (!(d = calloc(1, sizeof(*d)))) {
+		snprintf(err, errlen, "turntable modbus: out of memory");
+		e = ENOMEM;
+		goto fail;
+	}
+	d->cfg = cfg;
+	d->prof = prof;
+	d->rig = rig;
+	d->state = TT_IDLE;
+	d->steps_per_deg = cfg->modbus.steps_per_rev * cfg->modbus.gear_ratio / 360.0;
+	if (strcmp(cfg->modbus.transport, "tcp") == 0) {
+		char port[8];
+		snprintf(port, sizeof(port), "%d", cfg->modbus.port);
+		snprintf(d->where, sizeof(d->where), "slave %d on %.48s:%d", cfg->modbus.slave, cfg->modbus.host,
+			 cfg->modbus.port);
+		d->ctx = modbus_new_tcp_pi(cfg->modbus.host, port);
+	} else {
+		char parity = cfg->modbus.parity[0] == 'e' ? 'E' : cfg->modbus.parity[0] == 'o' ? 'O' : 'N';
+		snprintf(d->where, sizeof(d->where), "slave %d on %.64s", cfg->modbus.slave, cfg->modbus.device);
+		d->ctx = modbus_new_rtu(cfg->modbus.device, cfg->modbus.baud, parity, cfg->modbus.data_bits,
+					cfg->modbus.stop_bits);
+	}
+	if (!d->ctx) {
+		e = errno ? errno : EINVAL;
+		snprintf(err, errlen, "turntable modbus: %s: %s", d->where, modbus_strerror(e));
+		goto fail;
+	}
+	uint32_t to_us = (uint32_t)cfg->modbus.response_timeout_ms * 1000u;
+	if (modbus_set_slave(d->ctx, cfg->modbus.slave) < 0 ||
+	    modbus_set_response_timeout(d->ctx, to_us / 1000000u, to_us % 1000000u) < 0 ||
+	    modbus_set_byte_timeout(d->ctx, to_us / 1000000u, to_us % 1000000u) < 0) {
+		e = errno;
+		snprintf(err, errlen, "turntable modbus: %s: %s", d->where, modbus_strerror(e));
+		goto fail;
+	}
+	/* an absent drive is said at start-up; one that drops out later is
+	 * reconnected by the next transaction */
+	if ((e = -link_open(d)) != 0) {
+		snprintf(err, errlen, "turntable modbus: cannot open %s: %s", d->where, modbus_strerror(e));
+		goto fail;
+	}
+	return &d->base;
+
+fail:
+	if (d && d->ctx) {
+		link_close(d);
+		modbus_free(d->ctx);
+	}
+	free(d);
+	errno = e;
+	return NULL;
+}
+
+static int command_failed(struct mb_drive *d, const char *what, int rc)
+{
+	set_fault(d, "%s: %s", what, d->why);
+	return rc;
+}
+
+static int mb_home(struct tt *t)
+{
+	struct mb_drive *d = container_of(t, struct mb_drive, base);
+	struct mb_status st;
+	int rc;
+	/* homing is the way out of a fault: the drive's alarm is reset first */
+	if ((rc = d->prof->read_status(d, &st)) < 0)
+		return command_failed(d, "home", rc);
+	if (st.alarm || d->state == TT_FAULT) {
+		if ((rc = d->prof->reset_alarm(d)) < 0)
+			return command_failed(d, "alarm reset", rc);
+		if ((rc = d->prof->read_status(d, &st)) < 0)
+			return command_failed(d, "home", rc);
+		if (st.alarm) {
+			uint32_t code = st.alarm_code;
+			if (!st.have_code)
+				(void)d->prof->read_alarm(d, &code);
+			alarm_fault(d, code);
+			return -EIO;
+		}
+	}
+	d->fault[0] = '\0';
+	if ((rc = d->prof->home(d)) < 0)
+		return command_failed(d, "home", rc);
+	d->state = TT_HOMING;
+	d->homed = false;
+	d->seen_motion = false;
+	d->target_steps = 0;
+	d->commanded_deg = 0;
+	return 0;
+}
+
+static int mb_move_to(struct tt *t, double deg)
+{
+	struct mb_drive *d = container_of(t, struct mb_drive, base);
+	if (!isfinite(deg))
+		return -EINVAL;
+	if (d->state == TT_FAULT)
+		return -EIO;
+	if (!d->homed)
+		return -EPERM;
+	if (d->state == TT_HOMING || d->state == TT_MOVING)
+		return -EBUSY;
+	double steps = deg * d->steps_per_deg;
+	if (fabs(steps) > 2147483647.0)
+		return -ERANGE;
+	double speed = d->cfg->turntable.speed_dps * d->steps_per_deg;
+	double accel = d->cfg->turntable.accel_dps2 * d->steps_per_deg;
+	speed = speed < 1 ? 1 : speed > 4e9 ? 4e9 : speed;
+	accel = accel < 1 ? 1 : accel > 4e9 ? 4e9 : accel;
+	int32_t target = (int32_t)lround(steps);
+	int rc = d->prof->move(d, target, (uint32_t)lround(speed), (uint32_t)lround(accel));
+	if (rc < 0) {
+		char what[48];
+		snprintf(what, sizeof(what), "move to %.2f°", deg);
+		return command_failed(d, what, rc);
+	}
+	d->state = TT_MOVING;
+	d->seen_motion = false;
+	d->target_steps = target;
+	d->commanded_deg = deg;
+	return 0;
+}
+
+static int mb_stop(struct tt *t)
+{
+	struct mb_drive *d = container_of(t, struct mb_drive, base);
+	/* sent whatever we believe the state is: on an abort the table must
+	 * stop even if our picture of it is stale */
+	int rc = d->prof->stop(d);
+	if (d->state == TT_HOMING)
+		d->homed = false;
+	if (d->state == TT_MOVING || d->state == TT_HOMING)
+		d->state = TT_IDLE;
+	if (rc < 0 && d->state != TT_FAULT)
+		set_fault(d, "stop: %s", d->why);
+	return rc;
+}
+
+static void fill(const struct mb_drive *d, struct tt_status *out)
+{
+	memset(out, 0, sizeof(*out));
+	out->state = d->state;
+	out->homed = d->homed;
+	out->commanded_deg = d->commanded_deg;
+	out->position_deg = d->position_deg;
+	snprintf(out->fault, sizeof(out->fault), "%s", d->fault);
+}
+
+static int mb_poll(struct tt *t, struct tt_status *out)
+{
+	struct mb_drive *d = container_of(t, struct mb_drive, base);
+	struct mb_status st;
+	int32_t pos;
+
+	/* a faulted table stays as it is until tt_home(); no traffic */
+	if (d->state == TT_FAULT)
+		goto done;
+	if (d->prof->read_status(d, &st) < 0 || d->prof->read_position(d, &pos) < 0) {
+		set_fault(d, "%s", d->why);
+		goto done;
+	}
+	d->position_deg = pos / d->steps_per_deg;
+	if (d->rig)
+		sim_rig_set_angle(d->rig, d->position_deg);
+	if (st.alarm) {
+		uint32_t code = st.alarm_code;
+		if (!st.have_code && d->prof->read_alarm(d, &code) < 0) {
+			set_fault(d, "drive alarm (code unread: %s)", d->why);
+			goto done;
+		}
+		alarm_fault(d, code);
+		goto done;
+	}
+	if (st.moving)
+		d->seen_motion = true;
+	if (d->state == TT_HOMING && !st.moving) {
+		/* right after the command the drive may not have started yet:
+		 * done once it moved, or if it says it is home where home is */
+		if (st.home_end && (d->seen_motion || pos == 0)) {
+			d->homed = true;
+			d->state = TT_IN_POSITION;
+		} else if (d->seen_motion) {
+			set_fault(d, "homing ended at %.2f° without HOME-END", d->position_deg);
+		}
+	} else if (d->state == TT_MOVING && !st.moving) {
+		long off = labs((long)pos - d->target_steps);
+		if (st.in_position && (d->seen_motion || off <= 1)) {
+			d->state = TT_IN_POSITION;
+		} else if (d->seen_motion) {
+			set_fault(d, "move to %.2f° ended at %.2f°", d->commanded_deg, d->position_deg);
+		}
+	}
+done:
+	fill(d, out);
+	return 0;
+}
+
+static void mb_destroy(struct tt *t)
+{
+	struct mb_drive *d = container_of(t, struct mb_drive, base);
+	link_close(d);
+	modbus_free(d->ctx);
+	free(d);
+}
+
+const struct tt_ops tt_modbus_ops = {
+	.name = "modbus",
+	.create = mb_create,
+	.home = mb_home,
+	.move_to = mb_move_to,
+	.stop = mb_stop,
+	.poll = mb_poll,
+	.destroy = mb_destroy,
+};

@@ -1,0 +1,71 @@
+/* modbus_private.h - between the Modbus drive backend (modbus.c: the link,
+ * retries, faults and the turntable state) and its register-map profiles
+ * (modbus_profiles.c: which registers mean what on one kind of drive). */
+#ifndef TOFMOSAIC_TURNTABLE_MODBUS_PRIVATE_H
+#define TOFMOSAIC_TURNTABLE_MODBUS_PRIVATE_H
+
+#include <stdbool.h>
+#include <stddef.h>
+#include <stdint.h>
+
+struct tm_config;
+struct mb_drive;
+
+/* What one status read tells. */
+struct mb_status {
+	bool ready;           /* powered and able to take a command */
+	bool moving;
+	bool in_position;     /* at rest at the commanded position */
+	bool home_end;        /* homing finished (what the drive says) */
+	bool alarm;
+	bool have_code;       /* alarm_code was read with the status */
+	uint32_t alarm_code;
+};
+
+/* One register map. Every op is a few transactions through mb_read and
+ * mb_write and returns 0 or their -errno (the reason is in the drive's
+ * error text). */
+struct mb_profile {
+	const char *name;
+	/* NULL, or why the config cannot drive this profile (a sentence in err) */
+	int (*check)(const struct tm_config *cfg, char *err, size_t errlen);
+	int (*home)(struct mb_drive *d);
+	/* absolute target [steps], speed [steps/s], acceleration [steps/s^2] */
+	int (*move)(struct mb_drive *d, int32_t target, uint32_t speed, uint32_t accel);
+	int (*stop)(struct mb_drive *d);
+	int (*reset_alarm)(struct mb_drive *d);
+	int (*read_status)(struct mb_drive *d, struct mb_status *st);
+	int (*read_alarm)(struct mb_drive *d, uint32_t *code);
+	int (*read_position)(struct mb_drive *d, int32_t *steps);
+	/* the drive's name for an alarm code, or NULL */
+	const char *(*alarm_text)(uint32_t code);
+};
+
+extern const struct mb_profile mb_profile_oriental_az;
+extern const struct mb_profile mb_profile_cia402;
+extern const struct mb_profile mb_profile_generic;
+
+/* The profile called NAME, or NULL. */
+const struct mb_profile *mb_profile_find(const char *name);
+
+/* The drive as the profiles see it. */
+const struct tm_config *mb_config(const struct mb_drive *d);
+bool mb_high_first(const struct mb_drive *d);
+/* Per-profile memory that survives between calls (e.g. the CiA-402 mode
+ * last written); zero at create. */
+int *mb_scratch(struct mb_drive *d);
+
+/* One read of holding registers (function 03) / one write (06 for one
+ * register, 16 for more), each with the retry policy. what names the
+ * registers in the error text ("status"). 0 or -errno. */
+int mb_read(struct mb_drive *d, int addr, int n, uint16_t *out, const char *what);
+int mb_write(struct mb_drive *d, int addr, int n, const uint16_t *v, const char *what);
+int mb_write1(struct mb_drive *d, int addr, uint16_t v, const char *what);
+/* Sets the error text for a failure a profile found itself. */
+void mb_why(struct mb_drive *d, const char *fmt, ...) __attribute__((format(printf, 2, 3)));
+
+/* 32-bit values as two registers, in the drive's word order. */
+void mb_put32(const struct mb_drive *d, uint16_t *w, uint32_t v);
+uint32_t mb_get32(const struct mb_drive *d, const uint16_t *w);
+
+#endif
