@@ -1,0 +1,87 @@
+#!/bin/bash
+# tofmosaicd --scan-once with the Modbus turntable against the pymodbus drive
+# emulator (tests/modbus/drive_emulator.py): an Oriental AZ over loopback TCP
+# and a CiA-402 drive over RTU on a socat pty pair each carry a whole scan;
+# an alarm raised in the middle of a scan stops it with the alarm named in
+# the log, and the frames already written stay on disk.
+. "$(dirname "$0")/lib.bash"; netns_reexec "$@"
+
+PY=$(tests/modbus/pyenv) || fail "no Python with pymodbus (tests/modbus/pyenv)"
+EMU=tests/modbus/drive_emulator.py
+
+emu_pid=
+stop_emulator() { [ -z "$emu_pid" ] || { kill "$emu_pid" 2>/dev/null; wait "$emu_pid" 2>/dev/null || true; emu_pid=; }; }
+cleanup_hooks+=("stop_emulator")
+start_emulator() { # ARGS...: waits until it serves
+  rm -f "$T/ready"
+  "$PY" "$EMU" --ctl "$T/ctl" --ready "$T/ready" "$@" 2>"$T/emulator.log" &
+  emu_pid=$!
+  for _ in $(seq 100); do [ -s "$T/ready" ] && return 0; sleep 0.1; done
+  cat "$T/emulator.log"; fail "the emulator did not start"
+}
+ctl() { printf '%s\n' "$*" | socat - "UNIX-CONNECT:$T/ctl"; }
+emu_field() { ctl status | python3 -c "import json,sys; print(json.load(sys.stdin)['$1'])"; }
+
+check_scan() { # DIR
+  local dir=$1
+  [ -d "$dir" ] || fail "daemon printed '$dir', not a directory"
+  grep -q '"complete": true' "$dir/scan.json" || fail "scan.json not complete"
+  [ "$(ls "$dir/frames" | wc -l)" = 24 ] || fail "expected 24 PNGs, found $(ls "$dir/frames" | wc -l)"
+  "$CLI" info "$dir" >"$T/info.txt" || { cat "$T/info.txt"; fail "tofmosaic info refused the scan"; }
+  grep -q "8 frames, complete" "$T/info.txt" || fail "info: $(head -1 "$T/info.txt")"
+  [ "$(grep -cv '^#' "$dir/poses.txt")" = 8 ] || fail "poses.txt should have 8 poses"
+}
+
+# --- Oriental AZ over Modbus TCP ------------------------------------------
+start_emulator --profile oriental-az --tcp 0
+port=$(cat "$T/ready")
+make_config "$T/az.conf" turntable.backend=modbus turntable.speed_dps=90 turntable.accel_dps2=360 \
+  modbus.profile=oriental-az modbus.transport=tcp modbus.host=127.0.0.1 modbus.port="$port"
+dir=$("$DAEMON" --config "$T/az.conf" --scan-once 2>"$T/daemon-az.log") || { cat "$T/daemon-az.log"; fail "AZ scan failed"; }
+check_scan "$dir"
+# the drive homed, made the moves and ended at the last stop: 70° = 1944 steps
+[ "$(emu_field homed)" = True ] || fail "the drive was never homed"
+[ "$(emu_field position)" = 1944 ] || fail "the drive ended at $(emu_field position) steps, not 1944"
+[ "$(emu_field moves)" -ge 8 ] || fail "the drive made $(emu_field moves) moves"
+ok "oriental-az over TCP: a complete 8-frame scan, the drive at 70° (1944 steps) after $(emu_field moves) moves"
+stop_emulator
+
+# --- CiA-402 over Modbus RTU on a pty pair ----------------------------------
+socat -d -d "pty,raw,echo=0,link=$T/drive" "pty,raw,echo=0,link=$T/client" 2>"$T/socat.log" &
+socat_pid=$!
+cleanup_hooks+=("kill $socat_pid 2>/dev/null")
+for _ in $(seq 50); do [ -e "$T/client" ] && [ -e "$T/drive" ] && break; sleep 0.1; done
+[ -e "$T/client" ] || fail "socat made no pty pair"
+start_emulator --profile cia402 --rtu "$T/drive" --slave 3
+make_config "$T/cia.conf" turntable.backend=modbus turntable.speed_dps=90 turntable.accel_dps2=360 \
+  modbus.profile=cia402 modbus.transport=rtu modbus.device="$T/client" modbus.parity=none \
+  modbus.baud=115200 modbus.slave=3 modbus.serial_mode=rs485
+dir=$("$DAEMON" --config "$T/cia.conf" --scan-once 2>"$T/daemon-cia.log") || { cat "$T/daemon-cia.log"; fail "CiA-402 scan failed"; }
+check_scan "$dir"
+grep -q "setting rs485 mode: .*, ignoring" "$T/daemon-cia.log" || fail "the failed RS-485 ioctl on the pty was not logged"
+[ "$(emu_field position)" = 1944 ] || fail "the drive ended at $(emu_field position) steps, not 1944"
+[ "$(emu_field device_state)" = "operation enabled" ] || fail "drive state: $(emu_field device_state)"
+ok "cia402 over RTU (slave 3, a pty pair): a complete 8-frame scan; RS-485 mode refused by the pty, logged"
+stop_emulator
+
+# --- an alarm in the middle of a scan ---------------------------------------
+start_emulator --profile oriental-az --tcp 0
+port=$(cat "$T/ready")
+make_config "$T/alarm.conf" turntable.backend=modbus turntable.speed_dps=20 turntable.accel_dps2=360 \
+  modbus.profile=oriental-az modbus.transport=tcp modbus.host=127.0.0.1 modbus.port="$port"
+# homing is the first motion, the move to stop 0 (0°) the second: the third
+# (to 10°, half a second at 20°/s) is where the alarm strikes
+( for _ in $(seq 200); do
+    [ "$(emu_field moves 2>/dev/null)" -ge 3 ] 2>/dev/null && { ctl alarm 0x30 now >/dev/null; exit 0; }
+    sleep 0.02
+  done ) &
+watcher=$!
+if dir=$("$DAEMON" --config "$T/alarm.conf" --scan-once 2>"$T/daemon-alarm.log"); then
+  fail "the scan went on through a drive alarm"
+fi
+wait "$watcher" || true
+grep -q "turntable modbus: drive alarm 0x30: overload" "$T/daemon-alarm.log" || { cat "$T/daemon-alarm.log"; fail "the alarm is not named in the log"; }
+[ -d "$dir" ] || fail "no scan directory for the failed scan"
+grep -q '"complete": false' "$dir/scan.json" || fail "the failed scan is not marked incomplete"
+[ -s "$dir/frames/0000_depth.png" ] || fail "the frame taken before the alarm was lost"
+ok "drive alarm mid-scan: '$(grep -o 'drive alarm 0x30: overload' "$T/daemon-alarm.log" | head -1)', scan kept and marked incomplete"
