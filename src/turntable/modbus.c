@@ -36,6 +36,7 @@ struct mb_drive {
 	const struct mb_profile *prof;
 	struct sim_rig *rig;       /* the sim camera looks where the drive is, if given */
 	modbus_t *ctx;
+	const struct mb_fake_bus *fake; /* in place of ctx, for the fuzzer */
 	bool connected;
 	char where[96];            /* "slave 1 on /dev/ttyUSB0" */
 	char why[128];             /* the last transaction's failure */
@@ -95,7 +96,7 @@ static bool is_link_error(int e)
 
 static void link_close(struct mb_drive *d)
 {
-	if (d->connected)
+	if (d->connected && d->ctx)
 		modbus_close(d->ctx);
 	d->connected = false;
 }
@@ -104,6 +105,10 @@ static int link_open(struct mb_drive *d)
 {
 	if (d->connected)
 		return 0;
+	if (d->fake) {
+		d->connected = true;
+		return 0;
+	}
 	if (modbus_connect(d->ctx) < 0)
 		return -errno;
 	d->connected = true;
@@ -142,9 +147,16 @@ static int xfer(struct mb_drive *d, xfer_fn op, const char *verb, int addr, int 
 			snprintf(d->why, sizeof(d->why), "cannot open %s: %s", d->where, modbus_strerror(e));
 			continue;
 		}
-		if (op(d->ctx, addr, n, buf) >= 0)
+		if (d->fake) {
+			e = op == xfer_read ? d->fake->read(d->fake->ud, addr, n, buf)
+					    : d->fake->write(d->fake->ud, addr, n, buf);
+			if (e == 0)
+				return 0;
+		} else if (op(d->ctx, addr, n, buf) >= 0) {
 			return 0;
-		e = errno;
+		} else {
+			e = errno;
+		}
 		if (is_exception(e)) {
 			snprintf(d->why, sizeof(d->why), "%s %s 0x%04X: exception %02X (%s)", verb, what, addr,
 				 e - MODBUS_ENOBASE, modbus_strerror(e));
@@ -155,7 +167,8 @@ static int xfer(struct mb_drive *d, xfer_fn op, const char *verb, int addr, int 
 		} else {
 			/* a late or damaged answer must not be taken for the next
 			 * one; on TCP the stream itself may be out of step */
-			(void)modbus_flush(d->ctx);
+			if (d->ctx)
+				(void)modbus_flush(d->ctx);
 			if (strcmp(d->cfg->modbus.transport, "tcp") == 0 && e != ETIMEDOUT)
 				link_close(d);
 		}
@@ -213,7 +226,8 @@ static void alarm_fault(struct mb_drive *d, uint32_t code)
 		set_fault(d, "drive alarm 0x%02X", code);
 }
 
-static struct tt *mb_create(const struct tm_config *cfg, struct sim_rig *rig, char *err, size_t errlen)
+static struct tt *create(const struct tm_config *cfg, struct sim_rig *rig, const struct mb_fake_bus *fake,
+			 char *err, size_t errlen)
 {
 	const struct mb_profile *prof = mb_profile_find(cfg->modbus.profile);
 	struct mb_drive *d = NULL;
@@ -245,6 +259,12 @@ static struct tt *mb_create(const struct tm_config *cfg, struct sim_rig *rig, ch
 	d->rig = rig;
 	d->state = TT_IDLE;
 	d->steps_per_deg = cfg->modbus.steps_per_rev * cfg->modbus.gear_ratio / 360.0;
+	if (fake) {
+		d->fake = fake;
+		snprintf(d->where, sizeof(d->where), "slave %d on a stand-in bus", cfg->modbus.slave);
+		d->connected = true;
+		return &d->base;
+	}
 	if (strcmp(cfg->modbus.transport, "tcp") == 0) {
 		char port[8];
 		snprintf(port, sizeof(port), "%d", cfg->modbus.port);
@@ -286,6 +306,19 @@ fail:
 	free(d);
 	errno = e;
 	return NULL;
+}
+
+static struct tt *mb_create(const struct tm_config *cfg, struct sim_rig *rig, char *err, size_t errlen)
+{
+	return create(cfg, rig, NULL, err, errlen);
+}
+
+struct tt *mb_create_on(const struct tm_config *cfg, const struct mb_fake_bus *bus, char *err, size_t errlen)
+{
+	struct tt *t = create(cfg, NULL, bus, err, errlen);
+	if (t)
+		t->ops = &tt_modbus_ops;
+	return t;
 }
 
 static int command_failed(struct mb_drive *d, const char *what, int rc)
@@ -436,7 +469,8 @@ static void mb_destroy(struct tt *t)
 {
 	struct mb_drive *d = container_of(t, struct mb_drive, base);
 	link_close(d);
-	modbus_free(d->ctx);
+	if (d->ctx)
+		modbus_free(d->ctx);
 	free(d);
 }
 

@@ -68,4 +68,17 @@ void mb_why(struct mb_drive *d, const char *fmt, ...) __attribute__((format(prin
 void mb_put32(const struct mb_drive *d, uint16_t *w, uint32_t v);
 uint32_t mb_get32(const struct mb_drive *d, const uint16_t *w);
 
+/* A stand-in for libmodbus, for the fuzzer: every read is answered and
+ * every write taken by these, which return 0 or the errno value libmodbus
+ * would set (ETIMEDOUT, EMBXILADD, EMBBADCRC, ECONNRESET, ...). */
+struct mb_fake_bus {
+	int (*read)(void *ud, int addr, int n, uint16_t *out);
+	int (*write)(void *ud, int addr, int n, const uint16_t *v);
+	void *ud;
+};
+
+/* tt_create for [turntable] backend = modbus, over bus instead of the
+ * configured link. NULL with errno set and a sentence in err. */
+struct tt *mb_create_on(const struct tm_config *cfg, const struct mb_fake_bus *bus, char *err, size_t errlen);
+
 #endif
