@@ -321,9 +321,10 @@ struct tt *mb_create_on(const struct tm_config *cfg, const struct mb_fake_bus *b
 	return t;
 }
 
-static int command_failed(struct mb_drive *d, const char *what, int rc)
+/* The fault says which transaction failed; the caller says which command. */
+static int command_failed(struct mb_drive *d, int rc)
 {
-	set_fault(d, "%s: %s", what, d->why);
+	set_fault(d, "%s", d->why);
 	return rc;
 }
 
@@ -334,12 +335,12 @@ static int mb_home(struct tt *t)
 	int rc;
 	/* homing is the way out of a fault: the drive's alarm is reset first */
 	if ((rc = d->prof->read_status(d, &st)) < 0)
-		return command_failed(d, "home", rc);
+		return command_failed(d, rc);
 	if (st.alarm || d->state == TT_FAULT) {
 		if ((rc = d->prof->reset_alarm(d)) < 0)
-			return command_failed(d, "alarm reset", rc);
+			return command_failed(d, rc);
 		if ((rc = d->prof->read_status(d, &st)) < 0)
-			return command_failed(d, "home", rc);
+			return command_failed(d, rc);
 		if (st.alarm) {
 			uint32_t code = st.alarm_code;
 			if (!st.have_code)
@@ -350,7 +351,7 @@ static int mb_home(struct tt *t)
 	}
 	d->fault[0] = '\0';
 	if ((rc = d->prof->home(d)) < 0)
-		return command_failed(d, "home", rc);
+		return command_failed(d, rc);
 	d->state = TT_HOMING;
 	d->homed = false;
 	d->seen_motion = false;
@@ -379,11 +380,8 @@ static int mb_move_to(struct tt *t, double deg)
 	accel = accel < 1 ? 1 : accel > 4e9 ? 4e9 : accel;
 	int32_t target = (int32_t)lround(steps);
 	int rc = d->prof->move(d, target, (uint32_t)lround(speed), (uint32_t)lround(accel));
-	if (rc < 0) {
-		char what[48];
-		snprintf(what, sizeof(what), "move to %.2f°", deg);
-		return command_failed(d, what, rc);
-	}
+	if (rc < 0)
+		return command_failed(d, rc);
 	d->state = TT_MOVING;
 	d->seen_motion = false;
 	d->target_steps = target;
@@ -402,7 +400,7 @@ static int mb_stop(struct tt *t)
 	if (d->state == TT_MOVING || d->state == TT_HOMING)
 		d->state = TT_IDLE;
 	if (rc < 0 && d->state != TT_FAULT)
-		set_fault(d, "stop: %s", d->why);
+		set_fault(d, "%s", d->why);
 	return rc;
 }
 

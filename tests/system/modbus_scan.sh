@@ -85,3 +85,15 @@ grep -q "turntable modbus: drive alarm 0x30: overload" "$T/daemon-alarm.log" || 
 grep -q '"complete": false' "$dir/scan.json" || fail "the failed scan is not marked incomplete"
 [ -s "$dir/frames/0000_depth.png" ] || fail "the frame taken before the alarm was lost"
 ok "drive alarm mid-scan: '$(grep -o 'drive alarm 0x30: overload' "$T/daemon-alarm.log" | head -1)', scan kept and marked incomplete"
+
+# --- a drive that answers nothing -----------------------------------------
+ctl alarm 0 now >/dev/null   # (a reset drive for the next scan)
+ctl silent on >/dev/null
+start=$(date +%s%N)
+if "$DAEMON" --config "$T/alarm.conf" --scan-once >/dev/null 2>"$T/daemon-silent.log"; then
+  fail "a scan started on a silent drive"
+fi
+took_ms=$(( ($(date +%s%N) - start) / 1000000 ))
+grep -q "turntable modbus: home: read status 0x007E: no answer (3 tries)" "$T/daemon-silent.log" ||
+  { cat "$T/daemon-silent.log"; fail "the silent drive is not named in the log"; }
+ok "silent drive: '$(grep -o 'home: read status.*' "$T/daemon-silent.log" | head -1)' (daemon exited after $took_ms ms)"
