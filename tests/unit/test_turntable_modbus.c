@@ -578,6 +578,23 @@ static void test_bad_config(void **s)
 	assert_non_null(strstr(err, "127.0.0.1:1: Connection refused"));
 }
 
+/* the example for an AZ on RS-485 loads and says what its comments say */
+static void test_example_config(void **s)
+{
+	char err[512];
+	struct tm_config c;
+	cfg_defaults(&c);
+	if (cfg_load(&c, "conf/examples/oriental-az-rs485.conf", err, sizeof(err), NULL) != 0)
+		fail_msg("%s", err);
+	assert_string_equal(c.turntable.backend, "modbus");
+	assert_string_equal(c.modbus.profile, "oriental-az");
+	assert_string_equal(c.modbus.transport, "rtu");
+	assert_string_equal(c.modbus.parity, "even");
+	assert_string_equal(c.modbus.serial_mode, "rs485");
+	assert_int_equal(c.modbus.baud, 115200);
+	assert_int_equal((c.modbus.retries + 1) * 2 * c.modbus.response_timeout_ms, 600);
+}
+
 int main(void)
 {
 	signal(SIGPIPE, SIG_IGN);
@@ -586,6 +603,7 @@ int main(void)
 		cmocka_set_test_filter(getenv("TM_TEST_FILTER"));
 	const struct CMUnitTest tests[] = {
 		cmocka_unit_test_teardown(test_bad_config, kill_children),
+		cmocka_unit_test(test_example_config),
 		cmocka_unit_test_teardown(test_az_tcp, kill_children),
 		cmocka_unit_test_teardown(test_az_rtu, kill_children),
 		cmocka_unit_test_teardown(test_cia402_tcp, kill_children),
