@@ -1,7 +1,8 @@
 /* turntable.h - the motorised table the camera turns on.
  *
  * Commands start motion and return at once; tt_poll() reports progress and
- * never blocks longer than one bus transaction. Backends: sim, gpio, modbus
+ * never blocks for long: at most a few bus transactions, each bounded by its
+ * timeout (modbus.c holds the sum within 2 s). Backends: sim, gpio, modbus
  * ([turntable] backend). */
 #ifndef TOFMOSAIC_TURNTABLE_H
 #define TOFMOSAIC_TURNTABLE_H

@@ -196,7 +196,7 @@ const struct cfg_key cfg_keys[] = {
 	K_INT(modbus, port, "502", 1, 65535, RESTART, "TCP: port"),
 	K_INT(modbus, slave, "1", 1, 247, RESTART, "Slave (unit) id of the drive"),
 	K_INT(modbus, response_timeout_ms, "100", 10, 1000, RESTART,
-	      "Wait this long for each answer [ms]; (retries + 1) x 2 x this must stay within 2000"),
+	      "Wait this long for each answer [ms]; (retries + 1) x 3 x this must stay within 2000"),
 	K_INT(modbus, retries, "2", 0, 5, RESTART,
 	      "Tries after the first of one transaction before the table faults (exception answers are not retried)"),
 	K_INT(modbus, steps_per_rev, "10000", 1, 10000000, RESTART,

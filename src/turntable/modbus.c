@@ -2,10 +2,10 @@
  * register map a named profile (modbus_profiles.c).
  *
  * Timing. Every transaction waits at most [modbus] response_timeout_ms for
- * its answer and is tried retries + 1 times; a poll is one status read and
- * one position read, so no call blocks longer than
- * (retries + 1) x 2 x the timeout, which create holds within 2 s (far below
- * half of any sensible watchdog period). A command (home, move, stop) is a
+ * its answer and is tried retries + 1 times; a poll is one status read, one
+ * position read and, when the drive reports an alarm, one read of its code,
+ * so no poll blocks longer than (retries + 1) x 3 x the timeout, which
+ * create holds within 2 s (far below half of any sensible watchdog period). A command (home, move, stop) is a
  * few writes and returns without waiting for the motion.
  *
  * Faults. A transaction that fails every try, an exception answer (not
@@ -237,10 +237,10 @@ static struct tt *create(const struct tm_config *cfg, struct sim_rig *rig, const
 		e = EINVAL;
 		goto fail;
 	}
-	long worst = (long)(cfg->modbus.retries + 1) * 2 * cfg->modbus.response_timeout_ms;
+	long worst = (long)(cfg->modbus.retries + 1) * 3 * cfg->modbus.response_timeout_ms;
 	if (worst > MAX_BLOCKING_MS) {
 		snprintf(err, errlen,
-			 "turntable modbus: (retries + 1) x 2 x response_timeout_ms = %ld ms, more than the %d ms a poll may block",
+			 "turntable modbus: (retries + 1) x 3 x response_timeout_ms = %ld ms, more than the %d ms a poll may block",
 			 worst, MAX_BLOCKING_MS);
 		e = EINVAL;
 		goto fail;

@@ -434,9 +434,9 @@ static void run_silent(bool rtu)
 	assert_int_equal(st.state, TT_FAULT);
 	if (!strstr(st.fault, "no answer (3 tries)"))
 		fail_msg("fault: %s", st.fault);
-	/* three tries of 50 ms, no more than the bound of a poll */
+	/* three tries of 50 ms, within the bound of a poll */
 	assert_true(took_ms >= 3 * 50 - 5);
-	assert_true(took_ms <= 3 * 2 * 50 + 100);
+	assert_true(took_ms <= 3 * 3 * 50 + 100);
 	print_message("silent drive: fault after %.0f ms: %s\n", took_ms, st.fault);
 	/* a command to a silent drive fails as boundedly */
 	t0 = clock_mono_us();
@@ -567,7 +567,7 @@ static void test_bad_config(void **s)
 	cfg.modbus.retries = 5;
 	cfg.modbus.response_timeout_ms = 500;
 	assert_null(tt_create(&cfg, NULL, err, sizeof(err)));
-	assert_non_null(strstr(err, "6000 ms, more than the 2000 ms"));
+	assert_non_null(strstr(err, "9000 ms, more than the 2000 ms"));
 
 	/* nothing listens on port 1 of loopback */
 	cfg.modbus.retries = 2;
@@ -592,7 +592,7 @@ static void test_example_config(void **s)
 	assert_string_equal(c.modbus.parity, "even");
 	assert_string_equal(c.modbus.serial_mode, "rs485");
 	assert_int_equal(c.modbus.baud, 115200);
-	assert_int_equal((c.modbus.retries + 1) * 2 * c.modbus.response_timeout_ms, 600);
+	assert_int_equal((c.modbus.retries + 1) * 3 * c.modbus.response_timeout_ms, 900);
 }
 
 int main(void)
