@@ -453,11 +453,11 @@ static void test_silent_tcp(void **s) { run_silent(false); }
 static void test_silent_rtu(void **s) { run_silent(true); }
 
 /* exception answers are the drive's decision: a clear fault, no retries */
-static void test_exceptions(void **s)
+static void run_exceptions(bool rtu)
 {
 	struct peer p;
 	char ans[64];
-	start_peer(&p, "oriental-az", false, "");
+	start_peer(&p, "oriental-az", rtu, "");
 	config_for(&p);
 	struct tt *t = open_tt();
 	home_ok(t);
@@ -480,12 +480,20 @@ static void test_exceptions(void **s)
 	ctl(&p, ans, sizeof(ans), "exception off");
 	tt_destroy(t);
 	stop_peer(&p);
+}
 
-	/* a register the drive does not have: its own exception 02 */
+static void test_exceptions_tcp(void **s) { run_exceptions(false); }
+static void test_exceptions_rtu(void **s) { run_exceptions(true); }
+
+/* a register the drive does not have: its own exception 02 */
+static void test_unknown_register(void **s)
+{
+	struct peer p;
+	struct tt_status st;
 	start_peer(&p, "generic", false, emu_args("generic"));
 	config_for(&p);
 	cfg.modbus.generic_status_reg = 0x200;
-	t = open_tt();
+	struct tt *t = open_tt();
 	assert_int_equal(tt_poll(t, &st), 0);
 	assert_int_equal(st.state, TT_FAULT);
 	if (!strstr(st.fault, "read status 0x0200: exception 02 (Illegal data address)"))
@@ -616,7 +624,9 @@ int main(void)
 		cmocka_unit_test_teardown(test_alarm_generic, kill_children),
 		cmocka_unit_test_teardown(test_silent_tcp, kill_children),
 		cmocka_unit_test_teardown(test_silent_rtu, kill_children),
-		cmocka_unit_test_teardown(test_exceptions, kill_children),
+		cmocka_unit_test_teardown(test_exceptions_tcp, kill_children),
+		cmocka_unit_test_teardown(test_exceptions_rtu, kill_children),
+		cmocka_unit_test_teardown(test_unknown_register, kill_children),
 		cmocka_unit_test_teardown(test_corrupt_rtu, kill_children),
 		cmocka_unit_test_teardown(test_corrupt_tcp, kill_children),
 		cmocka_unit_test_teardown(test_reconnect, kill_children),
