@@ -369,6 +369,18 @@ static void run_motion(const char *profile, bool rtu)
 	assert_int_equal(tt_poll(t, &st), 0);
 	assert_near(st.position_deg, stopped * 360.0 / 10000, 0.05);
 	move_ok(t, &p, 10);
+
+	/* what a poll costs at rest (a status and a position read) */
+	int64_t t0 = clock_mono_us(), worst = 0;
+	for (int i = 0; i < 100; i++) {
+		int64_t a = clock_mono_us();
+		assert_int_equal(tt_poll(t, &st), 0);
+		assert_int_equal(st.state, TT_IN_POSITION);
+		if (clock_mono_us() - a > worst)
+			worst = clock_mono_us() - a;
+	}
+	print_message("%s over %s: 100 polls, %.2f ms mean, %.2f ms worst\n", profile, rtu ? "RTU (pty)" : "TCP",
+		      (double)(clock_mono_us() - t0) / 100e3, (double)worst / 1e3);
 	tt_destroy(t);
 	stop_peer(&p);
 }
@@ -379,6 +391,23 @@ static void test_cia402_tcp(void **s) { run_motion("cia402", false); }
 static void test_cia402_rtu(void **s) { run_motion("cia402", true); }
 static void test_generic_tcp(void **s) { run_motion("generic", false); }
 static void test_generic_rtu(void **s) { run_motion("generic", true); }
+
+/* RTU to a slave id nobody has: silence, as on a real bus */
+static void test_wrong_slave(void **s)
+{
+	struct peer p;
+	struct tt_status st;
+	start_peer(&p, "oriental-az", true, "");
+	config_for(&p);
+	cfg.modbus.slave = 2;
+	struct tt *t = open_tt();
+	assert_int_equal(tt_poll(t, &st), 0);
+	assert_int_equal(st.state, TT_FAULT);
+	if (!strstr(st.fault, "read status 0x007E: no answer (3 tries)"))
+		fail_msg("fault: %s", st.fault);
+	tt_destroy(t);
+	stop_peer(&p);
+}
 
 /* an alarm in the middle of a move: TT_FAULT naming it; home resets it */
 static void run_alarm(const char *profile, bool rtu, const char *code, const char *expect)
@@ -624,6 +653,7 @@ int main(void)
 		cmocka_unit_test_teardown(test_alarm_generic, kill_children),
 		cmocka_unit_test_teardown(test_silent_tcp, kill_children),
 		cmocka_unit_test_teardown(test_silent_rtu, kill_children),
+		cmocka_unit_test_teardown(test_wrong_slave, kill_children),
 		cmocka_unit_test_teardown(test_exceptions_tcp, kill_children),
 		cmocka_unit_test_teardown(test_exceptions_rtu, kill_children),
 		cmocka_unit_test_teardown(test_unknown_register, kill_children),
