@@ -109,8 +109,17 @@ static const char *fix_for(const char *part, int err, const struct tm_config *cf
 		return "the device is in use: stop tofmosaicd (systemctl stop tofmosaicd) and retry";
 	case EINVAL:
 		return "the config does not suit this device: check the values the message names";
+	case ECONNREFUSED:
+	case EHOSTUNREACH:
+	case ENETUNREACH:
+		return "nothing answers at that address: check [modbus] host and port, the drive's network "
+		       "settings and that its Modbus TCP server is enabled";
+	case EIO:
+	case EPROTO:
+		return "the device answered wrongly: check for a second master on the bus, cabling and "
+		       "termination, and the device's own alarm or log";
 	default:
-		return NULL;
+		return "see the message above; tofmosaicd logs the same part's errors (journalctl -u tofmosaicd)";
 	}
 }
 

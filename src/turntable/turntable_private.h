@@ -39,5 +39,6 @@ int tt_gpio_timing(struct tt *t, struct tt_gpio_timing *out);
 /* The plan: when step s (1..n) of an n-step trapezoid from rest to rest
  * at vmax [steps/s] and a [steps/s^2] is due [s after the start]. */
 double tt_gpio_profile_time(int64_t n, double vmax, double a, double s);
+extern const struct tt_ops tt_modbus_ops;
 
 #endif

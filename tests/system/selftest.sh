@@ -18,11 +18,8 @@ grep -q '^PASS  turntable .*not moved' "$T/out" && ! grep -q '^PASS  camera' "$T
 ok "--only and --no-motion"
 
 # a part that cannot work: the backend's reason, a fix, exit 1, the other parts still checked
-rc=0; "$CLI" selftest --config "$T/box.conf" --set turntable.backend=modbus --set modbus.host=127.0.0.1 \
-  --set modbus.port=1 >"$T/out" 2>&1 || rc=$?
-if grep -q 'unknown section' "$T/out"; then  # a build without the modbus keys: use any failing part
-  rc=0; "$CLI" selftest --config "$T/box.conf" --set turntable.backend=gpio >"$T/out" 2>&1 || rc=$?
-fi
+rc=0; "$CLI" selftest --config "$T/box.conf" --set turntable.backend=modbus --set modbus.transport=tcp \
+  --set modbus.host=127.0.0.1 --set modbus.port=1 >"$T/out" 2>&1 || rc=$?
 [ $rc = 1 ] || fail "a failing part exits $rc: $(cat "$T/out")"
 grep -q '^FAIL  turntable ' "$T/out" && grep -q '^ *fix: ' "$T/out" || fail "no FAIL line with a fix: $(cat "$T/out")"
 grep -q '^PASS  camera ' "$T/out" || fail "the camera was not checked after the turntable failed"
