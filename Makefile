@@ -157,7 +157,19 @@ $(TOOL_BINS): $(O)/testtools/%: $(O)/tests/tools/%.o $(LIB)
 	$(Q)mkdir -p $(@D)
 	$(Q)$(CXX) $(ALL_LDFLAGS) -o $@ $^ $(LDLIBS_ALL)
 
-tests: all $(UNIT_BINS) $(TOOL_BINS) replay-build
+# The libmesasr stand-in (tests/standin): what the sr4k backend dlopens in
+# the tests, and a second build that lacks SR_CoordTrfFlt (a missing symbol).
+STANDIN_LIBS := $(O)/tests/libmesasr.so $(O)/tests/libmesasr_nocoord.so
+$(O)/tests/libmesasr.so: tests/standin/libmesasr_standin.c
+	$(quiet) CCLD $@
+	$(Q)mkdir -p $(@D)
+	$(Q)$(CC) -std=gnu11 $(OPT) -Wall -Wextra -Wno-unused-parameter $(SAN_FLAGS) -fPIC -shared -o $@ $< -lm
+$(O)/tests/libmesasr_nocoord.so: tests/standin/libmesasr_standin.c
+	$(quiet) CCLD $@
+	$(Q)mkdir -p $(@D)
+	$(Q)$(CC) -std=gnu11 $(OPT) -Wall -Wextra -Wno-unused-parameter $(SAN_FLAGS) -DSTANDIN_WITHOUT_COORDTRF -fPIC -shared -o $@ $< -lm
+
+tests: all $(UNIT_BINS) $(TOOL_BINS) $(STANDIN_LIBS) replay-build
 
 # Each fuzz target also builds as a plain program that replays its corpus
 # once: that is what `make check` runs under ASan/UBSan.

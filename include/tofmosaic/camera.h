@@ -20,6 +20,7 @@ struct cam_info {
 	char device[128];        /* what the backend opened, for status and logs */
 	struct tm_intrinsics intr;
 	double frame_period_s;   /* the camera's own frame period */
+	char note[128];          /* where the lens model came from, or "" */
 };
 
 /* Creates the backend named by cfg->camera.backend. rig carries the simulated

@@ -65,6 +65,29 @@ struct tm_config {
 		double angle_noise_deg;   /* sigma of where a move really stops */
 		double home_offset_deg;   /* where the table sits at power-on, before homing */
 	} sim_turntable;
+	struct {
+		char library[CFG_STR_MAX]; /* libmesasr to dlopen (a name for the loader, or a path) */
+		char interface[8];        /* usb | eth */
+		char serial[16];          /* USB: serial number to open (decimal or 0x hex), 0 = the first camera */
+		char address[64];         /* ETH: the camera's IPv4 address */
+		int timeout_ms;           /* SR_SetTimeout: bound of every call that talks to the camera */
+		int integration_time;     /* SR_SetIntegrationTime code: 0.3 ms + N x 0.1 ms */
+		bool auto_exposure;
+		int ae_min, ae_max, ae_percent, ae_desired; /* SR_SetAutoExposure's four parameters */
+		int amplitude_threshold;  /* SR_SetAmplitudeThreshold: distance 0 below it */
+		bool fix_pattern, denoise_anf, median; /* acquire mode flags */
+		double reopen_s;          /* while there is no camera, try to open it this often */
+	} sr4k;
+	struct {
+		char presence[8];         /* auto | hotplug | poll | off */
+		char vendor[8], product[8]; /* the camera's USB ids, 0x hex or decimal */
+		double poll_s;            /* bus scan period when polling */
+	} usb;
+	struct {
+		char scan_dir[CFG_STR_MAX]; /* the scan directory whose frames are served */
+		double rate_hz;           /* frames per second, as if live */
+		bool loop;                /* start over after the last frame (else the camera is gone) */
+	} replay;
 };
 
 enum cfg_type { CFG_BOOL, CFG_INT, CFG_UINT, CFG_DOUBLE, CFG_STRING, CFG_ENUM };

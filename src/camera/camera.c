@@ -13,8 +13,8 @@ static const struct {
 	const char *missing;
 } backends[] = {
 	{ "sim", &cam_sim_ops, NULL },
-	{ "sr4k", NULL, "the SR4000 backend (libmesasr) is not part of this build yet" },
-	{ "replay", NULL, "the replay backend is not part of this build yet" },
+	{ "sr4k", &cam_sr4k_ops, NULL },
+	{ "replay", &cam_replay_ops, NULL },
 };
 
 const char *const *cam_backend_names(void)

@@ -28,5 +28,7 @@ struct cam {
 };
 
 extern const struct cam_ops cam_sim_ops;
+extern const struct cam_ops cam_sr4k_ops;
+extern const struct cam_ops cam_replay_ops;
 
 #endif

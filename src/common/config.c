@@ -66,6 +66,8 @@ static const char *const compressions[] = { "none", "zlib", NULL };
 static const char *const cam_backends[] = { "sim", "sr4k", "replay", NULL };
 static const char *const scenes[] = { "room", "lowtex", "wall", NULL };
 static const char *const tt_backends[] = { "sim", "gpio", "modbus", NULL };
+static const char *const sr4k_interfaces[] = { "usb", "eth", NULL };
+static const char *const usb_presences[] = { "auto", "hotplug", "poll", "off", NULL };
 
 static const char *check_url(const char *v)
 {
@@ -90,6 +92,40 @@ static const char *check_channel_prefix(const char *v)
 static const char *check_not_empty(const char *v)
 {
 	return *v ? NULL : "must not be empty";
+}
+
+/* A number as a label prints it: decimal, or hex with 0x (USB ids and
+ * MESA serial numbers are written in hex). */
+static const char *check_number(const char *v, unsigned long max)
+{
+	const char *p = v;
+	int base = 10;
+	if (p[0] == '0' && (p[1] == 'x' || p[1] == 'X')) {
+		p += 2;
+		base = 16;
+	}
+	if (!*p || strlen(p) > 8)
+		return "expected a decimal number or 0x and hex digits";
+	for (const char *q = p; *q; q++)
+		if (base == 16 ? !isxdigit((unsigned char)*q) : !isdigit((unsigned char)*q))
+			return "expected a decimal number or 0x and hex digits";
+	unsigned long x = strtoul(p, NULL, base);
+	if (x > max)
+		return max == 0xffff ? "out of range: at most 0xffff" : "out of range: at most 0xffffffff";
+	return NULL;
+}
+
+static const char *check_serial(const char *v)
+{
+	return check_number(v, 0xffffffffUL);
+}
+
+static const char *check_usb_id(const char *v)
+{
+	const char *why = check_number(v, 0xffff);
+	if (!why && strtoul(v, NULL, 0) == 0)
+		why = "must not be 0";
+	return why;
 }
 
 const struct cfg_key cfg_keys[] = {
@@ -174,6 +210,45 @@ const struct cfg_key cfg_keys[] = {
 	      "Sigma of where a move really stops [deg]"),
 	K_DBL(sim_turntable, home_offset_deg, "37", -360, 360, RESTART,
 	      "Table angle at power-on, before homing [deg]"),
+
+	/* [sr4k]: the real camera through MESA's libmesasr (src/camera/sr4k.c) */
+	K_STR(sr4k, library, "libmesasr.so", RESTART,
+	      "MESA's libmesasr, opened at run time (a name the loader finds, or a path)", check_not_empty),
+	K_ENUM(sr4k, interface, "usb", sr4k_interfaces, RESTART, "How the camera is connected"),
+	K_STR(sr4k, serial, "0", RESTART,
+	      "USB: serial number of the camera to open (as on its label, e.g. 0x4000002f), 0 = the first",
+	      check_serial),
+	K_STR(sr4k, address, "", RESTART, "Ethernet: the camera's IPv4 address", NULL),
+	K_INT(sr4k, timeout_ms, "1000", 50, 60000, RESTART,
+	      "Bound of every exchange with the camera (SR_SetTimeout) [ms]"),
+	K_INT(sr4k, integration_time, "30", 0, 255, RESTART,
+	      "Integration time code N: 0.3 ms + N x 0.1 ms (unused with auto_exposure)"),
+	K_BOOL(sr4k, auto_exposure, "false", RESTART, "Let the camera choose the integration time"),
+	K_INT(sr4k, ae_min, "1", 0, 254, RESTART, "Auto-exposure: shortest integration time code"),
+	K_INT(sr4k, ae_max, "150", 1, 255, RESTART, "Auto-exposure: longest integration time code"),
+	K_INT(sr4k, ae_percent, "5", 0, 100, RESTART,
+	      "Auto-exposure: percentage of pixels above the histogram position it steers [%]"),
+	K_INT(sr4k, ae_desired, "70", 0, 255, RESTART, "Auto-exposure: where that position should sit [0..255]"),
+	K_INT(sr4k, amplitude_threshold, "0", 0, 32767, RESTART,
+	      "Pixels of lower amplitude read distance 0 (no data) [counts]"),
+	K_BOOL(sr4k, fix_pattern, "true", RESTART, "Fixed-pattern noise correction (AM_COR_FIX_PTRN)"),
+	K_BOOL(sr4k, denoise_anf, "false", RESTART, "The camera's 5x5 adaptive neighbourhood filter (AM_DENOISE_ANF)"),
+	K_BOOL(sr4k, median, "false", RESTART, "The camera's 3x3 median filter (AM_MEDIAN)"),
+	K_DBL(sr4k, reopen_s, "2", 0.1, 3600, RESTART,
+	      "While there is no camera, try to open it this often [s]"),
+
+	/* [usb]: the camera's arrival and departure on the bus (src/camera/usb_presence.c) */
+	K_ENUM(usb, presence, "auto", usb_presences, RESTART,
+	       "Watch the camera on USB: hotplug, poll, auto (hotplug where libusb has it), off"),
+	K_STR(usb, vendor, "0x1ad2", RESTART, "USB vendor id of the camera (MESA Imaging)", check_usb_id),
+	K_STR(usb, product, "0x0075", RESTART, "USB product id of the camera (SR4000)", check_usb_id),
+	K_DBL(usb, poll_s, "1", 0.1, 60, RESTART, "Period of the bus scan when polling [s]"),
+
+	/* [replay]: frames of a recorded scan served as if live (src/camera/replay.c) */
+	K_STR(replay, scan_dir, "", RESTART, "Scan directory whose frames the replay camera serves", NULL),
+	K_DBL(replay, rate_hz, "10", 0.1, 100, RESTART, "Frames per second the replay camera delivers [1/s]"),
+	K_BOOL(replay, loop, "true", RESTART,
+	       "Start again after the last frame (false: the camera is gone after it)"),
 
 	{ 0 }
 };
