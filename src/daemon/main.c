@@ -14,6 +14,7 @@
 #include <systemd/sd-daemon.h>
 #include <systemd/sd-event.h>
 
+#include "daemon/presence.h"
 #include "daemon/scan.h"
 #include "tofmosaic/bus.h"
 #include "tofmosaic/calib.h"
@@ -34,7 +35,7 @@ struct daemon {
 	int exit_code;
 	sd_event *ev;
 	struct sim_rig *rig;
-	struct cam *cam;
+	struct presence *camera;      /* opens the camera, and again when it returns */
 	struct tt *tt;
 	struct bus *bus;
 	struct scan_ctl *scan;
@@ -56,6 +57,7 @@ static void usage(FILE *out)
 		"                         (what conf/tofmosaic.conf holds) and exit\n"
 		"      --scan-once        run one scan, print its directory on stdout, exit\n"
 		"                         (0 if the scan is complete, 1 if not)\n"
+		"SIGUSR1 starts a scan as configured; SIGHUP reloads the config.\n"
 		"  -h, --help             this text\n"
 		"  -V, --version          the version\n");
 }
@@ -120,6 +122,16 @@ static int on_stop_signal(sd_event_source *s, const struct signalfd_siginfo *si,
 	return 0;
 }
 
+/* An operator's (or a test's) start: the scan as configured. */
+static int on_usr1(sd_event_source *s, const struct signalfd_siginfo *si, void *ud)
+{
+	struct daemon *d = ud;
+	char why[512];
+	if (scanctl_start(d->scan, NULL, why, sizeof(why)) < 0)
+		log_warn("SIGUSR1: scan not started: %s", why);
+	return 0;
+}
+
 static void warn_restart(const char *section, const char *name, void *ud)
 {
 	log_warn("config: [%s] %s changes only on restart, ignoring", section, name);
@@ -180,6 +192,7 @@ static int setup(struct daemon *d)
 	sigaddset(&mask, SIGTERM);
 	sigaddset(&mask, SIGINT);
 	sigaddset(&mask, SIGHUP);
+	sigaddset(&mask, SIGUSR1);
 	sigprocmask(SIG_BLOCK, &mask, NULL);
 	if ((rc = sd_event_default(&d->ev)) < 0) {
 		log_err("event loop: %s", strerror(-rc));
@@ -188,6 +201,7 @@ static int setup(struct daemon *d)
 	(void)sd_event_add_signal(d->ev, NULL, SIGTERM, on_stop_signal, d);
 	(void)sd_event_add_signal(d->ev, NULL, SIGINT, on_stop_signal, d);
 	(void)sd_event_add_signal(d->ev, NULL, SIGHUP, on_hup, d);
+	(void)sd_event_add_signal(d->ev, NULL, SIGUSR1, on_usr1, d);
 
 	if ((rc = load_calibration(d)) < 0)
 		return rc;
@@ -195,12 +209,15 @@ static int setup(struct daemon *d)
 		log_err("sim: %s", strerror(errno));
 		return -errno;
 	}
-	if (!(d->cam = cam_create(&d->cfg, d->rig, err, sizeof(err)))) {
+	bool absent = false;
+	if (!(d->camera = presence_new(d->ev, &d->cfg, d->rig, err, sizeof(err), &absent))) {
 		log_err("%s", err);
 		return -errno;
 	}
-	const struct cam_info *ci = cam_get_info(d->cam);
-	log_info("camera %s: %s %s on %s", ci->backend, ci->model, ci->serial, ci->device);
+	if (absent && d->scan_once) {
+		log_err("--scan-once: no camera: %s", err);
+		return -ENODEV;
+	}
 	if (!(d->tt = tt_create(&d->cfg, d->rig, err, sizeof(err)))) {
 		log_err("%s", err);
 		return -errno;
@@ -214,12 +231,14 @@ static int setup(struct daemon *d)
 		log_err("lcm: watching its fd: %s", strerror(-rc));
 		return rc;
 	}
-	struct scan_parts parts = { .cfg = &d->cfg, .cam = d->cam, .tt = d->tt, .bus = d->bus,
-				    .register_frames = true, .calib = &d->calib };
+	struct scan_parts parts = { .cfg = &d->cfg, .cam = presence_camera(d->camera), .tt = d->tt,
+				    .bus = d->bus, .register_frames = true, .calib = &d->calib,
+				    .camera_lost = presence_lost_cb, .camera_lost_ud = d->camera };
 	if (!(d->scan = scanctl_new(d->ev, &parts, on_scan_done, d))) {
 		log_err("scan: %s", strerror(errno));
 		return -errno;
 	}
+	presence_attach(d->camera, d->scan);
 	rc = sd_event_add_time_relative(d->ev, &d->status_timer, CLOCK_MONOTONIC,
 					(uint64_t)(d->cfg.lcm.status_period_s * 1e6), 10000, on_status_timer, d);
 	if (rc < 0)
@@ -238,7 +257,7 @@ static void teardown(struct daemon *d)
 		(void)tt_stop(d->tt);
 		tt_destroy(d->tt);
 	}
-	cam_destroy(d->cam);
+	presence_free(d->camera);
 	sim_rig_free(d->rig);
 	sd_event_unref(d->ev);
 }

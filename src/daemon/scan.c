@@ -49,6 +49,7 @@ struct scan_ctl {
 	uint32_t *acc_depth, *acc_amp;
 	uint16_t *acc_n;
 	char last_error[600];
+	char no_camera[300];     /* why there is no camera (p.cam NULL) */
 	double angle_deg;
 	struct worker *worker;
 	struct vis_params vis;
@@ -61,7 +62,7 @@ struct scan_ctl {
 const char *scan_state_name(enum scan_state s)
 {
 	static const char *const names[] = { "idle", "homing", "moving", "settling",
-					     "capturing", "finishing", "error" };
+					     "capturing", "finishing", "error", "starting", "no camera" };
 	return (unsigned)s < sizeof(names) / sizeof(names[0]) ? names[s] : "?";
 }
 
@@ -205,7 +206,10 @@ static void capture(struct scan_ctl *c)
 	if (rc < 0) {
 		if (slot)
 			worker_release(c->worker, slot);
-		fail(c, "camera %s: grab at stop %d: %s", cam_get_info(c->p.cam)->backend, c->next, strerror(-rc));
+		fail(c, "camera %s: grab at stop %d: %s", cam_get_info(c->p.cam)->backend, c->next,
+		     rc == -ENODEV ? "the camera is gone" : strerror(-rc));
+		if (rc == -ENODEV && c->p.camera_lost)
+			c->p.camera_lost(c->p.camera_lost_ud);
 		return;
 	}
 	struct tm_frame *f = c->frame;
@@ -378,7 +382,11 @@ struct scan_ctl *scanctl_new(sd_event *ev, const struct scan_parts *parts, scan_
 	c->p = *parts;
 	c->done = done;
 	c->done_ud = ud;
-	const struct tm_intrinsics *in = &cam_get_info(parts->cam)->intr;
+	/* without a camera yet, the buffers are an SR4000's (all cameras are) */
+	struct tm_intrinsics sr4k = { .width = TM_SR4K_WIDTH, .height = TM_SR4K_HEIGHT };
+	const struct tm_intrinsics *in = parts->cam ? &cam_get_info(parts->cam)->intr : &sr4k;
+	if (!parts->cam)
+		snprintf(c->no_camera, sizeof(c->no_camera), "no camera yet");
 	size_t npx = (size_t)in->width * (size_t)in->height;
 	/* every buffer of a scan is allocated once, here */
 	c->frame = tm_frame_new(in->width, in->height, true);
@@ -487,6 +495,10 @@ int scanctl_start(struct scan_ctl *c, const struct scan_request *req, char *why,
 		snprintf(why, whylen, "busy: scan %s is %s", c->id, scan_state_name(c->state));
 		return -EBUSY;
 	}
+	if (!c->p.cam) {
+		snprintf(why, whylen, "no camera: %.110s", c->no_camera);
+		return -ENODEV;
+	}
 	const struct tm_config *cfg = c->p.cfg;
 	c->planned = req && req->stops > 0 ? req->stops : cfg->scan.stops;
 	c->step_deg = req && req->step_deg > 0 ? req->step_deg : cfg->scan.step_deg;
@@ -537,8 +549,29 @@ void scanctl_abort(struct scan_ctl *c, const char *reason)
 	close_scan(c, frames_whole);
 }
 
+void scanctl_set_camera(struct scan_ctl *c, struct cam *cam, const char *why_none)
+{
+	if (c->p.cam && cam != c->p.cam)
+		scanctl_abort(c, cam ? "camera replaced" : why_none ? why_none : "camera gone");
+	if (cam) {
+		const struct tm_intrinsics *in = &cam_get_info(cam)->intr;
+		if (in->width != c->frame->width || in->height != c->frame->height) {
+			/* the buffers were sized once; a camera of another size cannot scan */
+			snprintf(c->no_camera, sizeof(c->no_camera), "the camera's %dx%d frames are not %dx%d",
+				 in->width, in->height, c->frame->width, c->frame->height);
+			cam = NULL;
+		}
+	} else {
+		snprintf(c->no_camera, sizeof(c->no_camera), "%s", why_none ? why_none : "camera gone");
+	}
+	c->p.cam = cam;
+	scanctl_publish_status(c);
+}
+
 enum scan_state scanctl_state(const struct scan_ctl *c)
 {
+	if (!c->p.cam && (c->state == SCAN_IDLE || c->state == SCAN_ERROR))
+		return SCAN_NO_CAMERA;
 	return c->state;
 }
 
@@ -546,10 +579,11 @@ void scanctl_publish_status(struct scan_ctl *c)
 {
 	if (!c->p.bus)
 		return;
-	const struct cam_info *ci = cam_get_info(c->p.cam);
+	const struct cam_info *ci = c->p.cam ? cam_get_info(c->p.cam) : NULL;
+	enum scan_state state = scanctl_state(c);
 	struct bus_status st = {
-		.state = (int)c->state,
-		.state_name = scan_state_name(c->state),
+		.state = (int)state,
+		.state_name = scan_state_name(state),
 		.scan_id = c->id,
 		.scan_dir = c->dir,
 		.frames_done = c->next,
@@ -563,8 +597,12 @@ void scanctl_publish_status(struct scan_ctl *c)
 		.frames_dropped = c->frames_dropped,
 		.nparts = 2,
 	};
-	st.parts[0] = (struct bus_part){ .name = "camera", .health = BUS_HEALTH_OK };
-	snprintf(st.parts[0].detail, sizeof(st.parts[0].detail), "%s %s", ci->model, ci->serial);
+	st.parts[0] = (struct bus_part){ .name = "camera", .health = ci ? BUS_HEALTH_OK : BUS_HEALTH_ABSENT };
+	if (ci)
+		snprintf(st.parts[0].detail, sizeof(st.parts[0].detail), "%.31s %.31s on %.60s", ci->model, ci->serial,
+			 ci->device);
+	else
+		snprintf(st.parts[0].detail, sizeof(st.parts[0].detail), "no camera: %.110s", c->no_camera);
 	st.parts[1] = (struct bus_part){ .name = "turntable", .health = BUS_HEALTH_OK };
 	snprintf(st.parts[1].detail, sizeof(st.parts[1].detail), "%s", tt_name(c->p.tt));
 	if (bus_publish_status(c->p.bus, &st) < 0)

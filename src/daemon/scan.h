@@ -24,6 +24,7 @@ enum scan_state {
 	SCAN_CAPTURING = 4,
 	SCAN_FINISHING = 5,
 	SCAN_ERROR = 6,
+	SCAN_NO_CAMERA = 8,  /* idle, but there is no camera to scan with */
 };
 
 struct scan_parts {
@@ -34,6 +35,10 @@ struct scan_parts {
 	bool register_frames; /* run the registration worker during scans */
 	const struct vis_params *vis;        /* registration parameters (NULL: defaults) */
 	const struct vis_turntable *calib;   /* stored turntable calibration, or NULL */
+	/* called (if not NULL) when a grab says the camera is gone (-ENODEV),
+	 * after the scan has been closed */
+	void (*camera_lost)(void *ud);
+	void *camera_lost_ud;
 };
 
 /* A start request; 0 means "as configured". */
@@ -45,13 +50,18 @@ struct scan_request {
 /* Called when a scan ends (finished, failed or aborted), with its directory. */
 typedef void (*scan_done_fn)(struct scan_ctl *ctl, bool complete, const char *dir, void *ud);
 
-/* NULL with errno set. The parts must outlive the controller. */
+/* NULL with errno set. The parts must outlive the controller; parts->cam
+ * may be NULL (no camera yet: see scanctl_set_camera). */
 struct scan_ctl *scanctl_new(sd_event *ev, const struct scan_parts *parts, scan_done_fn done, void *ud);
 void scanctl_free(struct scan_ctl *ctl);
 /* Starts a scan. 0, or -EBUSY / -EINVAL / -errno with the reason in why. */
 int scanctl_start(struct scan_ctl *ctl, const struct scan_request *req, char *why, size_t whylen);
 /* Stops the table first, then closes the scan as incomplete. No-op when idle. */
 void scanctl_abort(struct scan_ctl *ctl, const char *reason);
+/* The camera to scan with from now on, or NULL and why there is none (for
+ * status and refusals). A scan under way is aborted first. The camera must
+ * be an SR4000-sized one and outlive its use here. */
+void scanctl_set_camera(struct scan_ctl *ctl, struct cam *cam, const char *why_none);
 enum scan_state scanctl_state(const struct scan_ctl *ctl);
 const char *scan_state_name(enum scan_state s);
 /* Publishes status_t now (on change and from the periodic timer). */

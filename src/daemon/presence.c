@@ -1,0 +1,286 @@
+/* presence.c - the camera keeper (presence.h).
+ *
+ * Only the SR4000 comes and goes: for sim and replay the keeper opens the
+ * camera once and ignores every event. For the SR4000 two sources say
+ * where the camera is:
+ *
+ *  - the USB bus ([usb] presence, interface usb only): libusb hot-plug,
+ *    its fds watched in this sd-event loop, or a bus scan every
+ *    [usb] poll_s; an arrival opens the camera at once, a departure closes
+ *    it (and with it the scan under way);
+ *  - the camera itself: a grab that says -ENODEV (scan.c reports it through
+ *    scan_parts.camera_lost) closes it too, which is all an Ethernet camera
+ *    or a bus without libusb gives.
+ *
+ * While there is none, a timer tries to open it every [sr4k] reopen_s (when
+ * the bus is watched, only while the device is on it: a camera just plugged
+ * in takes a moment before it answers). Closing goes through
+ * scanctl_set_camera(NULL), which aborts a scan the way every abort goes:
+ * the table stops first and the scan directory is closed incomplete. */
+#include <errno.h>
+#include <poll.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/epoll.h>
+
+#include "daemon/presence.h"
+#include "daemon/scan.h"
+#include "tofmosaic/camera.h"
+#include "tofmosaic/config.h"
+#include "tofmosaic/log.h"
+#include "tofmosaic/usb_presence.h"
+
+#define MAX_USB_FDS 16
+
+struct presence {
+	sd_event *ev;
+	const struct tm_config *cfg;
+	struct sim_rig *rig;
+	struct cam *cam;
+	struct scan_ctl *scan;
+	bool reopen;                 /* the backend is hardware that comes and goes */
+	struct usbp *usb;
+	sd_event_source *retry, *usb_poll;
+	struct {
+		int fd;
+		sd_event_source *src;
+	} fds[MAX_USB_FDS];
+	char why[300];               /* why there is no camera */
+	char logged[300];            /* the last open failure logged (each is logged once) */
+};
+
+enum presence_action presence_decide(bool have_cam, bool usb_watch, bool usb_present, enum presence_event ev)
+{
+	switch (ev) {
+	case PRESENCE_USB_ARRIVED:
+		return have_cam ? PRESENCE_NOTHING : PRESENCE_OPEN;
+	case PRESENCE_USB_LEFT:
+	case PRESENCE_LOST:
+		return have_cam ? PRESENCE_CLOSE : PRESENCE_NOTHING;
+	case PRESENCE_RETRY:
+		return have_cam || (usb_watch && !usb_present) ? PRESENCE_NOTHING : PRESENCE_OPEN;
+	}
+	return PRESENCE_NOTHING;
+}
+
+static void arm_retry(struct presence *p)
+{
+	if (!p->retry)
+		return;
+	(void)sd_event_source_set_time_relative(p->retry, (uint64_t)(p->cfg->sr4k.reopen_s * 1e6));
+	(void)sd_event_source_set_enabled(p->retry, SD_EVENT_ONESHOT);
+}
+
+static int try_open(struct presence *p, char *err, size_t errlen)
+{
+	struct cam *c = cam_create(p->cfg, p->rig, err, errlen);
+	if (!c) {
+		snprintf(p->why, sizeof(p->why), "%s", err);
+		if (strcmp(p->logged, err) != 0) {
+			log_warn("%s; trying again every %g s", err, p->cfg->sr4k.reopen_s);
+			snprintf(p->logged, sizeof(p->logged), "%s", err);
+		}
+		if (p->scan)
+			scanctl_set_camera(p->scan, NULL, p->why);
+		arm_retry(p);
+		return -errno;
+	}
+	p->cam = c;
+	p->why[0] = p->logged[0] = '\0';
+	const struct cam_info *ci = cam_get_info(c);
+	log_info("camera %s: %s %s on %s%s%s", ci->backend, ci->model, ci->serial, ci->device,
+		 ci->note[0] ? "; " : "", ci->note);
+	if (p->retry)
+		(void)sd_event_source_set_enabled(p->retry, SD_EVENT_OFF);
+	if (p->scan)
+		scanctl_set_camera(p->scan, c, NULL);
+	return 0;
+}
+
+static void close_cam(struct presence *p, const char *why)
+{
+	snprintf(p->why, sizeof(p->why), "%s", why);
+	log_warn("camera %s: %s", cam_get_info(p->cam)->backend, why);
+	/* the scan lets go of the camera (aborting what it was doing) first */
+	if (p->scan)
+		scanctl_set_camera(p->scan, NULL, why);
+	cam_destroy(p->cam);
+	p->cam = NULL;
+	arm_retry(p);
+}
+
+void presence_event(struct presence *p, enum presence_event ev)
+{
+	if (!p->reopen)
+		return;
+	bool watch = p->usb != NULL, there = watch && usbp_present(p->usb);
+	char err[512];
+	switch (presence_decide(p->cam != NULL, watch, there, ev)) {
+	case PRESENCE_OPEN:
+		(void)try_open(p, err, sizeof(err));
+		break;
+	case PRESENCE_CLOSE:
+		close_cam(p, ev == PRESENCE_USB_LEFT ? "unplugged: it left the USB bus" : "gone: it stopped answering");
+		break;
+	case PRESENCE_NOTHING:
+		if (ev == PRESENCE_RETRY && !p->cam)
+			arm_retry(p);   /* waiting for the bus to show it */
+		break;
+	}
+}
+
+void presence_lost_cb(void *ud)
+{
+	presence_event(ud, PRESENCE_LOST);
+}
+
+static int on_retry(sd_event_source *s, uint64_t usec, void *ud)
+{
+	presence_event(ud, PRESENCE_RETRY);
+	return 0;
+}
+
+/* --- the USB watch ---------------------------------------------------- */
+
+static void on_usb_change(bool present, void *ud)
+{
+	struct presence *p = ud;
+	log_info("usb: %s %s:%s", present ? "arrived:" : "left:", p->cfg->usb.vendor, p->cfg->usb.product);
+	presence_event(p, present ? PRESENCE_USB_ARRIVED : PRESENCE_USB_LEFT);
+}
+
+static int on_usb_fd(sd_event_source *s, int fd, uint32_t revents, void *ud)
+{
+	struct presence *p = ud;
+	if (usbp_handle_events(p->usb) < 0)
+		log_warn("usb: handling libusb's events failed, ignoring");
+	return 0;
+}
+
+static void on_usb_fds(int fd, short events, bool added, void *ud)
+{
+	struct presence *p = ud;
+	for (int i = 0; i < MAX_USB_FDS; i++) {
+		if (!added && p->fds[i].src && p->fds[i].fd == fd) {
+			p->fds[i].src = sd_event_source_unref(p->fds[i].src);
+			return;
+		}
+		if (added && !p->fds[i].src) {
+			uint32_t want = ((events & POLLIN) ? EPOLLIN : 0) | ((events & POLLOUT) ? EPOLLOUT : 0);
+			int rc = sd_event_add_io(p->ev, &p->fds[i].src, fd, want, on_usb_fd, p);
+			if (rc < 0)
+				log_warn("usb: watching libusb's fd %d: %s, ignoring", fd, strerror(-rc));
+			else
+				p->fds[i].fd = fd;
+			return;
+		}
+	}
+	if (added)
+		log_warn("usb: more than %d libusb fds, fd %d not watched", MAX_USB_FDS, fd);
+}
+
+static int on_usb_poll(sd_event_source *s, uint64_t usec, void *ud)
+{
+	struct presence *p = ud;
+	if (usbp_poll(p->usb) < 0)
+		log_warn("usb: scanning the bus failed, ignoring");
+	(void)sd_event_source_set_time_relative(s, (uint64_t)(p->cfg->usb.poll_s * 1e6));
+	return 0;
+}
+
+static void start_usb(struct presence *p)
+{
+	const struct tm_config *cfg = p->cfg;
+	if (strcmp(cfg->camera.backend, "sr4k") != 0 || strcmp(cfg->sr4k.interface, "usb") != 0 ||
+	    strcmp(cfg->usb.presence, "off") == 0)
+		return;
+	char err[512];
+	uint16_t vid = (uint16_t)strtoul(cfg->usb.vendor, NULL, 0), pid = (uint16_t)strtoul(cfg->usb.product, NULL, 0);
+	p->usb = usbp_new(vid, pid, cfg->usb.presence, on_usb_change, on_usb_fds, p, err, sizeof(err));
+	if (!p->usb) {
+		/* the camera itself still says when it is gone */
+		log_warn("%s; the camera's presence is not watched on USB, ignoring", err);
+		return;
+	}
+	if (!usbp_uses_hotplug(p->usb)) {
+		int rc = sd_event_add_time_relative(p->ev, &p->usb_poll, CLOCK_MONOTONIC,
+						    (uint64_t)(cfg->usb.poll_s * 1e6), 100000, on_usb_poll, p);
+		if (rc < 0) {
+			log_warn("usb: poll timer: %s; the camera's presence is not watched on USB, ignoring",
+				 strerror(-rc));
+			usbp_free(p->usb);
+			p->usb = NULL;
+			return;
+		}
+		(void)sd_event_source_set_enabled(p->usb_poll, SD_EVENT_ON);
+	}
+	log_info("usb: watching for %04x:%04x by %s: %s", vid, pid, usbp_uses_hotplug(p->usb) ? "hot-plug" : "polling",
+		 usbp_present(p->usb) ? "present" : "absent");
+}
+
+struct presence *presence_new(sd_event *ev, const struct tm_config *cfg, struct sim_rig *rig, char *err,
+			      size_t errlen, bool *absent)
+{
+	*absent = false;
+	struct presence *p = calloc(1, sizeof(*p));
+	if (!p) {
+		snprintf(err, errlen, "camera: out of memory");
+		errno = ENOMEM;
+		return NULL;
+	}
+	p->ev = sd_event_ref(ev);
+	p->cfg = cfg;
+	p->rig = rig;
+	p->reopen = strcmp(cfg->camera.backend, "sr4k") == 0;
+	if (!p->reopen) {
+		if (!(p->cam = cam_create(cfg, rig, err, errlen))) {
+			int e = errno;
+			presence_free(p);
+			errno = e;
+			return NULL;
+		}
+		const struct cam_info *ci = cam_get_info(p->cam);
+		log_info("camera %s: %s %s on %s%s%s", ci->backend, ci->model, ci->serial, ci->device,
+			 ci->note[0] ? "; " : "", ci->note);
+		return p;
+	}
+	int rc = sd_event_add_time_relative(ev, &p->retry, CLOCK_MONOTONIC, (uint64_t)(cfg->sr4k.reopen_s * 1e6),
+					    100000, on_retry, p);
+	if (rc < 0) {
+		snprintf(err, errlen, "camera: reopen timer: %s", strerror(-rc));
+		presence_free(p);
+		errno = -rc;
+		return NULL;
+	}
+	(void)sd_event_source_set_enabled(p->retry, SD_EVENT_OFF);
+	start_usb(p);
+	if (try_open(p, err, errlen) < 0)
+		*absent = true;
+	return p;
+}
+
+void presence_attach(struct presence *p, struct scan_ctl *scan)
+{
+	p->scan = scan;
+	scanctl_set_camera(scan, p->cam, p->cam ? NULL : p->why);
+}
+
+struct cam *presence_camera(const struct presence *p)
+{
+	return p->cam;
+}
+
+void presence_free(struct presence *p)
+{
+	if (!p)
+		return;
+	usbp_free(p->usb);   /* drops its fd watches through on_usb_fds */
+	for (int i = 0; i < MAX_USB_FDS; i++)
+		sd_event_source_unref(p->fds[i].src);
+	sd_event_source_unref(p->usb_poll);
+	sd_event_source_unref(p->retry);
+	cam_destroy(p->cam);
+	sd_event_unref(p->ev);
+	free(p);
+}
