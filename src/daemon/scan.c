@@ -207,7 +207,7 @@ static void capture(struct scan_ctl *c)
 		if (slot)
 			worker_release(c->worker, slot);
 		fail(c, "camera %s: grab at stop %d: %s", cam_get_info(c->p.cam)->backend, c->next,
-		     rc == -ENODEV ? "the camera is gone" : strerror(-rc));
+		     rc == -ENODEV ? "the camera is gone" : rc == -EAGAIN ? "timed out" : strerror(-rc));
 		if (rc == -ENODEV && c->p.camera_lost)
 			c->p.camera_lost(c->p.camera_lost_ud);
 		return;

@@ -31,6 +31,9 @@
  *                                     SR_SetTimeout time and fail, as a
  *                                     camera that does not answer (the
  *                                     variable counts down to 0)
+ *   MESASR_STANDIN_TIMEOUT_AFTER=N    after N good acquires (counted per
+ *                                     process) the next one times out, once:
+ *                                     the variable is then cleared
  *   MESASR_STANDIN_SERIAL=N           the camera's serial (default 0x4000002f)
  * The stand-in is test code: it trusts its environment but checks the
  * recordings' size. */
@@ -272,6 +275,11 @@ SR_API unsigned int SR_GetCols(SRCAM d)
 SR_API int SR_Acquire(SRCAM d)
 {
 	long timeouts = env_long("MESASR_STANDIN_TIMEOUTS", 0);
+	long tafter = env_long("MESASR_STANDIN_TIMEOUT_AFTER", -1);
+	if (tafter >= 0 && acquires >= tafter) {
+		unsetenv("MESASR_STANDIN_TIMEOUT_AFTER");
+		timeouts = 1;
+	}
 	if (timeouts > 0) {
 		char left[24];
 		snprintf(left, sizeof(left), "%ld", timeouts - 1);
