@@ -147,6 +147,10 @@ void cfg_print(const struct tm_config *cfg, FILE *out);
  * is this output for cfg_defaults(); a unit test keeps them identical. */
 void cfg_print_documented(const struct tm_config *cfg, FILE *out);
 
+/* The number a key such as [sr4k] serial or [usb] vendor holds: decimal,
+ * or hex after 0x (a leading 0 is not octal), as its check accepted it. */
+unsigned long cfg_number(const char *v);
+
 /* The key [section] name, or NULL. */
 const struct cfg_key *cfg_find(const char *section, const char *name);
 

@@ -290,7 +290,7 @@ static struct cam *sr4k_create(const struct tm_config *cfg, struct sim_rig *rig,
 		memcpy((char *)&cs->api + sr_syms[i].offset, &sym, sizeof(sym));
 	}
 
-	unsigned long serial = strtoul(cfg->sr4k.serial, NULL, 0);
+	unsigned long serial = cfg_number(cfg->sr4k.serial);
 	if (strcmp(cfg->sr4k.interface, "eth") == 0) {
 		rc = cs->api.OpenETH(&cs->sr, cfg->sr4k.address);
 		snprintf(cs->base.info.device, sizeof(cs->base.info.device), "eth:%s", cfg->sr4k.address);

@@ -104,15 +104,24 @@ static const char *check_number(const char *v, unsigned long max)
 		p += 2;
 		base = 16;
 	}
-	if (!*p || strlen(p) > 8)
+	if (!*p)
 		return "expected a decimal number or 0x and hex digits";
 	for (const char *q = p; *q; q++)
 		if (base == 16 ? !isxdigit((unsigned char)*q) : !isdigit((unsigned char)*q))
 			return "expected a decimal number or 0x and hex digits";
-	unsigned long x = strtoul(p, NULL, base);
+	while (p[0] == '0' && p[1])
+		p++;
+	unsigned long x = strlen(p) > 10 ? ULONG_MAX : strtoul(p, NULL, base);
 	if (x > max)
 		return max == 0xffff ? "out of range: at most 0xffff" : "out of range: at most 0xffffffff";
 	return NULL;
+}
+
+unsigned long cfg_number(const char *v)
+{
+	if (v[0] == '0' && (v[1] == 'x' || v[1] == 'X'))
+		return strtoul(v + 2, NULL, 16);
+	return strtoul(v, NULL, 10);
 }
 
 static const char *check_serial(const char *v)
@@ -123,7 +132,7 @@ static const char *check_serial(const char *v)
 static const char *check_usb_id(const char *v)
 {
 	const char *why = check_number(v, 0xffff);
-	if (!why && strtoul(v, NULL, 0) == 0)
+	if (!why && cfg_number(v) == 0)
 		why = "must not be 0";
 	return why;
 }

@@ -196,7 +196,7 @@ static void start_usb(struct presence *p)
 	    strcmp(cfg->usb.presence, "off") == 0)
 		return;
 	char err[512];
-	uint16_t vid = (uint16_t)strtoul(cfg->usb.vendor, NULL, 0), pid = (uint16_t)strtoul(cfg->usb.product, NULL, 0);
+	uint16_t vid = (uint16_t)cfg_number(cfg->usb.vendor), pid = (uint16_t)cfg_number(cfg->usb.product);
 	p->usb = usbp_new(vid, pid, cfg->usb.presence, on_usb_change, on_usb_fds, p, err, sizeof(err));
 	if (!p->usb) {
 		/* the camera itself still says when it is gone */
