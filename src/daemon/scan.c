@@ -551,7 +551,9 @@ void scanctl_abort(struct scan_ctl *c, const char *reason)
 
 void scanctl_set_camera(struct scan_ctl *c, struct cam *cam, const char *why_none)
 {
-	if (c->p.cam && cam != c->p.cam)
+	/* finishing needs no camera: the frames are on disk, the registration
+	 * and the mosaic go on */
+	if (c->p.cam && cam != c->p.cam && c->state != SCAN_FINISHING)
 		scanctl_abort(c, cam ? "camera replaced" : why_none ? why_none : "camera gone");
 	if (cam) {
 		const struct tm_intrinsics *in = &cam_get_info(cam)->intr;

@@ -59,7 +59,8 @@ int scanctl_start(struct scan_ctl *ctl, const struct scan_request *req, char *wh
 /* Stops the table first, then closes the scan as incomplete. No-op when idle. */
 void scanctl_abort(struct scan_ctl *ctl, const char *reason);
 /* The camera to scan with from now on, or NULL and why there is none (for
- * status and refusals). A scan under way is aborted first. The camera must
+ * status and refusals). A scan still taking frames is aborted first; one
+ * that is finishing goes on without the camera. The camera must
  * be an SR4000-sized one and outlive its use here. */
 void scanctl_set_camera(struct scan_ctl *ctl, struct cam *cam, const char *why_none);
 enum scan_state scanctl_state(const struct scan_ctl *ctl);
