@@ -3,7 +3,11 @@
  * a daemon test with the sr4k backend then sees a room turning by the
  * configured steps, not one recording over and over.
  *
- *   sim_bdat OUTDIR FRAMES STEP_DEG    writes OUTDIR/0000.bdat ...
+ *   sim_bdat OUTDIR FRAMES STEP_DEG    writes OUTDIR/0000.bdat ... FRAMES.bdat
+ *
+ * 0000.bdat and 0001.bdat are both the frame at 0°: the sr4k backend's
+ * first acquire at start-up (the lens probe) takes one, so that stop k of a
+ * scan then gets the frame at k * STEP_DEG.
  *
  * z is the simulator's z-depth, x and y follow from the lens model, in the
  * camera's own axes (positive at column 0 and row 0, as recorded); pixels
@@ -44,7 +48,8 @@ int main(int argc, char **argv)
 	if (!f || !xyz || !ac)
 		return 1;
 	int rc = 0;
-	for (int k = 0; k < n && rc == 0; k++) {
+	for (int file = 0; file <= n && rc == 0; file++) {
+		int k = file > 0 ? file - 1 : 0;
 		sim_rig_set_angle(rig, k * step);
 		if (cam_grab(c, f) < 0) {
 			fprintf(stderr, "sim_bdat: grab failed\n");
@@ -64,7 +69,7 @@ int main(int argc, char **argv)
 				ac[np + i] = f->confidence[i];
 			}
 		char path[4096];
-		snprintf(path, sizeof(path), "%s/%04d.bdat", argv[1], k);
+		snprintf(path, sizeof(path), "%s/%04d.bdat", argv[1], file);
 		FILE *o = fopen(path, "wb");
 		if (!o || fwrite(xyz, sizeof(float), np * 3, o) != np * 3 || fwrite(ac, 2, np * 2, o) != np * 2 ||
 		    fclose(o) != 0) {
