@@ -210,13 +210,10 @@ static int setup(struct daemon *d)
 		return -errno;
 	}
 	bool absent = false;
-	if (!(d->camera = presence_new(d->ev, &d->cfg, d->rig, err, sizeof(err), &absent))) {
+	/* a daemon waits for its camera; one scan needs it now */
+	if (!(d->camera = presence_new(d->ev, &d->cfg, d->rig, !d->scan_once, err, sizeof(err), &absent))) {
 		log_err("%s", err);
 		return -errno;
-	}
-	if (absent && d->scan_once) {
-		log_err("--scan-once: no camera: %s", err);
-		return -ENODEV;
 	}
 	if (!(d->tt = tt_create(&d->cfg, d->rig, err, sizeof(err)))) {
 		log_err("%s", err);

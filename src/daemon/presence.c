@@ -40,6 +40,7 @@ struct presence {
 	struct cam *cam;
 	struct scan_ctl *scan;
 	bool reopen;                 /* the backend is hardware that comes and goes */
+	bool wait;                   /* an absent camera is waited for (not an error) */
 	struct usbp *usb;
 	sd_event_source *retry, *usb_poll;
 	struct {
@@ -75,6 +76,8 @@ static void arm_retry(struct presence *p)
 static int try_open(struct presence *p, char *err, size_t errlen)
 {
 	struct cam *c = cam_create(p->cfg, p->rig, err, errlen);
+	if (!c && !p->wait)
+		return -errno;   /* the caller reports it */
 	if (!c) {
 		snprintf(p->why, sizeof(p->why), "%s", err);
 		if (strcmp(p->logged, err) != 0) {
@@ -219,8 +222,8 @@ static void start_usb(struct presence *p)
 		 usbp_present(p->usb) ? "present" : "absent");
 }
 
-struct presence *presence_new(sd_event *ev, const struct tm_config *cfg, struct sim_rig *rig, char *err,
-			      size_t errlen, bool *absent)
+struct presence *presence_new(sd_event *ev, const struct tm_config *cfg, struct sim_rig *rig, bool wait,
+			      char *err, size_t errlen, bool *absent)
 {
 	*absent = false;
 	struct presence *p = calloc(1, sizeof(*p));
@@ -233,6 +236,7 @@ struct presence *presence_new(sd_event *ev, const struct tm_config *cfg, struct 
 	p->cfg = cfg;
 	p->rig = rig;
 	p->reopen = strcmp(cfg->camera.backend, "sr4k") == 0;
+	p->wait = wait;
 	if (!p->reopen) {
 		if (!(p->cam = cam_create(cfg, rig, err, errlen))) {
 			int e = errno;
@@ -255,8 +259,15 @@ struct presence *presence_new(sd_event *ev, const struct tm_config *cfg, struct 
 	}
 	(void)sd_event_source_set_enabled(p->retry, SD_EVENT_OFF);
 	start_usb(p);
-	if (try_open(p, err, errlen) < 0)
+	if (try_open(p, err, errlen) < 0) {
+		if (!wait) {
+			int e = errno;
+			presence_free(p);
+			errno = e;
+			return NULL;
+		}
 		*absent = true;
+	}
 	return p;
 }
 

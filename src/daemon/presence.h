@@ -33,11 +33,12 @@ enum presence_action {
 enum presence_action presence_decide(bool have_cam, bool usb_watch, bool usb_present, enum presence_event ev);
 
 /* Opens the configured camera. Backends that are not hardware (sim, replay)
- * must open now: NULL with errno set and the sentence in err. The SR4000
- * may be absent: the keeper then starts in "no camera" (err says why, and
- * *absent is set) and keeps trying. The config and rig must outlive it. */
-struct presence *presence_new(sd_event *ev, const struct tm_config *cfg, struct sim_rig *rig, char *err,
-			      size_t errlen, bool *absent);
+ * must open now: NULL with errno set and the sentence in err. With wait,
+ * the SR4000 may be absent: the keeper then starts in "no camera" (err says
+ * why, and *absent is set) and keeps trying; without, that is an error too.
+ * The config and rig must outlive it. */
+struct presence *presence_new(sd_event *ev, const struct tm_config *cfg, struct sim_rig *rig, bool wait,
+			      char *err, size_t errlen, bool *absent);
 /* From now on the keeper hands its camera to scan (and takes it away). */
 void presence_attach(struct presence *p, struct scan_ctl *scan);
 /* The camera now, or NULL. */

@@ -33,7 +33,7 @@ wait_log() {
 conf "$T/nolib.conf" "sr4k.library=$T/nowhere/libmesasr.so"
 if "$DAEMON" --config "$T/nolib.conf" --scan-once >/dev/null 2>"$T/nolib.log"; then fail "scanned without a library"; fi
 grep -q "camera sr4k: cannot load MESA's library $T/nowhere/libmesasr.so" "$T/nolib.log" || { cat "$T/nolib.log"; fail "missing library not named"; }
-[ "$(grep -c "cannot load" "$T/nolib.log")" = 2 ] || { cat "$T/nolib.log"; fail "expected the one sentence, then --scan-once's refusal"; }
+[ "$(grep -c "cannot load" "$T/nolib.log")" = 1 ] || { cat "$T/nolib.log"; fail "expected the one sentence"; }
 ok "a missing library is named: $(grep -m1 'cannot load' "$T/nolib.log")"
 
 conf "$T/nosym.conf" "sr4k.library=$NOCOORD"

@@ -225,7 +225,7 @@ static void test_keeper(void **state)
 	r->tt = tt_create(&r->cfg, r->sim, err, sizeof(err));
 	assert_non_null(r->tt);
 	bool absent = true;
-	r->pr = presence_new(r->ev, &r->cfg, r->sim, err, sizeof(err), &absent);
+	r->pr = presence_new(r->ev, &r->cfg, r->sim, true, err, sizeof(err), &absent);
 	if (!r->pr)
 		fail_msg("%s", err);
 	assert_false(absent);
