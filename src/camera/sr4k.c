@@ -3,7 +3,8 @@
  * The library is opened at run time with dlopen ([sr4k] library), so the
  * build needs neither it nor its header: the few types and signatures used
  * are declared below from the SDK's libMesaSR.h and definesSR.h. A library
- * or a symbol that is missing fails create with one sentence naming it.
+ * or a symbol that is missing fails create with one sentence naming it
+ * (errno ELIBACC and ELIBBAD; no camera is ENODEV).
  *
  * A grab is SR_Acquire (which blocks for the exposure and the transfer,
  * bounded by SR_SetTimeout), SR_GetImageList (distance, amplitude and, with
@@ -275,7 +276,7 @@ static struct cam *sr4k_create(const struct tm_config *cfg, struct sim_rig *rig,
 	if (!cs->dl) {
 		const char *why = dlerror();
 		snprintf(err, errlen, "camera sr4k: cannot load MESA's library %s: %s", lib, why ? why : "not found");
-		e = ENOENT;
+		e = ELIBACC;   /* a library that cannot be accessed */
 		goto fail;
 	}
 	for (size_t i = 0; i < sizeof(sr_syms) / sizeof(sr_syms[0]); i++) {
@@ -283,7 +284,7 @@ static struct cam *sr4k_create(const struct tm_config *cfg, struct sim_rig *rig,
 		if (!sym) {
 			snprintf(err, errlen, "camera sr4k: %s has no symbol %s (not MESA's libmesasr, or too old)",
 				 lib, sr_syms[i].name);
-			e = ENOENT;
+			e = ELIBBAD;   /* a library, but not the one we need */
 			goto fail;
 		}
 		/* POSIX: a function pointer and void * have the same representation */

@@ -129,7 +129,7 @@ static void test_missing_library(void **state)
 	snprintf(cfg.sr4k.library, sizeof(cfg.sr4k.library), "%s/no-libmesasr.so", (char *)*state);
 	errno = 0;
 	assert_null(cam_create(&cfg, NULL, err, sizeof(err)));
-	assert_int_equal(errno, ENOENT);
+	assert_int_equal(errno, ELIBACC);
 	assert_non_null(strstr(err, "camera sr4k: cannot load MESA's library"));
 	assert_non_null(strstr(err, "no-libmesasr.so"));
 	/* a bare name goes through the loader's search, and says so too */
@@ -144,7 +144,7 @@ static void test_missing_symbol(void **state)
 	struct tm_intrinsics lens;
 	memcpy(cfg.sr4k.library, nocoord, sizeof(nocoord));
 	assert_null(open_plane(state, &lens, err, sizeof(err)));
-	assert_int_equal(errno, ENOENT);
+	assert_int_equal(errno, ELIBBAD);
 	assert_non_null(strstr(err, "has no symbol SR_CoordTrfFlt"));
 }
 
