@@ -118,3 +118,10 @@ dir=$("$DAEMON" --config "$T/usb.conf" --scan-once 2>"$T/usb.log") || { cat "$T/
 grep -Eq "usb: watching for 1ad2:0075 by (hot-plug|polling): absent" "$T/usb.log" || { cat "$T/usb.log"; fail "the USB watch did not start"; }
 grep -q '"complete": true' "$dir/scan.json" || fail "scan with the USB watch on not complete"
 ok "USB watch: $(grep -m1 'usb: watching' "$T/usb.log" | sed 's/^tofmosaicd: //'), the scan completes"
+
+# --- tofmosaic selftest on the same camera ---------------------------------
+"$CLI" selftest --config "$T/sr4k.conf" --only camera >"$T/self.txt" 2>&1 || { cat "$T/self.txt"; fail "selftest of the stand-in camera"; }
+grep -q '^PASS  camera     sr4k SR4000 serial 0x4000002f' "$T/self.txt" || fail "selftest: $(cat "$T/self.txt")"
+rc=0; "$CLI" selftest --config "$T/nolib.conf" --only camera >"$T/self.txt" 2>&1 || rc=$?
+[ $rc = 1 ] && grep -q "fix: MESA's libmesasr is missing" "$T/self.txt" || fail "selftest without the library: rc $rc $(cat "$T/self.txt")"
+ok "selftest: the stand-in camera passes; without the library: $(grep -m1 'fix:' "$T/self.txt" | sed 's/^ *//')"
