@@ -47,7 +47,7 @@ endif
 
 # Libraries. Deferred (=) so that a Makefile parsed before tools/install-deps
 # ran does not freeze empty flags; the recursive $(MAKE) after it sees them.
-PKGS          = lcm inih jansson libsystemd zlib libmodbus $(GPIOD_PKG)
+PKGS          = lcm inih jansson libsystemd zlib libmodbus libusb-1.0 $(GPIOD_PKG)
 # libgpiod: the v1 API (1.6, Debian 12) or the request API (2.x, Debian 13),
 # told apart here; src/common/gpio_gpiod1.c or gpio_gpiod2.c compiles. Without
 # it the GPIO seam has only its fake chip.
@@ -164,7 +164,19 @@ $(TOOL_BINS): $(O)/testtools/%: $(O)/tests/tools/%.o $(LIB)
 	$(Q)mkdir -p $(@D)
 	$(Q)$(CXX) $(ALL_LDFLAGS) -o $@ $^ $(LDLIBS_ALL)
 
-tests: all $(UNIT_BINS) $(TOOL_BINS) replay-build
+# The libmesasr stand-in (tests/standin): what the sr4k backend dlopens in
+# the tests, and a second build that lacks SR_CoordTrfFlt (a missing symbol).
+STANDIN_LIBS := $(O)/tests/libmesasr.so $(O)/tests/libmesasr_nocoord.so
+$(O)/tests/libmesasr.so: tests/standin/libmesasr_standin.c
+	$(quiet) CCLD $@
+	$(Q)mkdir -p $(@D)
+	$(Q)$(CC) -std=gnu11 $(OPT) -Wall -Wextra -Wno-unused-parameter $(SAN_FLAGS) -fPIC -shared -o $@ $< -lm
+$(O)/tests/libmesasr_nocoord.so: tests/standin/libmesasr_standin.c
+	$(quiet) CCLD $@
+	$(Q)mkdir -p $(@D)
+	$(Q)$(CC) -std=gnu11 $(OPT) -Wall -Wextra -Wno-unused-parameter $(SAN_FLAGS) -DSTANDIN_WITHOUT_COORDTRF -fPIC -shared -o $@ $< -lm
+
+tests: all $(UNIT_BINS) $(TOOL_BINS) $(STANDIN_LIBS) replay-build
 
 # Each fuzz target also builds as a plain program that replays its corpus
 # once: that is what `make check` runs under ASan/UBSan.

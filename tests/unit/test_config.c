@@ -245,12 +245,12 @@ static void test_table_is_consistent(void **state)
 			fail_msg("[%s] %s: default '%s' is not printed as written", k->section, k->name, k->def);
 		free(text);
 	}
-	assert_int_equal(n, 118);   /* 51 + [gpio_stepper] 23 + [panel] 9 + [modbus] 35 */
+	assert_int_equal(n, 141);   /* 51 + [gpio_stepper] 23 + [panel] 9 + [modbus] 35 + [sr4k] [usb] [replay] 23 */
 
 	/* every field of struct tm_config has a row: sorted by offset, the rows
 	 * neither overlap nor leave a gap a field could hide in */
-	const struct cfg_key *sorted[128] = { 0 };
-	assert_true(n <= 128);
+	const struct cfg_key *sorted[256] = { 0 };
+	assert_true(n <= 256);
 	for (int i = 0; i < n; i++)
 		sorted[i] = &cfg_keys[i];
 	for (int i = 1; i < n; i++)
