@@ -6,7 +6,7 @@
 . "$(dirname "$0")/lib.bash"; netns_reexec "$@"
 
 mkfifo "$T/wires"
-make_config "$T/panel.conf" "panel.chip=fake:panel:$T/wires" "daemon.log_level=debug" "sim_turntable.time_scale=5"
+make_config "$T/panel.conf" "panel.chip=fake:panel:$T/wires" "daemon.log_level=debug" "sim_turntable.time_scale=5" "scan.settle_ms=800"
 "$DAEMON" --config "$T/panel.conf" 2>"$T/daemon.log" &
 pid=$!
 cleanup_hooks+=("kill $pid 2>/dev/null")
@@ -36,7 +36,8 @@ for m in "scanning (0 of 8)" "scanning (7 of 8)" "processing" "done"; do
 done
 ok "a press started a complete scan $dir; the LED went scanning, processing, done"
 
-# a long press during the next scan aborts it, the table stopped first
+# a long press during the next scan aborts it, the table stopped first (settle_ms
+# keeps each stop longer than a long press, so the scan is still capturing)
 printf 'drive GPIO5 0\nsleep 100\ndrive GPIO5 1\n' >&3
 wait_log "panel: button: starting a scan" 5 2
 wait_log "frame 1/8" 30 2
