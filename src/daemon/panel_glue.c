@@ -70,8 +70,12 @@ static int on_io(sd_event_source *s, int fd, uint32_t revents, void *ud)
 {
 	struct daemon_panel *dp = ud;
 	int rc = panel_dispatch(dp->panel, clock_mono_us());
-	if (rc < 0)
-		log_warn("panel: reading the button: %s, ignoring", strerror(-rc));
+	if (rc < 0) {
+		char why[128];
+		snprintf(why, sizeof(why), "reading the button: %s", strerror(-rc));
+		log_warn("panel: %s, ignoring", why);
+		(void)scanctl_set_part(dp->scan, "panel", BUS_HEALTH_DEGRADED, why);
+	}
 	rearm(dp);
 	return 0;
 }
@@ -80,8 +84,12 @@ static int on_timer(sd_event_source *s, uint64_t usec, void *ud)
 {
 	struct daemon_panel *dp = ud;
 	int rc = panel_tick(dp->panel, clock_mono_us());
-	if (rc < 0)
-		log_warn("panel: setting the LED: %s, ignoring", strerror(-rc));
+	if (rc < 0) {
+		char why[128];
+		snprintf(why, sizeof(why), "setting the LED: %s", strerror(-rc));
+		log_warn("panel: %s, ignoring", why);
+		(void)scanctl_set_part(dp->scan, "panel", BUS_HEALTH_DEGRADED, why);
+	}
 	rearm(dp);
 	return 0;
 }
@@ -132,6 +140,11 @@ struct daemon_panel *dpanel_new(sd_event *ev, const struct tm_config *cfg, struc
 		goto fail;
 	}
 	scanctl_set_observer(scan, on_state, dp);
+	char detail[128];
+	snprintf(detail, sizeof(detail), "button %.20s, LED %.20s on %.60s",
+		 cfg->panel.button_line[0] ? cfg->panel.button_line : "none",
+		 cfg->panel.led_line[0] ? cfg->panel.led_line : "none", cfg->panel.chip);
+	(void)scanctl_set_part(scan, "panel", BUS_HEALTH_OK, detail);
 	rearm(dp);
 	log_info("panel: button %s, LED %s on %s (%s, %s debounce)", cfg->panel.button_line[0] ? cfg->panel.button_line : "none",
 		 cfg->panel.led_line[0] ? cfg->panel.led_line : "none", cfg->panel.chip, gpio_implementation(),

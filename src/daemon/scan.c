@@ -50,6 +50,13 @@ struct scan_ctl {
 	uint16_t *acc_n;
 	char last_error[600];
 	char no_camera[300];     /* why there is no camera (p.cam NULL) */
+	char tt_fault[128];      /* the table's last fault, "" while it answers and has none */
+	struct {                 /* parts the daemon adds: the panel, ... */
+		char name[16];
+		enum bus_health health;
+		char detail[128];
+	} extra[2];
+	int nextra;
 	double angle_deg;
 	struct worker *worker;
 	struct vis_params vis;
@@ -361,10 +368,12 @@ static int on_tick(sd_event_source *s, uint64_t usec, void *ud)
 	}
 	int rc = tt_poll(c->p.tt, &st);
 	if (rc < 0) {
+		snprintf(c->tt_fault, sizeof(c->tt_fault), "poll: %s", strerror(-rc));
 		fail(c, "turntable %s: poll: %s", tt_name(c->p.tt), strerror(-rc));
 		return 0;
 	}
 	c->angle_deg = st.position_deg;
+	snprintf(c->tt_fault, sizeof(c->tt_fault), "%s", st.state == TT_FAULT ? (st.fault[0] ? st.fault : "fault") : "");
 	if (st.state == TT_FAULT) {
 		fail(c, "turntable %s: %s", tt_name(c->p.tt), st.fault[0] ? st.fault : "fault");
 		return 0;
@@ -602,6 +611,21 @@ void scanctl_set_observer(struct scan_ctl *c, scan_state_fn fn, void *ud)
 	c->observer_ud = ud;
 }
 
+int scanctl_set_part(struct scan_ctl *c, const char *name, enum bus_health health, const char *detail)
+{
+	int i = 0;
+	while (i < c->nextra && strcmp(c->extra[i].name, name) != 0)
+		i++;
+	if (i == (int)(sizeof(c->extra) / sizeof(c->extra[0])))
+		return -ENOSPC;
+	if (i == c->nextra)
+		c->nextra++;
+	snprintf(c->extra[i].name, sizeof(c->extra[i].name), "%s", name);
+	c->extra[i].health = health;
+	snprintf(c->extra[i].detail, sizeof(c->extra[i].detail), "%s", detail);
+	return 0;
+}
+
 void scanctl_publish_status(struct scan_ctl *c)
 {
 	if (!c->p.bus)
@@ -622,7 +646,7 @@ void scanctl_publish_status(struct scan_ctl *c)
 		.scans_failed = c->scans_failed,
 		.frames_published = c->frames_published,
 		.frames_dropped = c->frames_dropped,
-		.nparts = 2,
+		.nparts = 2 + c->nextra,
 	};
 	st.parts[0] = (struct bus_part){ .name = "camera", .health = ci ? BUS_HEALTH_OK : BUS_HEALTH_ABSENT };
 	if (ci)
@@ -630,8 +654,14 @@ void scanctl_publish_status(struct scan_ctl *c)
 			 ci->device);
 	else
 		snprintf(st.parts[0].detail, sizeof(st.parts[0].detail), "no camera: %.110s", c->no_camera);
-	st.parts[1] = (struct bus_part){ .name = "turntable", .health = BUS_HEALTH_OK };
-	snprintf(st.parts[1].detail, sizeof(st.parts[1].detail), "%s", tt_name(c->p.tt));
+	st.parts[1] = (struct bus_part){ .name = "turntable",
+					 .health = c->tt_fault[0] ? BUS_HEALTH_FAILED : BUS_HEALTH_OK };
+	snprintf(st.parts[1].detail, sizeof(st.parts[1].detail), "%.20s%s%.100s", tt_name(c->p.tt),
+		 c->tt_fault[0] ? ": " : "", c->tt_fault);
+	for (int i = 0; i < c->nextra; i++) {
+		st.parts[2 + i] = (struct bus_part){ .name = c->extra[i].name, .health = c->extra[i].health };
+		snprintf(st.parts[2 + i].detail, sizeof(st.parts[2 + i].detail), "%s", c->extra[i].detail);
+	}
 	if (bus_publish_status(c->p.bus, &st) < 0)
 		log_debug("status: publish failed, ignoring");
 }

@@ -8,6 +8,8 @@
 #include <stddef.h>
 #include <systemd/sd-event.h>
 
+#include "tofmosaic/bus.h"
+
 struct cam;
 struct tt;
 struct vis_params;
@@ -69,6 +71,9 @@ enum scan_state scanctl_state(const struct scan_ctl *ctl);
 typedef void (*scan_state_fn)(struct scan_ctl *ctl, enum scan_state s, int done, int planned, void *ud);
 void scanctl_set_observer(struct scan_ctl *ctl, scan_state_fn fn, void *ud);
 const char *scan_state_name(enum scan_state s);
+/* Adds or updates a part of the daemon's own (the panel, ...) in status_t's
+ * health list. 0, or -ENOSPC when there is no room for another. */
+int scanctl_set_part(struct scan_ctl *ctl, const char *name, enum bus_health health, const char *detail);
 /* Publishes status_t now (on change and from the periodic timer). */
 void scanctl_publish_status(struct scan_ctl *ctl);
 
