@@ -133,6 +133,11 @@ $(O)/%.o: %.cpp
 	$(Q)mkdir -p $(@D)
 	$(Q)$(CXX) $(CPPFLAGS) $(ALL_CXXFLAGS) -c $< -o $@
 
+# The mosaic's rasteriser and fusion loops are a fifth faster at -O3 (inlined
+# and unswitched per projection; no -ffast-math, so the same bits as -O2);
+# an OPT of your own without -O2 is left as it is.
+$(O)/src/vision/mosaic.o: OPT := $(patsubst -O2,-O3,$(OPT))
+
 $(LIB): $(LIB_OBJS)
 	$(quiet) AR $@
 	$(Q)rm -f $@

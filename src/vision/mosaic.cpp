@@ -44,7 +44,8 @@ constexpr double kSphMaxDeg = 89.0;
 constexpr int kMaxTriPx = 48;            // a triangle wider than this in the mosaic is not a surface
 constexpr double kMinAxisAngle = 0.5 * kPi / 180.0;  // rotations smaller than this say nothing of the axis
 constexpr double kAxisFitMaxRms = 0.05;  // [m] poses further off one rotation axis than this: not a turntable
-constexpr int kMaxGainFrames = 512;      // exposure gains are estimated for scans up to this many frames
+constexpr int kMaxGainFrames = 512;
+constexpr size_t kKeepCells = (size_t)1 << 19;  // z-buffer cells kept between mosaics (16 bytes each: 8 MB)      // exposure gains are estimated for scans up to this many frames
 
 double now_ms()
 {
@@ -312,12 +313,54 @@ struct Used {
 	double theta_axis = 0;            // azimuth of the frame's optical axis
 };
 
+// The quartile of the wrap test by a radix select: a histogram over the top
+// bits of the values' IEEE patterns (monotone for non-negative floats), then
+// std::nth_element within the one bin that holds the rank. The same value as
+// nth_element over all of them, at a fraction of its passes over the data.
+constexpr int kSelShift = 20;
+constexpr size_t kSelBins = (size_t)1 << (32 - kSelShift);
+
+inline size_t sel_bin(float x)
+{
+	uint32_t bits;
+	memcpy(&bits, &x, sizeof(bits));
+	return bits >> kSelShift;   // negative or NaN: bins past 0x7f8 >> .., never the rank's below
+}
+
+// The q-th smallest (from 0) of the values of refl that are >= 0, hist their
+// histogram by sel_bin; tmp is scratch.
+float select_rank(const std::vector<float> &refl, const std::vector<uint32_t> &hist, size_t q, std::vector<float> &tmp)
+{
+	size_t bin = 0, below = 0;
+	while (bin + 1 < kSelBins && below + hist[bin] <= q)
+		below += hist[bin++];
+	tmp.clear();
+	for (float x : refl)
+		if (x >= 0 && sel_bin(x) == bin)
+			tmp.push_back(x);
+	size_t k = q - below;
+	if (k >= tmp.size())   // cannot happen: the histogram counted them
+		return tmp.empty() ? 0.0f : *std::max_element(tmp.begin(), tmp.end());
+	std::nth_element(tmp.begin(), tmp.begin() + (std::ptrdiff_t)k, tmp.end());
+	return tmp[k];
+}
+
+// One vertex as the rasteriser reads it: its provisional pixel (filled by
+// raster_frame), its point in the mosaic basis and what is interpolated.
+// One record per camera pixel, so that a triangle's three vertices are
+// three loads, not 24 from separate arrays.
+struct Tv {
+	float u, v;       // provisional pixel coordinates
+	float x, y, z;    // mosaic basis, relative to the centre
+	float sig, amp, fe;
+};
+
 struct Verts {
-	std::vector<float> qx, qy, qz;    // mosaic basis, relative to the centre
+	std::vector<Tv> tv;               // per camera pixel
 	std::vector<float> n1, n2;        // native coordinates (theta, h | theta, phi | x/z, y/z)
 	std::vector<float> z;             // camera z-depth [m], 0 = invalid
-	std::vector<float> sig, amp;
-	std::vector<float> refl, vals;     // wrap test: reflectance proxy per pixel, and its sample
+	std::vector<float> refl, vals;    // wrap test: reflectance proxy per pixel (-1: not valid), a bin's values
+	std::vector<uint32_t> hist;       // wrap test: histogram of refl (sel_bin)
 	std::vector<uint8_t> tri;         // per quad (x, y): bit 0 (a b c), bit 1 (b d c)
 	std::vector<uint8_t> used;        // vertex of at least one triangle
 };
@@ -368,16 +411,13 @@ inline bool pixel_valid(const Ctx &C, const tm_frame *f, size_t i)
 long frame_vertices(const Ctx &C, const Used &u, Verts &V)
 {
 	const tm_frame *f = u.f;
-	const int w = C.lens().w, h = C.lens().h;
+	const Lens &L = C.lens();
+	const int w = L.w, h = L.h;
 	const size_t n = (size_t)w * (size_t)h;
-	V.qx.resize(n);
-	V.qy.resize(n);
-	V.qz.resize(n);
+	V.tv.resize(n);
 	V.n1.resize(n);
 	V.n2.resize(n);
 	V.z.resize(n);
-	V.sig.resize(n);
-	V.amp.resize(n);
 	V.tri.assign(n, 0);
 	V.used.assign(n, 0);
 	const mosaic_params &p = *C.p;
@@ -391,53 +431,63 @@ long frame_vertices(const Ctx &C, const Used &u, Verts &V)
 	// falloff (the reflectance) comes out far below the frame's: below 1/40
 	// of its upper quartile no real surface of the simulated room falls,
 	// every wrapped pixel does. Several frames agree on the same wrong
-	// range, so fusion alone cannot reject them.
+	// range, so fusion alone cannot reject them. The threshold needs every
+	// valid pixel first: the vertices are made in the same pass and the
+	// wrapped ones dropped after it.
 	std::vector<float> &refl = V.refl;
-	float wrap_thr = 0;
+	std::vector<uint32_t> &hist = V.hist;
 	if (p.wrap_reject) {
-		refl.assign(n, 0.0f);
-		std::vector<float> &vals = V.vals;
-		vals.clear();
-		for (size_t i = 0; i < n; i++) {
-			if (!pixel_valid(C, f, i))
-				continue;
-			float z = f->depth[i] * 1e-3f, xn = C.lens().xn[i], yn = C.lens().yn[i];
-			float r2 = z * z * (1.0f + xn * xn + yn * yn);
-			refl[i] = (float)(f->amplitude[i] & 0x7fff) * r2 / C.lens().fall[i];
-			vals.push_back(refl[i]);
-		}
-		if (!vals.empty()) {
-			size_t q = (vals.size() * 3) / 4;
-			std::nth_element(vals.begin(), vals.begin() + (std::ptrdiff_t)q, vals.end());
-			wrap_thr = vals[q] / 40.0f;
-		}
+		refl.resize(n);
+		hist.assign(kSelBins, 0);
 	}
+	size_t nvalid = 0;
+	Tv *tv = V.tv.data();
+	float *zz = V.z.data(), *n1s = V.n1.data(), *n2s = V.n2.data();
+	const float *xns = L.xn.data(), *yns = L.yn.data(), *falls = L.fall.data(), *fes = L.feather.data();
 	for (size_t i = 0; i < n; i++) {
-		V.z[i] = 0;
-		if (!pixel_valid(C, f, i))
+		zz[i] = 0;
+		if (!pixel_valid(C, f, i)) {
+			if (p.wrap_reject)
+				refl[i] = -1;
 			continue;
-		if (wrap_thr > 0 && refl[i] < wrap_thr)
-			continue;
-		uint16_t cf = f->confidence ? f->confidence[i] : 0xffff;
-		float z = f->depth[i] * 1e-3f;
-		float X = z * C.lens().xn[i], Y = z * C.lens().yn[i];
+		}
+		const float z = f->depth[i] * 1e-3f, xn = xns[i], yn = yns[i];
+		const float a15 = (float)(f->amplitude[i] & 0x7fff);
+		if (p.wrap_reject) {
+			float r2 = z * z * (1.0f + xn * xn + yn * yn);
+			float rf = a15 * r2 / falls[i];
+			refl[i] = rf;
+			hist[sel_bin(rf)]++;
+			nvalid++;
+		}
+		float X = z * xn, Y = z * yn;
 		float qx = A[0] * X + A[1] * Y + A[2] * z + b[0];
 		float qy = A[3] * X + A[4] * Y + A[5] * z + b[1];
 		float qz = A[6] * X + A[7] * Y + A[8] * z + b[2];
 		float n1, n2;
 		if (!native(p.projection, qx, qy, qz, n1, n2))
 			continue;
-		V.qx[i] = qx;
-		V.qy[i] = qy;
-		V.qz[i] = qz;
-		V.n1[i] = n1;
-		V.n2[i] = n2;
-		V.z[i] = z;
+		n1s[i] = n1;
+		n2s[i] = n2;
+		zz[i] = z;
 		// the confidence as the SR4000 (and the simulator) define it: one
 		// half where sigma = 5 cm, 0xFFFF / (1 + (sigma / 5 cm)^2)
-		float s = cf >= 65535 ? 0.0f : 0.05f * std::sqrt(65535.0f / std::max<float>(cf, 1.0f) - 1.0f);
-		V.sig[i] = std::max(s, sfloor);
-		V.amp[i] = (float)(f->amplitude[i] & 0x7fff) / C.lens().fall[i];
+		uint16_t cf = f->confidence ? f->confidence[i] : 0xffff;
+		float sg = cf >= 65535 ? 0.0f : 0.05f * std::sqrt(65535.0f / std::max<float>(cf, 1.0f) - 1.0f);
+		Tv &t = tv[i];
+		t.x = qx;
+		t.y = qy;
+		t.z = qz;
+		t.sig = std::max(sg, sfloor);
+		t.amp = a15 / falls[i];
+		t.fe = fes[i];
+	}
+	if (p.wrap_reject && nvalid > 0) {
+		const float wrap_thr = select_rank(refl, hist, (nvalid * 3) / 4, V.vals) / 40.0f;
+		if (wrap_thr > 0)
+			for (size_t i = 0; i < n; i++)
+				if (zz[i] > 0 && refl[i] < wrap_thr)
+					zz[i] = 0;
 	}
 	long ntri = 0;
 	const float er = (float)p.edge_rel, ea = (float)p.edge_abs_m;
@@ -600,22 +650,24 @@ struct Hit {
 };
 
 // One frame's z-buffer over the part of the provisional grid it covers.
-// Kept for the fusion: about 16 bytes per pixel of the frame's footprint.
+// Kept for the fusion: 16 bytes per pixel of the frame's footprint, one
+// record per pixel so that a hit is one cache line.
+struct Cell {
+	float r, sig, amp, w;
+};
+
 struct Window {
 	int i0 = 0, j0 = 0, bw = 0, bh = 0;
 	int hi0 = 0, hi1 = -1, hj0 = 0, hj1 = -1;  // bounding box of the pixels hit
-	std::vector<float> r, sig, amp, w;
+	std::vector<Cell> cell;
 	std::vector<float> cs, cc;        // per window column: sin, cos of theta (planar: x, 1)
 	std::vector<float> rh, rn;        // per window row: h, |D| (sph: sin, cos of phi; planar: y, 1)
 };
 
-struct Tv {
-	float u, v;       // provisional pixel coordinates
-	float x, y, z;    // mosaic basis
-	float sig, amp, fe;
-};
-
-inline void raster_tri(mosaic_projection proj, Window &Wd, const Tv &a, const Tv &b, const Tv &c)
+// One triangle into the z-buffer. The projection is a template argument:
+// the per-pixel ray needs no branch.
+template <mosaic_projection P>
+inline void raster_tri(Window &Wd, const Tv &a, const Tv &b, const Tv &c)
 {
 	float area = (b.u - a.u) * (c.v - a.v) - (b.v - a.v) * (c.u - a.u);
 	if (!(std::fabs(area) > 1e-12f))
@@ -628,12 +680,12 @@ inline void raster_tri(mosaic_projection proj, Window &Wd, const Tv &a, const Tv
 	int j0 = std::max(iceil(vmin), Wd.j0), j1 = std::min(ifloor(vmax), Wd.j0 + Wd.bh - 1);
 	if (i0 > i1 || j0 > j1)
 		return;
-	// the triangle's plane, n . q = k, in the mosaic basis
-	float e1x = b.x - a.x, e1y = b.y - a.y, e1z = b.z - a.z;
-	float e2x = c.x - a.x, e2y = c.y - a.y, e2z = c.z - a.z;
-	float nx = e1y * e2z - e1z * e2y, ny = e1z * e2x - e1x * e2z, nz = e1x * e2y - e1y * e2x;
-	float k = nx * a.x + ny * a.y + nz * a.z;
 	float inv = 1.0f / area;
+	// the triangle's plane, n . q = k, in the mosaic basis: made at the
+	// first pixel inside (most triangles are under a pixel in size, and
+	// many hold no pixel centre at all)
+	bool plane = false;
+	float nx = 0, ny = 0, nz = 0, k = 0;
 	for (int j = j0; j <= j1; j++) {
 		float pv = (float)j;
 		size_t jr = (size_t)(j - Wd.j0);
@@ -643,15 +695,26 @@ inline void raster_tri(mosaic_projection proj, Window &Wd, const Tv &a, const Tv
 			float l0 = ((b.u - pu) * (c.v - pv) - (b.v - pv) * (c.u - pu)) * inv;
 			float l1 = ((c.u - pu) * (a.v - pv) - (c.v - pv) * (a.u - pu)) * inv;
 			float l2 = 1.0f - l0 - l1;
-			if (l0 < 0 || l1 < 0 || l2 < -1e-6f)
+			// one branch, not three: the outcome is a coin toss at the
+			// edges, and a mispredicted branch costs more than the tests
+			if ((l0 < 0) | (l1 < 0) | (l2 < -1e-6f))
 				continue;
+			if (!plane) {
+				float e1x = b.x - a.x, e1y = b.y - a.y, e1z = b.z - a.z;
+				float e2x = c.x - a.x, e2y = c.y - a.y, e2z = c.z - a.z;
+				nx = e1y * e2z - e1z * e2y;
+				ny = e1z * e2x - e1x * e2z;
+				nz = e1x * e2y - e1y * e2x;
+				k = nx * a.x + ny * a.y + nz * a.z;
+				plane = true;
+			}
 			size_t ic = (size_t)(i - Wd.i0);
 			float dx, dy = rh, dz, dn;
-			if (proj == MOSAIC_CYLINDRICAL) {
+			if (P == MOSAIC_CYLINDRICAL) {
 				dx = Wd.cs[ic];
 				dz = Wd.cc[ic];
 				dn = rn;
-			} else if (proj == MOSAIC_SPHERICAL) {
+			} else if (P == MOSAIC_SPHERICAL) {
 				dx = rn * Wd.cs[ic];
 				dz = rn * Wd.cc[ic];
 				dn = 1;
@@ -667,31 +730,44 @@ inline void raster_tri(mosaic_projection proj, Window &Wd, const Tv &a, const Tv
 			if (!(t > 0))
 				continue;
 			float r = t * dn;
-			size_t o = jr * (size_t)Wd.bw + ic;
-			if (r < Wd.r[o]) {
-				Wd.r[o] = r;
-				Wd.sig[o] = l0 * a.sig + l1 * b.sig + l2 * c.sig;
-				Wd.amp[o] = l0 * a.amp + l1 * b.amp + l2 * c.amp;
-				Wd.w[o] = l0 * a.fe + l1 * b.fe + l2 * c.fe;
-			}
+			Cell &cl = Wd.cell[jr * (size_t)Wd.bw + ic];
+			if (r < cl.r)
+				cl = Cell{ r, l0 * a.sig + l1 * b.sig + l2 * c.sig, l0 * a.amp + l1 * b.amp + l2 * c.amp,
+					   l0 * a.fe + l1 * b.fe + l2 * c.fe };
 		}
 	}
 }
 
-// Rasterises one frame into its window and appends its hits.
+template <mosaic_projection P>
+void raster_tris(const Verts &V, int w, int h, Window &Wd)
+{
+	const Tv *tv = V.tv.data();
+	const uint8_t *tri = V.tri.data();
+	for (int y = 0; y + 1 < h; y++)
+		for (int x = 0; x + 1 < w; x++) {
+			size_t ia = (size_t)y * (size_t)w + (size_t)x;
+			uint8_t t = tri[ia];
+			if (!t)
+				continue;
+			size_t ib = ia + 1, ic = ia + (size_t)w, id = ic + 1;
+			if (t & 1)
+				raster_tri<P>(Wd, tv[ia], tv[ib], tv[ic]);
+			if (t & 2)
+				raster_tri<P>(Wd, tv[ib], tv[id], tv[ic]);
+		}
+}
+
 // Rasterises one frame into Wd: 1, 0 when nothing was hit, -E2BIG when its
-// window alone would be over the size limits.
-int raster_frame(const Ctx &C, const Grid &G, const Used &u, const Verts &V, Window &Wd, std::vector<float> &uu,
-		  std::vector<float> &vv)
+// window alone would be over the size limits. Fills V's provisional pixels.
+int raster_frame(const Ctx &C, const Grid &G, const Used &u, Verts &V, Window &Wd)
 {
 	const int w = C.lens().w, h = C.lens().h;
 	const size_t n = (size_t)w * (size_t)h;
-	uu.resize(n);
-	vv.resize(n);
 	float umin = INFINITY, umax = -INFINITY, vmin = INFINITY, vmax = -INFINITY;
 	const bool planar = G.proj == MOSAIC_PLANAR;
 	// a full turn: continuous about the frame's own axis
 	double uaxis = G.full ? wrap_pi(u.theta_axis - G.a_ref) / G.du : 0;
+	Tv *tv = V.tv.data();
 	for (size_t i = 0; i < n; i++) {
 		if (!V.used[i])
 			continue;
@@ -706,8 +782,8 @@ int raster_frame(const Ctx &C, const Grid &G, const Used &u, const Verts &V, Win
 				pu = (float)(wrap_pi(V.n1[i] - G.a_ref) / G.du);
 			pv = (float)((V.n2[i] - G.b_ref) / G.dv);
 		}
-		uu[i] = pu;
-		vv[i] = pv;
+		tv[i].u = pu;
+		tv[i].v = pv;
 		umin = std::min(umin, pu);
 		umax = std::max(umax, pu);
 		vmin = std::min(vmin, pv);
@@ -736,10 +812,7 @@ int raster_frame(const Ctx &C, const Grid &G, const Used &u, const Verts &V, Win
 	Wd.bw = i1 - i0 + 1;
 	Wd.bh = j1 - j0 + 1;
 	size_t nb = (size_t)Wd.bw * (size_t)Wd.bh;
-	Wd.r.assign(nb, kInf);
-	Wd.sig.resize(nb);
-	Wd.amp.resize(nb);
-	Wd.w.resize(nb);
+	Wd.cell.assign(nb, Cell{ kInf, 0, 0, 0 });
 	Wd.cs.resize((size_t)Wd.bw);
 	Wd.cc.resize((size_t)Wd.bw);
 	Wd.rh.resize((size_t)Wd.bh);
@@ -770,36 +843,45 @@ int raster_frame(const Ctx &C, const Grid &G, const Used &u, const Verts &V, Win
 			Wd.rn[(size_t)j] = (float)std::cos(ph);
 		}
 	}
-	auto tv = [&](size_t i) {
-		return Tv{ uu[i], vv[i], V.qx[i], V.qy[i], V.qz[i], V.sig[i], V.amp[i], C.lens().feather[i] };
-	};
-	for (int y = 0; y + 1 < h; y++)
-		for (int x = 0; x + 1 < w; x++) {
-			size_t ia = (size_t)y * (size_t)w + (size_t)x;
-			uint8_t t = V.tri[ia];
-			if (!t)
-				continue;
-			size_t ib = ia + 1, ic = ia + (size_t)w, id = ic + 1;
-			Tv B = tv(ib), Cc = tv(ic);
-			if (t & 1)
-				raster_tri(G.proj, Wd, tv(ia), B, Cc);
-			if (t & 2)
-				raster_tri(G.proj, Wd, B, tv(id), Cc);
-		}
-	Wd.hi0 = INT32_MAX;
-	Wd.hi1 = INT32_MIN;
-	Wd.hj0 = INT32_MAX;
-	Wd.hj1 = INT32_MIN;
-	for (int j = 0; j < Wd.bh; j++)
-		for (int i = 0; i < Wd.bw; i++)
-			if (Wd.r[(size_t)j * (size_t)Wd.bw + (size_t)i] < kInf) {
-				Wd.hi0 = std::min(Wd.hi0, i + Wd.i0);
-				Wd.hi1 = std::max(Wd.hi1, i + Wd.i0);
-				Wd.hj0 = std::min(Wd.hj0, j + Wd.j0);
-				Wd.hj1 = std::max(Wd.hj1, j + Wd.j0);
-			}
+	switch (G.proj) {
+	case MOSAIC_CYLINDRICAL:
+		raster_tris<MOSAIC_CYLINDRICAL>(V, w, h, Wd);
+		break;
+	case MOSAIC_SPHERICAL:
+		raster_tris<MOSAIC_SPHERICAL>(V, w, h, Wd);
+		break;
+	case MOSAIC_PLANAR:
+		raster_tris<MOSAIC_PLANAR>(V, w, h, Wd);
+		break;
+	}
+	// the bounding box of the pixels hit
+	int hi0 = INT32_MAX, hi1 = INT32_MIN, hj0 = INT32_MAX, hj1 = INT32_MIN;
+	for (int j = 0; j < Wd.bh; j++) {
+		const Cell *row = Wd.cell.data() + (size_t)j * (size_t)Wd.bw;
+		int a = 0, e = Wd.bw - 1;
+		while (a <= e && !(row[a].r < kInf))
+			a++;
+		if (a > e)
+			continue;
+		while (!(row[e].r < kInf))
+			e--;
+		hi0 = std::min(hi0, a + Wd.i0);
+		hi1 = std::max(hi1, e + Wd.i0);
+		hj0 = std::min(hj0, j + Wd.j0);
+		hj1 = std::max(hj1, j + Wd.j0);
+	}
+	Wd.hi0 = hi0;
+	Wd.hi1 = hi1;
+	Wd.hj0 = hj0;
+	Wd.hj1 = hj1;
 	return Wd.hi0 <= Wd.hi1 ? 1 : 0;
 }
+
+// Per-thread scratch of build(): see there.
+struct Scratch {
+	Verts V;
+	std::vector<Window> wins;
+};
 
 // --- fusion -----------------------------------------------------------------------
 
@@ -987,14 +1069,22 @@ int build(const tm_intrinsics &intr, const mosaic_input *in, int n, const mosaic
 	if (rc < 0)
 		return rc;
 
-	// every frame's surface into the provisional grid, one window each
-	Verts V;
-	std::vector<float> uu, vv;
+	// every frame's surface into the provisional grid, one window each.
+	// The vertex records and the z-buffers are kept per thread for the next
+	// mosaic, as the lens table is: a mosaic of 8 frames otherwise faults in
+	// some 5 MB of fresh pages each time (a tenth of its time). Z-buffers of
+	// more than kKeepCells cells in all are given back after the mosaic, so
+	// that a large one (a full turn, a fine pixel) is not held for ever.
+	static thread_local Scratch scratch;
+	Verts &V = scratch.V;
+	std::vector<Window> &wins = scratch.wins;
 	std::vector<Used> live;
-	std::vector<Window> wins;
+	size_t nw = 0;
 	for (const Used &u : used) {
-		Window Wd;
-		int got = frame_vertices(C, u, V) == 0 ? 0 : raster_frame(C, G, u, V, Wd, uu, vv);
+		if (wins.size() <= nw)
+			wins.emplace_back();
+		Window &Wd = wins[nw];
+		int got = frame_vertices(C, u, V) == 0 ? 0 : raster_frame(C, G, u, V, Wd);
 		if (got == -E2BIG) {
 			seterr(err, errlen, "mosaic: frame %u alone is over the limit %d x %d pixels (a larger pixel_deg?)",
 			       u.f->index, p.max_width, p.max_height);
@@ -1005,8 +1095,9 @@ int build(const tm_intrinsics &intr, const mosaic_input *in, int n, const mosaic
 			continue;
 		}
 		live.push_back(u);
-		wins.push_back(std::move(Wd));
+		nw++;
 	}
+	wins.resize(nw);
 	if (live.empty()) {
 		seterr(err, errlen, "mosaic: none of the %zu frames with a pose has a valid surface%s", used.size(),
 		       G.clip ? " inside the extent" : "");
@@ -1115,10 +1206,10 @@ int build(const tm_intrinsics &intr, const mosaic_input *in, int n, const mosaic
 			if (rr < 0 || rr >= Wd.bh)
 				continue;
 			size_t o = (size_t)rr * (size_t)Wd.bw + (size_t)ccol[e];
-			float r = Wd.r[o];
-			if (!(r < kInf))
+			const Cell &cl = Wd.cell[o];
+			if (!(cl.r < kInf))
 				continue;
-			hs[(size_t)n_++] = Hit{ cwin[e], r, Wd.sig[o], Wd.amp[o], Wd.w[o] };
+			hs[(size_t)n_++] = Hit{ cwin[e], cl.r, cl.sig, cl.amp, cl.w };
 		}
 		return n_;
 	};
@@ -1220,26 +1311,47 @@ int build(const tm_intrinsics &intr, const mosaic_input *in, int n, const mosaic
 	std::vector<float> igain(nl);
 	for (size_t k = 0; k < nl; k++)
 		igain[k] = (float)(1.0 / gain[k]);
-	// the hits that agree with the fused range (the fusion's last test)
+	// the hits that agree with the fused range (the fusion's last test),
+	// swept window by window: each window cell is one mosaic pixel's hit, and
+	// windows in order add up at every pixel in the order the fusion gathers
+	// them (no second gather)
 	const float gk = (float)p.gate_sigma, gab = (float)p.gate_abs_m;
-	for (int v = 0; v < H; v++)
-		for (int u = 0; u < W; u++) {
-			size_t px = (size_t)v * (size_t)W + (size_t)u;
-			float r = m->range[px];
-			if (!(r > 0))
+	std::vector<float> swv(np, 0.0f);
+	float *swa = m->amplitude;
+	for (size_t k = 0; k < nl; k++) {
+		const Window &Wd = wins[k];
+		const float ig = igain[k];
+		for (int rr = 0; rr < Wd.bh; rr++) {
+			int v = rr + Wd.j0 - jshift;
+			if (v < 0 || v >= H)
 				continue;
-			int cnt = gather(u, v);
-			float sw = 0, swa = 0;
-			for (int j = 0; j < cnt; j++) {
-				const Hit &h = hs[(size_t)j];
-				if (!(std::fabs(h.r - r) <= gk * h.sig + gab + 1e-4f))
+			const Cell *row = Wd.cell.data() + (size_t)rr * (size_t)Wd.bw;
+			for (int c = 0; c < Wd.bw; c++) {
+				const Cell &h = row[c];
+				if (!(h.r < kInf))
+					continue;
+				int u = c + Wd.i0 - ishift;
+				if (G.full)
+					u = (u % W + W) % W;
+				else if (u < 0 || u >= W)
+					continue;
+				size_t px = (size_t)v * (size_t)W + (size_t)u;
+				float r = m->range[px];
+				if (!(r > 0) || !(std::fabs(h.r - r) <= gk * h.sig + gab + 1e-4f))
 					continue;
 				float wj = std::max(h.w, 1e-3f);
-				sw += wj;
-				swa += wj * h.amp * igain[h.frame];
+				swv[px] += wj;
+				swa[px] += wj * h.amp * ig;
 			}
-			m->amplitude[px] = sw > 0 ? swa / sw : 0.0f;
 		}
+	}
+	for (size_t px = 0; px < np; px++)
+		swa[px] = swv[px] > 0 ? swa[px] / swv[px] : 0.0f;
+	size_t cells = 0;
+	for (const Window &Wd : wins)
+		cells += Wd.cell.capacity();
+	if (cells > kKeepCells)
+		std::vector<Window>().swap(wins);
 	m->ms = now_ms() - t_start;
 	*out = m.release();
 	return 0;
