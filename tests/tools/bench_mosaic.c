@@ -2,6 +2,7 @@
  * Targets: speed on one thread, point-to-surface RMS below one frame's).
  *
  *   bench_mosaic [--stops N] [--step DEG] [--projection P] [--repeat K]
+ *                [--exposure-jitter J] [--no-exposure]
  *                [--set SECTION.KEY=VALUE]... [--quiet]
  *
  * The scan is rendered in this process by the simulated SR4000 of the
@@ -30,7 +31,22 @@
  * passes (the sets of frames whose image holds their true points differ)
  * against all other neighbours: RMS of the difference of their errors, pairs
  * across a true depth step (> 5 cm) or differing by > 20 cm (an edge pixel)
- * left out. A seam step shows as seam RMS above the interior RMS. */
+ * left out. A seam step shows as seam RMS above the interior RMS.
+ *
+ * Amplitude. The simulated camera has one exposure for every frame; a real
+ * SR4000 on auto-exposure changes its integration time from stop to stop.
+ * --exposure-jitter J scales frame k's amplitudes by a known gain between
+ * 1 - J and 1 + J (what clips at 0x7fff becomes saturated, as on the
+ * camera); the estimated gains are then compared with the true ones
+ * relative to frame 0 ("gain error"). The amplitude seam step: each mosaic
+ * pixel's amplitude against the simulator's (gain x reflectance x cos of
+ * incidence / range^2, falloff left out as the mosaic leaves it out), as
+ * e = ln(mosaic / true), so that texture cancels; per column the median of
+ * e (noise cancels), and the RMS and maximum of its change over 20 columns
+ * (the feather's width and a little, either side of each column): the
+ * frames' borders run down the columns of a turntable's mosaic, and an
+ * exposure step between two frames shows there. --no-exposure turns the
+ * gain estimation off, for the before and after. */
 #include <errno.h>
 #include <math.h>
 #include <stdio.h>
@@ -47,6 +63,8 @@
 #include "tofmosaic/mosaic.h"
 #include "tofmosaic/sim_rig.h"
 #include "tofmosaic/store.h"
+
+#define AMP_STEP_COLS 10   /* the feather (8 camera pixels) and a little */
 
 struct stats {
 	double ss, ss_n, ss_in, sabs;
@@ -91,7 +109,7 @@ int main(int argc, char **argv)
 	struct tm_config cfg;
 	cfg_defaults(&cfg);
 	int stops = 8, repeat = 15;
-	double step = 10;
+	double step = 10, jitter = 0;
 	bool quiet = false;
 	const char *dump = NULL;
 	struct mosaic_params p;
@@ -103,6 +121,10 @@ int main(int argc, char **argv)
 			step = atof(argv[++i]);
 		else if (strcmp(argv[i], "--repeat") == 0 && i + 1 < argc)
 			repeat = atoi(argv[++i]);
+		else if (strcmp(argv[i], "--exposure-jitter") == 0 && i + 1 < argc)
+			jitter = atof(argv[++i]);
+		else if (strcmp(argv[i], "--no-exposure") == 0)
+			p.exposure = false;
 		else if (strcmp(argv[i], "--projection") == 0 && i + 1 < argc) {
 			if (mosaic_projection_parse(argv[++i], &p.projection) < 0) {
 				fprintf(stderr, "bench_mosaic: unknown projection %s\n", argv[i]);
@@ -117,12 +139,12 @@ int main(int argc, char **argv)
 			quiet = true;
 		else {
 			fprintf(stderr, "usage: bench_mosaic [--stops N] [--step DEG] [--projection P] [--repeat K] "
-					"[--set SECTION.KEY=VALUE]... [--quiet]\n");
+					"[--exposure-jitter J] [--no-exposure] [--set SECTION.KEY=VALUE]... [--quiet]\n");
 			return 2;
 		}
 	}
-	if (stops < 1 || stops > 360 || repeat < 1) {
-		fprintf(stderr, "bench_mosaic: --stops 1..360, --repeat >= 1\n");
+	if (stops < 1 || stops > 360 || repeat < 1 || !(jitter >= 0 && jitter < 0.9)) {
+		fprintf(stderr, "bench_mosaic: --stops 1..360, --repeat >= 1, --exposure-jitter 0..0.9\n");
 		return 2;
 	}
 	snprintf(cfg.camera.backend, sizeof(cfg.camera.backend), "sim");
@@ -138,12 +160,25 @@ int main(int argc, char **argv)
 	struct tm_frame **f = calloc((size_t)stops, sizeof(*f));
 	struct mosaic_input *in = calloc((size_t)stops, sizeof(*in));
 	struct tm_pose inv0;
+	double *gtrue = calloc((size_t)stops, sizeof(double));
 	for (int k = 0; k < stops; k++) {
 		f[k] = tm_frame_new(intr->width, intr->height, true);
 		sim_rig_set_angle(rig, k * step);
 		if (!f[k] || cam_grab(cam, f[k]) < 0) {
 			fprintf(stderr, "bench_mosaic: grab %d failed\n", k);
 			return 1;
+		}
+		/* a fixed, uneven sequence of exposures in [1 - J, 1 + J] */
+		gtrue[k] = 1.0 + jitter * ((double)((k * 7 + 3) % 11) / 5.0 - 1.0);
+		if (jitter > 0) {
+			size_t npx = (size_t)intr->width * (size_t)intr->height;
+			for (size_t i = 0; i < npx; i++) {
+				uint16_t a = f[k]->amplitude[i];
+				if (a & TM_AMP_SATURATED)
+					continue;
+				double s = a * gtrue[k];
+				f[k]->amplitude[i] = s >= 0x7fff ? (uint16_t)(0x7fff | TM_AMP_SATURATED) : (uint16_t)lround(s);
+			}
 		}
 		f[k]->index = (uint32_t)k;
 		f[k]->has_angle = true;
@@ -180,6 +215,7 @@ int main(int argc, char **argv)
 	geom_quat_to_mat(f[0]->truth.q, R0);
 	geom_pose_apply(&f[0]->truth, g->centre, cw);
 	double *err_px = malloc(np * sizeof(double)), *tru = malloc(np * sizeof(double));
+	double *lamp = malloc(np * sizeof(double));   /* ln(mosaic amplitude / the true one) */
 	uint64_t *foot = calloc(np, sizeof(uint64_t));
 	struct stats sm = { 0 };
 	long seen = 0, seen_valid = 0, beyond_m = 0, beyond_f = 0;
@@ -191,6 +227,7 @@ int main(int argc, char **argv)
 			size_t i = (size_t)v * (size_t)W + (size_t)u;
 			err_px[i] = NAN;
 			tru[i] = NAN;
+			lamp[i] = NAN;
 			double d[3], dw[3];
 			mosaic_pixel_ray(g, u, v, d);
 			geom_mat_vec(R0, d, dw);
@@ -225,6 +262,12 @@ int main(int argc, char **argv)
 			double e = m->range[i] - hit.dist;
 			err_px[i] = e;
 			double cosi = fabs(hit.normal[0] * dw[0] + hit.normal[1] * dw[1] + hit.normal[2] * dw[2]);
+			/* the simulator's amplitude without falloff, seen from the
+			 * mosaic centre (the cameras are a lever arm off it: a smooth
+			 * difference, which neighbour pairs cancel) */
+			double at = cfg.sim.amplitude_gain * hit.reflectance * cosi / (hit.dist * hit.dist);
+			if (m->amplitude[i] > 0 && at > 0)
+				lamp[i] = log(m->amplitude[i] / at);
 			stat_add(&sm, e, cosi);
 		}
 	/* single raw frames against the truth: frame 0, and all frames pooled */
@@ -286,6 +329,7 @@ int main(int argc, char **argv)
 					ss_int += dd * dd;
 					n_int++;
 				}
+
 			}
 		}
 
@@ -327,6 +371,53 @@ int main(int argc, char **argv)
 	       rms(sm.ss_in, sm.n_in) / rms(sa.ss_in, sa.n_in));
 	printf("seams: step rms %.2f mm over %ld pixel pairs across frame borders, %.2f mm over %ld inside\n",
 	       1e3 * rms(ss_seam, n_seam), n_seam, 1e3 * rms(ss_int, n_int), n_int);
+	/* the amplitude's column profile: per column the median of
+	 * ln(mosaic / true) (texture and noise gone), and its change over
+	 * 2 x AMP_STEP_COLS columns: an exposure step between frames shows there,
+	 * spread over the feather; the lever arm's smooth part hardly does */
+	double *prof = malloc((size_t)W * sizeof(double)), *col = malloc((size_t)H * sizeof(double));
+	for (int u = 0; u < W; u++) {
+		int nc = 0;
+		for (int v = 0; v < H; v++)
+			if (!isnan(lamp[(size_t)v * (size_t)W + (size_t)u]))
+				col[nc++] = lamp[(size_t)v * (size_t)W + (size_t)u];
+		prof[u] = nc >= H / 8 ? stats_median(col, (size_t)nc) : NAN;
+	}
+	double st_ss = 0, st_max = 0;
+	long st_n = 0;
+	for (int u = 0; u < W; u++) {
+		int a = u - AMP_STEP_COLS, b = u + AMP_STEP_COLS;
+		if (g->full_turn) {
+			a = (a + W) % W;
+			b = b % W;
+		} else if (a < 0 || b >= W)
+			continue;
+		if (isnan(prof[a]) || isnan(prof[b]))
+			continue;
+		double d = prof[b] - prof[a];
+		st_ss += d * d;
+		st_max = fmax(st_max, fabs(d));
+		st_n++;
+	}
+	printf("amplitude seams: profile step rms %.2f %%, max %.2f %% over %ld columns (%d columns either side)\n",
+	       100 * rms(st_ss, st_n), 100 * st_max, st_n, AMP_STEP_COLS);
+	free(prof);
+	free(col);
+	/* the gains against the exposures applied, both relative to frame 0 */
+	double gmax = 0, gss = 0;
+	int gn = 0, ref = -1;
+	for (int k = 0; k < m->nframes; k++) {
+		if (m->frames[k].status != MOSAIC_FRAME_USED)
+			continue;
+		if (ref < 0)
+			ref = k;
+		double e = log(m->frames[k].gain / m->frames[ref].gain) - log(gtrue[k] / gtrue[ref]);
+		gmax = fmax(gmax, fabs(e));
+		gss += e * e;
+		gn++;
+	}
+	printf("gain error: rms %.2f %%, max %.2f %% (exposure jitter %.0f %%, estimation %s)\n",
+	       100 * sqrt(gss / (gn ? gn : 1)), 100 * gmax, 100 * jitter, p.exposure ? "on" : "off");
 	if (!quiet) {
 		printf("gains:");
 		for (int k = 0; k < m->nframes; k++)
@@ -334,10 +425,12 @@ int main(int argc, char **argv)
 		printf("\nrejected hits: %d\n", m->rejected_hits);
 	}
 	free(err_px);
+	free(lamp);
 	free(foot);
 	free(tru);
 	free(ms);
 	free(cpu);
+	free(gtrue);
 	mosaic_free(m);
 	for (int k = 0; k < stops; k++)
 		tm_frame_free(f[k]);
