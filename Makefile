@@ -47,12 +47,14 @@ endif
 
 # Libraries. Deferred (=) so that a Makefile parsed before tools/install-deps
 # ran does not freeze empty flags; the recursive $(MAKE) after it sees them.
-PKGS          = lcm inih jansson libsystemd zlib
+PKGS          = lcm inih jansson libsystemd zlib libpng
 PKG_CFLAGS    = $(shell $(PKG_CONFIG) --cflags $(PKGS) 2>/dev/null)
 PKG_LIBS      = $(shell $(PKG_CONFIG) --libs $(PKGS) 2>/dev/null)
 # Debian's split OpenCV -dev packages (what a capture box can afford) ship no
 # opencv4.pc; only the whole libopencv-dev does. Use it when it is there.
-OPENCV_MODULES = features2d imgcodecs imgproc core
+# No imgcodecs: it links ~140 shared libraries (GDAL, GDCM, codecs), over a
+# third of the daemon's RSS; PNG goes through libpng (src/store/png16.c).
+OPENCV_MODULES = features2d imgproc core
 OPENCV_CFLAGS = $(shell $(PKG_CONFIG) --cflags opencv4 2>/dev/null || echo -I/usr/include/opencv4)
 OPENCV_LIBS   = $(addprefix -lopencv_,$(OPENCV_MODULES))
 EIGEN_CFLAGS  = $(shell $(PKG_CONFIG) --cflags eigen3 2>/dev/null || echo -I/usr/include/eigen3)

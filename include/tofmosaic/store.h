@@ -40,7 +40,7 @@ int store_read_file(const char *path, size_t max, char **out, size_t *len);
  * -errno. */
 int store_clean_temporaries(const char *dir);
 
-/* --- 16-bit PNG (through OpenCV's codec) ------------------------------ */
+/* --- 16-bit PNG (through libpng) --------------------------------------- */
 
 /* Encodes width*height uint16 as a 16-bit grey PNG; *out is malloc'd.
  * 0 or -ENOMEM / -EIO. */

@@ -15,7 +15,6 @@
 #include <vector>
 
 #include <opencv2/core.hpp>
-#include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
 #include "store/mosaic_private.h"
@@ -148,16 +147,8 @@ int render(const mosaic *m, const char *title, void **out, size_t *len)
 	cv::putText(canvas, "range from the mosaic centre (brightness: amplitude)", cv::Point(pad, by + bh + 42),
 		    kFont, 0.42, kText, 1, cv::LINE_AA);
 
-	std::vector<uchar> buf;
-	if (!cv::imencode(".png", canvas, buf))
-		return -EIO;
-	void *p = malloc(buf.size());
-	if (!p)
-		return -ENOMEM;
-	memcpy(p, buf.data(), buf.size());
-	*out = p;
-	*len = buf.size();
-	return 0;
+	// libpng, not OpenCV's imgcodecs (see png16.c)
+	return png_rgb8_encode(canvas.ptr(0), canvas.cols, canvas.rows, canvas.step[0], true, out, len);
 }
 
 } // namespace
