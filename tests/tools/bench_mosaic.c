@@ -204,6 +204,9 @@ int main(int argc, char **argv)
 		ms[r] = m->ms;
 		cpu[r] = (double)(c1.tv_sec - c0.tv_sec) * 1e3 + (double)(c1.tv_nsec - c0.tv_nsec) * 1e-6;
 	}
+	/* the first build also makes the lens table and faults in the scratch
+	 * that later ones reuse: a daemon's first scan pays it */
+	const double cpu_first = cpu[0];
 	qsort(ms, (size_t)repeat, sizeof(double), stats_cmp_double);
 	qsort(cpu, (size_t)repeat, sizeof(double), stats_cmp_double);
 	const struct mosaic_geom *g = &m->g;
@@ -350,8 +353,8 @@ int main(int argc, char **argv)
 	printf("scan: %d x %.1f deg, scene %s seed %u, %s %dx%d%s, %d of %d frames, axis from %s\n", stops, step,
 	       cfg.sim.scene, cfg.sim.seed, mosaic_projection_name(g->projection), W, H,
 	       g->full_turn ? " (full turn)" : "", m->frames_used, m->nframes, mosaic_axis_source_name(m->axis_source));
-	printf("time: %.2f ms per mosaic, thread CPU time (median of %d; min %.2f); wall %.2f ms (min %.2f)\n",
-	       cpu[repeat / 2], repeat, cpu[0], med, ms[0]);
+	printf("time: %.2f ms per mosaic, thread CPU time (median of %d; min %.2f; the first %.2f); wall %.2f ms (min %.2f)\n",
+	       cpu[repeat / 2], repeat, cpu[0], cpu_first, med, ms[0]);
 	printf("coverage: %.1f %% of the mosaic, %.1f %% of what the frames saw (%ld of %ld pixels empty)\n",
 	       100.0 * (double)m->valid / (double)np, seen ? 100.0 * (double)seen_valid / (double)seen : 0.0,
 	       seen - seen_valid, seen);
