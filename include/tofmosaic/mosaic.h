@@ -44,8 +44,10 @@
  * Amplitude. Each frame's amplitude is divided by the illumination falloff
  * cos^falloff_power of each pixel's off-axis angle (through the lens model)
  * and by the frame's exposure gain, estimated from the overlaps (least
- * squares on the log ratios of agreeing hits, the first frame used fixed at
- * 1); the result is in that frame's counts at the image centre. */
+ * squares on the mean log ratios, per pair of frames, of their agreeing hits'
+ * amplitudes times the squared range from each hit's own camera, the first
+ * frame used fixed at 1); the result is in that frame's counts at the image
+ * centre. */
 #ifndef TOFMOSAIC_MOSAIC_H
 #define TOFMOSAIC_MOSAIC_H
 

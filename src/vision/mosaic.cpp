@@ -1213,6 +1213,36 @@ int build(const tm_intrinsics &intr, const mosaic_input *in, int n, const mosaic
 		}
 		return n_;
 	};
+	// for the exposure gains: the camera centres in the mosaic basis, and
+	// each column's and row's share of the pixels' rays (as the windows')
+	std::vector<float> camc(3 * nl), colx((size_t)W), colz((size_t)W), rowy((size_t)H), rown((size_t)H);
+	for (size_t k = 0; k < nl; k++)
+		for (int a = 0; a < 3; a++)
+			camc[3 * k + (size_t)a] = (float)live[k].b(a);
+	for (int u = 0; u < W; u++) {
+		int I = u + ishift;
+		if (G.proj == MOSAIC_PLANAR) {
+			colx[(size_t)u] = (float)(G.a_ref + I / G.f);
+			colz[(size_t)u] = 1;
+		} else {
+			colx[(size_t)u] = (float)std::sin(G.a_ref + I * G.du);
+			colz[(size_t)u] = (float)std::cos(G.a_ref + I * G.du);
+		}
+	}
+	for (int v = 0; v < H; v++) {
+		int J = v + jshift;
+		if (G.proj == MOSAIC_PLANAR) {
+			rowy[(size_t)v] = (float)(G.b_ref + J / G.f);
+			rown[(size_t)v] = 1;
+		} else if (G.proj == MOSAIC_CYLINDRICAL) {
+			double hh = G.b_ref + J * G.dv;
+			rowy[(size_t)v] = (float)hh;
+			rown[(size_t)v] = (float)std::sqrt(1 + hh * hh);
+		} else {
+			rowy[(size_t)v] = (float)std::sin(G.b_ref + J * G.dv);
+			rown[(size_t)v] = (float)std::cos(G.b_ref + J * G.dv);
+		}
+	}
 
 	const bool gains = p.exposure && nl >= 2 && nl <= (size_t)kMaxGainFrames;
 	std::vector<double> Lsum, Ncnt;
@@ -1242,9 +1272,29 @@ int build(const tm_intrinsics &intr, const mosaic_input *in, int n, const mosaic
 				contrib[hs[(size_t)j].frame]++;
 				lo = std::min(lo, hs[(size_t)j].frame);
 				hi = std::max(hi, hs[(size_t)j].frame);
-				la[(size_t)j] = hs[(size_t)j].amp >= 1 ? std::log(hs[(size_t)j].amp) : NAN;
 			}
-			if (gains && ni >= 2)
+			if (gains && ni >= 2) {
+				// Each hit's amplitude times its squared range from its own
+				// camera: the same surface seen from two stops differs by
+				// the range (the lens sits a lever arm off the axis), not
+				// only by the exposure.
+				float dx = colx[(size_t)u], dy = rowy[(size_t)v], dz = colz[(size_t)u], dn = rown[(size_t)v];
+				if (G.proj == MOSAIC_SPHERICAL) {
+					dx *= dn;
+					dz *= dn;
+					dn = 1;
+				} else if (G.proj == MOSAIC_PLANAR) {
+					dn = std::sqrt(dx * dx + dy * dy + 1);
+				}
+				const float sr = r / dn, px_ = sr * dx, py_ = sr * dy, pz_ = sr * dz;
+				for (int j = 0; j < cnt; j++) {
+					if (!inl[(size_t)j])
+						continue;
+					const float *cc = &camc[3 * (size_t)hs[(size_t)j].frame];
+					float ex = px_ - cc[0], ey = py_ - cc[1], ez = pz_ - cc[2];
+					const float a = hs[(size_t)j].amp;
+					la[(size_t)j] = a >= 1 ? std::log(a * (ex * ex + ey * ey + ez * ez)) : NAN;
+				}
 				for (int j = 0; j < cnt; j++) {
 					if (!inl[(size_t)j] || std::isnan(la[(size_t)j]))
 						continue;
@@ -1259,6 +1309,7 @@ int build(const tm_intrinsics &intr, const mosaic_input *in, int n, const mosaic
 						Ncnt[e] += 1;
 					}
 				}
+			}
 			m->range[px] = r;
 			m->count[px] = (uint8_t)std::min(ni, 255);
 			m->frame_lo[px] = (uint16_t)live[lo].input;
