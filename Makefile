@@ -47,7 +47,7 @@ endif
 
 # Libraries. Deferred (=) so that a Makefile parsed before tools/install-deps
 # ran does not freeze empty flags; the recursive $(MAKE) after it sees them.
-PKGS          = lcm inih jansson libsystemd zlib libmodbus libusb-1.0 $(GPIOD_PKG)
+PKGS          = lcm inih jansson libsystemd zlib libpng libmodbus libusb-1.0 $(GPIOD_PKG)
 # libgpiod: the v1 API (1.6, Debian 12) or the request API (2.x, Debian 13),
 # told apart here; src/common/gpio_gpiod1.c or gpio_gpiod2.c compiles. Without
 # it the GPIO seam has only its fake chip.
@@ -58,7 +58,9 @@ PKG_CFLAGS    = $(shell $(PKG_CONFIG) --cflags $(PKGS) 2>/dev/null)
 PKG_LIBS      = $(shell $(PKG_CONFIG) --libs $(PKGS) 2>/dev/null)
 # Debian's split OpenCV -dev packages (what a capture box can afford) ship no
 # opencv4.pc; only the whole libopencv-dev does. Use it when it is there.
-OPENCV_MODULES = features2d imgcodecs imgproc core
+# No imgcodecs: it links ~140 shared libraries (GDAL, GDCM, codecs), over a
+# third of the daemon's RSS; PNG goes through libpng (src/store/png16.c).
+OPENCV_MODULES = features2d imgproc core
 OPENCV_CFLAGS = $(shell $(PKG_CONFIG) --cflags opencv4 2>/dev/null || echo -I/usr/include/opencv4)
 OPENCV_LIBS   = $(addprefix -lopencv_,$(OPENCV_MODULES))
 EIGEN_CFLAGS  = $(shell $(PKG_CONFIG) --cflags eigen3 2>/dev/null || echo -I/usr/include/eigen3)
@@ -139,6 +141,11 @@ $(O)/%.o: %.cpp
 	$(quiet) CXX $<
 	$(Q)mkdir -p $(@D)
 	$(Q)$(CXX) $(CPPFLAGS) $(ALL_CXXFLAGS) -c $< -o $@
+
+# The mosaic's rasteriser and fusion loops are a fifth faster at -O3 (inlined
+# and unswitched per projection; no -ffast-math, so the same bits as -O2);
+# an OPT of your own without -O2 is left as it is.
+$(O)/src/vision/mosaic.o: OPT := $(patsubst -O2,-O3,$(OPT))
 
 $(LIB): $(LIB_OBJS)
 	$(quiet) AR $@
