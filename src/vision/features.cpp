@@ -78,7 +78,15 @@ void detect_and_describe(const cv::Mat &img8, const cv::Mat &mask8, Detector d, 
 	}
 	std::vector<cv::KeyPoint> kp;
 	cv::Mat desc;
-	f->detect(img8, kp, mask8);
+	/* ORB describes every keypoint it found in one go, from the pyramid it
+	 * detected them on; describing only the kept ones afterwards (compute)
+	 * built that pyramid a second time, which cost more than the extra
+	 * descriptors. The others' descriptors are the same either way. */
+	const bool all_at_once = d == Detector::ORB || d == Detector::FAST_BRIEF_ORB;
+	if (all_at_once)
+		f->detectAndCompute(img8, mask8, kp, desc);
+	else
+		f->detect(img8, kp, mask8);
 	/* The strongest corners bunch on the one poster of a wall; tiepoints
 	 * all in one spot fix the rotation badly. So the image is cut into
 	 * 4 x 3 cells, each keeps its strongest share, and what is left over
@@ -110,12 +118,19 @@ void detect_and_describe(const cv::Mat &img8, const cv::Mat &mask8, Detector d, 
 			}
 		}
 		std::vector<cv::KeyPoint> k2;
+		cv::Mat d2;
 		for (size_t i = 0; i < kp.size(); i++)
-			if (keep[i])
+			if (keep[i]) {
 				k2.push_back(kp[i]);
+				if (all_at_once)
+					d2.push_back(desc.row((int)i));
+			}
 		kp.swap(k2);
+		if (all_at_once)
+			desc = d2;
 	}
-	f->compute(img8, kp, desc);
+	if (!all_at_once)
+		f->compute(img8, kp, desc);
 	/* back to frame pixels: the image was scaled about pixel centres */
 	for (auto &k : kp) {
 		k.pt.x = (float)((k.pt.x + 0.5) / scale - 0.5);

@@ -72,8 +72,12 @@ inline bool project_px(const Lens &l, double r2max, const Eigen::Vector3d &q, in
 	double xd = x * rad + 2.0 * k[2] * x * y + k[3] * (r2 + 2.0 * x * x);
 	double yd = y * rad + k[2] * (r2 + 2.0 * y * y) + 2.0 * k[3] * x * y;
 	double u = l.fx * xd + l.cx, v = l.fy * yd + l.cy;
-	int a = (int)std::lround(u), b = (int)std::lround(v);
-	if (a < 0 || b < 0 || a >= l.width || b >= l.height)
+	/* rounding by truncation of u + 0.5 (llround's library call was a
+	 * sixth of the registration's time); anything left of -0.5 is out */
+	if (!(u >= -0.5 && v >= -0.5))
+		return false;
+	int a = (int)(u + 0.5), b = (int)(v + 0.5);
+	if (a >= l.width || b >= l.height)
 		return false;
 	*iu = a;
 	*iv = b;
@@ -138,11 +142,17 @@ Pass one_pass(const vis_view &prev, const vis_view &cur, const Iso3 &T, double g
 				continue;
 			double gm = 1.0 + e2 / k2;
 			double w = 1.0 / (gm * gm * s2);
-			Vec6 J;
-			J.head<3>() = q.cross(n);
-			J.tail<3>() = n;
-			ps.H.selfadjointView<Eigen::Upper>().rankUpdate(J, w);
-			ps.b += w * r * J;
+			double J[6];
+			const Vec3 c = q.cross(n);
+			J[0] = c.x(), J[1] = c.y(), J[2] = c.z(), J[3] = n.x(), J[4] = n.y(), J[5] = n.z();
+			/* the upper triangle by hand: Eigen's rankUpdate of one
+			 * vector is a general kernel, several times slower here */
+			for (int a = 0; a < 6; a++) {
+				const double wa = w * J[a];
+				for (int b2 = a; b2 < 6; b2++)
+					ps.H(a, b2) += wa * J[b2];
+				ps.b(a) += wa * r;
+			}
 		}
 	if (ip.ties) {
 		for (const Tie &tie : *ip.ties) {
@@ -217,12 +227,13 @@ IcpResult icp_point_to_plane(const vis_view &prev, const vis_view &cur, const Is
 	Iso3 T = T_start;
 	double gate = ip.dist0_m;
 	int fine_done = 0;
-	bool coarse_done = false;
+	bool coarse_done = false, ended_fine = false;
 	Pass ps;
 	for (int it = 0; it < ip.iterations; it++) {
 		/* coarse while the gate shrinks, then every pixel until converged */
 		bool fine = it >= ip.iterations - ip.fine_iterations || coarse_done;
-		int stride = fine ? 1 : ip.stride;
+		ended_fine = fine;
+		int stride = fine ? ip.fine_stride : ip.stride;
 		ps = one_pass(prev, cur, T, gate, ip, stride, true);
 		res.iterations = it + 1;
 		if (ps.pairs < 30 && ps.ties < 6)
@@ -274,12 +285,16 @@ IcpResult icp_point_to_plane(const vis_view &prev, const vis_view &cur, const Is
 		if (fine) {
 			if (++fine_done >= ip.fine_iterations && (small || fine_done >= ip.fine_max))
 				break;
-		} else if (small && gate <= ip.dist_min_m) {
+		} else if (x.head<3>().norm() < ip.coarse_step_rad && x.tail<3>().norm() < ip.coarse_step_m &&
+			   gate <= ip.dist_min_m) {
 			coarse_done = true;
 		}
 	}
-	/* the figures of the result itself */
-	ps = one_pass(prev, cur, T, gate, ip, 1, false);
+	/* the figures of the result: the last pass's, when it was a fine one
+	 * (its step, from a converging estimate, changes them by less than
+	 * their own noise; a pass over every pixel saved) */
+	if (!ended_fine)
+		ps = one_pass(prev, cur, T, gate, ip, ip.fine_stride, false);
 	res.points = ps.inl;
 	res.ties = ps.ties;
 	res.rms = ps.inl ? std::sqrt(ps.ss_inl / ps.inl) : 0.0;

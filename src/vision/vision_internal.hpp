@@ -233,6 +233,7 @@ struct IcpParams {
 	int stride = 2;              /* source subsampling (pixels) while the gate shrinks */
 	int fine_iterations = 2;     /* then at least this many over every pixel */
 	int fine_max = 2;            /* ... and at most this many */
+	int fine_stride = 1;         /* their stride: 2 for a coarse estimate that a later run polishes */
 	double dist0_m = 0.10;       /* correspondence distance gate at the start */
 	double dist_min_m = 0.02;    /* ... shrinking to (plus 3 sigma) */
 	double kernel_k = 3.0;       /* Geman-McClure scale, in sigmas */
@@ -240,6 +241,12 @@ struct IcpParams {
 	double hold_m = 0.05;        /* the start's weight: directions the data fix worse than this keep it */
 	double weak_m = 0.005;       /* directions the data fix worse than this are reported weak */
 	double min_step_rad = 2e-5, min_step_m = 3e-5;   /* converged: a step smaller than both */
+	/* the coarse stage is done with a step smaller than both: at a stride
+	 * the association changes from step to step and the estimate jitters
+	 * about its minimum by more than the fine limits above, so it never
+	 * met them and ran every iteration (an order below the 0.05 deg and
+	 * 2 mm the result aims at; the fine passes go on from there) */
+	double coarse_step_rad = 1e-4, coarse_step_m = 1e-4;
 	const std::vector<Tie> *ties = nullptr;   /* inlier tiepoints held in the solution, or none */
 	double tie_sigma_scale = 1.0;   /* > 1 trusts the keypoints less than their noise model says */
 	const Iso3 *t_prior = nullptr;  /* the turntable's prediction: its translation held, softly, */
