@@ -73,6 +73,7 @@ struct vis_quality {
 	bool refined;             /* dense refinement was accepted (from the tiepoints or the prior) */
 	int dense_points;         /* correspondences in the last ICP iteration */
 	double dense_rms_m;       /* their point-to-plane RMS */
+	int refine_ties;          /* tiepoints matched again about the refined pose and held in a last refinement (0: none) */
 	double residual_rms_m;    /* of the deciding method */
 	double prior_dev_deg;     /* rotation between the result and the prior */
 	double prior_dev_m;       /* translation between them */

@@ -35,13 +35,13 @@ static const char *edge_kind(const struct scanreg_result *res, const struct scan
 static json_t *edge_json(const struct scanreg_result *res, const struct scanreg_edge *e)
 {
 	const struct vis_quality *q = &e->q;
-	return json_pack("{s:i, s:i, s:s, s:s, s:b, s:b, s:i, s:i, s:f, s:f, s:i, s:f, s:f, s:f, s:f, s:f, s:s, s:o, s:o}",
+	return json_pack("{s:i, s:i, s:s, s:s, s:b, s:b, s:i, s:i, s:f, s:f, s:i, s:f, s:i, s:f, s:f, s:f, s:f, s:s, s:o, s:o}",
 			 "from", (int)res->indices[e->from], "to", (int)res->indices[e->to],
 			 "kind", edge_kind(res, e), "method", vis_method_name(q->method),
 			 "flagged", q->flagged, "used_in_graph", e->used,
 			 "tiepoints", q->tiepoints, "inliers", q->inliers,
 			 "feature_rms_m", q->feature_rms_m, "scale", q->scale,
-			 "dense_points", q->dense_points, "dense_rms_m", q->dense_rms_m,
+			 "dense_points", q->dense_points, "dense_rms_m", q->dense_rms_m, "refine_tiepoints", q->refine_ties,
 			 "residual_rms_m", q->residual_rms_m,
 			 "prior_deviation_deg", q->prior_dev_deg, "prior_deviation_m", q->prior_dev_m,
 			 "ms", q->ms, "note", q->note,

@@ -240,6 +240,9 @@ DenseOut dense_step(const vis_view &prev, const vis_view &cur, const Iso3 &start
 		ip.t_prior = &prior;
 		ip.prior_sigma_t = 0.05 * th + 0.003;   /* [m]: 5 cm of lever, 3 mm of play */
 	}
+	/* coarse only: polish_step or retie_step takes it to every pixel */
+	ip.fine_stride = ip.stride;
+	ip.fine_iterations = ip.fine_max = 1;
 	IcpResult r = icp_point_to_plane(prev, cur, start, ip);
 	q->dense_points = r.points;
 	q->dense_rms_m = r.rms;
@@ -263,6 +266,77 @@ DenseOut dense_step(const vis_view &prev, const vis_view &cur, const Iso3 &start
 	d.T = r.T;
 	d.frozen = r.weak;
 	return d;
+}
+
+/* Tiepoints matched again around a refined pose. The first matching had to
+ * search the prior's whole uncertainty (degrees: tens of pixels), where the
+ * ratio test throws out what repeats nearby and a pair with few tiepoints
+ * fails RANSAC outright; around a pose that the surfaces already fixed to a
+ * pixel or so, the window is a few pixels, more of them pass, and those whose
+ * reprojection agrees are tiepoints that no RANSAC has to vouch for. */
+constexpr double kRematchPx = 4.0;       /* window about the refined pose's prediction [px] */
+constexpr double kRematchM = 0.01;       /* ... plus this translation at the keypoint's range */
+constexpr double kRematchSigmas = 7.5;   /* reprojection within this many keypoint sigmas */
+constexpr int kRematchMin = 8;           /* fewer than this: the refinement stands as it is */
+
+std::vector<Tie> rematch(const vis_view &prev, const vis_view &cur, const Iso3 &T)
+{
+	MatchParams mp;
+	mp.window_px = kRematchPx;
+	mp.window_trans_m = kRematchM;
+	std::vector<Match> m = match_guided(prev, cur, T, mp);
+	std::vector<Tie> ties;
+	for (const Match &mm : m) {
+		Vec3 q = T * cur.keys.xyz[(size_t)mm.cur];
+		const Vec2 &obs = prev.keys.xn[(size_t)mm.prev];
+		double sn = prev.keys.sigma_n[(size_t)mm.prev];
+		if (!(q.z() > 0.05) || (Vec2(q.x() / q.z(), q.y() / q.z()) - obs).norm() > kRematchSigmas * sn)
+			continue;
+		ties.push_back(Tie{ cur.keys.xyz[(size_t)mm.cur], obs, sn });
+	}
+	return ties;
+}
+
+/* The refinement over every pixel from a coarse estimate T (the dense
+ * step's, or the tiepoints'), holding ties (or none) */
+bool polish_step(const vis_view &prev, const vis_view &cur, const Iso3 &T, const std::vector<Tie> *ties,
+		 const Iso3 &prior, const vis_params &p, vis_quality *q, DenseOut *d)
+{
+	if (p.icp_iterations <= 0)
+		return false;
+	IcpParams ip;
+	ip.ties = ties;
+	ip.iterations = p.icp_iterations;
+	ip.dist0_m = ip.dist_min_m;   /* T is converged at the coarse stride already */
+	const double th = rot_angle(prior.linear());
+	if (!p.prior_unknown) {
+		ip.t_prior = &prior;
+		ip.prior_sigma_t = 0.05 * th + 0.003;
+	}
+	IcpResult r = icp_point_to_plane(prev, cur, T, ip);
+	if (!r.ok)
+		return false;
+	double dd, dm;
+	deviation(r.T, prior, &dd, &dm);
+	if (dd > p.gate_rot_deg || dm > p.gate_trans_m)
+		return false;
+	q->dense_points = r.points;
+	q->dense_rms_m = r.rms;
+	d->ok = true;
+	d->T = r.T;
+	d->frozen = r.weak;
+	return true;
+}
+
+/* polish_step with the tiepoints matched again about T */
+bool retie_step(const vis_view &prev, const vis_view &cur, const Iso3 &T, const Iso3 &prior, const vis_params &p,
+		vis_quality *q, DenseOut *d)
+{
+	std::vector<Tie> ties = rematch(prev, cur, T);
+	if ((int)ties.size() < kRematchMin || !polish_step(prev, cur, T, &ties, prior, p, q, d))
+		return false;
+	q->refine_ties = (int)ties.size();
+	return true;
 }
 
 } /* namespace */
@@ -341,6 +415,19 @@ extern "C" int vis_register(const struct vis_view *prev, const struct vis_view *
 		const Iso3 T_prior = iso_from_pose(*prior);
 		FeatOut fo = features_step(*prev, *cur, T_prior, p, q);
 		DenseOut d = dense_step(*prev, *cur, fo.ok ? fo.T : T_prior, fo.ok ? &fo.ties : nullptr, T_prior, p, q);
+		/* Matching again wants a start good to a pixel or so: the tiepoints'
+		 * pose, or a dense one. A dense estimate the surfaces left loose (a
+		 * wall) stays flagged whatever the new tiepoints do: that is the
+		 * geometry's verdict, and no RANSAC vouched for them. (On the bench's
+		 * low-texture room they halve the error of such pairs; on the unit
+		 * test's wall they make it worse, 0.58 -> 0.97 deg: flagged either way.) */
+		const int loose = fo.ok ? 0 : d.frozen;
+		if ((d.ok || fo.ok) && !retie_step(*prev, *cur, d.ok ? d.T : fo.T, T_prior, p, q, &d) && d.ok) {
+			/* no new tiepoints: the coarse estimate polished with the old ones */
+			DenseOut f;
+			if (polish_step(*prev, *cur, d.T, fo.ok ? &fo.ties : nullptr, T_prior, p, q, &f))
+				d = f;
+		}
 		Iso3 T;
 		int rc = 0;
 		if (fo.ok) {
@@ -354,6 +441,7 @@ extern "C" int vis_register(const struct vis_view *prev, const struct vis_view *
 			else
 				note(q, "the tiepoints' pose kept");
 		} else if (d.ok) {
+			d.frozen = std::max(d.frozen, loose);
 			q->method = VIS_METHOD_DENSE;
 			q->flagged = d.frozen > 0;
 			q->refined = true;
