@@ -34,8 +34,8 @@
  * its prev keypoint (mutual check). */
 #include <algorithm>
 #include <cmath>
-#include <cstring>
 
+#include <opencv2/core/hal/hal.hpp>
 #include <opencv2/features2d.hpp>
 #include <opencv2/imgproc.hpp>
 
@@ -146,17 +146,10 @@ namespace {
 inline float desc_dist(const cv::Mat &a, int i, const cv::Mat &b, int j)
 {
 	if (a.type() == CV_8U) {
-		const uint8_t *pa = a.ptr<uint8_t>(i), *pb = b.ptr<uint8_t>(j);
-		int n = a.cols, bits = 0, k = 0;
-		for (; k + 8 <= n; k += 8) {
-			uint64_t x, y;
-			std::memcpy(&x, pa + k, 8);
-			std::memcpy(&y, pb + k, 8);
-			bits += __builtin_popcountll(x ^ y);
-		}
-		for (; k < n; k++)
-			bits += __builtin_popcount((unsigned)(pa[k] ^ pb[k]));
-		return (float)bits;
+		/* OpenCV's Hamming distance picks the popcount instructions of the
+		 * processor it runs on; __builtin_popcountll, built for the
+		 * baseline x86-64 (and any ARM), was a libgcc call per word */
+		return (float)cv::hal::normHamming(a.ptr<uint8_t>(i), b.ptr<uint8_t>(j), a.cols);
 	}
 	const float *pa = a.ptr<float>(i), *pb = b.ptr<float>(j);
 	float s = 0;

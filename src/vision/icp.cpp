@@ -94,24 +94,29 @@ Pass one_pass(const vis_view &prev, const vis_view &cur, const Iso3 &T, double g
 	const double r2max = lens_max_r2(prev.lens);
 	const Mat3 R = T.linear();
 	const Vec3 t = T.translation();
-	const double k = ip.kernel_k, k2 = k * k;
+	const double k = ip.kernel_k, k2 = k * k, ik2 = 1.0 / k2;
+	/* the sums in locals, not in ps: the stores through per (and ps's own
+	 * fields) would otherwise force them out to memory at every point */
+	double H[21] = { 0 }, b[6] = { 0 };
+	double cost = 0, range_sum = 0, ss_inl = 0;
+	int sources = 0, pairs = 0, inl = 0;
 	for (int v = 0; v < gc.h; v += stride)
 		for (int u = 0; u < gc.w; u += stride) {
 			size_t i = gc.idx(u, v);
 			if (!(gc.flags[i] & PX_NORMAL))
 				continue;
-			ps.sources++;
+			sources++;
 			if (per)
 				per->push_back(NAN);
 			Vec3 q = R * gc.p[i].cast<double>() + t;
 			int pu, pv;
 			if (!project_px(prev.lens, r2max, q, &pu, &pv)) {
-				ps.cost += k2;
+				cost += k2;
 				continue;
 			}
 			size_t j = gp.idx(pu, pv);
 			if (!(gp.flags[j] & PX_NORMAL)) {
-				ps.cost += k2;
+				cost += k2;
 				continue;
 			}
 			/* prev's plane through its smoothed point: the raw point's noise
@@ -124,36 +129,52 @@ Pass one_pass(const vis_view &prev, const vis_view &cur, const Iso3 &T, double g
 			/* the gate on the distance, widened by the pair's own noise */
 			double g = gate_m + 3.0 * std::sqrt(s2);
 			if (d.squaredNorm() > g * g || n.dot(R * gc.n[i].cast<double>()) < ip.normal_cos) {
-				ps.cost += k2;
+				cost += k2;
 				continue;
 			}
 			double r = n.dot(d);
-			double e2 = r * r / s2;
-			ps.pairs++;
-			ps.range_sum += q.norm();
-			ps.cost += k2 * e2 / (k2 + e2);
+			double is2 = 1.0 / s2;
+			double e2 = r * r * is2;
+			pairs++;
+			range_sum += q.norm();
+			double gm = 1.0 + e2 * ik2;
+			double rho = e2 / gm;   /* k2 e2 / (k2 + e2) */
+			cost += rho;
 			if (per)
-				per->back() = (float)(k2 * e2 / (k2 + e2));
+				per->back() = (float)rho;
 			if (e2 < k2) {
-				ps.inl++;
-				ps.ss_inl += r * r;
+				inl++;
+				ss_inl += r * r;
 			}
 			if (!build)
 				continue;
-			double gm = 1.0 + e2 / k2;
-			double w = 1.0 / (gm * gm * s2);
-			double J[6];
+			double w = is2 / (gm * gm);
 			const Vec3 c = q.cross(n);
-			J[0] = c.x(), J[1] = c.y(), J[2] = c.z(), J[3] = n.x(), J[4] = n.y(), J[5] = n.z();
+			const double J[6] = { c.x(), c.y(), c.z(), n.x(), n.y(), n.z() };
 			/* the upper triangle by hand: Eigen's rankUpdate of one
 			 * vector is a general kernel, several times slower here */
+			int e = 0;
 			for (int a = 0; a < 6; a++) {
 				const double wa = w * J[a];
 				for (int b2 = a; b2 < 6; b2++)
-					ps.H(a, b2) += wa * J[b2];
-				ps.b(a) += wa * r;
+					H[e++] += wa * J[b2];
+				b[a] += wa * r;
 			}
 		}
+	{
+		int e = 0;
+		for (int a = 0; a < 6; a++) {
+			for (int b2 = a; b2 < 6; b2++)
+				ps.H(a, b2) = H[e++];
+			ps.b(a) = b[a];
+		}
+	}
+	ps.cost = cost;
+	ps.range_sum = range_sum;
+	ps.ss_inl = ss_inl;
+	ps.sources = sources;
+	ps.pairs = pairs;
+	ps.inl = inl;
 	if (ip.ties) {
 		for (const Tie &tie : *ip.ties) {
 			Vec3 q = R * tie.x_cur + t;
