@@ -278,6 +278,7 @@ constexpr double kRematchPx = 4.0;       /* window about the refined pose's pred
 constexpr double kRematchM = 0.01;       /* ... plus this translation at the keypoint's range */
 constexpr double kRematchSigmas = 7.5;   /* reprojection within this many keypoint sigmas */
 constexpr int kRematchMin = 8;           /* fewer than this: the refinement stands as it is */
+constexpr int kOnePassTies = 30;         /* this many tiepoints: one pass over every pixel suffices */
 
 std::vector<Tie> rematch(const vis_view &prev, const vis_view &cur, const Iso3 &T)
 {
@@ -308,6 +309,11 @@ bool polish_step(const vis_view &prev, const vis_view &cur, const Iso3 &T, const
 	ip.ties = ties;
 	ip.iterations = p.icp_iterations;
 	ip.dist0_m = ip.dist_min_m;   /* T is converged at the coarse stride already */
+	/* many tiepoints hold the pose while the surfaces come in at every
+	 * pixel: one pass over them is as good as two (measured on the bench
+	 * scans); with few, the second pass still moves it */
+	if (ties && (int)ties->size() >= kOnePassTies)
+		ip.fine_iterations = ip.fine_max = 1;
 	const double th = rot_angle(prior.linear());
 	if (!p.prior_unknown) {
 		ip.t_prior = &prior;
