@@ -110,7 +110,8 @@ void build_grid(const Lens &lens, const tm_frame &f, const vis_params &p, Grid *
 	}
 
 	/* depth edges: both sides of every jump, grown by one pixel */
-	std::vector<uint8_t> edge(n, 0);
+	cv::Mat edge_m = cv::Mat::zeros(h, w, CV_8U);
+	uint8_t *edge = edge_m.ptr<uint8_t>(0);
 	auto jump = [&](size_t a, size_t b) {
 		if (!(g->flags[a] & PX_DEPTH) || !(g->flags[b] & PX_DEPTH))
 			return;
@@ -128,22 +129,18 @@ void build_grid(const Lens &lens, const tm_frame &f, const vis_params &p, Grid *
 			if (v + 1 < h)
 				jump(i, i + (size_t)w);
 		}
+	/* the band grown by one pixel: a 3 x 3 dilation (the image's border
+	 * adds nothing) */
+	cv::Mat near_m;
+	cv::dilate(edge_m, near_m, cv::Mat(), cv::Point(-1, -1), 1, cv::BORDER_CONSTANT, cv::Scalar(0));
+	const uint8_t *near_edge = near_m.ptr<uint8_t>(0);
 	int valid = 0;
 	for (int v = 0; v < h; v++)
 		for (int u = 0; u < w; u++) {
 			size_t i = g->idx(u, v);
 			if (!(g->flags[i] & PX_DEPTH))
 				continue;
-			bool near_edge = false;
-			for (int dv = -1; dv <= 1 && !near_edge; dv++)
-				for (int du = -1; du <= 1; du++) {
-					int uu = u + du, vv = v + dv;
-					if (uu >= 0 && vv >= 0 && uu < w && vv < h && edge[g->idx(uu, vv)]) {
-						near_edge = true;
-						break;
-					}
-				}
-			if (!near_edge) {
+			if (!near_edge[i]) {
 				g->flags[i] |= PX_VALID;
 				valid++;
 			}
