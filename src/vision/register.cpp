@@ -240,9 +240,19 @@ DenseOut dense_step(const vis_view &prev, const vis_view &cur, const Iso3 &start
 		ip.t_prior = &prior;
 		ip.prior_sigma_t = 0.05 * th + 0.003;   /* [m]: 5 cm of lever, 3 mm of play */
 	}
-	/* coarse only: polish_step or retie_step takes it to every pixel */
-	ip.fine_stride = ip.stride;
-	ip.fine_iterations = ip.fine_max = 1;
+	if (from_prior) {
+		/* from the prior, along directions the surfaces fix loosely, the
+		 * estimate creeps by small steps that add up, and the passes over
+		 * every pixel count: the whole schedule, to the iteration limit
+		 * (cut to the coarse stage as from the tiepoints, the low-texture
+		 * room's first pair ended at 1.17 deg instead of 0.35) */
+		ip.coarse_step_rad = ip.min_step_rad;
+		ip.coarse_step_m = ip.min_step_m;
+	} else {
+		/* coarse only: polish_step or retie_step takes it to every pixel */
+		ip.fine_stride = ip.stride;
+		ip.fine_iterations = ip.fine_max = 1;
+	}
 	IcpResult r = icp_point_to_plane(prev, cur, start, ip);
 	q->dense_points = r.points;
 	q->dense_rms_m = r.rms;
