@@ -7,8 +7,8 @@
  * when that folder is absent the tests say so and pass as skipped.
  *
  * The targets are 0.1° / 3 mm for the identity and 0.3° of rotation for
- * the translation. Measured now: up to 0.056° / 5.35 mm (Y2 frame 1 -> 3) and
- * 0.321°. The bounds below guard what is reached (rotation at the target,
+ * the translation. Measured now: up to 0.054° / 5.19 mm (Y2 frame 1 -> 3) and
+ * 0.314°. The bounds below guard what is reached (rotation at the target,
  * translation 8 mm, rotation of the move 0.4°) until the registration
  * reaches the targets; see the registration issue's notes. */
 #include <setjmp.h>
