@@ -163,8 +163,11 @@ const struct cfg_key cfg_keys[] = {
 	K_DBL(scan, start_deg, "0", -360, 360, RELOAD, "Turntable angle of stop 0 [deg]"),
 	K_INT(scan, settle_ms, "300", 0, 10000, RELOAD,
 	      "Wait after the table is in position, before grabbing [ms]"),
-	K_INT(scan, frames_per_stop, "1", 1, 16, RELOAD,
-	      "Frames averaged into the one stored at each stop"),
+	/* 4: the SR4000's depth noise is what limits the registration (2-3 cm
+	 * at 3 m); four frames halve it for 55 ms a stop at 54 fps, far less
+	 * than the settling (README, "Registration") */
+	K_INT(scan, frames_per_stop, "4", 1, 16, RELOAD,
+	      "Frames averaged into the one stored at each stop (4 halves the depth noise; replay: always 1)"),
 
 	K_STR(store, root, "/var/lib/tofmosaic/scans", RESTART,
 	      "Scans are written to ROOT/<scan id>/ (relative: to the working directory)",

@@ -159,7 +159,8 @@ static void begin_move(struct scan_ctl *c)
  * and the amplitudes, keeping the lowest confidence. */
 static int grab_stop(struct scan_ctl *c)
 {
-	const int n = c->p.cfg->scan.frames_per_stop;
+	/* a replayed scan's frames are one a stop already: averaging would mix stops */
+	const int n = strcmp(cam_get_info(c->p.cam)->backend, "replay") == 0 ? 1 : c->p.cfg->scan.frames_per_stop;
 	struct tm_frame *f = c->frame;
 	size_t npx = (size_t)f->width * (size_t)f->height;
 	if (n == 1)

@@ -19,8 +19,9 @@ export MESASR_STANDIN_DATA=$T/bdat
 conf() { # out, then section.key=value overrides
   local out=$1; shift
   make_config "$out" camera.backend=sr4k "sr4k.library=$STANDIN" sr4k.timeout_ms=300 sr4k.reopen_s=0.3 \
-    usb.presence=off store.fsync=false lcm.publish_frames=false "$@"
+    usb.presence=off store.fsync=false lcm.publish_frames=false scan.frames_per_stop=1 "$@"
 }
+# (one frame a stop: the stand-in's failures are counted in acquisitions, stop k = frame k)
 
 # waits up to $2 s for the pattern $1 in the daemon log $3
 wait_log() {

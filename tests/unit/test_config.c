@@ -142,7 +142,7 @@ static void test_defaults_are_as_specified(void **state)
 	assert_true(c.scan.step_deg == 10);
 	assert_true(c.scan.start_deg == 0);
 	assert_int_equal(c.scan.settle_ms, 300);
-	assert_int_equal(c.scan.frames_per_stop, 1);
+	assert_int_equal(c.scan.frames_per_stop, 4);
 	assert_string_equal(c.store.root, "/var/lib/tofmosaic/scans");
 	assert_true(c.store.fsync);
 	assert_string_equal(c.camera.backend, "sim");
@@ -849,7 +849,7 @@ static void test_reload(void **state)
 	const char *text = "[daemon]\nlog_level = debug\n"
 			   "[lcm]\nurl = memq://\nchannel_prefix = OTHER\npublish_frames = no\n"
 			   "frame_compression = none\nstatus_period_s = 0.5\n"
-			   "[scan]\nstops = 36\nstep_deg = 10.5\nstart_deg = -5\nsettle_ms = 0\nframes_per_stop = 4\n"
+			   "[scan]\nstops = 36\nstep_deg = 10.5\nstart_deg = -5\nsettle_ms = 0\nframes_per_stop = 2\n"
 			   "[store]\nroot = /tmp/x\nfsync = off\n"
 			   "[camera]\nbackend = sr4k\nfx = 300\n"
 			   "[sim]\nseed = 9\n"
@@ -872,7 +872,7 @@ static void test_reload(void **state)
 	want.scan.step_deg = 10.5;
 	want.scan.start_deg = -5;
 	want.scan.settle_ms = 0;
-	want.scan.frames_per_stop = 4;
+	want.scan.frames_per_stop = 2;
 	want.store.fsync = false;
 	want.turntable.move_timeout_s = 5;
 	assert_memory_equal(&running, &want, sizeof(want));
