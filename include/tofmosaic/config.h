@@ -28,6 +28,7 @@ struct tm_config {
 		double start_deg;         /* angle of stop 0 */
 		int settle_ms;            /* wait after in-position before grabbing */
 		int frames_per_stop;      /* frames averaged into one */
+		int grab_retries;         /* a grab that timed out is tried this many times more */
 	} scan;
 	struct {
 		char root[CFG_STR_MAX];   /* scans go to ROOT/<scan id>/ */

@@ -168,6 +168,8 @@ const struct cfg_key cfg_keys[] = {
 	 * than the settling (README, "Registration") */
 	K_INT(scan, frames_per_stop, "4", 1, 16, RELOAD,
 	      "Frames averaged into the one stored at each stop (4 halves the depth noise; replay: always 1)"),
+	K_INT(scan, grab_retries, "2", 0, 10, RELOAD,
+	      "A grab that timed out is tried this many times more before the scan fails"),
 
 	K_STR(store, root, "/var/lib/tofmosaic/scans", RESTART,
 	      "Scans are written to ROOT/<scan id>/ (relative: to the working directory)",

@@ -50,6 +50,7 @@ struct scan_ctl {
 	uint16_t *acc_n;
 	char last_error[600];
 	char no_camera[300];     /* why there is no camera (p.cam NULL) */
+	int grab_tries;          /* timed-out grabs retried at this stop */
 	char tt_fault[128];      /* the table's last fault, "" while it answers and has none */
 	struct {                 /* parts the daemon adds: the panel, ... */
 		char name[16];
@@ -229,6 +230,19 @@ static void capture(struct scan_ctl *c)
 	}
 	set_state(c, SCAN_CAPTURING);
 	int rc = grab_stop(c);
+	if (rc == -EAGAIN && c->grab_tries < c->p.cfg->scan.grab_retries) {
+		/* a camera that missed one frame usually delivers the next: the
+		 * table is still at the stop, so try again before giving up */
+		if (slot)
+			worker_release(c->worker, slot);
+		c->grab_tries++;
+		log_warn("scan %s: camera %s: grab at stop %d timed out, trying again (%d of %d)", c->id,
+			 cam_get_info(c->p.cam)->backend, c->next, c->grab_tries, c->p.cfg->scan.grab_retries);
+		set_state(c, SCAN_SETTLING);
+		arm(c, 0);
+		return;
+	}
+	c->grab_tries = 0;
 	if (rc < 0) {
 		if (slot)
 			worker_release(c->worker, slot);
@@ -532,6 +546,7 @@ int scanctl_start(struct scan_ctl *c, const struct scan_request *req, char *why,
 	c->step_deg = req && req->step_deg > 0 ? req->step_deg : cfg->scan.step_deg;
 	c->start_deg = cfg->scan.start_deg;
 	c->next = 0;
+	c->grab_tries = 0;
 	c->poses_done = 0;
 	c->last_error[0] = '\0';
 	int rc = make_scan_dir(c, why, whylen);
@@ -596,6 +611,10 @@ void scanctl_set_camera(struct scan_ctl *c, struct cam *cam, const char *why_non
 		snprintf(c->no_camera, sizeof(c->no_camera), "%s", why_none ? why_none : "camera gone");
 	}
 	c->p.cam = cam;
+	/* a camera back (or first found) re-arms the box: the failed scan's
+	 * error stays in last_error, the state is ready for the next */
+	if (cam && c->state == SCAN_ERROR)
+		set_state(c, SCAN_IDLE);
 	scanctl_publish_status(c);
 }
 

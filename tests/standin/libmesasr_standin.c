@@ -34,6 +34,7 @@
  *   MESASR_STANDIN_TIMEOUT_AFTER=N    after N good acquires (counted per
  *                                     process) the next one times out, once:
  *                                     the variable is then cleared
+ *   MESASR_STANDIN_TIMEOUT_COUNT=K    ... the next K (default 1) time out
  *   MESASR_STANDIN_SERIAL=N           the camera's serial (default 0x4000002f)
  * The stand-in is test code: it trusts its environment but checks the
  * recordings' size. */
@@ -278,7 +279,7 @@ SR_API int SR_Acquire(SRCAM d)
 	long tafter = env_long("MESASR_STANDIN_TIMEOUT_AFTER", -1);
 	if (tafter >= 0 && acquires >= tafter) {
 		unsetenv("MESASR_STANDIN_TIMEOUT_AFTER");
-		timeouts = 1;
+		timeouts = env_long("MESASR_STANDIN_TIMEOUT_COUNT", 1);
 	}
 	if (timeouts > 0) {
 		char left[24];

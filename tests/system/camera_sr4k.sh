@@ -64,10 +64,21 @@ summary=$("$TOOLS/lcm_log_check" "$T/nocam.lcmlog") || fail "bus check: $summary
 [[ $summary == *"states no camera"* ]] || fail "status did not say 'no camera': $summary"
 ok "no camera: the daemon waits, refuses a scan, says so in status ($summary)"
 
-# --- a timeout in the middle of a scan --------------------------------------
-# acquire 1 is the lens probe; 1 + 3 good ones, then stop 3 times out
+# --- timeouts in the middle of a scan ----------------------------------------
+# acquire 1 is the lens probe; 1 + 3 good ones, then stop 3 times out. One
+# timeout is tried again ([scan] grab_retries = 2) and the scan completes.
 set +e
 dir=$(MESASR_STANDIN_TIMEOUT_AFTER=4 "$DAEMON" --config "$T/sr4k.conf" --scan-once 2>"$T/timeout.log"); rc=$?
+set -e
+[ $rc = 0 ] || { cat "$T/timeout.log"; fail "a scan with one timeout exited $rc, not 0"; }
+grep -q "grab at stop 3 timed out, trying again (1 of 2)" "$T/timeout.log" || { cat "$T/timeout.log"; fail "retry not said"; }
+grep -q '"complete": true' "$dir/scan.json" || fail "a retried timeout left the scan incomplete"
+ok "one timeout at stop 3: tried again, scan complete"
+
+# three in a row outlast the retries: the scan fails at that stop, frames 0-2 kept
+set +e
+dir=$(MESASR_STANDIN_TIMEOUT_AFTER=4 MESASR_STANDIN_TIMEOUT_COUNT=3 "$DAEMON" --config "$T/sr4k.conf" --scan-once \
+  2>"$T/timeout.log"); rc=$?
 set -e
 [ $rc = 1 ] || { cat "$T/timeout.log"; fail "a timed-out scan exited $rc, not 1"; }
 grep -q "camera sr4k: grab at stop 3: timed out" "$T/timeout.log" || { cat "$T/timeout.log"; fail "timeout not said"; }
@@ -75,7 +86,7 @@ grep -q '"complete": false' "$dir/scan.json" || fail "timed-out scan not marked 
 [ "$(ls "$dir/frames" | wc -l)" = 9 ] || fail "expected the 3 frames before the timeout on disk: $(ls "$dir/frames")"
 "$CLI" info "$dir" >"$T/info.txt" 2>&1 || true
 grep -q "3 frames" "$T/info.txt" || { cat "$T/info.txt"; fail "info: $(head -1 "$T/info.txt")"; }
-ok "a timeout at stop 3: scan incomplete with frames 0-2 kept"
+ok "three timeouts at stop 3: scan incomplete with frames 0-2 kept"
 
 # --- unplugged in the middle of a scan, then back ---------------------------
 touch "$T/plugged"
