@@ -23,25 +23,11 @@
 #include <time.h>
 
 #include "stats.h"
+#include "trapezoid.h"
 #include "tofmosaic/config.h"
 #include "tofmosaic/gpio.h"
 #include "tofmosaic/turntable.h"
 #include "turntable/turntable_private.h"
-
-static double trapezoid_time(double s, double n, double v, double a)
-{
-	double sa = v * v / (2 * a);
-	if (2 * sa > n) {
-		sa = n / 2;
-		v = sqrt(a * n);
-	}
-	double ta = v / a, total = 2 * ta + (n - 2 * sa) / v;
-	if (s <= sa)
-		return sqrt(2 * s / a);
-	if (s <= n - sa)
-		return ta + (s - sa) / v;
-	return total - sqrt(2 * (n - s) / a);
-}
 
 static double pct(double *v, int n, double p)
 {

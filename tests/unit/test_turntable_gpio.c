@@ -15,6 +15,8 @@
 #include <time.h>
 #include <cmocka.h>
 
+#include "../tools/trapezoid.h"
+
 #include "tm_test.h"
 
 #include "tofmosaic/config.h"
@@ -247,23 +249,6 @@ static double median_interval_ms(int64_t i, int64_t j)
 	return (double)dt[n / 2] * 1e-6;
 }
 
-/* The trapezoid over n steps, written out here independently of the
- * backend: when step s is due [s]. */
-static double ideal_time(double s, double n, double v, double a)
-{
-	double sa = v * v / (2 * a);
-	if (2 * sa > n) {
-		sa = n / 2;
-		v = sqrt(a * n);
-	}
-	double ta = v / a, total = 2 * ta + (n - 2 * sa) / v;
-	if (s <= sa)
-		return sqrt(2 * s / a);
-	if (s <= n - sa)
-		return ta + (s - sa) / v;
-	return total - sqrt(2 * (n - s) / a);
-}
-
 static void test_profile_shape(void **state)
 {
 	struct gpio_chip *drv = setup_chip(false, 0);
@@ -277,7 +262,7 @@ static void test_profile_shape(void **state)
 	 * interval is much shorter than the plan's (a late step shifts the
 	 * rest instead of being caught up) */
 	for (int k = 1; k < 400; k++) {
-		double plan = ideal_time(k + 1, 400, 800, 8000) - ideal_time(k, 400, 800, 8000);
+		double plan = trapezoid_time(k + 1, 400, 800, 8000) - trapezoid_time(k, 400, 800, 8000);
 		double got = (double)(m.t_ns[k] - m.t_ns[k - 1]) * 1e-9;
 		if (got < 0.6 * plan)
 			fail_msg("step %d came %.3f ms after the last, the plan says %.3f ms", k + 1, got * 1e3, plan * 1e3);
