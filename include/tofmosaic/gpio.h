@@ -43,6 +43,8 @@ struct gpio_event {
 };
 
 /* "libgpiod 1.6 (v1 API)" or "libgpiod 2.x (request API)". */
+/* The bias named in the config ("up", "down", else none). */
+enum gpio_bias gpio_bias_from_name(const char *pull);
 const char *gpio_implementation(void);
 
 /* Opens a chip by spec: a path ("/dev/gpiochip4"), a name ("gpiochip4"), a

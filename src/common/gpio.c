@@ -374,3 +374,12 @@ const char *gpio_line_describe(const struct gpio_line *l)
 /* A build without libgpiod: only the fake chip opens. */
 const struct gpio_ops gpio_gpiod_ops = { .name = "no libgpiod (fake chips only)" };
 #endif
+
+enum gpio_bias gpio_bias_from_name(const char *pull)
+{
+	if (strcmp(pull, "up") == 0)
+		return GPIO_BIAS_PULL_UP;
+	if (strcmp(pull, "down") == 0)
+		return GPIO_BIAS_PULL_DOWN;
+	return GPIO_BIAS_DISABLE;
+}

@@ -231,15 +231,6 @@ int64_t panel_next_us(const struct panel *p)
 	return next;
 }
 
-static enum gpio_bias bias_of(const char *pull)
-{
-	if (strcmp(pull, "up") == 0)
-		return GPIO_BIAS_PULL_UP;
-	if (strcmp(pull, "down") == 0)
-		return GPIO_BIAS_PULL_DOWN;
-	return GPIO_BIAS_DISABLE;
-}
-
 struct panel *panel_new(const struct tm_config *cfg, panel_press_fn fn, void *ud, int64_t now_us,
 			char *err, size_t errlen)
 {
@@ -267,7 +258,7 @@ struct panel *panel_new(const struct tm_config *cfg, panel_press_fn fn, void *ud
 	if (cfg->panel.button_line[0]) {
 		struct gpio_line_config lc = {
 			.line = cfg->panel.button_line, .dir = GPIO_INPUT, .active_low = cfg->panel.button_active_low,
-			.edge = GPIO_EDGE_BOTH, .bias = bias_of(cfg->panel.button_pull),
+			.edge = GPIO_EDGE_BOTH, .bias = gpio_bias_from_name(cfg->panel.button_pull),
 			.debounce_us = (unsigned)p->debounce_us, .consumer = "tofmosaic-button",
 		};
 		if (!(p->button = gpio_line_request(p->chip, &lc, why, sizeof(why)))) {

@@ -505,15 +505,6 @@ static void gpio_destroy(struct tt *t)
 	free(g);
 }
 
-static enum gpio_bias bias_of(const char *pull)
-{
-	if (strcmp(pull, "up") == 0)
-		return GPIO_BIAS_PULL_UP;
-	if (strcmp(pull, "down") == 0)
-		return GPIO_BIAS_PULL_DOWN;
-	return GPIO_BIAS_DISABLE;
-}
-
 static struct gpio_line *request(struct tt_gpio *g, const char *line, const char *what, enum gpio_dir dir,
 				 bool active_low, int initial, enum gpio_bias bias, char *err, size_t errlen)
 {
@@ -560,7 +551,7 @@ static struct tt *gpio_create(const struct tm_config *cfg, struct sim_rig *rig, 
 	    (c->enable_line[0] && !(g->enable = request(g, c->enable_line, "enable line", GPIO_OUTPUT,
 							 c->enable_active_low, 1, 0, err, errlen))) ||
 	    (c->home_line[0] && !(g->home = request(g, c->home_line, "home switch", GPIO_INPUT, c->home_active_low,
-						     0, bias_of(c->home_pull), err, errlen)))) {
+						     0, gpio_bias_from_name(c->home_pull), err, errlen)))) {
 		rc = errno;
 		goto fail;
 	}
