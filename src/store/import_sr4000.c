@@ -247,14 +247,19 @@ static uint16_t confidence_u16(double v)
  * own 3-bit scale (0..7); a scan directory holds it as the camera reports
  * it over USB, 0..0xFFFF with 0xFFFF best. A map with nothing above 7 is
  * taken for that scale and stretched, so the same thresholds mean the same
- * thing for imported and live frames. */
+ * thing for imported and live frames. Level c stands for a bin of eighths
+ * and is taken at its lower edge, c/8: at c/7 the top level became 0xFFFF,
+ * which the depth noise model reads as a perfect pixel (its floor, 1.5 mm
+ * at 1.3 m), where the ualr recordings' top-level pixels scatter by about
+ * 15 mm; at c/8 levels 7, 6, 5 give 19, 29 and 39 mm, near the 15-35 mm
+ * measured over their four frames at one position. */
 static void rescale_text_confidence(struct imp_record *r)
 {
 	for (size_t i = 0; i < IMP_PIXELS; i++)
 		if (r->confidence[i] > 7)
 			return;
 	for (size_t i = 0; i < IMP_PIXELS; i++)
-		r->confidence[i] = (uint16_t)(r->confidence[i] * 65535u / 7u);
+		r->confidence[i] = (uint16_t)(r->confidence[i] * 65536u / 8u);
 }
 
 /* Reads the numbers of one line into row (of IMP_WIDTH values; want = how

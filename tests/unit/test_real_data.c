@@ -7,10 +7,13 @@
  * when that folder is absent the tests say so and pass as skipped.
  *
  * The targets are 0.1° / 3 mm for the identity and 0.3° of rotation for
- * the translation. Measured now: up to 0.054° / 5.19 mm (Y2 frame 1 -> 3) and
- * 0.314°. The bounds below guard what is reached (rotation at the target,
- * translation 8 mm, rotation of the move 0.4°) until the registration
- * reaches the targets; see the registration issue's notes. */
+ * the translation. Measured now: up to 0.066° / 3.68 mm (Y2 frame 1 -> 3) and
+ * 0.345°. That worst pair is at the data's own limit: without any
+ * registration, frame 3's median depth at 2.5-4.5 m reads 4 mm farther than
+ * frame 1's (near: 0.9 mm), and a rigid fit takes it as -3.4 mm along z.
+ * The bounds below guard what is reached (rotation at the target,
+ * translation 5 mm, rotation of the move 0.4°); see the registration
+ * issue's notes. */
 #include <setjmp.h>
 #include <stdarg.h>
 #include <stddef.h>
@@ -107,7 +110,7 @@ static void test_same_position_is_identity(void **state)
 			motion(&in, &r[0], &r[i], &deg, &mm, &pose);
 			print_message("%s frame 1 -> %d: %.4f° / %.2f mm (must be the identity)\n", pos[p], i + 1, deg, mm);
 			assert_true(deg < 0.1);
-			assert_true(mm < 8.0);   /* target 3 mm */
+			assert_true(mm < 5.0);   /* target 3 mm */
 		}
 		for (int i = 0; i < 4; i++)
 			imp_record_free(&r[i].r);
