@@ -21,7 +21,7 @@ enum bus_health { BUS_HEALTH_OK = 0, BUS_HEALTH_DEGRADED = 1, BUS_HEALTH_FAILED 
 struct bus_part {
 	const char *name;
 	enum bus_health health;
-	char detail[128];
+	char detail[256];
 };
 
 /* What status_t carries; strings are borrowed for the call. */

@@ -133,6 +133,15 @@ static void warn_restart(const char *section, const char *name, void *ud)
 	log_warn("config: [%s] %s changes only on restart, ignoring", section, name);
 }
 
+/* The config as a part of the status: which file runs, and whether the last
+ * reload was taken. */
+static void config_part_ok(struct daemon *d, const char *how)
+{
+	char detail[300];
+	snprintf(detail, sizeof(detail), "%s %s", how, d->config_path ? d->config_path : "(defaults)");
+	(void)scanctl_set_part(d->scan, "config", BUS_HEALTH_OK, detail);
+}
+
 static int on_hup(sd_event_source *s, const struct signalfd_siginfo *si, void *ud)
 {
 	struct daemon *d = ud;
@@ -144,6 +153,11 @@ static int on_hup(sd_event_source *s, const struct signalfd_siginfo *si, void *u
 	if (d->config_path && cfg_load(&next, d->config_path, err, sizeof(err), &nerr) < 0) {
 		log_err("config: reload refused, keeping the running one: %s%s", err,
 			nerr > 1 ? " (and more errors)" : "");
+		/* on the status too: the operator who sent the reload may be
+		 * watching the bus, not the journal */
+		char detail[256];
+		snprintf(detail, sizeof(detail), "reload refused, running the previous config: %.200s", err);
+		(void)scanctl_set_part(d->scan, "config", BUS_HEALTH_DEGRADED, detail);
 	} else {
 		struct vis_turntable old = d->calib;
 		cfg_apply_reload(&d->cfg, &next, warn_restart, NULL);
@@ -153,7 +167,9 @@ static int on_hup(sd_event_source *s, const struct signalfd_siginfo *si, void *u
 			log_warn("config: keeping the previous turntable calibration");
 		}
 		log_info("config: reloaded %s", d->config_path ? d->config_path : "(defaults)");
+		config_part_ok(d, "reloaded");
 	}
+	scanctl_publish_status(d->scan);
 	(void)sd_notify(0, "READY=1");
 	return 0;
 }
@@ -331,6 +347,7 @@ int main(int argc, char **argv)
 		teardown(&d);
 		return 1;
 	}
+	config_part_ok(&d, "loaded");
 	(void)sd_notify(0, "READY=1\nSTATUS=idle");
 	if (d.scan_once) {
 		rc = scanctl_start(d.scan, NULL, err, sizeof(err));

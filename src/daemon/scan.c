@@ -52,11 +52,11 @@ struct scan_ctl {
 	char no_camera[300];     /* why there is no camera (p.cam NULL) */
 	int grab_tries;          /* timed-out grabs retried at this stop */
 	char tt_fault[128];      /* the table's last fault, "" while it answers and has none */
-	struct {                 /* parts the daemon adds: the panel, ... */
+	struct {                 /* parts the daemon adds: the panel, the config, ... */
 		char name[16];
 		enum bus_health health;
-		char detail[128];
-	} extra[2];
+		char detail[256];    /* a refused reload's file:line and reason */
+	} extra[6];
 	int nextra;
 	double angle_deg;
 	struct worker *worker;
