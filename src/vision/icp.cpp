@@ -85,9 +85,12 @@ inline bool project_px(const Lens &l, double r2max, const Eigen::Vector3d &q, in
 }
 
 /* per: if not NULL, each source point's robust cost (NAN: no pair), in
- * order, then each tiepoint's */
+ * order, then each tiepoint's. noise2: the noise model's variances times
+ * this for the gate and the kernel (the weights stay the model's); e2m: if
+ * not NULL, each pair's squared residual in the model's own units */
 Pass one_pass(const vis_view &prev, const vis_view &cur, const Iso3 &T, double gate_m, const IcpParams &ip,
-	      int stride, bool build, std::vector<float> *per = nullptr)
+	      int stride, bool build, std::vector<float> *per = nullptr, double noise2 = 1.0,
+	      std::vector<float> *e2m = nullptr)
 {
 	Pass ps;
 	const Grid &gp = prev.grid, &gc = cur.grid;
@@ -125,7 +128,8 @@ Pass one_pass(const vis_view &prev, const vis_view &cur, const Iso3 &T, double g
 			Vec3 P = gp.ps[j].cast<double>(), n = gp.n[j].cast<double>();
 			const double sp = gp.sigma_s[j];
 			Vec3 d = q - P;
-			double s2 = sp * sp + (double)gc.sigma[i] * gc.sigma[i];
+			const double s2m = sp * sp + (double)gc.sigma[i] * gc.sigma[i];
+			double s2 = s2m * noise2;
 			/* the gate on the distance, widened by the pair's own noise */
 			double g = gate_m + 3.0 * std::sqrt(s2);
 			if (d.squaredNorm() > g * g || n.dot(R * gc.n[i].cast<double>()) < ip.normal_cos) {
@@ -133,6 +137,8 @@ Pass one_pass(const vis_view &prev, const vis_view &cur, const Iso3 &T, double g
 				continue;
 			}
 			double r = n.dot(d);
+			if (e2m)
+				e2m->push_back((float)(r * r / s2m));
 			double is2 = 1.0 / s2;
 			double e2 = r * r * is2;
 			pairs++;
@@ -148,7 +154,7 @@ Pass one_pass(const vis_view &prev, const vis_view &cur, const Iso3 &T, double g
 			}
 			if (!build)
 				continue;
-			double w = is2 / (gm * gm);
+			double w = noise2 * is2 / (gm * gm);
 			const Vec3 c = q.cross(n);
 			const double J[6] = { c.x(), c.y(), c.z(), n.x(), n.y(), n.z() };
 			/* the upper triangle by hand: Eigen's rankUpdate of one
@@ -250,13 +256,23 @@ IcpResult icp_point_to_plane(const vis_view &prev, const vis_view &cur, const Is
 	int fine_done = 0;
 	bool coarse_done = false, ended_fine = false;
 	Pass ps;
+	double noise2 = 1.0;
+	std::vector<float> e2b;
 	for (int it = 0; it < ip.iterations; it++) {
 		/* coarse while the gate shrinks, then every pixel until converged */
 		bool fine = it >= ip.iterations - ip.fine_iterations || coarse_done;
 		ended_fine = fine;
 		int stride = fine ? ip.fine_stride : ip.stride;
-		ps = one_pass(prev, cur, T, gate, ip, stride, true);
+		e2b.clear();
+		ps = one_pass(prev, cur, T, gate, ip, stride, true, nullptr, noise2, &e2b);
 		res.iterations = it + 1;
+		/* the pair's own noise scale for the next pass: the median squared
+		 * residual against chi-square(1)'s, 0.455 (a robust scale, as MAD) */
+		if (e2b.size() >= 30) {
+			auto mid = e2b.begin() + (std::ptrdiff_t)(e2b.size() / 2);
+			std::nth_element(e2b.begin(), mid, e2b.end());
+			noise2 = std::clamp((double)*mid / 0.455, ip.noise2_min, ip.noise2_max);
+		}
 		if (ps.pairs < 30 && ps.ties < 6)
 			return res;
 		double L = ps.pairs ? std::max(0.5, ps.range_sum / ps.pairs) : 2.0;

@@ -237,6 +237,18 @@ struct IcpParams {
 	double dist0_m = 0.10;       /* correspondence distance gate at the start */
 	double dist_min_m = 0.02;    /* ... shrinking to (plus 3 sigma) */
 	double kernel_k = 3.0;       /* Geman-McClure scale, in sigmas */
+	/* The sigmas of the gate and the kernel are the noise model's times a
+	 * scale that each pass estimates from the residuals (their median), kept
+	 * within these (in variance). The model is far off on real frames (the
+	 * confidence a text export gives has three bits) and differs on the
+	 * simulator's too: the residuals' median is 0.2 of the model's on the
+	 * ualr corridor, 0.08 on the bench scans. Down to 0.35: the corridor's
+	 * worst same-position pair 3.7 -> 3.4 mm, its translation's rotation
+	 * 0.345 -> 0.309 deg; lower (0.25) helped the corridor more and cost the
+	 * paper scene's median translation 0.4 mm. The weights stay the model's:
+	 * scaled too, the tiepoints and the hold lost against the surfaces and
+	 * the bench scans' rotation got worse (lowtex 0.038 -> 0.07 deg). */
+	double noise2_min = 0.35, noise2_max = 100.0;
 	double normal_cos = 0.7;     /* source and target normals must agree this well */
 	double hold_m = 0.05;        /* the start's weight: directions the data fix worse than this keep it */
 	double weak_m = 0.005;       /* directions the data fix worse than this are reported weak */
