@@ -87,7 +87,7 @@ inline bool project_px(const Lens &l, double r2max, const Eigen::Vector3d &q, in
 /* per: if not NULL, each source point's robust cost (NAN: no pair), in
  * order, then each tiepoint's. noise2: the noise model's variances times
  * this for the gate and the kernel (the weights stay the model's); e2m: if
- * not NULL, each pair's squared residual in the model's own units */
+ * not NULL, every fourth pair's squared residual in the model's own units */
 Pass one_pass(const vis_view &prev, const vis_view &cur, const Iso3 &T, double gate_m, const IcpParams &ip,
 	      int stride, bool build, std::vector<float> *per = nullptr, double noise2 = 1.0,
 	      std::vector<float> *e2m = nullptr)
@@ -266,12 +266,22 @@ IcpResult icp_point_to_plane(const vis_view &prev, const vis_view &cur, const Is
 		e2b.clear();
 		ps = one_pass(prev, cur, T, gate, ip, stride, true, nullptr, noise2, &e2b);
 		res.iterations = it + 1;
-		/* the pair's own noise scale for the next pass: the median squared
-		 * residual against chi-square(1)'s, 0.455 (a robust scale, as MAD) */
+		/* the noise scale of the gate and the kernel for the next pass.
+		 * Gaussian residuals (the simulator's: a few in a hundred beyond
+		 * three robust sigmas at most) are best served by the model's own
+		 * scale; heavy tails (the real corridor's: 3.5-5 % beyond, against
+		 * 0.27 % for a Gaussian) by the robust one, the median squared
+		 * residual against chi-square(1)'s 0.455 (as a MAD). A quarter of
+		 * the pairs is a sample large enough for both. */
 		if (e2b.size() >= 30) {
 			auto mid = e2b.begin() + (std::ptrdiff_t)(e2b.size() / 2);
 			std::nth_element(e2b.begin(), mid, e2b.end());
-			noise2 = std::clamp((double)*mid / 0.455, ip.noise2_min, ip.noise2_max);
+			const double s2r = (double)*mid / 0.455;
+			size_t beyond = 0;
+			for (float e : e2b)
+				beyond += e > 9.0 * s2r;
+			const bool heavy = (double)beyond > ip.heavy_tail * (double)e2b.size();
+			noise2 = heavy ? std::clamp(s2r, ip.noise2_min, ip.noise2_max) : 1.0;
 		}
 		if (ps.pairs < 30 && ps.ties < 6)
 			return res;

@@ -237,18 +237,24 @@ struct IcpParams {
 	double dist0_m = 0.10;       /* correspondence distance gate at the start */
 	double dist_min_m = 0.02;    /* ... shrinking to (plus 3 sigma) */
 	double kernel_k = 3.0;       /* Geman-McClure scale, in sigmas */
-	/* The sigmas of the gate and the kernel are the noise model's times a
-	 * scale that each pass estimates from the residuals (their median), kept
-	 * within these (in variance). The model is far off on real frames (the
-	 * confidence a text export gives has three bits) and differs on the
-	 * simulator's too: the residuals' median is 0.2 of the model's on the
-	 * ualr corridor, 0.08 on the bench scans. Down to 0.35: the corridor's
-	 * worst same-position pair 3.7 -> 3.4 mm, its translation's rotation
-	 * 0.345 -> 0.309 deg; lower (0.25) helped the corridor more and cost the
-	 * paper scene's median translation 0.4 mm. The weights stay the model's:
+	/* The sigmas of the gate and the kernel are the noise model's, or, when
+	 * the residuals are heavy-tailed (more than heavy_tail of them beyond
+	 * three robust sigmas), the model's times a scale each pass estimates
+	 * from the residuals (their median), kept within these (in variance).
+	 * The model is far off on the real corridor (a text export's confidence
+	 * has three bits): its residuals' median is 0.15-0.16 of the model's,
+	 * and 3.5-5 % lie beyond three robust sigmas (a Gaussian: 0.27 %); the
+	 * bench scans' are 0.13-0.16 and 0.5 % (median; 5.8 % at worst). Always
+	 * scaled (floor 0.35), the corridor gained (worst same-position pair
+	 * 3.7 -> 3.4 mm, the translation's rotation 0.345 -> 0.309 deg) and the
+	 * paper scene lost 0.3 mm of median translation; scaled on heavy tails
+	 * only, the bench scans' medians are unchanged and the corridor, with
+	 * the floor at 0.15, reaches 2.9 mm and 0.299 deg (at 0.05 the paper
+	 * scene's worst pair went 2.6 -> 4.0 mm). The weights stay the model's:
 	 * scaled too, the tiepoints and the hold lost against the surfaces and
 	 * the bench scans' rotation got worse (lowtex 0.038 -> 0.07 deg). */
-	double noise2_min = 0.35, noise2_max = 100.0;
+	double noise2_min = 0.15, noise2_max = 100.0;
+	double heavy_tail = 0.03;
 	double normal_cos = 0.7;     /* source and target normals must agree this well */
 	double hold_m = 0.05;        /* the start's weight: directions the data fix worse than this keep it */
 	double weak_m = 0.005;       /* directions the data fix worse than this are reported weak */

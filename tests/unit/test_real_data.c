@@ -6,14 +6,12 @@
  * The frames are read from ../shared/data/sr4000/ through the importer;
  * when that folder is absent the tests say so and pass as skipped.
  *
- * The targets are 0.1° / 3 mm for the identity and 0.3° of rotation for
- * the translation. Measured now: up to 0.066° / 3.68 mm (Y2 frame 1 -> 3) and
- * 0.345°. That worst pair is at the data's own limit: without any
- * registration, frame 3's median depth at 2.5-4.5 m reads 4 mm farther than
- * frame 1's (near: 0.9 mm), and a rigid fit takes it as -3.4 mm along z.
- * The bounds below guard what is reached (rotation at the target,
- * translation 5 mm, rotation of the move 0.4°); see the registration
- * issue's notes. */
+ * The targets, asserted: 0.1° / 3 mm for the identity and 0.3° of
+ * rotation for the translation. Measured now: up to 0.052° / 2.91 mm (Y2
+ * frame 1 -> 3) and 0.299°. The margins are thin and within the data's own
+ * noise: without any registration, Y2 frame 3's median depth at 2.5-4.5 m
+ * reads 4 mm farther than frame 1's (near: 0.9 mm), and small changes of
+ * the ICP's robust scale move these figures by +-0.5 mm and +-0.003°. */
 #include <setjmp.h>
 #include <stdarg.h>
 #include <stddef.h>
@@ -110,7 +108,7 @@ static void test_same_position_is_identity(void **state)
 			motion(&in, &r[0], &r[i], &deg, &mm, &pose);
 			print_message("%s frame 1 -> %d: %.4f° / %.2f mm (must be the identity)\n", pos[p], i + 1, deg, mm);
 			assert_true(deg < 0.1);
-			assert_true(mm < 5.0);   /* target 3 mm */
+			assert_true(mm < 3.0);
 		}
 		for (int i = 0; i < 4; i++)
 			imp_record_free(&r[i].r);
@@ -131,7 +129,7 @@ static void test_translation_has_no_rotation(void **state)
 	motion(&in, &a, &b, &deg, &mm, &pose);
 	print_message("Y1 -> Y2: rotation %.4f°, translation %.1f mm (%.3f, %.3f, %.3f) m\n", deg, mm, pose.t[0],
 		      pose.t[1], pose.t[2]);
-	assert_true(deg < 0.4);   /* target 0.3° */
+	assert_true(deg < 0.3);
 	assert_true(mm > 50.0);   /* it did move */
 	imp_record_free(&a.r);
 	imp_record_free(&b.r);
