@@ -47,7 +47,7 @@ endif
 
 # Libraries. Deferred (=) so that a Makefile parsed before tools/install-deps
 # ran does not freeze empty flags; the recursive $(MAKE) after it sees them.
-PKGS          = lcm inih jansson libsystemd zlib libpng libmodbus libusb-1.0 $(GPIOD_PKG)
+PKGS          = lcm inih jansson libsystemd zlib libpng libmodbus libusb-1.0 libcrypto $(GPIOD_PKG)
 # libgpiod: the v1 API (1.6, Debian 12) or the request API (2.x, Debian 13),
 # told apart here; src/common/gpio_gpiod1.c or gpio_gpiod2.c compiles. Without
 # it the GPIO seam has only its fake chip.

@@ -144,6 +144,15 @@ struct tm_config {
 		double rate_hz;           /* frames per second, as if live */
 		bool loop;                /* start over after the last frame (else the camera is gone) */
 	} replay;
+	struct {                      /* PREFIX_COMMAND (src/daemon/commands.c) */
+		bool network;             /* accept commands when the LCM URL reaches other hosts */
+		bool require_hmac;        /* every command signed, even on a local URL */
+		char secret_file[CFG_STR_MAX]; /* the HMAC key; root-only */
+		double max_age_s;         /* a signed command's utime within this of now */
+		int max_stops;            /* START overrides: limits */
+		double min_step_deg, max_step_deg;
+		char projections[64];     /* comma-separated mosaic projections START may ask for */
+	} commands;
 };
 
 enum cfg_type { CFG_BOOL, CFG_INT, CFG_UINT, CFG_DOUBLE, CFG_STRING, CFG_ENUM };

@@ -1,6 +1,7 @@
 /* commands.h - the tofmosaic subcommands, one file each in src/cli/.
  * Each takes argv with argv[0] = the subcommand's name and returns the
- * process exit code: 0 done, 1 the work failed, 2 usage. */
+ * process exit code: 0 done, 1 the work failed, 2 usage; the daemon's
+ * clients add 3 (no daemon answered) and 4 (the scan failed): remote.c. */
 #ifndef TOFMOSAIC_CLI_COMMANDS_H
 #define TOFMOSAIC_CLI_COMMANDS_H
 
@@ -11,5 +12,12 @@ int cmd_calibrate(int argc, char **argv);
 int cmd_mosaic(int argc, char **argv);
 int cmd_pixel(int argc, char **argv);
 int cmd_selftest(int argc, char **argv);
+/* remote.c: the daemon over LCM, and the scans on disk */
+int cmd_scan(int argc, char **argv);
+int cmd_abort(int argc, char **argv);
+int cmd_home(int argc, char **argv);
+int cmd_status(int argc, char **argv);
+int cmd_watch(int argc, char **argv);
+int cmd_list(int argc, char **argv);
 
 #endif

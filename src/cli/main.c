@@ -1,7 +1,9 @@
 /* main.c - tofmosaic, the command-line tool. Subcommands are a table;
  * later issues add scan, process, ... as rows.
  *
- * Exit codes: 0 done, 1 the work failed (e.g. a damaged scan), 2 usage. */
+ * Exit codes: 0 done, 1 the work failed (e.g. a damaged scan) or the daemon
+ * refused, 2 usage, 3 no daemon answered within --timeout, 4 the scan the
+ * daemon ran failed or was aborted. */
 #include <errno.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -13,6 +15,13 @@ static const struct command {
 	const char *name, *args, *help;
 	int (*run)(int argc, char **argv);
 } commands[] = {
+	{ "scan", "", "start a scan on the daemon, follow it, print its directory (--stops, --step, --projection)",
+	  cmd_scan },
+	{ "abort", "", "abort the daemon's scan", cmd_abort },
+	{ "home", "", "home the turntable (when no scan runs)", cmd_home },
+	{ "status", "", "the daemon's status, once", cmd_status },
+	{ "watch", "", "the daemon's status as it changes, until Ctrl-C (--count N)", cmd_watch },
+	{ "list", "", "the scans on disk under [store] root", cmd_list },
 	{ "info", "SCAN_DIR", "check a scan directory (every file) and summarise it", cmd_info },
 	{ "process", "SCAN_DIR", "register the frames: write poses.txt and registration.json", cmd_process },
 	{ "import", "FILE...", "recorded SR4000 frames into a new scan (--from bdat|mesa-dat --out DIR)",
@@ -30,7 +39,8 @@ static void usage(FILE *out)
 	fprintf(out, "Usage: tofmosaic COMMAND [ARG]...\n\nCommands:\n");
 	for (size_t i = 0; i < sizeof(commands) / sizeof(commands[0]); i++)
 		fprintf(out, "  %-10s %-12s %s\n", commands[i].name, commands[i].args, commands[i].help);
-	fprintf(out, "\n  --help, --version\n\nExit: 0 done, 1 failed, 2 usage.\n");
+	fprintf(out, "\n  --help, --version\n  scan, abort, home, status, watch, list: --config FILE, --timeout S, --json\n\n"
+		"Exit: 0 done, 1 failed or refused, 2 usage, 3 no daemon answered, 4 the scan failed or was aborted.\n");
 }
 
 int main(int argc, char **argv)

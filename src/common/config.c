@@ -33,6 +33,7 @@
 #include <ini.h>
 
 #include "tofmosaic/config.h"
+#include "tofmosaic/mosaic.h"
 
 /* The longest line inih takes whole: its buffer also holds "\r\n\0". */
 #define LINE_MAX_CHARS (INI_MAX_LINE - 3)
@@ -142,6 +143,22 @@ static const char *check_usb_id(const char *v)
 	if (!why && cfg_number(v) == 0)
 		why = "must not be 0";
 	return why;
+}
+
+/* "cylindrical,spherical": names mosaic_projection_parse knows, at least one. */
+static const char *check_projections(const char *v)
+{
+	char list[64];
+	if (snprintf(list, sizeof(list), "%s", v) >= (int)sizeof(list))
+		return "too long";
+	int n = 0;
+	char *save = NULL;
+	for (char *t = strtok_r(list, ", ", &save); t; t = strtok_r(NULL, ", ", &save), n++) {
+		enum mosaic_projection p;
+		if (mosaic_projection_parse(t, &p) < 0)
+			return "expected a comma-separated list of cylindrical, spherical, planar";
+	}
+	return n ? NULL : "must name at least one projection";
 }
 
 const struct cfg_key cfg_keys[] = {
@@ -371,6 +388,22 @@ const struct cfg_key cfg_keys[] = {
 	K_DBL(replay, rate_hz, "10", 0.1, 100, RESTART, "Frames per second the replay camera delivers [1/s]"),
 	K_BOOL(replay, loop, "true", RESTART,
 	       "Start again after the last frame (false: the camera is gone after it)"),
+
+	/* [commands]: command_t on PREFIX_COMMAND (README, "Commands") */
+	K_BOOL(commands, network, "false", RESTART,
+	       "Accept commands when [lcm] url reaches other hosts (udpm ttl>0, tcpq); they must then carry an HMAC"),
+	K_BOOL(commands, require_hmac, "false", RESTART,
+	       "Every command must carry an HMAC, even when [lcm] url stays on this host (udpm ttl=0, memq)"),
+	K_STR(commands, secret_file, "", RESTART,
+	      "The HMAC-SHA256 key: a regular file owned by root or the daemon's user, mode 600 or stricter (empty: none)",
+	      NULL),
+	K_DBL(commands, max_age_s, "30", 1, 3600, RELOAD,
+	      "A signed command's utime must be within this of the box's clock; its nonce is remembered as long [s]"),
+	K_INT(commands, max_stops, "72", 1, 360, RELOAD, "Most stops a start command may ask for"),
+	K_DBL(commands, min_step_deg, "1", 0.1, 360, RELOAD, "Smallest step a start command may ask for [deg]"),
+	K_DBL(commands, max_step_deg, "90", 0.1, 360, RELOAD, "Largest step a start command may ask for [deg]"),
+	K_STR(commands, projections, "cylindrical,spherical,planar", RELOAD,
+	      "Mosaic projections a start command may ask for (comma-separated)", check_projections),
 
 	{ 0 }
 };

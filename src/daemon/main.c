@@ -14,6 +14,7 @@
 #include <systemd/sd-daemon.h>
 #include <systemd/sd-event.h>
 
+#include "daemon/commands.h"
 #include "daemon/panel_glue.h"
 #include "daemon/presence.h"
 #include "daemon/scan.h"
@@ -41,6 +42,7 @@ struct daemon {
 	struct bus *bus;
 	struct scan_ctl *scan;
 	struct daemon_panel *panel;   /* [panel]: button and LED, NULL without */
+	struct daemon_commands *commands; /* PREFIX_COMMAND */
 	struct vis_turntable calib;   /* [turntable] calibration, valid false when none */
 	sd_event_source *status_timer, *bus_io;
 };
@@ -251,6 +253,10 @@ static int setup(struct daemon *d)
 		log_err("%s", err);
 		return -errno;
 	}
+	if (!(d->commands = dcmd_new(&d->cfg, d->bus, d->scan, d->tt, err, sizeof(err)))) {
+		log_err("%s", err);
+		return -errno;
+	}
 	presence_attach(d->camera, d->scan);
 	rc = sd_event_add_time_relative(d->ev, &d->status_timer, CLOCK_MONOTONIC,
 					(uint64_t)(d->cfg.lcm.status_period_s * 1e6), 10000, on_status_timer, d);
@@ -263,6 +269,7 @@ static int setup(struct daemon *d)
 static void teardown(struct daemon *d)
 {
 	dpanel_free(d->panel);
+	dcmd_free(d->commands);
 	scanctl_free(d->scan);
 	sd_event_source_unref(d->status_timer);
 	sd_event_source_unref(d->bus_io);

@@ -43,6 +43,7 @@ struct scan_ctl {
 	char dir[PATH_MAX];
 	int planned, next;
 	double start_deg, step_deg;
+	int projection;               /* of the mosaic, 0 = its default */
 	int64_t deadline_us;          /* monotonic: the current motion must end by then */
 	struct scan_writer *writer;
 	struct tm_frame *frame, *acc_frame;
@@ -64,7 +65,7 @@ struct scan_ctl {
 	int poses_done, slot_waits;
 	int last_reg_index;      /* the frame the next pose is relative to */
 
-	int scans_completed, scans_failed, frames_published, frames_dropped;
+	int scans_completed, scans_failed, frames_published, frames_dropped, commands_refused;
 	scan_state_fn observer;
 	void *observer_ud;
 };
@@ -108,6 +109,8 @@ static void close_scan(struct scan_ctl *c, bool complete)
 		c->scans_completed++;
 	else
 		c->scans_failed++;
+	/* the counters changed: a client waiting for the end reads them here */
+	scanctl_publish_status(c);
 	if (c->done)
 		c->done(c, complete, c->dir, c->done_ud);
 }
@@ -359,6 +362,8 @@ static void on_worker_result(const struct worker_result *r, void *ud)
 		/* the mosaic follows the last pose, in the worker */
 		struct mosaic_params mp;
 		mosaic_params_default(&mp);
+		if (c->projection)
+			mp.projection = (enum mosaic_projection)c->projection;
 		if (r->res.calib.valid)
 			mp.turntable = r->res.calib;
 		scanreg_free(r->reg);
@@ -545,6 +550,7 @@ int scanctl_start(struct scan_ctl *c, const struct scan_request *req, char *why,
 	c->planned = req && req->stops > 0 ? req->stops : cfg->scan.stops;
 	c->step_deg = req && req->step_deg > 0 ? req->step_deg : cfg->scan.step_deg;
 	c->start_deg = cfg->scan.start_deg;
+	c->projection = req ? req->projection : 0;
 	c->next = 0;
 	c->grab_tries = 0;
 	c->poses_done = 0;
@@ -646,7 +652,21 @@ int scanctl_set_part(struct scan_ctl *c, const char *name, enum bus_health healt
 	return 0;
 }
 
+static void publish(struct scan_ctl *c, int64_t command_seq, const char *reply);
+
 void scanctl_publish_status(struct scan_ctl *c)
+{
+	publish(c, -1, "");
+}
+
+void scanctl_publish_reply(struct scan_ctl *c, int64_t seq, const char *reply, bool refused)
+{
+	if (refused)
+		c->commands_refused++;
+	publish(c, seq, reply);
+}
+
+static void publish(struct scan_ctl *c, int64_t command_seq, const char *reply)
 {
 	if (!c->p.bus)
 		return;
@@ -661,7 +681,9 @@ void scanctl_publish_status(struct scan_ctl *c)
 		.frames_planned = c->planned,
 		.angle_deg = c->angle_deg,
 		.last_error = c->last_error,
-		.command_seq = -1,
+		.command_seq = command_seq,
+		.command_reply = reply,
+		.commands_refused = c->commands_refused,
 		.scans_completed = c->scans_completed,
 		.scans_failed = c->scans_failed,
 		.frames_published = c->frames_published,

@@ -43,10 +43,12 @@ struct scan_parts {
 	void *camera_lost_ud;
 };
 
-/* A start request; 0 means "as configured". */
+/* A start request; 0 means "as configured" (projection: the mosaic's
+ * default, cylindrical). */
 struct scan_request {
 	int stops;
 	double step_deg;
+	int projection;       /* enum mosaic_projection */
 };
 
 /* Called when a scan ends (finished, failed or aborted), with its directory. */
@@ -76,5 +78,9 @@ const char *scan_state_name(enum scan_state s);
 int scanctl_set_part(struct scan_ctl *ctl, const char *name, enum bus_health health, const char *detail);
 /* Publishes status_t now (on change and from the periodic timer). */
 void scanctl_publish_status(struct scan_ctl *ctl);
+/* Publishes status_t as the answer to command seq (-1: one whose seq could
+ * not be read): reply is "accepted" or why not; a refusal counts in
+ * commands_refused. */
+void scanctl_publish_reply(struct scan_ctl *ctl, int64_t seq, const char *reply, bool refused);
 
 #endif

@@ -1,0 +1,195 @@
+/* commands.c - commands from LCM: who may send them, and what they do.
+ *
+ * LCM cannot tell where a packet came from, so the URL decides
+ * (cmd_url_is_local): on udpm with ttl=0 or memq the daemon's own traffic
+ * stays on the box and commands are taken as local; on anything else they
+ * are refused unless [commands] network = true, and then each must carry a
+ * valid HMAC, a fresh utime and an unseen nonce. [commands] require_hmac
+ * asks for the same locally (ttl=0 does not stop another host on the LAN
+ * from sending to the group: README, "Commands").
+ *
+ * Every command gets one answer: a status_t with its seq and "accepted" or
+ * the reason it was refused. A refused command changes nothing. */
+#include <errno.h>
+#include <lcm/lcm.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <unistd.h>
+
+#include <openssl/crypto.h>
+
+#include "daemon/commands.h"
+#include "daemon/scan.h"
+#include "tofmosaic/bus.h"
+#include "tofmosaic/clock.h"
+#include "tofmosaic/command.h"
+#include "tofmosaic/config.h"
+#include "tofmosaic/log.h"
+#include "tofmosaic/turntable.h"
+
+struct daemon_commands {
+	const struct tm_config *cfg;
+	struct bus *bus;
+	struct scan_ctl *scan;
+	struct tt *tt;
+	lcm_subscription_t *sub;
+	bool accept;            /* false: the URL reaches other hosts and network = false */
+	bool need_auth;
+	uint8_t key[CMD_SECRET_MAX];
+	size_t keylen;
+	struct cmd_replay replay;
+};
+
+static void refuse(struct daemon_commands *dc, const struct cmd *c, const char *why)
+{
+	log_warn("command %s (seq %lld) from %.63s refused: %s", cmd_code_name(c->code), (long long)c->seq,
+		 c->sender[0] ? c->sender : "?", why);
+	scanctl_publish_reply(dc->scan, c->seq, why, true);
+}
+
+static bool busy(enum scan_state s)
+{
+	return s != SCAN_IDLE && s != SCAN_ERROR && s != SCAN_NO_CAMERA;
+}
+
+static void act(struct daemon_commands *dc, const struct cmd *c)
+{
+	char why[512];
+	int rc;
+	enum scan_state s = scanctl_state(dc->scan);
+	log_info("command %s (seq %lld) from %s", cmd_code_name(c->code), (long long)c->seq, c->sender);
+	switch (c->code) {
+	case CMD_START: {
+		struct scan_request req = { .stops = c->stops, .step_deg = c->step_deg, .projection = c->projection };
+		if (scanctl_start(dc->scan, &req, why, sizeof(why)) < 0) {
+			refuse(dc, c, why);
+			return;
+		}
+		break;
+	}
+	case CMD_ABORT:
+		if (!busy(s)) {
+			refuse(dc, c, "nothing to abort: no scan is running");
+			return;
+		}
+		snprintf(why, sizeof(why), "abort command from %.63s", c->sender);
+		scanctl_abort(dc->scan, why);
+		break;
+	case CMD_HOME:
+		if (busy(s)) {
+			snprintf(why, sizeof(why), "busy: the table is %s; abort first", scan_state_name(s));
+			refuse(dc, c, why);
+			return;
+		}
+		if ((rc = tt_home(dc->tt)) < 0) {
+			snprintf(why, sizeof(why), "turntable %s: home: %s", tt_name(dc->tt), strerror(-rc));
+			refuse(dc, c, why);
+			return;
+		}
+		break;
+	case CMD_STATUS:
+		break;
+	}
+	scanctl_publish_reply(dc->scan, c->seq, "accepted", false);
+}
+
+static void on_command(const lcm_recv_buf_t *rbuf, const char *channel, void *ud)
+{
+	struct daemon_commands *dc = ud;
+	char why[512];
+	struct cmd c;
+	struct cmd_limits lim;
+	if (cmd_limits_from_config(dc->cfg, &lim) < 0) {
+		/* the config's check makes this unreachable; refuse rather than guess */
+		memset(&lim, 0, sizeof(lim));
+	}
+	int rc = cmd_parse(rbuf->data, rbuf->data_size, &lim, &c, why, sizeof(why));
+	if (rc == -EPROTO) {
+		/* no seq to answer: the reply says -1 and what was wrong */
+		log_warn("command on %s: %s (%u bytes), refused", channel, why, rbuf->data_size);
+		scanctl_publish_reply(dc->scan, -1, why, true);
+		return;
+	}
+	/* who may send comes before what was sent */
+	if (!dc->accept) {
+		refuse(dc, &c, "commands from the network are disabled ([commands] network = false)");
+		return;
+	}
+	if (dc->need_auth || (c.has_hmac && dc->keylen)) {
+		char awhy[256];
+		if (cmd_auth(&c, rbuf->data, rbuf->data_size, dc->key, dc->keylen, clock_utime(),
+			     (int64_t)(dc->cfg->commands.max_age_s * 1e6), &dc->replay, awhy, sizeof(awhy)) < 0) {
+			refuse(dc, &c, awhy);
+			return;
+		}
+	}
+	if (rc < 0) {
+		refuse(dc, &c, why);
+		return;
+	}
+	act(dc, &c);
+}
+
+struct daemon_commands *dcmd_new(const struct tm_config *cfg, struct bus *bus, struct scan_ctl *scan,
+				 struct tt *tt, char *err, size_t errlen)
+{
+	struct daemon_commands *dc = calloc(1, sizeof(*dc));
+	if (!dc) {
+		snprintf(err, errlen, "commands: out of memory");
+		errno = ENOMEM;
+		return NULL;
+	}
+	dc->cfg = cfg;
+	dc->bus = bus;
+	dc->scan = scan;
+	dc->tt = tt;
+	bool local = cmd_url_is_local(cfg->lcm.url);
+	dc->accept = local || cfg->commands.network;
+	dc->need_auth = cfg->commands.require_hmac || !local;
+	const char *file = cfg->commands.secret_file;
+	if (dc->accept && dc->need_auth && !file[0]) {
+		snprintf(err, errlen, "commands: %s needs [commands] secret_file (the HMAC key)",
+			 cfg->commands.require_hmac ? "[commands] require_hmac = true" : "[commands] network = true");
+		goto inval;
+	}
+	if (file[0]) {
+		char why[512];
+		int rc = cmd_secret_load(file, true, geteuid(), dc->key, &dc->keylen, why, sizeof(why));
+		if (rc < 0) {
+			snprintf(err, errlen, "commands: [commands] secret_file %s", why);
+			dcmd_free(dc);
+			errno = -rc;
+			return NULL;
+		}
+	}
+	char ch[96];
+	bus_channel(bus, "COMMAND", ch, sizeof(ch));
+	if (!(dc->sub = lcm_subscribe(bus_lcm(bus), ch, on_command, dc))) {
+		snprintf(err, errlen, "commands: cannot subscribe to %s", ch);
+		dcmd_free(dc);
+		errno = EIO;
+		return NULL;
+	}
+	if (!dc->accept)
+		log_info("commands: %s refuses them: [lcm] url %s reaches other hosts and [commands] network = false",
+			 ch, cfg->lcm.url);
+	else
+		log_info("commands: on %s, %s", ch, dc->need_auth ? "each signed (HMAC-SHA256), fresh and unreplayed"
+							    : "local, no signature needed");
+	return dc;
+inval:
+	dcmd_free(dc);
+	errno = EINVAL;
+	return NULL;
+}
+
+void dcmd_free(struct daemon_commands *dc)
+{
+	if (!dc)
+		return;
+	if (dc->sub)
+		lcm_unsubscribe(bus_lcm(dc->bus), dc->sub);
+	OPENSSL_cleanse(dc->key, sizeof(dc->key));
+	free(dc);
+}
