@@ -1,0 +1,175 @@
+#!/bin/bash
+# Commands over LCM and the tofmosaic client. On the local URL (ttl=0):
+# `tofmosaic scan` end to end, overrides, start while busy, abort mid-scan,
+# malformed bytes and out-of-range fields refused with the reason on status
+# and nothing changed, list/status/watch, exit 3 without a daemon. On a
+# network URL (ttl=1): refused unless [commands] network = true; then
+# unsigned, wrongly signed, stale and replayed commands are refused and a
+# signed one runs; a secret file others can read stops the daemon.
+. "$(dirname "$0")/lib.bash"; netns_reexec "$@"
+
+SEND=$TOOLS/command_send
+nscans() { ls "$T/scans" 2>/dev/null | wc -l; }
+start_daemon() { # CONFIG LOG
+  "$DAEMON" --config "$1" 2>"$2" &
+  pid=$!
+  cleanup_hooks+=("kill $pid 2>/dev/null")
+  for _ in $(seq 50); do
+    grep -q "commands: on" "$2" && return 0
+    kill -0 $pid 2>/dev/null || { cat "$2"; fail "the daemon died at start"; }
+    sleep 0.1
+  done
+  cat "$2"; fail "the daemon did not subscribe to commands"
+}
+stop_daemon() { kill -TERM $pid; wait $pid || true; }
+state() { "$CLI" status --config "$C" --json | python3 -c "import json,sys; print(json.load(sys.stdin)['$1'])"; }
+expect_reply() { # WHAT PATTERN COMMAND_SEND_ARGS...
+  local what=$1 pat=$2; shift 2
+  out=$("$SEND" "$@") || fail "$what: no answer: $out"
+  [[ $out == *"$pat"* ]] || fail "$what: expected '$pat' in the answer: $out"
+  ok "$what: ${out#* * }"
+}
+
+# --- local URL -----------------------------------------------------------
+C=$T/local.conf
+make_config "$C" store.fsync=false sim_turntable.time_scale=4
+start_daemon "$C" "$T/daemon.log"
+"$CLI" status --config "$C" >"$T/status.txt" || fail "status: exit $?"
+grep -q "^state *idle" "$T/status.txt" || fail "status: $(cat "$T/status.txt")"
+ok "tofmosaic status: idle"
+
+rc=0; "$CLI" scan --config "$C" >"$T/scan.txt" 2>&1 || rc=$?
+[ $rc = 0 ] || { cat "$T/scan.txt" "$T/daemon.log"; fail "tofmosaic scan: exit $rc"; }
+dir=$(sed -n 's/^directory //p' "$T/scan.txt")
+[ -d "$dir" ] && grep -q '"complete": true' "$dir/scan.json" || fail "scan printed '$dir', not a complete scan"
+preview=$(sed -n 's/^preview //p' "$T/scan.txt")
+[ "$preview" = "$dir/mosaic/preview.png" ] && [ -s "$preview" ] || fail "no preview path: $(cat "$T/scan.txt")"
+grep -q " 8/8 capturing\| 7/8 moving" "$T/scan.txt" || fail "no progress lines: $(cat "$T/scan.txt")"
+"$CLI" info "$dir" | grep -q "8 frames, complete" || fail "tofmosaic info disagrees"
+ok "tofmosaic scan: exit 0, $dir complete, preview $preview"
+
+out=$("$CLI" scan --config "$C" --json --stops 3 --step 20 --projection planar) || fail "scan --json: exit $?: $out"
+python3 - "$out" <<'PY' || fail "scan --json: $out"
+import json, sys
+j = json.loads(sys.argv[1])
+assert j["complete"] and j["frames_done"] == 3 and j["frames_planned"] == 3, j
+assert j["preview"].endswith("/mosaic/preview.png"), j
+m = json.load(open(j["scan_dir"] + "/mosaic.json"))
+assert m["projection"] == "planar", m["projection"]
+PY
+ok "tofmosaic scan --json with overrides: 3 stops of 20°, planar mosaic"
+
+# start while busy, then abort mid-scan
+"$CLI" scan --config "$C" --stops 8 >"$T/bg.txt" 2>&1 &
+bg=$!
+for _ in $(seq 50); do [ "$(state state_name)" = moving ] && break; sleep 0.1; done
+n=$(nscans)
+rc=0; "$CLI" scan --config "$C" 2>"$T/busy.txt" || rc=$?
+[ $rc = 1 ] && grep -q "refused: busy: scan .* is " "$T/busy.txt" || fail "start while busy: exit $rc: $(cat "$T/busy.txt")"
+[ "$(nscans)" = "$n" ] || fail "a refused start made a scan directory"
+ok "start while busy: exit 1, $(cat "$T/busy.txt")"
+expect_reply "home while busy" "busy: the table is" --code 3 --seq 11
+"$CLI" abort --config "$C" >"$T/abort.txt" || fail "abort: exit $?"
+rc=0; wait $bg || rc=$?
+[ $rc = 4 ] || { cat "$T/bg.txt"; fail "the aborted scan's client: exit $rc, expected 4"; }
+grep -q "FAILED" "$T/bg.txt" && grep -q "error: aborted: abort command from tofmosaic abort" "$T/bg.txt" ||
+  fail "aborted scan: $(cat "$T/bg.txt")"
+adir=$(sed -n 's/^directory //p' "$T/bg.txt")
+grep -q '"complete": false' "$adir/scan.json" || fail "aborted scan not marked incomplete"
+ok "abort mid-scan: the scan's client exits 4, $adir incomplete"
+rc=0; "$CLI" abort --config "$C" 2>"$T/abort2.txt" || rc=$?
+[ $rc = 1 ] && grep -q "nothing to abort" "$T/abort2.txt" || fail "abort when idle: exit $rc"
+"$CLI" home --config "$C" | grep -q "home: accepted" || fail "home when idle"
+for _ in $(seq 50); do [ "$(state state_name)" = idle ] && break; sleep 0.1; done
+
+# malformed and out-of-range commands: refused with the reason, nothing changed
+n=$(nscans); r0=$(state commands_refused)
+head -c 300 /dev/urandom >"$T/noise"
+expect_reply "random bytes" "-1 " --raw "$T/noise"
+printf 'x' >"$T/one"
+expect_reply "one byte" "malformed command: truncated" --raw "$T/one"
+"$SEND" --code 1 --write "$T/valid.bin"
+python3 - "$T/valid.bin" "$T/neglen.bin" <<'PY'
+import sys
+b = bytearray(open(sys.argv[1], 'rb').read()); b[32:36] = b'\xff\xff\xff\xfe'
+open(sys.argv[2], 'wb').write(b)
+PY
+expect_reply "negative string length" "sender length -2" --raw "$T/neglen.bin"
+expect_reply "too many stops" "stops 1000: outside 1..72" --code 1 --stops 1000 --seq 21
+expect_reply "step too small" "step_deg 0.01: outside" --code 1 --step 0.01 --seq 22
+expect_reply "unknown projection" "projection 'fisheye'" --code 1 --projection fisheye --seq 23
+expect_reply "unknown command" "command 9: unknown" --code 9 --seq 24
+expect_reply "empty sender" "sender:" --code 4 --sender "" --seq 25
+expect_reply "overrides on abort" "for start only" --code 2 --stops 3 --seq 26
+[ "$(nscans)" = "$n" ] && [ "$(state state_name)" = idle ] || fail "a refused command changed something"
+r1=$(state commands_refused)
+[ $((r1 - r0)) = 9 ] || fail "commands_refused went from $r0 to $r1, expected +9"
+rc=0; "$CLI" scan --config "$C" --stops 1000 2>"$T/err.txt" || rc=$?
+[ $rc = 1 ] && grep -q "stops 1000" "$T/err.txt" || fail "scan --stops 1000: exit $rc: $(cat "$T/err.txt")"
+ok "9 bad commands refused with their reasons, commands_refused +9, no scan, still idle"
+
+# list, watch
+"$CLI" list --config "$C" --json >"$T/list.json"
+python3 - "$T/list.json" "$dir" "$adir" <<'PY' || fail "list: $(cat "$T/list.json")"
+import json, sys
+rows = {r["dir"]: r for r in json.load(open(sys.argv[1]))}
+assert len(rows) == 3, rows
+assert rows[sys.argv[2]]["complete"] and rows[sys.argv[2]]["mosaic"] and rows[sys.argv[2]]["frames"] == 8
+assert not rows[sys.argv[3]]["complete"] and not rows[sys.argv[3]]["mosaic"]
+PY
+"$CLI" list --config "$C" | grep -q "^${dir##*/} *8/8 *yes *yes" || fail "list: $("$CLI" list --config "$C")"
+[ "$("$CLI" watch --config "$C" --count 3 | grep -c ' idle ')" = 3 ] || fail "watch --count 3"
+ok "list (text and --json) and watch --count"
+
+stop_daemon
+rc=0; "$CLI" status --config "$C" --timeout 1 2>"$T/err.txt" || rc=$?
+[ $rc = 3 ] && grep -q "no daemon answered" "$T/err.txt" || fail "status without a daemon: exit $rc"
+rc=0; "$CLI" scan --config "$C" --timeout 1 2>/dev/null || rc=$?
+[ $rc = 3 ] || fail "scan without a daemon: exit $rc"
+rc=0; "$CLI" scan --config "$C" --stops many 2>/dev/null || rc=$?
+[ $rc = 2 ] || fail "scan --stops many: exit $rc"
+ok "no daemon: exit 3; bad option: exit 2"
+
+# --- network URL -----------------------------------------------------------
+NET="lcm.url=udpm://239.255.76.67:7667?ttl=1"
+C=$T/net-off.conf
+make_config "$C" store.fsync=false "$NET"
+"$DAEMON" --config "$C" 2>"$T/daemon-off.log" &
+pid=$!
+cleanup_hooks+=("kill $pid 2>/dev/null")
+for _ in $(seq 50); do grep -q "commands: .*refuses them" "$T/daemon-off.log" && break; sleep 0.1; done
+expect_reply "network = false" "commands from the network are disabled" --url "udpm://239.255.76.67:7667?ttl=1" --code 4
+stop_daemon
+
+C=$T/net.conf
+printf 'tofmosaic-test-secret-0123456789\n' >"$T/secret"
+chmod 644 "$T/secret"
+make_config "$C" store.fsync=false "$NET" commands.network=true "commands.secret_file=$T/secret"
+rc=0; timeout 10 "$DAEMON" --config "$C" 2>"$T/err.txt" || rc=$?
+[ $rc = 1 ] && grep -q "secret_file $T/secret: mode 0644 lets group or others read it" "$T/err.txt" ||
+  fail "world-readable secret: exit $rc: $(cat "$T/err.txt")"
+ok "world-readable secret refused at start: $(grep secret "$T/err.txt")"
+make_config "$T/nokey.conf" "$NET" commands.network=true
+rc=0; timeout 10 "$DAEMON" --config "$T/nokey.conf" 2>"$T/err.txt" || rc=$?
+[ $rc = 1 ] && grep -q "needs \[commands\] secret_file" "$T/err.txt" || fail "network without a secret: exit $rc"
+
+chmod 600 "$T/secret"
+printf 'some-other-secret-of-the-wrong-box\n' >"$T/wrong"
+start_daemon "$C" "$T/daemon-net.log"
+U=(--url "udpm://239.255.76.67:7667?ttl=1")
+expect_reply "unsigned" "unsigned" "${U[@]}" --code 4 --seq 31
+expect_reply "signed with another key" "bad HMAC" "${U[@]}" --code 4 --seq 32 --key "$T/wrong"
+expect_reply "HMAC bit flipped" "bad HMAC" "${U[@]}" --code 4 --seq 33 --key "$T/secret" --bad-hmac
+expect_reply "stale" "stale: sent 100.0 s ago" "${U[@]}" --code 4 --seq 34 --key "$T/secret" --age 100
+expect_reply "from the future" "ahead" "${U[@]}" --code 4 --seq 35 --key "$T/secret" --age -100
+out=$("$SEND" "${U[@]}" --code 4 --seq 36 --key "$T/secret" --nonce 777 --repeat 2) || fail "replay: $out"
+[[ $(sed -n 1p <<<"$out") == "36 "*" accepted" && $(sed -n 2p <<<"$out") == *"replayed: nonce 777"* ]] ||
+  fail "replay: $out"
+ok "signed once accepted, the same bytes again refused: $(sed -n 2p <<<"$out")"
+expect_reply "signed but out of range" "stops 1000" "${U[@]}" --code 1 --stops 1000 --seq 37 --key "$T/secret"
+[ "$(nscans)" = 3 ] || fail "a refused network command made a scan"
+rc=0; "$CLI" scan --config "$C" --stops 3 >"$T/scan-net.txt" 2>&1 || rc=$?
+[ $rc = 0 ] || { cat "$T/scan-net.txt"; fail "signed tofmosaic scan over the network URL: exit $rc"; }
+grep -q "command start (seq [0-9]*) from tofmosaic scan" "$T/daemon-net.log" || fail "no accepted start in the log"
+ok "tofmosaic scan signed with the secret: $(grep '^scan .* complete' "$T/scan-net.txt")"
+stop_daemon
