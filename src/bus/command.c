@@ -242,24 +242,26 @@ int cmd_auth(const struct cmd *c, const void *buf, size_t len, const uint8_t *ke
 		snprintf(why, whylen, "bad HMAC: not signed with this box's secret");
 		return -EPERM;
 	}
-	int64_t age = now_us - c->utime;
-	if (age > max_age_us || age < -max_age_us) {
-		snprintf(why, whylen, "stale: sent %.1f s %s, more than %.0f s (clocks apart?)", fabs((double)age) / 1e6,
+	/* compared against bounds, not subtracted: utime is the sender's and
+	 * may be INT64_MIN (now and the window are sane) */
+	if (c->utime < now_us - max_age_us || c->utime > now_us + max_age_us) {
+		double age = (double)now_us - (double)c->utime;
+		snprintf(why, whylen, "stale: sent %.1f s %s, more than %.0f s (clocks apart?)", fabs(age) / 1e6,
 			 age > 0 ? "ago" : "ahead", (double)max_age_us / 1e6);
 		return -ETIME;
 	}
 	/* forget the nonces whose command could no longer pass the age test */
 	int k = 0;
 	for (int i = 0; i < cache->n; i++) {
-		int64_t a = now_us - cache->slot[i].utime;
-		if (a <= max_age_us && a >= -max_age_us)
+		int64_t u = cache->slot[i].utime;
+		if (u >= now_us - max_age_us && u <= now_us + max_age_us)
 			cache->slot[k++] = cache->slot[i];
 	}
 	cache->n = k;
 	for (int i = 0; i < cache->n; i++) {
 		if (cache->slot[i].nonce == c->nonce) {
-			snprintf(why, whylen, "replayed: nonce %lld seen %.1f s ago", (long long)c->nonce,
-				 (double)(now_us - cache->slot[i].utime) / 1e6);
+			snprintf(why, whylen, "replayed: nonce %lld already used by a command sent %.1f s ago",
+				 (long long)c->nonce, ((double)now_us - (double)cache->slot[i].utime) / 1e6);
 			return -EALREADY;
 		}
 	}

@@ -525,8 +525,10 @@ static int do_list(struct client *cl)
 		char dir[2048], path[2100], err[512];
 		snprintf(dir, sizeof(dir), "%s/%s", root, names[i]);
 		struct stat sb;
-		if (stat(dir, &sb) < 0 || !S_ISDIR(sb.st_mode))
+		if (stat(dir, &sb) < 0 || !S_ISDIR(sb.st_mode)) {
+			free(names[i]);
 			continue;
+		}
 		snprintf(path, sizeof(path), "%s/mosaic.json", dir);
 		bool mosaic = access(path, R_OK) == 0;
 		struct scan *s = scan_open(dir, err, sizeof(err));

@@ -2,7 +2,8 @@
  * runs them on every packet of PREFIX_COMMAND. Beyond not crashing: a
  * command that parses is inside the limits and encodes back to exactly the
  * bytes it came from (nothing was read but what is there), and a refusal
- * says why. */
+ * says why. The seeds signed_fuzz_key_* are signed with this target's key
+ * at its clock, so that mutations start inside the HMAC and replay paths. */
 #include <errno.h>
 #include <math.h>
 #include <stdint.h>
@@ -32,7 +33,8 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
 	if (rc == -EPROTO)
 		return 0;
 	char awhy[256];
-	(void)cmd_auth(&c, data, size, key, sizeof(key) - 1, c.utime, 30000000, &cache, awhy, sizeof(awhy));
+	/* the daemon's clock is sane; the sender's utime is whatever came */
+	(void)cmd_auth(&c, data, size, key, sizeof(key) - 1, 1765600000000000LL, 30000000, &cache, awhy, sizeof(awhy));
 	if (rc != 0)
 		return 0;
 	if (c.code < CMD_START || c.code > CMD_STATUS || c.stops < 0 || c.stops > lim.max_stops ||

@@ -244,6 +244,12 @@ static void test_freshness_and_cache(void **state)
 		free(b);
 	}
 	assert_int_equal(cache->n, 2);
+	/* a utime at the end of the range: refused, no overflow (UBSan watches) */
+	c.utime = INT64_MIN;
+	c.nonce = 99;
+	assert_int_equal(round_trip(&c, KEY, KEYLEN, &out, why, &b, &n), 0);
+	assert_int_equal(cmd_auth(&out, b, n, KEY, KEYLEN, NOW, AGE, cache, why, sizeof(why)), -ETIME);
+	free(b);
 	/* the cache forgets what has left the window, and is bounded */
 	for (int i = 0; i < CMD_REPLAY_SLOTS + 1; i++) {
 		c.utime = NOW + 60000000;
