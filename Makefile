@@ -128,9 +128,13 @@ $(GEN_C): $(GEN_STAMP)
 # Everything that compiles may include a generated header.
 $(ALL_OBJS): | $(GEN_STAMP)
 
+# lcm-gen's C code copies an empty byte array (command_t's hmac with
+# hmac_len 0) with memcpy(NULL, src, 0): undefined only on paper, so UBSan's
+# nonnull check is off for the generated files alone.
+GEN_SAN_FLAGS = $(SAN_FLAGS) $(if $(SAN_FLAGS),-fno-sanitize=nonnull-attribute)
 $(O)/gen/%.o: $(O)/gen/%.c
 	$(quiet) CC $<
-	$(Q)$(CC) $(CPPFLAGS) -std=c11 $(OPT) $(SAN_FLAGS) $(PKG_CFLAGS) -w -c $< -o $@
+	$(Q)$(CC) $(CPPFLAGS) -std=c11 $(OPT) $(GEN_SAN_FLAGS) $(PKG_CFLAGS) -w -c $< -o $@
 
 $(O)/%.o: %.c
 	$(quiet) CC $<

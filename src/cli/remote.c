@@ -49,6 +49,7 @@ struct client {
 	int count;                   /* watch: statuses to print, 0 = until Ctrl-C */
 	struct cmd cmd;              /* start overrides */
 	lcm_t *lcm;
+	tofmosaic_status_t_subscription_t *sub;
 	char status_ch[96], command_ch[96];
 	uint8_t key[CMD_SECRET_MAX];
 	size_t keylen;
@@ -179,7 +180,7 @@ static int connect_bus(struct client *cl)
 	}
 	snprintf(cl->status_ch, sizeof(cl->status_ch), "%s_STATUS", cl->cfg.lcm.channel_prefix);
 	snprintf(cl->command_ch, sizeof(cl->command_ch), "%s_COMMAND", cl->cfg.lcm.channel_prefix);
-	if (!tofmosaic_status_t_subscribe(cl->lcm, cl->status_ch, on_status, cl)) {
+	if (!(cl->sub = tofmosaic_status_t_subscribe(cl->lcm, cl->status_ch, on_status, cl))) {
 		fprintf(stderr, "tofmosaic %s: cannot subscribe to %s\n", cl->name, cl->status_ch);
 		return EXIT_FAILED;
 	}
@@ -190,6 +191,8 @@ static void disconnect(struct client *cl)
 {
 	if (cl->st)
 		tofmosaic_status_t_destroy(cl->st);
+	if (cl->sub)
+		tofmosaic_status_t_unsubscribe(cl->lcm, cl->sub);
 	if (cl->lcm)
 		lcm_destroy(cl->lcm);
 	OPENSSL_cleanse(cl->key, sizeof(cl->key));

@@ -11,6 +11,7 @@
 SEND=$TOOLS/command_send
 nscans() { ls "$T/scans" 2>/dev/null | wc -l; }
 start_daemon() { # CONFIG LOG
+  DLOG=$2
   "$DAEMON" --config "$1" 2>"$2" &
   pid=$!
   cleanup_hooks+=("kill $pid 2>/dev/null")
@@ -21,7 +22,11 @@ start_daemon() { # CONFIG LOG
   done
   cat "$2"; fail "the daemon did not subscribe to commands"
 }
-stop_daemon() { kill -TERM $pid; wait $pid || true; }
+# a sanitizer's report in the daemon's log fails the test (build/san)
+stop_daemon() {
+  kill -TERM $pid; wait $pid || true
+  ! grep -q "Sanitizer\|runtime error" "$DLOG" || { cat "$DLOG"; fail "the daemon's sanitizer report"; }
+}
 state() { "$CLI" status --config "$C" --json | python3 -c "import json,sys; print(json.load(sys.stdin)['$1'])"; }
 expect_reply() { # WHAT PATTERN COMMAND_SEND_ARGS...
   local what=$1 pat=$2; shift 2
@@ -134,7 +139,8 @@ ok "no daemon: exit 3; bad option: exit 2"
 NET="lcm.url=udpm://239.255.76.67:7667?ttl=1"
 C=$T/net-off.conf
 make_config "$C" store.fsync=false "$NET"
-"$DAEMON" --config "$C" 2>"$T/daemon-off.log" &
+DLOG=$T/daemon-off.log
+"$DAEMON" --config "$C" 2>"$DLOG" &
 pid=$!
 cleanup_hooks+=("kill $pid 2>/dev/null")
 for _ in $(seq 50); do grep -q "commands: .*refuses them" "$T/daemon-off.log" && break; sleep 0.1; done

@@ -137,7 +137,7 @@ int main(int argc, char **argv)
 		return 1;
 	char ch[96];
 	snprintf(ch, sizeof(ch), "%s_STATUS", prefix);
-	tofmosaic_status_t_subscribe(lcm, ch, on_status, &x);
+	tofmosaic_status_t_subscription_t *sub = tofmosaic_status_t_subscribe(lcm, ch, on_status, &x);
 	snprintf(ch, sizeof(ch), "%s_COMMAND", prefix);
 	int rc = 0;
 	for (int i = 0; i < repeat; i++) {
@@ -152,6 +152,7 @@ int main(int argc, char **argv)
 			rc = 1;
 	}
 	free(buf);
+	tofmosaic_status_t_unsubscribe(lcm, sub);
 	lcm_destroy(lcm);
 	return rc;
 }
