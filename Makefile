@@ -47,7 +47,7 @@ endif
 
 # Libraries. Deferred (=) so that a Makefile parsed before tools/install-deps
 # ran does not freeze empty flags; the recursive $(MAKE) after it sees them.
-PKGS          = lcm inih jansson libsystemd zlib libpng libmodbus libusb-1.0 $(GPIOD_PKG)
+PKGS          = lcm inih jansson libsystemd zlib libpng libmodbus libusb-1.0 libcrypto $(GPIOD_PKG)
 # libgpiod: the v1 API (1.6, Debian 12) or the request API (2.x, Debian 13),
 # told apart here; src/common/gpio_gpiod1.c or gpio_gpiod2.c compiles. Without
 # it the GPIO seam has only its fake chip.
@@ -128,9 +128,13 @@ $(GEN_C): $(GEN_STAMP)
 # Everything that compiles may include a generated header.
 $(ALL_OBJS): | $(GEN_STAMP)
 
+# lcm-gen's C code copies an empty byte array (command_t's hmac with
+# hmac_len 0) with memcpy(NULL, src, 0): undefined only on paper, so UBSan's
+# nonnull check is off for the generated files alone.
+GEN_SAN_FLAGS = $(SAN_FLAGS) $(if $(SAN_FLAGS),-fno-sanitize=nonnull-attribute)
 $(O)/gen/%.o: $(O)/gen/%.c
 	$(quiet) CC $<
-	$(Q)$(CC) $(CPPFLAGS) -std=c11 $(OPT) $(SAN_FLAGS) $(PKG_CFLAGS) -w -c $< -o $@
+	$(Q)$(CC) $(CPPFLAGS) -std=c11 $(OPT) $(GEN_SAN_FLAGS) $(PKG_CFLAGS) -w -c $< -o $@
 
 $(O)/%.o: %.c
 	$(quiet) CC $<
