@@ -5,6 +5,7 @@
  *   DIR/frames/NNNN_amplitude.png     16-bit grey, as the camera reports it
  *   DIR/frames/NNNN_confidence.png    16-bit grey (optional)
  *   DIR/ground_truth.txt              simulator only: TUM poses relative to frame 0
+ *   DIR/bus.lcmlog                    the scan's own LCM traffic (an LCM event log)
  *
  * Every file is written to a temporary name in its directory, fsynced and
  * renamed, and the directory fsynced, so a scan cut off at any point is never
@@ -77,6 +78,56 @@ int scan_writer_add_frame(struct scan_writer *w, const struct tm_frame *f, char 
 int scan_writer_finish(struct scan_writer *w, bool complete, char *err, size_t errlen);
 const char *scan_writer_dir(const struct scan_writer *w);
 void scan_writer_free(struct scan_writer *w);
+
+/* --- the scan's own LCM traffic ---------------------------------------- */
+
+#define SCAN_LOG_NAME "bus.lcmlog"
+
+struct scan_log;
+
+struct scan_log_stats {
+	int64_t events, bytes;
+	int64_t max_write_us;   /* the longest scan_log_write() */
+};
+
+/* Opens DIR/bus.lcmlog.tmp-XXXXXX for writing through liblcm's eventlog.
+ * NULL with errno set and a sentence in err. */
+struct scan_log *scan_log_open(const char *dir, bool do_fsync, char *err, size_t errlen);
+/* Appends one event: a buffered write, flushed, never fsynced. 0 or -errno
+ * ("DIR/bus.lcmlog: No space left on device" in err); after a failure
+ * nothing more is written and every call returns the first error. */
+int scan_log_write(struct scan_log *l, const char *channel, int64_t utime, const void *data, size_t len,
+		   char *err, size_t errlen);
+void scan_log_get_stats(const struct scan_log *l, struct scan_log_stats *out);
+/* keep and no write failed: fsync (if asked at open), rename to
+ * DIR/bus.lcmlog, fsync the directory. Otherwise the temporary file is
+ * removed. Frees l (NULL is fine). 0 or -errno with a sentence in err. */
+int scan_log_close(struct scan_log *l, bool keep, char *err, size_t errlen);
+
+/* --- retention ---------------------------------------------------------- */
+
+#define STORE_MB 1048576.0   /* the store's "MB", as df -m counts */
+
+struct store_retention {
+	int keep_scans;           /* newest scans kept, the protected one among them; 0: all */
+	uint64_t min_free_bytes;  /* 0: no free-space check */
+	const char *protect;      /* a scan (name under root) never removed, or NULL */
+};
+
+enum store_pruned { STORE_PRUNED_COUNT, STORE_PRUNED_SPACE };
+
+/* Called for every scan removed (rc 0) or that could not be (rc -errno). */
+typedef void (*store_removed_fn)(const char *name, bool complete, enum store_pruned why, int rc, void *ud);
+
+/* Removes the oldest scans under root beyond keep_scans, then more of the
+ * oldest while the free space is under min_free_bytes. Only scan
+ * directories (a readable scan.json) count and are removed; complete and
+ * incomplete alike, oldest scan.json first. 0; -ENOSPC when the free space
+ * is still short with no scan left to remove; -errno; a sentence in err. */
+int store_prune(const char *root, const struct store_retention *p, store_removed_fn fn, void *ud,
+		char *err, size_t errlen);
+/* Bytes free to an unprivileged writer on path's file system. 0 or -errno. */
+int store_free_bytes(const char *path, uint64_t *out);
 
 /* --- reading a scan --------------------------------------------------- */
 

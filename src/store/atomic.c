@@ -14,6 +14,7 @@
 #include <sys/stat.h>
 #include <unistd.h>
 
+#include "store/store_private.h"
 #include "tofmosaic/store.h"
 
 #define TMP_SUFFIX ".tmp-XXXXXX"
@@ -39,7 +40,7 @@ static int write_all(int fd, const void *data, size_t len)
 /* fsync of the directory holding path, so that a rename into it is durable.
  * File systems that cannot sync a directory say EINVAL; that is not a
  * failure of ours. */
-static int fsync_parent(const char *path)
+int store_sync_parent(const char *path)
 {
 	const char *slash = strrchr(path, '/');
 	char *dir;
@@ -106,7 +107,7 @@ int store_write_atomic(const char *path, const void *data, size_t len, bool do_f
 	free(tmp);
 	/* The data are in place from here on; a failing directory sync only
 	 * means the rename may not survive a power cut. */
-	return do_fsync ? fsync_parent(path) : 0;
+	return do_fsync ? store_sync_parent(path) : 0;
 
 out_close:
 	close(fd);

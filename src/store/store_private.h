@@ -24,6 +24,10 @@ int scan_check_intrinsics(const struct tm_intrinsics *intr, char *err, size_t er
  * Returns NULL if good, else why not. */
 const char *scan_check_path(const char *path);
 
+/* fsync of the directory holding path, so that a rename into it is
+ * durable. 0 or -errno (EINVAL from a file system that cannot is 0). */
+int store_sync_parent(const char *path);
+
 struct json_t;
 
 /* Writes root as pretty JSON (2-space indent, reals with the fewest digits

@@ -15,12 +15,14 @@
 #include <string.h>
 #include <sys/resource.h>
 #include <sys/stat.h>
+#include <time.h>
 #include <unistd.h>
 
 #include <cmocka.h>
 
 #include "helpers/tmpdir.h"
 #include <jansson.h>
+#include <lcm/eventlog.h>
 #include <zlib.h>
 
 #include "tofmosaic/frame.h"
@@ -1147,6 +1149,220 @@ static void test_tum_bad_lines(void **state)
 	assert_string_equal(err, tmpdir_pathf("%s/none.txt: No such file or directory", dir));
 }
 
+/* --- the scan's own LCM log ------------------------------------------------ */
+
+static void test_scan_log_round_trip(void **state)
+{
+	const char *dir = *state;
+	char err[512] = "";
+	struct scan_log *l = scan_log_open(dir, true, err, sizeof(err));
+	assert_non_null(l);
+	static const char *const ch[] = { "TOF_STATUS", "TOF_FRAME", "TOF_STATUS" };
+	uint8_t data[3][300];
+	for (int i = 0; i < 3; i++) {
+		memset(data[i], 'a' + i, sizeof(data[i]));
+		assert_int_equal(scan_log_write(l, ch[i], 1000 + i, data[i], sizeof(data[i]) - (size_t)i, err,
+						sizeof(err)), 0);
+	}
+	/* under its temporary name until the scan closes */
+	assert_int_equal(count_tmp_in(dir), 1);
+	assert_false(file_exists(tmpdir_pathf("%s/" SCAN_LOG_NAME, dir)));
+	struct scan_log_stats st;
+	scan_log_get_stats(l, &st);
+	assert_int_equal(st.events, 3);
+	assert_int_equal(scan_log_close(l, true, err, sizeof(err)), 0);
+	assert_int_equal(count_tmp_in(dir), 0);
+
+	/* liblcm reads it back as written */
+	lcm_eventlog_t *el = lcm_eventlog_create(tmpdir_pathf("%s/" SCAN_LOG_NAME, dir), "r");
+	assert_non_null(el);
+	for (int i = 0; i < 3; i++) {
+		lcm_eventlog_event_t *ev = lcm_eventlog_read_next_event(el);
+		assert_non_null(ev);
+		assert_int_equal(ev->eventnum, i);
+		assert_int_equal(ev->timestamp, 1000 + i);
+		assert_string_equal(ev->channel, ch[i]);
+		assert_int_equal(ev->datalen, sizeof(data[i]) - (size_t)i);
+		assert_memory_equal(ev->data, data[i], ev->datalen);
+		lcm_eventlog_free_event(ev);
+	}
+	assert_null(lcm_eventlog_read_next_event(el));
+	lcm_eventlog_destroy(el);
+}
+
+static void test_scan_log_write_fails(void **state)
+{
+	/* a file size limit fails the write as a full disk does (EFBIG for
+	 * ENOSPC): the error is the write's, the later ones repeat it, and
+	 * nothing is left behind */
+	const char *dir = *state;
+	char err[512] = "";
+	struct scan_log *l = scan_log_open(dir, true, err, sizeof(err));
+	assert_non_null(l);
+	assert_int_equal(scan_log_write(l, "TOF_STATUS", 1, "x", 1, err, sizeof(err)), 0);
+	size_t n = 1 << 20;
+	char *big = calloc(1, n);
+	struct rlimit old, lim;
+	assert_int_equal(getrlimit(RLIMIT_FSIZE, &old), 0);
+	void (*prev)(int) = signal(SIGXFSZ, SIG_IGN);
+	lim = old;
+	lim.rlim_cur = 64 * 1024;
+	assert_int_equal(setrlimit(RLIMIT_FSIZE, &lim), 0);
+	int r = scan_log_write(l, "TOF_FRAME", 2, big, n, err, sizeof(err));
+	assert_int_equal(setrlimit(RLIMIT_FSIZE, &old), 0);
+	signal(SIGXFSZ, prev);
+	free(big);
+	assert_int_equal(r, -EFBIG);
+	assert_non_null(strstr(err, SCAN_LOG_NAME ": File too large"));
+	err[0] = '\0';
+	assert_int_equal(scan_log_write(l, "TOF_STATUS", 3, "y", 1, err, sizeof(err)), -EFBIG);
+	assert_non_null(strstr(err, SCAN_LOG_NAME));
+	assert_int_equal(scan_log_close(l, true, err, sizeof(err)), -EFBIG);
+	assert_int_equal(count_tmp_in(dir), 0);
+	assert_false(file_exists(tmpdir_pathf("%s/" SCAN_LOG_NAME, dir)));
+
+	/* dropped on purpose: gone too */
+	l = scan_log_open(dir, false, err, sizeof(err));
+	assert_non_null(l);
+	assert_int_equal(scan_log_write(l, "TOF_STATUS", 1, "x", 1, err, sizeof(err)), 0);
+	assert_int_equal(scan_log_close(l, false, err, sizeof(err)), 0);
+	assert_int_equal(count_tmp_in(dir), 0);
+	assert_false(file_exists(tmpdir_pathf("%s/" SCAN_LOG_NAME, dir)));
+	assert_null(scan_log_open(tmpdir_pathf("%s/missing", dir), false, err, sizeof(err)));
+	assert_non_null(strstr(err, "missing/" SCAN_LOG_NAME));
+}
+
+/* --- retention ------------------------------------------------------------- */
+
+struct pruned {
+	int n;
+	char names[16][64];
+	bool complete[16];
+	enum store_pruned why[16];
+};
+
+static void on_pruned(const char *name, bool complete, enum store_pruned why, int rc, void *ud)
+{
+	struct pruned *p = ud;
+	assert_int_equal(rc, 0);
+	assert_true(p->n < 16);
+	snprintf(p->names[p->n], sizeof(p->names[0]), "%s", name);
+	p->complete[p->n] = complete;
+	p->why[p->n++] = why;
+}
+
+/* A scan in root/name whose scan.json was last written age seconds ago. */
+static void aged_scan(const char *root, const char *name, bool complete, int age)
+{
+	struct tm_frame *fr[3];
+	char d[2048];
+	snprintf(d, sizeof(d), "%s/%s", root, name);
+	write_scan3(d, fr, complete);
+	free3(fr);
+	struct timespec ts[2] = { { .tv_sec = time(NULL) - age }, { .tv_sec = time(NULL) - age } };
+	assert_int_equal(utimensat(AT_FDCWD, tmpdir_pathf("%s/scan.json", d), ts, 0), 0);
+}
+
+/* What is not a scan: never touched, whatever the retention asks. */
+static void not_scans(const char *root)
+{
+	assert_int_equal(mkdir(tmpdir_pathf("%s/notes", root), 0755), 0);
+	write_file(tmpdir_pathf("%s/notes/readme.txt", root), "mine", 4);
+	assert_int_equal(mkdir(tmpdir_pathf("%s/other", root), 0755), 0);
+	write_file(tmpdir_pathf("%s/other/scan.json", root), "{\"format\": \"else\"}", 18);
+	/* a scan outside root reached through a symlink inside it */
+	aged_scan(root, "../outside", true, 5000);
+	assert_int_equal(symlink(tmpdir_pathf("%s/../outside", root), tmpdir_pathf("%s/link", root)), 0);
+	write_file(tmpdir_pathf("%s/file.json", root), "{}", 2);
+}
+
+static void check_not_scans(const char *root)
+{
+	assert_true(file_exists(tmpdir_pathf("%s/notes/readme.txt", root)));
+	assert_true(file_exists(tmpdir_pathf("%s/other/scan.json", root)));
+	assert_true(file_exists(tmpdir_pathf("%s/link/scan.json", root)));
+	assert_true(file_exists(tmpdir_pathf("%s/file.json", root)));
+}
+
+static void test_prune_count(void **state)
+{
+	char root[2048];
+	snprintf(root, sizeof(root), "%s/scans", (const char *)*state);
+	assert_int_equal(mkdir(root, 0755), 0);
+	aged_scan(root, "a", true, 400);
+	aged_scan(root, "b", false, 300);   /* incomplete: counts like any */
+	aged_scan(root, "c", true, 500);    /* the oldest, whatever its name */
+	aged_scan(root, "d", true, 100);
+	not_scans(root);
+	/* a removal a power cut interrupted is finished */
+	assert_int_equal(mkdir(tmpdir_pathf("%s/.tofmosaic-removing-x", root), 0755), 0);
+	write_file(tmpdir_pathf("%s/.tofmosaic-removing-x/f", root), "x", 1);
+
+	struct pruned p = { 0 };
+	char err[512] = "";
+	struct store_retention rp = { .keep_scans = 0 };
+	assert_int_equal(store_prune(root, &rp, on_pruned, &p, err, sizeof(err)), 0);
+	assert_int_equal(p.n, 0);   /* 0: keep all */
+	assert_false(file_exists(tmpdir_pathf("%s/.tofmosaic-removing-x", root)));
+
+	rp.keep_scans = 2;
+	assert_int_equal(store_prune(root, &rp, on_pruned, &p, err, sizeof(err)), 0);
+	assert_int_equal(p.n, 2);
+	assert_string_equal(p.names[0], "c");
+	assert_string_equal(p.names[1], "a");
+	assert_true(p.complete[0] && p.why[0] == STORE_PRUNED_COUNT);
+	assert_false(file_exists(tmpdir_pathf("%s/c", root)));
+	assert_false(file_exists(tmpdir_pathf("%s/a", root)));
+	assert_true(file_exists(tmpdir_pathf("%s/b/scan.json", root)));
+	check_not_scans(root);
+
+	/* the protected one (the scan just closed) is among the kept, even
+	 * when it is the oldest */
+	p.n = 0;
+	rp.keep_scans = 1;
+	rp.protect = "b";
+	assert_int_equal(store_prune(root, &rp, on_pruned, &p, err, sizeof(err)), 0);
+	assert_int_equal(p.n, 1);
+	assert_string_equal(p.names[0], "d");
+	assert_true(file_exists(tmpdir_pathf("%s/b/scan.json", root)));
+	check_not_scans(root);
+}
+
+static void test_prune_space(void **state)
+{
+	char root[2048];
+	snprintf(root, sizeof(root), "%s/scans", (const char *)*state);
+	assert_int_equal(mkdir(root, 0755), 0);
+	aged_scan(root, "old", true, 300);
+	aged_scan(root, "mid", false, 200);
+	aged_scan(root, "new", true, 100);
+	not_scans(root);
+	struct pruned p = { 0 };
+	char err[512] = "";
+	/* room enough already: nothing goes */
+	struct store_retention rp = { .min_free_bytes = 1 };
+	assert_int_equal(store_prune(root, &rp, on_pruned, &p, err, sizeof(err)), 0);
+	assert_int_equal(p.n, 0);
+	/* more room than any disk has: every scan but the protected goes, oldest
+	 * first, and it still says no */
+	rp.min_free_bytes = UINT64_MAX / 2;
+	rp.protect = "new";
+	assert_int_equal(store_prune(root, &rp, on_pruned, &p, err, sizeof(err)), -ENOSPC);
+	assert_int_equal(p.n, 2);
+	assert_string_equal(p.names[0], "old");
+	assert_string_equal(p.names[1], "mid");
+	assert_false(p.complete[1]);
+	assert_true(p.why[0] == STORE_PRUNED_SPACE);
+	assert_non_null(strstr(err, "MB free, [store] min_free_mb = "));
+	assert_true(file_exists(tmpdir_pathf("%s/new/scan.json", root)));
+	check_not_scans(root);
+	uint64_t b;
+	assert_int_equal(store_free_bytes(root, &b), 0);
+	assert_true(b > 0);
+	assert_int_equal(store_prune(tmpdir_pathf("%s/none", root), &rp, NULL, NULL, err, sizeof(err)), -ENOENT);
+	assert_non_null(strstr(err, "cannot list the scans"));
+}
+
 int main(void)
 {
 	const struct CMUnitTest tests[] = {
@@ -1176,6 +1392,10 @@ int main(void)
 		cmocka_unit_test_setup_teardown(test_clean_temporaries, tmpdir_setup, tmpdir_teardown),
 		cmocka_unit_test_setup_teardown(test_tum_round_trip, tmpdir_setup, tmpdir_teardown),
 		cmocka_unit_test_setup_teardown(test_tum_bad_lines, tmpdir_setup, tmpdir_teardown),
+		cmocka_unit_test_setup_teardown(test_scan_log_round_trip, tmpdir_setup, tmpdir_teardown),
+		cmocka_unit_test_setup_teardown(test_scan_log_write_fails, tmpdir_setup, tmpdir_teardown),
+		cmocka_unit_test_setup_teardown(test_prune_count, tmpdir_setup, tmpdir_teardown),
+		cmocka_unit_test_setup_teardown(test_prune_space, tmpdir_setup, tmpdir_teardown),
 	};
 	return cmocka_run_group_tests(tests, NULL, NULL);
 }

@@ -1,0 +1,191 @@
+/* retention.c - which scans stay under the store's root.
+ *
+ * Only scan directories are ever removed: a directory right under root
+ * (not a symlink, not hidden) whose scan.json reads as a tofmosaic scan.
+ * Anything else there - a damaged scan.json, a newer format, an operator's
+ * notes - is left alone. Complete and incomplete scans count alike: both
+ * take room, and an incomplete scan's frames can still be reprocessed, so it
+ * is neither kept longer nor dropped sooner. Oldest first by the time its
+ * scan.json was last written (when the scan closed), then by name.
+ *
+ * A scan is removed by renaming it to .tofmosaic-removing-NAME first and
+ * deleting that: a removal cut off by a power cut leaves a hidden directory
+ * (finished on the next run) and never a half scan that looks like one. */
+#include <dirent.h>
+#include <errno.h>
+#include <fcntl.h>
+#include <ftw.h>
+#include <limits.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/stat.h>
+#include <sys/statvfs.h>
+#include <unistd.h>
+
+#include "store/store_private.h"
+#include "tofmosaic/store.h"
+
+#define REMOVING_PREFIX ".tofmosaic-removing-"
+
+struct found {
+	char name[NAME_MAX + 1];
+	struct timespec mtime;
+	bool complete;
+};
+
+int store_free_bytes(const char *path, uint64_t *out)
+{
+	struct statvfs sv;
+	if (statvfs(path, &sv) < 0)
+		return -errno;
+	*out = (uint64_t)sv.f_bavail * (uint64_t)sv.f_frsize;
+	return 0;
+}
+
+static int rm_one(const char *path, const struct stat *st, int flag, struct FTW *ftw)
+{
+	(void)st;
+	(void)ftw;
+	(void)flag;
+	return remove(path) < 0 && errno != ENOENT ? errno : 0;
+}
+
+/* Deletes a tree without following symlinks or crossing into another mount.
+ * 0 or -errno (the first failure; what could be removed is gone). */
+static int rm_tree(const char *path)
+{
+	int r = nftw(path, rm_one, 16, FTW_DEPTH | FTW_PHYS | FTW_MOUNT);
+	if (r < 0)
+		return errno == ENOENT ? 0 : -errno;
+	return -r;
+}
+
+static int cmp_found(const void *a, const void *b)
+{
+	const struct found *x = a, *y = b;
+	if (x->mtime.tv_sec != y->mtime.tv_sec)
+		return x->mtime.tv_sec < y->mtime.tv_sec ? -1 : 1;
+	if (x->mtime.tv_nsec != y->mtime.tv_nsec)
+		return x->mtime.tv_nsec < y->mtime.tv_nsec ? -1 : 1;
+	return strcmp(x->name, y->name);
+}
+
+/* The scans under root, oldest first, without protect; finishes removals
+ * a power cut interrupted. *out malloc'd. */
+static int list_scans(const char *root, const char *protect, struct found **out, int *n)
+{
+	*out = NULL;
+	*n = 0;
+	DIR *d = opendir(root);
+	if (!d)
+		return -errno;
+	int dfd = dirfd(d), cap = 0, r = 0;
+	struct found *v = NULL;
+	char path[PATH_MAX];
+	for (;;) {
+		errno = 0;
+		struct dirent *de = readdir(d);
+		if (!de) {
+			r = errno ? -errno : 0;
+			break;
+		}
+		if (snprintf(path, sizeof(path), "%s/%s", root, de->d_name) >= (int)sizeof(path))
+			continue;
+		if (strncmp(de->d_name, REMOVING_PREFIX, strlen(REMOVING_PREFIX)) == 0) {
+			(void)rm_tree(path);
+			continue;
+		}
+		if (de->d_name[0] == '.' || (protect && strcmp(de->d_name, protect) == 0))
+			continue;
+		struct stat st;
+		if (fstatat(dfd, de->d_name, &st, AT_SYMLINK_NOFOLLOW) < 0 || !S_ISDIR(st.st_mode))
+			continue;
+		char why[256];
+		struct scan *s = scan_open(path, why, sizeof(why));
+		if (!s)
+			continue;   /* not ours to remove */
+		bool complete = s->complete;
+		scan_close(s);
+		if (snprintf(path, sizeof(path), "%s/%s/scan.json", root, de->d_name) >= (int)sizeof(path) ||
+		    stat(path, &st) < 0)
+			continue;
+		if (*n == cap) {
+			int ncap = cap ? cap * 2 : 32;
+			struct found *nv = realloc(v, (size_t)ncap * sizeof(*nv));
+			if (!nv) {
+				r = -ENOMEM;
+				break;
+			}
+			v = nv;
+			cap = ncap;
+		}
+		snprintf(v[*n].name, sizeof(v[*n].name), "%s", de->d_name);
+		v[*n].mtime = st.st_mtim;
+		v[*n].complete = complete;
+		(*n)++;
+	}
+	closedir(d);
+	if (r < 0) {
+		free(v);
+		*n = 0;
+		return r;
+	}
+	if (*n > 1)
+		qsort(v, (size_t)*n, sizeof(*v), cmp_found);
+	*out = v;
+	return 0;
+}
+
+static int remove_scan(const char *root, const struct found *f)
+{
+	char from[PATH_MAX], to[PATH_MAX];
+	if (snprintf(from, sizeof(from), "%s/%s", root, f->name) >= (int)sizeof(from) ||
+	    snprintf(to, sizeof(to), "%s/" REMOVING_PREFIX "%s", root, f->name) >= (int)sizeof(to))
+		return -ENAMETOOLONG;
+	if (rename(from, to) < 0)
+		return -errno;
+	return rm_tree(to);
+}
+
+int store_prune(const char *root, const struct store_retention *p, store_removed_fn fn, void *ud,
+		char *err, size_t errlen)
+{
+	struct found *v;
+	int n, r = list_scans(root, p->protect, &v, &n);
+	if (r < 0) {
+		store_seterr(err, errlen, "%s: cannot list the scans: %s", root, strerror(-r));
+		return r;
+	}
+	/* the protected scan is one of the keep_scans newest */
+	int keep = p->keep_scans > 0 ? p->keep_scans - (p->protect ? 1 : 0) : INT_MAX;
+	int i = 0;
+	for (; i < n && n - i > keep; i++) {
+		int rc = remove_scan(root, &v[i]);
+		if (fn)
+			fn(v[i].name, v[i].complete, STORE_PRUNED_COUNT, rc, ud);
+	}
+	uint64_t need = p->min_free_bytes, have = 0;
+	if (need > 0 && (r = store_free_bytes(root, &have)) < 0) {
+		store_seterr(err, errlen, "%s: free space unknown: %s", root, strerror(-r));
+		goto out;
+	}
+	for (; need > 0 && have < need && i < n; i++) {
+		int rc = remove_scan(root, &v[i]);
+		if (fn)
+			fn(v[i].name, v[i].complete, STORE_PRUNED_SPACE, rc, ud);
+		if ((r = store_free_bytes(root, &have)) < 0) {
+			store_seterr(err, errlen, "%s: free space unknown: %s", root, strerror(-r));
+			goto out;
+		}
+	}
+	r = 0;
+	if (need > 0 && have < need) {
+		store_seterr(err, errlen, "%s: %.1f MB free, [store] min_free_mb = %.0f, and no older scan is left to remove",
+			     root, (double)have / STORE_MB, (double)need / STORE_MB);
+		r = -ENOSPC;
+	}
+out:
+	free(v);
+	return r;
+}
