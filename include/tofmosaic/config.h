@@ -33,6 +33,8 @@ struct tm_config {
 	struct {
 		char root[CFG_STR_MAX];   /* scans go to ROOT/<scan id>/ */
 		bool fsync;               /* fsync files and directories (off only for tests) */
+		int keep_scans;           /* newest scans kept under root (0: all) */
+		int min_free_mb;          /* free space a scan needs to start (0: no check) */
 	} store;
 	struct {
 		char backend[16];         /* sim | sr4k | replay */

@@ -176,6 +176,13 @@ const struct cfg_key cfg_keys[] = {
 	      check_not_empty),
 	K_BOOL(store, fsync, "true", RELOAD,
 	       "fsync every file and directory written (false only for tests)"),
+	/* retention runs before a scan starts and after one ends; every scan
+	 * directory under root counts, complete or not (README, "Scans on disk") */
+	K_INT(store, keep_scans, "0", 0, 100000, RELOAD,
+	      "Scans kept under root, the newest; older ones are removed (0: keep all)"),
+	/* a scan of 8 stops takes about 4 MB, a full turn at 10 degrees about 15 MB */
+	K_INT(store, min_free_mb, "64", 0, 1000000, RELOAD,
+	      "Free space a scan needs to start [MB]; the oldest scans make room, else the start is refused (0: no check)"),
 
 	K_ENUM(camera, backend, "sim", cam_backends, RESTART, "Where frames come from"),
 	K_DBL(camera, fx, "250", 50, 2000, RESTART, "Focal length along x [px]"),
