@@ -64,6 +64,13 @@ struct _lcm_t *bus_lcm(struct bus *b);
 /* Writes PREFIX_SUFFIX into out. */
 void bus_channel(const struct bus *b, const char *suffix, char *out, size_t len);
 
+/* Called with every message published from now on, before it goes out:
+ * its channel, the time and the encoded bytes (borrowed for the call). For
+ * a scan's own log (store.h, scan_log); one recorder, fn NULL removes it.
+ * It must not publish. */
+typedef void (*bus_recorder_fn)(const char *channel, int64_t utime, const void *data, size_t len, void *ud);
+void bus_set_recorder(struct bus *b, bus_recorder_fn fn, void *ud);
+
 /* Each returns 0 or -errno. */
 int bus_publish_frame(struct bus *b, const char *scan_id, int planned, const struct tm_frame *f,
 		      const struct tm_intrinsics *intr, bool zlib);

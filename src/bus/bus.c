@@ -20,7 +20,43 @@ struct bus {
 	lcm_t *lcm;
 	char prefix[64];
 	int64_t status_seq;
+	bus_recorder_fn recorder;
+	void *recorder_ud;
 };
+
+/* Publishes encoded bytes on PREFIX_SUFFIX, the recorder getting the very
+ * same bytes first: what the daemon sent, whether or not the network took
+ * it. Takes buf. */
+static int send(struct bus *b, const char *suffix, void *buf, int len)
+{
+	char ch[96];
+	bus_channel(b, suffix, ch, sizeof(ch));
+	if (b->recorder)
+		b->recorder(ch, clock_utime(), buf, (size_t)len, b->recorder_ud);
+	int rc = lcm_publish(b->lcm, ch, buf, (unsigned)len) < 0 ? -EIO : 0;
+	free(buf);
+	return rc;
+}
+
+/* What lcm-gen's TYPE_publish() does, through send(): encoded once. */
+#define SEND(rc, b, suffix, type, msg)                                           \
+	do {                                                                     \
+		int n_ = type##_encoded_size(msg);                               \
+		void *buf_ = n_ > 0 ? malloc((size_t)n_) : NULL;                 \
+		if (!buf_)                                                       \
+			(rc) = -ENOMEM;                                          \
+		else if (type##_encode(buf_, 0, n_, msg) != n_) {                \
+			free(buf_);                                              \
+			(rc) = -EINVAL;                                          \
+		} else                                                           \
+			(rc) = send(b, suffix, buf_, n_);                        \
+	} while (0)
+
+void bus_set_recorder(struct bus *b, bus_recorder_fn fn, void *ud)
+{
+	b->recorder = fn;
+	b->recorder_ud = ud;
+}
 
 struct bus *bus_open(const char *url, const char *prefix, char *err, size_t errlen)
 {
@@ -91,11 +127,8 @@ int bus_publish_frame(struct bus *b, const char *scan_id, int planned, const str
 		rc = image_pack16(&m.amplitude, f->amplitude, f->width, f->height, zlib);
 	if (rc == 0 && f->confidence)
 		rc = image_pack16(&m.confidence, f->confidence, f->width, f->height, zlib);
-	if (rc == 0) {
-		char ch[96];
-		bus_channel(b, "FRAME", ch, sizeof(ch));
-		rc = tofmosaic_frame_t_publish(b->lcm, ch, &m) < 0 ? -EIO : 0;
-	}
+	if (rc == 0)
+		SEND(rc, b, "FRAME", tofmosaic_frame_t, &m);
 	image_release(&m.depth);
 	image_release(&m.amplitude);
 	image_release(&m.confidence);
@@ -135,9 +168,9 @@ int bus_publish_status(struct bus *b, const struct bus_status *st)
 		.part_health = health,
 		.part_detail = details,
 	};
-	char ch[96];
-	bus_channel(b, "STATUS", ch, sizeof(ch));
-	return tofmosaic_status_t_publish(b->lcm, ch, &m) < 0 ? -EIO : 0;
+	int rc;
+	SEND(rc, b, "STATUS", tofmosaic_status_t, &m);
+	return rc;
 }
 
 int bus_publish_pose(struct bus *b, const struct bus_pose *p)
@@ -162,9 +195,9 @@ int bus_publish_pose(struct bus *b, const struct bus_pose *p)
 	memcpy(m.local_q, p->local.q, sizeof(m.local_q));
 	memcpy(m.global_t, p->global.t, sizeof(m.global_t));
 	memcpy(m.global_q, p->global.q, sizeof(m.global_q));
-	char ch[96];
-	bus_channel(b, "POSE", ch, sizeof(ch));
-	return tofmosaic_pose_t_publish(b->lcm, ch, &m) < 0 ? -EIO : 0;
+	int rc;
+	SEND(rc, b, "POSE", tofmosaic_pose_t, &m);
+	return rc;
 }
 
 int bus_publish_mosaic(struct bus *b, const char *scan_id, const struct mosaic *m, size_t *bytes)
@@ -207,9 +240,7 @@ int bus_publish_mosaic(struct bus *b, const char *scan_id, const struct mosaic *
 	if (rc == 0) {
 		if (bytes)
 			*bytes = (size_t)tofmosaic_mosaic_t_encoded_size(&msg);
-		char ch[96];
-		bus_channel(b, "MOSAIC", ch, sizeof(ch));
-		rc = tofmosaic_mosaic_t_publish(b->lcm, ch, &msg) < 0 ? -EIO : 0;
+		SEND(rc, b, "MOSAIC", tofmosaic_mosaic_t, &msg);
 	}
 	image_release(&msg.range);
 	image_release(&msg.amplitude);

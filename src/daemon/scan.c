@@ -14,6 +14,7 @@
 #include <string.h>
 #include <sys/stat.h>
 #include <time.h>
+#include <unistd.h>
 
 #include "daemon/scan.h"
 #include "daemon/worker.h"
@@ -45,6 +46,10 @@ struct scan_ctl {
 	double start_deg, step_deg;
 	int64_t deadline_us;          /* monotonic: the current motion must end by then */
 	struct scan_writer *writer;
+	struct scan_log *log;         /* the scan's own traffic, fed by the bus's recorder */
+	int log_rc;                   /* its first write error, acted on by log_failed */
+	char log_err[300];
+	sd_event_source *log_failed;  /* defers that failure out of the publish that hit it */
 	struct tm_frame *frame, *acc_frame;
 	uint32_t *acc_depth, *acc_amp;
 	uint16_t *acc_n;
@@ -93,9 +98,99 @@ static void arm(struct scan_ctl *c, uint64_t usec)
 	(void)sd_event_source_set_enabled(c->tick, SD_EVENT_ONESHOT);
 }
 
+static bool disk_error(int rc)
+{
+	return rc == -ENOSPC || rc == -EDQUOT || rc == -EIO || rc == -EROFS;
+}
+
+/* "12.3 MB free on ROOT", for every message about a store that failed. */
+static const char *free_space(const struct scan_ctl *c, char *buf, size_t n)
+{
+	uint64_t b;
+	const char *root = c->p.cfg->store.root;
+	if (store_free_bytes(root, &b) == 0)
+		snprintf(buf, n, "%.1f MB free on %s", (double)b / STORE_MB, root);
+	else
+		snprintf(buf, n, "free space on %s unknown", root);
+	return buf;
+}
+
+static void on_pruned(const char *name, bool complete, enum store_pruned why, int rc, void *ud)
+{
+	struct scan_ctl *c = ud;
+	const struct tm_config *cfg = c->p.cfg;
+	char reason[96];
+	if (why == STORE_PRUNED_COUNT)
+		snprintf(reason, sizeof(reason), "[store] keep_scans = %d", cfg->store.keep_scans);
+	else
+		snprintf(reason, sizeof(reason), "under [store] min_free_mb = %d", cfg->store.min_free_mb);
+	if (rc < 0) {
+		log_warn("store: cannot remove scan %s/%s (%s): %s, ignoring", cfg->store.root, name, reason,
+			 strerror(-rc));
+	} else {
+		char fs[PATH_MAX + 64];
+		log_info("store: removed %s scan %s/%s (%s); %s", complete ? "complete" : "incomplete",
+			 cfg->store.root, name, reason, free_space(c, fs, sizeof(fs)));
+	}
+}
+
+/* Retention: the oldest scans beyond keep_scans, then more of the oldest
+ * while space is short. protect: the scan just closed, never removed. */
+static int prune(struct scan_ctl *c, const char *protect, char *why, size_t whylen)
+{
+	const struct tm_config *cfg = c->p.cfg;
+	struct store_retention rp = {
+		.keep_scans = cfg->store.keep_scans,
+		.min_free_bytes = (uint64_t)cfg->store.min_free_mb * (uint64_t)STORE_MB,
+		.protect = protect,
+	};
+	return store_prune(cfg->store.root, &rp, on_pruned, c, why, whylen);
+}
+
+/* The bus's recorder while a scan runs: its own traffic into its log. A
+ * failure cannot fail the scan here (this may be the status that fail()
+ * itself publishes), so it is deferred to the loop's next turn. */
+static void on_publish(const char *channel, int64_t utime, const void *data, size_t len, void *ud)
+{
+	struct scan_ctl *c = ud;
+	if (!c->log || c->log_rc < 0)
+		return;
+	int rc = scan_log_write(c->log, channel, utime, data, len, c->log_err, sizeof(c->log_err));
+	if (rc < 0) {
+		c->log_rc = rc;
+		(void)sd_event_source_set_enabled(c->log_failed, SD_EVENT_ONESHOT);
+	}
+}
+
+static void close_log(struct scan_ctl *c, char *err, size_t errlen, int *rc)
+{
+	if (c->p.bus)
+		bus_set_recorder(c->p.bus, NULL, NULL);
+	if (!c->log)
+		return;
+	struct scan_log_stats st;
+	scan_log_get_stats(c->log, &st);
+	/* kept for an incomplete scan too: it tells what happened */
+	*rc = scan_log_close(c->log, c->log_rc == 0, err, errlen);
+	c->log = NULL;
+	if (*rc == 0)
+		log_info("scan %s: " SCAN_LOG_NAME ": %lld messages, %.1f MB, longest write %.1f ms", c->id,
+			 (long long)st.events, (double)st.bytes / STORE_MB, (double)st.max_write_us / 1000.0);
+}
+
 static void close_scan(struct scan_ctl *c, bool complete)
 {
-	char err[256] = "";
+	char err[400] = "";
+	int lrc = 0;
+	close_log(c, err, sizeof(err), &lrc);
+	if (lrc < 0 && c->log_rc == 0) {
+		/* the last write of the scan: the log's fsync or rename */
+		char fs[PATH_MAX + 64];
+		snprintf(c->last_error, sizeof(c->last_error), "store: %s (%s)", err, free_space(c, fs, sizeof(fs)));
+		log_err("scan %s: %s", c->id, c->last_error);
+		complete = false;
+		set_state(c, SCAN_ERROR);
+	}
 	if (c->writer) {
 		if (scan_writer_finish(c->writer, complete, err, sizeof(err)) < 0) {
 			log_err("scan %s: closing %s: %s", c->id, c->dir, err);
@@ -108,6 +203,10 @@ static void close_scan(struct scan_ctl *c, bool complete)
 		c->scans_completed++;
 	else
 		c->scans_failed++;
+	if (c->id[0] && prune(c, c->id, err, sizeof(err)) == -ENOSPC)
+		log_warn("store: %s, ignoring until the next scan", err);
+	if (c->state == SCAN_ERROR && lrc < 0)
+		set_state(c, SCAN_IDLE);
 	if (c->done)
 		c->done(c, complete, c->dir, c->done_ud);
 }
@@ -127,6 +226,25 @@ static void fail(struct scan_ctl *c, const char *fmt, ...)
 	(void)sd_event_source_set_enabled(c->tick, SD_EVENT_OFF);
 	set_state(c, SCAN_ERROR);
 	close_scan(c, false);
+}
+
+/* A write to the scan directory failed: the scan fails as any does (the
+ * table stopped, scan.json left incomplete), and the box is idle again,
+ * ready for the next scan once there is room. */
+static void store_failed(struct scan_ctl *c, const char *what)
+{
+	char fs[PATH_MAX + 64];
+	fail(c, "store: %s (%s)", what, free_space(c, fs, sizeof(fs)));
+	if (c->state == SCAN_ERROR)
+		set_state(c, SCAN_IDLE);
+}
+
+static int on_log_failed(sd_event_source *s, void *ud)
+{
+	struct scan_ctl *c = ud;
+	if (c->log && c->log_rc < 0)
+		store_failed(c, c->log_err);
+	return 0;
 }
 
 /* Why a turntable command failed: the table's own fault text when it has
@@ -260,7 +378,7 @@ static void capture(struct scan_ctl *c)
 	if (rc < 0) {
 		if (slot)
 			worker_release(c->worker, slot);
-		fail(c, "store: %s", err);
+		store_failed(c, err);
 		return;
 	}
 	if (slot && (tm_frame_copy(slot, f) < 0 || worker_submit(c->worker, slot) < 0)) {
@@ -319,6 +437,11 @@ static void on_worker_result(const struct worker_result *r, void *ud)
 		return;
 	}
 	if (r->kind == WORKER_MOSAIC) {
+		if (r->rc < 0 && disk_error(r->rc)) {
+			mosaic_free(r->mosaic);
+			store_failed(c, r->err);
+			return;
+		}
 		if (r->rc < 0) {
 			snprintf(c->last_error, sizeof(c->last_error), "mosaic: %s", r->err);
 			log_err("scan %s: %s", c->id, c->last_error);
@@ -346,6 +469,11 @@ static void on_worker_result(const struct worker_result *r, void *ud)
 		snprintf(path, sizeof(path), "%s/registration.json", c->dir);
 		if (rc == 0)
 			rc = registration_write_json(path, &r->res, &c->vis, c->p.cfg->store.fsync, err, sizeof(err));
+		if (rc < 0 && disk_error(rc)) {
+			scanreg_free(r->reg);
+			store_failed(c, err);
+			return;
+		}
 		if (rc < 0) {
 			snprintf(c->last_error, sizeof(c->last_error), "store: %s", err);
 			log_err("scan %s: %s", c->id, c->last_error);
@@ -456,6 +584,13 @@ struct scan_ctl *scanctl_new(sd_event *ev, const struct scan_parts *parts, scan_
 		return NULL;
 	}
 	(void)sd_event_source_set_enabled(c->tick, SD_EVENT_OFF);
+	rc = sd_event_add_defer(ev, &c->log_failed, on_log_failed, c);
+	if (rc < 0) {
+		scanctl_free(c);
+		errno = -rc;
+		return NULL;
+	}
+	(void)sd_event_source_set_enabled(c->log_failed, SD_EVENT_OFF);
 	return c;
 nomem:
 	scanctl_free(c);
@@ -469,8 +604,12 @@ void scanctl_free(struct scan_ctl *c)
 		return;
 	if (c->writer)
 		scan_writer_free(c->writer);
+	if (c->p.bus)
+		bus_set_recorder(c->p.bus, NULL, NULL);
+	(void)scan_log_close(c->log, false, NULL, 0);
 	worker_free(c->worker);
 	sd_event_source_unref(c->tick);
+	sd_event_source_unref(c->log_failed);
 	sd_event_unref(c->ev);
 	tm_frame_free(c->frame);
 	tm_frame_free(c->acc_frame);
@@ -530,6 +669,20 @@ static int make_scan_dir(struct scan_ctl *c, char *why, size_t whylen)
 	return -EEXIST;
 }
 
+/* Undoes a start that failed before its first frame: the directory holds
+ * at most an empty scan.json and frames/, nothing anyone could want, and
+ * left behind it would only take a place among keep_scans. */
+static void drop_scan_dir(struct scan_ctl *c)
+{
+	char p[PATH_MAX + 16];
+	(void)store_clean_temporaries(c->dir);
+	snprintf(p, sizeof(p), "%s/scan.json", c->dir);
+	(void)unlink(p);
+	snprintf(p, sizeof(p), "%s/frames", c->dir);
+	(void)rmdir(p);
+	(void)rmdir(c->dir);
+}
+
 int scanctl_start(struct scan_ctl *c, const struct scan_request *req, char *why, size_t whylen)
 {
 	char err[512];
@@ -552,11 +705,32 @@ int scanctl_start(struct scan_ctl *c, const struct scan_request *req, char *why,
 	int rc = make_scan_dir(c, why, whylen);
 	if (rc < 0)
 		return rc;
+	if ((rc = prune(c, NULL, err, sizeof(err))) < 0) {
+		/* the box cannot scan until there is room: say so on status */
+		snprintf(why, whylen, "store: %s", err);
+		snprintf(c->last_error, sizeof(c->last_error), "scan refused: %s", why);
+		log_err("%s", c->last_error);
+		c->id[0] = c->dir[0] = '\0';
+		scanctl_publish_status(c);
+		return rc;
+	}
 	c->writer = scan_writer_create(c->dir, &cam_get_info(c->p.cam)->intr, c->planned,
 				       cfg->store.fsync, err, sizeof(err));
 	if (!c->writer) {
 		rc = -errno;
-		snprintf(why, whylen, "store: %s", err);
+		char fs[PATH_MAX + 64];
+		snprintf(why, whylen, "store: %s (%s)", err, free_space(c, fs, sizeof(fs)));
+		drop_scan_dir(c);
+		return rc;
+	}
+	c->log_rc = 0;
+	if (c->p.bus && !(c->log = scan_log_open(c->dir, cfg->store.fsync, err, sizeof(err)))) {
+		rc = -errno;
+		char fs[PATH_MAX + 64];
+		snprintf(why, whylen, "store: %s (%s)", err, free_space(c, fs, sizeof(fs)));
+		scan_writer_free(c->writer);
+		c->writer = NULL;
+		drop_scan_dir(c);
 		return rc;
 	}
 	rc = tt_home(c->p.tt);
@@ -565,8 +739,13 @@ int scanctl_start(struct scan_ctl *c, const struct scan_request *req, char *why,
 		snprintf(why, whylen, "turntable %s: home: %s", tt_name(c->p.tt), tt_why(c->p.tt, rc, tw, sizeof(tw)));
 		scan_writer_free(c->writer);
 		c->writer = NULL;
+		(void)scan_log_close(c->log, false, NULL, 0);
+		c->log = NULL;
+		drop_scan_dir(c);
 		return rc;
 	}
+	if (c->log)
+		bus_set_recorder(c->p.bus, on_publish, c);
 	if (c->worker)
 		(void)worker_begin(c->worker, &cam_get_info(c->p.cam)->intr, &c->vis, c->p.calib);
 	log_info("scan %s: %d stops of %.2f° from %.2f° into %s", c->id, c->planned, c->step_deg,

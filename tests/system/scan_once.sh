@@ -46,3 +46,17 @@ cp "$dir/mosaic/depth.png" "$T/live-depth.png"
 cmp -s "$T/live-poses.txt" "$dir/poses.txt" || { diff "$T/live-poses.txt" "$dir/poses.txt" | head; fail "offline poses differ from the daemon's"; }
 cmp -s "$T/live-depth.png" "$dir/mosaic/depth.png" || fail "offline mosaic differs from the daemon's"
 ok "poses, registration and mosaic written live; tofmosaic process makes the same: $(tail -1 "$T/process.txt")"
+
+# the scan's own traffic, written by the daemon as it published it: in
+# order, decoding, frames equal to the PNGs; and lcm-logplayer plays it
+[ -s "$dir/bus.lcmlog" ] || fail "no bus.lcmlog in the scan directory"
+log=$("$TOOLS/lcm_log_check" --scan-log "$dir/bus.lcmlog" "$dir") || fail "bus.lcmlog: $log"
+[[ $log == "frames 8 poses 8 mosaics 1 "*"states homing,moving,settling,capturing,"*",finishing,idle" ]] ||
+  fail "bus.lcmlog should hold the whole scan, homing to idle: $log"
+ok "bus.lcmlog: $log"
+start_logger "$T/replay.lcmlog"
+lcm-logplayer --speed=5 --lcm-url="$LCM_URL" "$dir/bus.lcmlog" || fail "lcm-logplayer refused bus.lcmlog"
+stop_logger
+replay=$("$TOOLS/lcm_log_check" "$T/replay.lcmlog" "$dir") || fail "replayed bus.lcmlog: $replay"
+[[ $replay == "frames 8 poses 8 mosaics 1 "* ]] || fail "lcm-logplayer did not play the whole scan: $replay"
+ok "lcm-logplayer plays bus.lcmlog: $replay"
