@@ -79,6 +79,27 @@ static bool file_exists(const char *path)
 	return stat(path, &st) == 0;
 }
 
+/* A file size limit of 64 KB makes write() stop short and then fail with
+ * EFBIG, just as a full disk stops it with ENOSPC. */
+static struct rlimit fsize_old;
+static void (*fsize_prev)(int);
+
+static void fsize_limit(void)
+{
+	struct rlimit lim;
+	assert_int_equal(getrlimit(RLIMIT_FSIZE, &fsize_old), 0);
+	fsize_prev = signal(SIGXFSZ, SIG_IGN);
+	lim = fsize_old;
+	lim.rlim_cur = 64 * 1024;
+	assert_int_equal(setrlimit(RLIMIT_FSIZE, &lim), 0);
+}
+
+static void fsize_unlimit(void)
+{
+	assert_int_equal(setrlimit(RLIMIT_FSIZE, &fsize_old), 0);
+	signal(SIGXFSZ, fsize_prev);
+}
+
 static uint32_t rng_state = 12345;
 static uint16_t rnd16(void)
 {
@@ -982,24 +1003,17 @@ static void test_atomic_write(void **state)
 
 static void test_atomic_write_full(void **state)
 {
-	/* A file size limit makes write() stop short and then fail with EFBIG,
-	 * just as a full disk stops it with ENOSPC: the error must come through
-	 * and the old file must stay whole. */
+	/* a write that fails as on a full disk (fsize_limit): the error must
+	 * come through and the old file must stay whole */
 	const char *dir = *state;
 	char p[2048];
 	snprintf(p, sizeof(p), "%s/big.bin", dir);
 	assert_int_equal(store_write_atomic(p, "old", 3, false), 0);
 	size_t n = 1 << 20;
 	char *data = calloc(1, n);
-	struct rlimit old, lim;
-	assert_int_equal(getrlimit(RLIMIT_FSIZE, &old), 0);
-	void (*prev)(int) = signal(SIGXFSZ, SIG_IGN);
-	lim = old;
-	lim.rlim_cur = 64 * 1024;
-	assert_int_equal(setrlimit(RLIMIT_FSIZE, &lim), 0);
+	fsize_limit();
 	int r = store_write_atomic(p, data, n, true);
-	assert_int_equal(setrlimit(RLIMIT_FSIZE, &old), 0);
-	signal(SIGXFSZ, prev);
+	fsize_unlimit();
 	free(data);
 	assert_int_equal(r, -EFBIG);
 	assert_int_equal(count_tmp_in(dir), 0);
@@ -1202,15 +1216,9 @@ static void test_scan_log_write_fails(void **state)
 	assert_int_equal(scan_log_write(l, "TOF_STATUS", 1, "x", 1, err, sizeof(err)), 0);
 	size_t n = 1 << 20;
 	char *big = calloc(1, n);
-	struct rlimit old, lim;
-	assert_int_equal(getrlimit(RLIMIT_FSIZE, &old), 0);
-	void (*prev)(int) = signal(SIGXFSZ, SIG_IGN);
-	lim = old;
-	lim.rlim_cur = 64 * 1024;
-	assert_int_equal(setrlimit(RLIMIT_FSIZE, &lim), 0);
+	fsize_limit();
 	int r = scan_log_write(l, "TOF_FRAME", 2, big, n, err, sizeof(err));
-	assert_int_equal(setrlimit(RLIMIT_FSIZE, &old), 0);
-	signal(SIGXFSZ, prev);
+	fsize_unlimit();
 	free(big);
 	assert_int_equal(r, -EFBIG);
 	assert_non_null(strstr(err, SCAN_LOG_NAME ": File too large"));
