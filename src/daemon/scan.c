@@ -171,11 +171,14 @@ static void close_log(struct scan_ctl *c, char *err, size_t errlen, int *rc)
 	struct scan_log_stats st;
 	scan_log_get_stats(c->log, &st);
 	/* kept for an incomplete scan too: it tells what happened */
+	int64_t t0 = clock_mono_us();
 	*rc = scan_log_close(c->log, c->log_rc == 0, err, errlen);
 	c->log = NULL;
+	/* what the log cost the event loop, for the field's own logs */
 	if (*rc == 0)
-		log_info("scan %s: " SCAN_LOG_NAME ": %lld messages, %.1f MB, longest write %.1f ms", c->id,
-			 (long long)st.events, (double)st.bytes / STORE_MB, (double)st.max_write_us / 1000.0);
+		log_info("scan %s: " SCAN_LOG_NAME ": %lld messages, %.1f MB, longest write %.1f ms, closed in %.1f ms",
+			 c->id, (long long)st.events, (double)st.bytes / STORE_MB, (double)st.max_write_us / 1000.0,
+			 (double)(clock_mono_us() - t0) / 1000.0);
 }
 
 static void close_scan(struct scan_ctl *c, bool complete)

@@ -152,7 +152,18 @@ int store_prune(const char *root, const struct store_retention *p, store_removed
 		char *err, size_t errlen)
 {
 	struct found *v;
-	int n, r = list_scans(root, p->protect, &v, &n);
+	int n, r;
+	uint64_t need = p->min_free_bytes, have = 0;
+	if (need > 0 && (r = store_free_bytes(root, &have)) < 0) {
+		store_seterr(err, errlen, "%s: free space unknown: %s", root, strerror(-r));
+		return r;
+	}
+	/* no count to keep and room enough: no need to read a thousand
+	 * scan.json files on the event loop (with a count, the listing is
+	 * as long as the count) */
+	if (p->keep_scans <= 0 && have >= need)
+		return 0;
+	r = list_scans(root, p->protect, &v, &n);
 	if (r < 0) {
 		store_seterr(err, errlen, "%s: cannot list the scans: %s", root, strerror(-r));
 		return r;
@@ -165,8 +176,7 @@ int store_prune(const char *root, const struct store_retention *p, store_removed
 		if (fn)
 			fn(v[i].name, v[i].complete, STORE_PRUNED_COUNT, rc, ud);
 	}
-	uint64_t need = p->min_free_bytes, have = 0;
-	if (need > 0 && (r = store_free_bytes(root, &have)) < 0) {
+	if (i > 0 && need > 0 && (r = store_free_bytes(root, &have)) < 0) {
 		store_seterr(err, errlen, "%s: free space unknown: %s", root, strerror(-r));
 		goto out;
 	}

@@ -1311,7 +1311,6 @@ static void test_prune_count(void **state)
 	struct store_retention rp = { .keep_scans = 0 };
 	assert_int_equal(store_prune(root, &rp, on_pruned, &p, err, sizeof(err)), 0);
 	assert_int_equal(p.n, 0);   /* 0: keep all */
-	assert_false(file_exists(tmpdir_pathf("%s/.tofmosaic-removing-x", root)));
 
 	rp.keep_scans = 2;
 	assert_int_equal(store_prune(root, &rp, on_pruned, &p, err, sizeof(err)), 0);
@@ -1322,6 +1321,7 @@ static void test_prune_count(void **state)
 	assert_false(file_exists(tmpdir_pathf("%s/c", root)));
 	assert_false(file_exists(tmpdir_pathf("%s/a", root)));
 	assert_true(file_exists(tmpdir_pathf("%s/b/scan.json", root)));
+	assert_false(file_exists(tmpdir_pathf("%s/.tofmosaic-removing-x", root)));
 	check_not_scans(root);
 
 	/* the protected one (the scan just closed) is among the kept, even
@@ -1368,7 +1368,11 @@ static void test_prune_space(void **state)
 	assert_int_equal(store_free_bytes(root, &b), 0);
 	assert_true(b > 0);
 	assert_int_equal(store_prune(tmpdir_pathf("%s/none", root), &rp, NULL, NULL, err, sizeof(err)), -ENOENT);
-	assert_non_null(strstr(err, "cannot list the scans"));
+	assert_non_null(strstr(err, "/none: free space unknown"));
+	rp.min_free_bytes = 0;
+	rp.keep_scans = 1;
+	assert_int_equal(store_prune(tmpdir_pathf("%s/none", root), &rp, NULL, NULL, err, sizeof(err)), -ENOENT);
+	assert_non_null(strstr(err, "/none: cannot list the scans"));
 }
 
 int main(void)
