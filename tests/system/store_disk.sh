@@ -33,8 +33,8 @@ conf store.keep_scans=0 store.min_free_mb=0
 "$DAEMON" --config "$T/store.conf" 2>"$T/daemon.log" &
 pid=$!
 cleanup_hooks+=("kill $pid 2>/dev/null")
-for _ in $(seq 100); do grep -q "lcm\|idle" "$T/daemon.log" 2>/dev/null && break; sleep 0.05; done
-sleep 0.5   # the signal handlers are in place once the loop runs
+# the camera is opened after the signals are blocked for the loop's signalfd
+for _ in $(seq 100); do grep -q "camera" "$T/daemon.log" 2>/dev/null && break; sleep 0.05; done
 
 ends() { grep -c "scan complete:\|scan incomplete:" "$T/daemon.log" || true; }
 # Starts a scan with SIGUSR1 and waits until it has ended (or was refused).
