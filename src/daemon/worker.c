@@ -4,14 +4,19 @@
  *  - The main thread owns the control state, LCM, the camera and the
  *    turntable. It takes a free slot from the pool (worker_slot), fills it,
  *    submits it, and goes on moving the table.
- *  - The worker thread pops jobs (begin, frame, finish) from a bounded
- *    queue, runs the pure vision code on them (scanreg), marks the frame's
- *    slot free again and pushes a result.
+ *  - The worker thread pops jobs (begin, frame, finish, mosaic) from a
+ *    bounded queue, runs the pure vision code on them (scanreg, the mosaic)
+ *    and pushes a result.
  *  - Results come back to the main thread through an eventfd watched by its
- *    sd-event loop; the callback runs there, never on the worker.
- *  - The queues are bounded by construction: a frame job needs a slot, and
- *    there are nslots slots; control jobs come one per scan. When every slot
- *    is busy, the main thread waits for one (the scan loses no frame).
+ *    sd-event loop; the callback runs there, never on the worker. A frame's
+ *    slot returns to the pool only when the main thread has taken its
+ *    result, so a slot has one owner at a time: the main thread filling
+ *    it, the queue, the worker, or the result on its way back.
+ *  - The queues are bounded by construction: a frame job or result holds a
+ *    slot, and there are nslots slots; control jobs (begin, finish, mosaic)
+ *    come at most one of each per scan, and a cancel purges the cancelled
+ *    scan's queued jobs. When every slot is busy, the main thread waits for
+ *    one (the scan loses no frame); nothing is dropped here.
  *  - One mutex guards the queues, the slot flags and the heartbeat; the
  *    vision work runs outside it. */
 #include <errno.h>
@@ -43,6 +48,11 @@ struct job {
 
 #define QUEUE_EXTRA 4   /* control jobs / results beyond one per slot */
 
+struct pending {                 /* a result on its way to the main thread */
+	struct worker_result r;
+	int slot;                /* the frame slot it frees when taken, or -1 */
+};
+
 struct worker {
 	pthread_t thread;
 	bool started;
@@ -53,7 +63,7 @@ struct worker {
 	bool *slot_busy;
 	struct job *jobs;
 	int job_head, job_len, job_cap;
-	struct worker_result *results;
+	struct pending *results;
 	int res_head, res_len, res_cap;
 	int efd;
 	sd_event_source *src;
@@ -62,21 +72,25 @@ struct worker {
 	uint64_t seq;          /* the scan the main thread wants results of */
 	int64_t beat_us;
 	int backlog;
+	int delay_ms;          /* test only: TOFMOSAIC_TEST_WORKER_DELAY_MS */
 	/* worker-thread only */
 	struct scanreg *reg;
 	uint64_t reg_seq;
 };
 
-static void push_result(struct worker *w, const struct worker_result *r)
+static void push_result(struct worker *w, struct worker_result *r, int slot)
 {
+	r->busy_to_us = clock_mono_us();
 	pthread_mutex_lock(&w->lock);
 	if (w->res_len < w->res_cap) {
-		w->results[(w->res_head + w->res_len) % w->res_cap] = *r;
+		w->results[(w->res_head + w->res_len) % w->res_cap] = (struct pending){ *r, slot };
 		w->res_len++;
-	} else if (r->kind == WORKER_DONE) {
+	} else {
 		/* cannot happen with the bounds above; never leak the scan */
 		scanreg_free(r->reg);
 		mosaic_free(r->mosaic);
+		if (slot >= 0)
+			w->slot_busy[slot] = false;
 	}
 	pthread_mutex_unlock(&w->lock);
 	uint64_t one = 1;
@@ -88,6 +102,7 @@ static void run_job(struct worker *w, struct job *j)
 	struct worker_result r;
 	memset(&r, 0, sizeof(r));
 	r.scan_seq = j->seq;
+	r.busy_from_us = clock_mono_us();
 	switch (j->kind) {
 	case JOB_BEGIN:
 		scanreg_free(w->reg);
@@ -97,11 +112,13 @@ static void run_job(struct worker *w, struct job *j)
 			r.kind = WORKER_STEP;
 			r.rc = -EINVAL;
 			r.step.position = -1;
-			push_result(w, &r);
+			push_result(w, &r, -1);
 		}
 		break;
 	case JOB_FRAME:
 		r.kind = WORKER_STEP;
+		if (w->delay_ms > 0)
+			nanosleep(&(struct timespec){ w->delay_ms / 1000, (w->delay_ms % 1000) * 1000000L }, NULL);
 		if (!w->reg || w->reg_seq != j->seq) {
 			r.rc = -ECANCELED;
 			snprintf(r.err, sizeof(r.err), "no registration under way");
@@ -109,11 +126,11 @@ static void run_job(struct worker *w, struct job *j)
 			r.rc = scanreg_add(w->reg, w->slots[j->slot], &r.step, r.err, sizeof(r.err));
 		}
 		r.step.index = w->slots[j->slot]->index;
+		r.frame_utime = w->slots[j->slot]->utime;
 		pthread_mutex_lock(&w->lock);
-		w->slot_busy[j->slot] = false;
 		w->backlog--;
 		pthread_mutex_unlock(&w->lock);
-		push_result(w, &r);
+		push_result(w, &r, j->slot);   /* the slot stays busy until the result is taken */
 		break;
 	case JOB_FINISH:
 		r.kind = WORKER_DONE;
@@ -125,7 +142,7 @@ static void run_job(struct worker *w, struct job *j)
 			r.reg = w->reg;   /* the main thread's now, even on error */
 			w->reg = NULL;
 		}
-		push_result(w, &r);
+		push_result(w, &r, -1);
 		break;
 	case JOB_MOSAIC:
 		/* the one place the worker touches files: the frames are read back
@@ -133,7 +150,7 @@ static void run_job(struct worker *w, struct job *j)
 		 * memory, and the main thread never waits on the disk for it */
 		r.kind = WORKER_MOSAIC;
 		r.rc = scan_mosaic(j->dir, NULL, &j->mosaic, j->do_fsync, &r.mosaic, &r.mres, r.err, sizeof(r.err));
-		push_result(w, &r);
+		push_result(w, &r, -1);
 		break;
 	case JOB_QUIT:
 		break;
@@ -197,9 +214,12 @@ static int on_results(sd_event_source *s, int fd, uint32_t revents, void *ud)
 			pthread_mutex_unlock(&w->lock);
 			break;
 		}
-		struct worker_result r = w->results[w->res_head];
+		struct pending p = w->results[w->res_head];
+		struct worker_result r = p.r;
 		w->res_head = (w->res_head + 1) % w->res_cap;
 		w->res_len--;
+		if (p.slot >= 0)
+			w->slot_busy[p.slot] = false;
 		uint64_t want = w->seq;
 		pthread_mutex_unlock(&w->lock);
 		if (r.scan_seq != want) {
@@ -243,6 +263,11 @@ struct worker *worker_new(sd_event *ev, int nslots, int width, int height, worke
 		goto fail;
 	}
 	w->beat_us = clock_mono_us();
+	const char *delay = getenv("TOFMOSAIC_TEST_WORKER_DELAY_MS");
+	if (delay)
+		w->delay_ms = (int)strtol(delay, NULL, 10);
+	if (w->delay_ms < 0 || w->delay_ms > 10000)
+		w->delay_ms = 0;
 	if ((rc = pthread_create(&w->thread, NULL, worker_main, w)) != 0) {
 		errno = rc;
 		goto fail;
@@ -272,8 +297,8 @@ void worker_free(struct worker *w)
 		pthread_join(w->thread, NULL);
 	}
 	for (int i = 0; i < w->res_len; i++) {
-		scanreg_free(w->results[(w->res_head + i) % w->res_cap].reg);
-		mosaic_free(w->results[(w->res_head + i) % w->res_cap].mosaic);
+		scanreg_free(w->results[(w->res_head + i) % w->res_cap].r.reg);
+		mosaic_free(w->results[(w->res_head + i) % w->res_cap].r.mosaic);
 	}
 	sd_event_source_unref(w->src);
 	if (w->efd >= 0)
@@ -373,6 +398,19 @@ void worker_cancel(struct worker *w)
 {
 	pthread_mutex_lock(&w->lock);
 	w->seq++;
+	/* purge what is queued now, so that the queue's bound holds however
+	 * often scans are started and aborted while the worker is busy */
+	int kept = 0;
+	for (int i = 0; i < w->job_len; i++) {
+		struct job *j = &w->jobs[(w->job_head + i) % w->job_cap];
+		if (j->kind == JOB_QUIT) {
+			w->jobs[(w->job_head + kept++) % w->job_cap] = *j;
+		} else if (j->kind == JOB_FRAME) {
+			w->slot_busy[j->slot] = false;
+			w->backlog--;
+		}
+	}
+	w->job_len = kept;
 	pthread_mutex_unlock(&w->lock);
 }
 

@@ -33,13 +33,17 @@ struct worker_result {
 	struct scanreg_result res;   /* WORKER_DONE: points into reg */
 	struct mosaic *mosaic;       /* WORKER_MOSAIC: free with mosaic_free */
 	struct scan_mosaic_result mres;
+	int64_t frame_utime;         /* WORKER_STEP: the registered frame's acquisition time */
+	int64_t busy_from_us, busy_to_us; /* monotonic: when the worker ran the job */
 	char err[256];
 };
 
 typedef void (*worker_result_fn)(const struct worker_result *r, void *ud);
 
 /* Starts the thread. nslots frames of width x height are allocated now.
- * NULL with errno set. */
+ * NULL with errno set. For tests only: TOFMOSAIC_TEST_WORKER_DELAY_MS in
+ * the environment makes every frame job that much slower (a slow worker, so
+ * that the queue fills and the scan must wait for a slot). */
 struct worker *worker_new(sd_event *ev, int nslots, int width, int height, worker_result_fn fn, void *ud);
 /* Stops the thread (dropping queued work) and frees everything. */
 void worker_free(struct worker *w);
@@ -53,14 +57,16 @@ uint64_t worker_begin(struct worker *w, const struct tm_intrinsics *intr, const 
 		      const struct vis_turntable *calib);
 /* Gives back a slot from worker_slot() that will not be submitted. */
 void worker_release(struct worker *w, struct tm_frame *slot);
-/* Hands the slot from worker_slot() over. 0 or -EINVAL. */
+/* Hands the slot from worker_slot() over. The slot comes back to the pool
+ * when its WORKER_STEP result has been handed to the callback. 0 or -EINVAL. */
 int worker_submit(struct worker *w, struct tm_frame *slot);
 /* After the last frame: close the loop and report WORKER_DONE. */
 int worker_finish(struct worker *w);
 /* After WORKER_DONE and poses.txt on disk: ray-cast DIR's mosaic, write its
  * files and report WORKER_MOSAIC. 0 or -ENOBUFS / -ENAMETOOLONG. */
 int worker_mosaic(struct worker *w, const char *dir, const struct mosaic_params *p, bool do_fsync);
-/* Drops the scan under way; its results are not reported. */
+/* Drops the scan under way: its queued jobs go (their slots back to the
+ * pool) and its results are not reported. */
 void worker_cancel(struct worker *w);
 /* The worker thread answered within max_age_us (for the watchdog). */
 bool worker_alive(struct worker *w, int64_t max_age_us);
