@@ -58,7 +58,9 @@ struct scan_mosaic_result {
 	int width, height;
 	int frames, frames_used;
 	int poses_unmatched;      /* lines of the pose file that name no frame */
+	double load_ms;           /* opening the scan, reading the poses and the frames */
 	double build_ms;          /* mosaic_build alone */
+	double save_ms;           /* writing the mosaic's files */
 	double total_ms;          /* loading, building, writing */
 };
 

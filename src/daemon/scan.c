@@ -4,7 +4,17 @@
  *
  * with error (and abort) reachable from every state. One timer drives it:
  * while the table moves the timer polls it (tt_poll never blocks longer than
- * one bus transaction); while settling the timer is the settle time. */
+ * one bus transaction); while settling the timer is the settle time; while
+ * capturing it fires once per frame of the stop, so that the loop (an abort,
+ * a status request) is served between the frames averaged at a stop.
+ *
+ * Pipelining: frame k goes to the worker (worker.c) as soon as it is
+ * grabbed, before it is written, and the table moves on to stop k+1 while
+ * the worker registers it; after the last frame the worker closes the loop
+ * and builds the mosaic. The scan's own frames are never dropped: with
+ * every slot in registration, the scan waits at its stop. The live frames
+ * on LCM are another matter: a publish that fails is counted
+ * (frames_dropped) and the scan goes on. */
 #include <errno.h>
 #include <limits.h>
 #include <math.h>
@@ -61,8 +71,15 @@ struct scan_ctl {
 	double angle_deg;
 	struct worker *worker;
 	struct vis_params vis;
-	int poses_done, slot_waits;
+	int poses_done;
+	int slot_waits;          /* stops that waited for a free slot */
+	int64_t wait_since_us, waited_us;   /* that wait: since when; in all */
 	int last_reg_index;      /* the frame the next pose is relative to */
+	struct tm_frame *slot;   /* the worker's slot the stop is grabbed for, NULL without */
+	int grabbed;             /* frames grabbed at this stop so far */
+	/* the pipeline's figures (monotonic µs, ms): make bench reads the log line */
+	int64_t t_last_frame_us;
+	double busy_ms, busy_after_ms, last_pair_ms, finish_ms;
 
 	int scans_completed, scans_failed, frames_published, frames_dropped;
 	scan_state_fn observer;
@@ -87,15 +104,31 @@ static void set_state(struct scan_ctl *c, enum scan_state s)
 		c->observer(c, s, c->next, c->planned, c->observer_ud);
 }
 
+static bool active(const struct scan_ctl *c)
+{
+	return c->state >= SCAN_HOMING && c->state <= SCAN_CAPTURING;
+}
+
 static void arm(struct scan_ctl *c, uint64_t usec)
 {
+	/* an observer that aborted the scan from set_state must not re-arm it */
+	if (!active(c))
+		return;
 	(void)sd_event_source_set_time_relative(c->tick, usec);
 	(void)sd_event_source_set_enabled(c->tick, SD_EVENT_ONESHOT);
+}
+
+static void drop_slot(struct scan_ctl *c)
+{
+	if (c->slot)
+		worker_release(c->worker, c->slot);
+	c->slot = NULL;
 }
 
 static void close_scan(struct scan_ctl *c, bool complete)
 {
 	char err[256] = "";
+	drop_slot(c);
 	if (c->writer) {
 		if (scan_writer_finish(c->writer, complete, err, sizeof(err)) < 0) {
 			log_err("scan %s: closing %s: %s", c->id, c->dir, err);
@@ -124,6 +157,7 @@ static void fail(struct scan_ctl *c, const char *fmt, ...)
 	(void)tt_stop(c->p.tt);
 	if (c->worker)
 		worker_cancel(c->worker);
+	drop_slot(c);
 	(void)sd_event_source_set_enabled(c->tick, SD_EVENT_OFF);
 	set_state(c, SCAN_ERROR);
 	close_scan(c, false);
@@ -156,43 +190,58 @@ static void begin_move(struct scan_ctl *c)
 	arm(c, POLL_US);
 }
 
-/* Grabs frames_per_stop frames into c->frame, averaging the valid depths
- * and the amplitudes, keeping the lowest confidence. */
-static int grab_stop(struct scan_ctl *c)
+/* Frames averaged at a stop: a replayed scan's frames are one a stop
+ * already, and averaging would mix stops. */
+static int frames_per_stop(const struct scan_ctl *c)
 {
-	/* a replayed scan's frames are one a stop already: averaging would mix stops */
-	const int n = strcmp(cam_get_info(c->p.cam)->backend, "replay") == 0 ? 1 : c->p.cfg->scan.frames_per_stop;
+	return strcmp(cam_get_info(c->p.cam)->backend, "replay") == 0 ? 1 : c->p.cfg->scan.frames_per_stop;
+}
+
+/* Grabs the next of the stop's frames into c->frame (one a stop) or adds it
+ * to the sums (the valid depths and the amplitudes; the lowest confidence
+ * is kept). */
+static int grab_one(struct scan_ctl *c)
+{
+	const int n = frames_per_stop(c);
 	struct tm_frame *f = c->frame;
 	size_t npx = (size_t)f->width * (size_t)f->height;
 	if (n == 1)
 		return cam_grab(c->p.cam, f);
-	memset(c->acc_depth, 0, npx * sizeof(uint32_t));
-	memset(c->acc_amp, 0, npx * sizeof(uint32_t));
-	memset(c->acc_n, 0, npx * sizeof(uint16_t));
-	for (size_t i = 0; i < npx; i++)
-		f->confidence[i] = 0xffff;
-	for (int k = 0; k < n; k++) {
-		int rc = cam_grab(c->p.cam, c->acc_frame);
-		if (rc < 0)
-			return rc;
-		for (size_t i = 0; i < npx; i++) {
-			uint16_t d = c->acc_frame->depth[i], a = c->acc_frame->amplitude[i];
-			c->acc_amp[i] += a & 0x7fffu;
-			if (a & TM_AMP_SATURATED)
-				c->acc_n[i] |= 0x8000u;
-			if (d) {
-				c->acc_depth[i] += d;
-				c->acc_n[i]++;
-			}
-			if (c->acc_frame->confidence[i] < f->confidence[i])
-				f->confidence[i] = c->acc_frame->confidence[i];
-		}
-		if (k == 0) {
-			f->utime = c->acc_frame->utime;
-			f->has_truth = c->acc_frame->has_truth;
-			f->truth = c->acc_frame->truth;
-		}
+	if (c->grabbed == 0) {
+		memset(c->acc_depth, 0, npx * sizeof(uint32_t));
+		memset(c->acc_amp, 0, npx * sizeof(uint32_t));
+		memset(c->acc_n, 0, npx * sizeof(uint16_t));
+		for (size_t i = 0; i < npx; i++)
+			f->confidence[i] = 0xffff;
 	}
+	int rc = cam_grab(c->p.cam, c->acc_frame);
+	if (rc < 0)
+		return rc;
+	for (size_t i = 0; i < npx; i++) {
+		uint16_t d = c->acc_frame->depth[i], a = c->acc_frame->amplitude[i];
+		c->acc_amp[i] += a & 0x7fffu;
+		if (a & TM_AMP_SATURATED)
+			c->acc_n[i] |= 0x8000u;
+		if (d) {
+			c->acc_depth[i] += d;
+			c->acc_n[i]++;
+		}
+		if (c->acc_frame->confidence[i] < f->confidence[i])
+			f->confidence[i] = c->acc_frame->confidence[i];
+	}
+	if (c->grabbed == 0) {
+		f->utime = c->acc_frame->utime;
+		f->has_truth = c->acc_frame->has_truth;
+		f->truth = c->acc_frame->truth;
+	}
+	return 0;
+}
+
+/* The stop's average from the sums of its n frames into c->frame. */
+static void average_stop(struct scan_ctl *c, int n)
+{
+	struct tm_frame *f = c->frame;
+	size_t npx = (size_t)f->width * (size_t)f->height;
 	for (size_t i = 0; i < npx; i++) {
 		unsigned valid = c->acc_n[i] & 0x7fffu;
 		bool sat = c->acc_n[i] & 0x8000u;
@@ -200,12 +249,13 @@ static int grab_stop(struct scan_ctl *c)
 		f->depth[i] = (!sat && valid * 2 > (unsigned)n) ? (uint16_t)((c->acc_depth[i] + valid / 2) / valid) : 0;
 		f->amplitude[i] = (uint16_t)((c->acc_amp[i] / (unsigned)n) | (sat ? TM_AMP_SATURATED : 0));
 	}
-	return 0;
 }
 
 static void finish_scan(struct scan_ctl *c)
 {
 	set_state(c, SCAN_FINISHING);
+	if (c->state != SCAN_FINISHING)
+		return;   /* aborted by an observer */
 	(void)sd_event_source_set_enabled(c->tick, SD_EVENT_OFF);
 	if (c->worker) {
 		/* the scan closes when the worker hands back the registration */
@@ -217,55 +267,52 @@ static void finish_scan(struct scan_ctl *c)
 	close_scan(c, true);
 }
 
-static void capture(struct scan_ctl *c)
+/* Settled at the stop: take a slot for the worker, then capture. */
+static void begin_capture(struct scan_ctl *c)
 {
-	char err[512];
-	struct tm_frame *slot = NULL;
-	if (c->worker && !(slot = worker_slot(c->worker))) {
+	if (c->worker && !c->slot && !(c->slot = worker_slot(c->worker))) {
 		/* registration is behind: wait here, at the stop, rather than
 		 * drop a frame of our own */
-		c->slot_waits++;
+		if (!c->wait_since_us) {
+			c->slot_waits++;
+			c->wait_since_us = clock_mono_us();
+		}
 		arm(c, SLOT_WAIT_US);
 		return;
 	}
+	if (c->wait_since_us) {
+		c->waited_us += clock_mono_us() - c->wait_since_us;
+		c->wait_since_us = 0;
+	}
+	c->grabbed = 0;
 	set_state(c, SCAN_CAPTURING);
-	int rc = grab_stop(c);
-	if (rc == -EAGAIN && c->grab_tries < c->p.cfg->scan.grab_retries) {
-		/* a camera that missed one frame usually delivers the next: the
-		 * table is still at the stop, so try again before giving up */
-		if (slot)
-			worker_release(c->worker, slot);
-		c->grab_tries++;
-		log_warn("scan %s: camera %s: grab at stop %d timed out, trying again (%d of %d)", c->id,
-			 cam_get_info(c->p.cam)->backend, c->next, c->grab_tries, c->p.cfg->scan.grab_retries);
-		set_state(c, SCAN_SETTLING);
-		arm(c, 0);
-		return;
-	}
-	c->grab_tries = 0;
-	if (rc < 0) {
-		if (slot)
-			worker_release(c->worker, slot);
-		fail(c, "camera %s: grab at stop %d: %s", cam_get_info(c->p.cam)->backend, c->next,
-		     rc == -ENODEV ? "the camera is gone" : rc == -EAGAIN ? "timed out" : strerror(-rc));
-		if (rc == -ENODEV && c->p.camera_lost)
-			c->p.camera_lost(c->p.camera_lost_ud);
-		return;
-	}
+	arm(c, 0);
+}
+
+/* The stop's frame is whole in c->frame: to the worker, to disk, to LCM,
+ * then on to the next stop. */
+static void stop_done(struct scan_ctl *c)
+{
+	char err[512];
 	struct tm_frame *f = c->frame;
 	f->index = (uint32_t)c->next;
 	f->has_angle = true;
 	f->angle_deg = c->start_deg + c->next * c->step_deg;
-	rc = scan_writer_add_frame(c->writer, f, err, sizeof(err));
+	if (c->next + 1 == c->planned)
+		c->t_last_frame_us = clock_mono_us();
+	/* registration first: it runs while the frame is written and the table
+	 * moves on */
+	if (c->slot) {
+		if (tm_frame_copy(c->slot, f) < 0 || worker_submit(c->worker, c->slot) < 0) {
+			worker_release(c->worker, c->slot);
+			log_warn("scan %s: frame %d not handed to registration, ignoring", c->id, c->next);
+		}
+		c->slot = NULL;
+	}
+	int rc = scan_writer_add_frame(c->writer, f, err, sizeof(err));
 	if (rc < 0) {
-		if (slot)
-			worker_release(c->worker, slot);
 		fail(c, "store: %s", err);
 		return;
-	}
-	if (slot && (tm_frame_copy(slot, f) < 0 || worker_submit(c->worker, slot) < 0)) {
-		worker_release(c->worker, slot);
-		log_warn("scan %s: frame %d not handed to registration, ignoring", c->id, c->next);
 	}
 	if (c->p.bus && c->p.cfg->lcm.publish_frames) {
 		bool zlib = strcmp(c->p.cfg->lcm.frame_compression, "zlib") == 0;
@@ -286,11 +333,61 @@ static void capture(struct scan_ctl *c)
 		finish_scan(c);
 }
 
+/* One frame of the stop; the timer brings the next. */
+static void capture(struct scan_ctl *c)
+{
+	const int n = frames_per_stop(c);
+	int rc = grab_one(c);
+	if (rc == -EAGAIN && c->grab_tries < c->p.cfg->scan.grab_retries) {
+		/* a camera that missed one frame usually delivers the next: the
+		 * table is still at the stop, so take the stop again before giving up */
+		c->grab_tries++;
+		log_warn("scan %s: camera %s: grab at stop %d timed out, trying again (%d of %d)", c->id,
+			 cam_get_info(c->p.cam)->backend, c->next, c->grab_tries, c->p.cfg->scan.grab_retries);
+		c->grabbed = 0;
+		arm(c, 0);
+		return;
+	}
+	if (rc < 0) {
+		c->grab_tries = 0;
+		fail(c, "camera %s: grab at stop %d: %s", cam_get_info(c->p.cam)->backend, c->next,
+		     rc == -ENODEV ? "the camera is gone" : rc == -EAGAIN ? "timed out" : strerror(-rc));
+		if (rc == -ENODEV && c->p.camera_lost)
+			c->p.camera_lost(c->p.camera_lost_ud);
+		return;
+	}
+	if (++c->grabbed < n) {
+		arm(c, 0);
+		return;
+	}
+	c->grab_tries = 0;
+	if (n > 1)
+		average_stop(c, n);
+	stop_done(c);
+}
+
+/* Worker time, split at the last frame: before it the worker ran while the
+ * table moved, after it the scan waits for the worker. */
+static double account_busy(struct scan_ctl *c, const struct worker_result *r)
+{
+	double ms = (double)(r->busy_to_us - r->busy_from_us) / 1000.0;
+	c->busy_ms += ms;
+	if (c->t_last_frame_us) {
+		int64_t from = r->busy_from_us > c->t_last_frame_us ? r->busy_from_us : c->t_last_frame_us;
+		if (r->busy_to_us > from)
+			c->busy_after_ms += (double)(r->busy_to_us - from) / 1000.0;
+	}
+	return ms;
+}
+
 static void on_worker_result(const struct worker_result *r, void *ud)
 {
 	struct scan_ctl *c = ud;
 	char err[512];
+	double job_ms = account_busy(c, r);
 	if (r->kind == WORKER_STEP) {
+		if ((int)r->step.index + 1 == c->planned)
+			c->last_pair_ms = job_ms;
 		if (r->rc < 0) {
 			log_warn("scan %s: frame %u left out of the registration: %s", c->id, r->step.index, r->err);
 			return;
@@ -305,7 +402,7 @@ static void on_worker_result(const struct worker_result *r, void *ud)
 				 q->residual_rms_m * 1000.0, q->ms, q->note[0] ? ": " : "", q->note);
 		if (c->p.bus) {
 			struct bus_pose bp = {
-				.utime = c->frame->utime, .scan_id = c->id, .index = (int)r->step.index,
+				.utime = r->frame_utime, .scan_id = c->id, .index = (int)r->step.index,
 				.reference_index = r->step.position > 0 ? ref : -1,
 				.local = r->step.local, .global = r->step.global, .method = q->method,
 				.flagged = q->flagged, .tiepoints = q->tiepoints, .inliers = q->inliers,
@@ -328,6 +425,17 @@ static void on_worker_result(const struct worker_result *r, void *ud)
 			size_t bytes = 0;
 			if (c->p.bus && bus_publish_mosaic(c->p.bus, c->id, r->mosaic, &bytes) < 0)
 				log_warn("scan %s: publishing the mosaic (%zu bytes) failed, ignoring", c->id, bytes);
+			/* the figures make bench reports (DESIGN.md: <= 100 ms of
+			 * compute after the last frame) */
+			double wall_ms = (double)(clock_mono_us() - c->t_last_frame_us) / 1000.0;
+			log_info("scan %s: pipeline: last frame to mosaic published %.1f ms; compute after the last "
+				 "frame %.1f ms (last pair %.1f, loop closure %.1f, mosaic %.1f: loading %.1f, building %.1f, "
+				 "writing %.1f); "
+				 "worker busy %.1f ms, %.1f %% of it before the last frame; %d stops waited %.1f ms for a slot",
+				 c->id, wall_ms, c->busy_after_ms, c->last_pair_ms, c->finish_ms, job_ms, r->mres.load_ms,
+				 r->mres.build_ms, r->mres.save_ms,
+				 c->busy_ms, c->busy_ms > 0 ? 100.0 * (c->busy_ms - c->busy_after_ms) / c->busy_ms : 0.0,
+				 c->slot_waits, (double)c->waited_us / 1000.0);
 		}
 		mosaic_free(r->mosaic);
 		set_state(c, SCAN_IDLE);
@@ -335,6 +443,7 @@ static void on_worker_result(const struct worker_result *r, void *ud)
 		return;
 	}
 	/* WORKER_DONE: the frames are whole on disk whatever happens here */
+	c->finish_ms = job_ms;
 	bool ok = r->rc == 0;
 	if (!ok) {
 		snprintf(c->last_error, sizeof(c->last_error), "registration: %s", r->err);
@@ -377,7 +486,13 @@ static int on_tick(sd_event_source *s, uint64_t usec, void *ud)
 	struct scan_ctl *c = ud;
 	struct tt_status st;
 
+	if (!active(c))
+		return 0;
 	if (c->state == SCAN_SETTLING) {
+		begin_capture(c);
+		return 0;
+	}
+	if (c->state == SCAN_CAPTURING) {
 		capture(c);
 		return 0;
 	}
@@ -548,6 +663,10 @@ int scanctl_start(struct scan_ctl *c, const struct scan_request *req, char *why,
 	c->next = 0;
 	c->grab_tries = 0;
 	c->poses_done = 0;
+	c->slot_waits = 0;
+	c->wait_since_us = c->waited_us = 0;
+	c->t_last_frame_us = 0;
+	c->busy_ms = c->busy_after_ms = c->last_pair_ms = c->finish_ms = 0;
 	c->last_error[0] = '\0';
 	int rc = make_scan_dir(c, why, whylen);
 	if (rc < 0)
@@ -581,16 +700,18 @@ void scanctl_abort(struct scan_ctl *c, const char *reason)
 {
 	if (c->state == SCAN_IDLE || c->state == SCAN_ERROR)
 		return;
-	/* finishing: every frame is on disk, only the registration is lost */
-	bool frames_whole = c->state == SCAN_FINISHING;
+	/* incomplete in every state, finishing too: the frames are whole on
+	 * disk there, but the scan has no registration nor mosaic (tofmosaic
+	 * process makes them from the directory) */
 	(void)tt_stop(c->p.tt);
 	(void)sd_event_source_set_enabled(c->tick, SD_EVENT_OFF);
 	if (c->worker)
 		worker_cancel(c->worker);
+	drop_slot(c);
 	snprintf(c->last_error, sizeof(c->last_error), "aborted: %s", reason);
-	log_warn("scan %s: %s", c->id, c->last_error);
+	log_warn("scan %s: %s in %s", c->id, c->last_error, scan_state_name(c->state));
 	set_state(c, SCAN_IDLE);
-	close_scan(c, frames_whole);
+	close_scan(c, false);
 }
 
 void scanctl_set_camera(struct scan_ctl *c, struct cam *cam, const char *why_none)

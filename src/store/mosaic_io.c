@@ -436,6 +436,7 @@ int scan_mosaic(const char *dir, const char *poses_path, const struct mosaic_par
 		in[best].missing = false;
 	}
 	double tb = ms_now();
+	res->load_ms = tb - t0;
 	r = mosaic_build(&s->intr, in, nf, p, &m, why, sizeof(why));
 	res->build_ms = ms_now() - tb;
 	if (r < 0) {
@@ -446,7 +447,9 @@ int scan_mosaic(const char *dir, const char *poses_path, const struct mosaic_par
 	base = base && base[1] ? base + 1 : dir;
 	const char *pname = poses_path ? poses_path : "poses.txt";
 	struct mosaic_save_info info = { .scan_id = base, .poses = pname, .do_fsync = do_fsync };
+	double ts = ms_now();
 	r = mosaic_save(dir, m, &info, err, errlen);
+	res->save_ms = ms_now() - ts;
 	if (r < 0)
 		goto out;
 	snprintf(res->preview, sizeof(res->preview), "%s/mosaic/preview.png", dir);
