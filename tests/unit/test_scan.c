@@ -1,0 +1,297 @@
+/* test_scan.c - the scan state machine and its pipeline, in a real sd-event
+ * loop with the simulated camera and turntable and the registration worker
+ * (the module's .c is included to read its counters):
+ *
+ *  - a start while a scan is under way is refused with a reason;
+ *  - an abort in each state (homing, moving, settling, capturing,
+ *    finishing) stops the table, closes the scan incomplete and leaves the
+ *    controller idle, and nothing of the aborted scan comes back later;
+ *  - with a slow worker (TOFMOSAIC_TEST_WORKER_DELAY_MS) every slot fills,
+ *    the scan waits at its stops instead of dropping a frame, and its
+ *    frames, poses and mosaic equal those of the same scan at full speed. */
+/* before cmocka.h, whose fail() macro would rename scan.c's fail() */
+#include "daemon/scan.c"
+
+#include <setjmp.h>
+#include <stdarg.h>
+#include <stddef.h>
+#include <stdint.h>
+#include <stdlib.h>
+#include <string.h>
+#include <unistd.h>
+#include <cmocka.h>
+
+#include "tm_test.h"
+
+#include "helpers/tmpdir.h"
+#include "tofmosaic/sim_rig.h"
+
+struct rig {
+	sd_event *ev;
+	struct tm_config cfg;
+	struct sim_rig *sim;
+	struct cam *cam;
+	struct tt *tt;
+	struct scan_ctl *scan;
+	int done, complete;
+	char dir[1024];
+};
+
+static void on_done(struct scan_ctl *ctl, bool complete, const char *dir, void *ud)
+{
+	struct rig *r = ud;
+	r->done++;
+	r->complete += complete;
+	snprintf(r->dir, sizeof(r->dir), "%s", dir);
+}
+
+static struct rig *rig_new(const char *root, int stops)
+{
+	char err[512];
+	struct rig *r = calloc(1, sizeof(*r));
+	assert_non_null(r);
+	cfg_defaults(&r->cfg);
+	snprintf(r->cfg.store.root, sizeof(r->cfg.store.root), "%.200s", root);
+	r->cfg.store.fsync = false;
+	r->cfg.scan.stops = stops;
+	r->cfg.scan.settle_ms = 30;
+	r->cfg.scan.frames_per_stop = 2;   /* capturing lasts two ticks */
+	r->cfg.sim_turntable.time_scale = 20;
+	assert_int_equal(sd_event_new(&r->ev), 0);
+	r->sim = sim_rig_new();
+	r->cam = cam_create(&r->cfg, r->sim, err, sizeof(err));
+	if (!r->cam)
+		fail_msg("%s", err);
+	r->tt = tt_create(&r->cfg, r->sim, err, sizeof(err));
+	if (!r->tt)
+		fail_msg("%s", err);
+	struct scan_parts parts = { .cfg = &r->cfg, .cam = r->cam, .tt = r->tt, .register_frames = true };
+	r->scan = scanctl_new(r->ev, &parts, on_done, r);
+	assert_non_null(r->scan);
+	return r;
+}
+
+static void rig_free(struct rig *r)
+{
+	scanctl_free(r->scan);
+	tt_destroy(r->tt);
+	cam_destroy(r->cam);
+	sim_rig_free(r->sim);
+	sd_event_unref(r->ev);
+	free(r);
+}
+
+/* Runs the loop until cond (checked between iterations, as an event from
+ * outside would see the state) or 120 s. */
+static void run_until(struct rig *r, bool (*cond)(struct rig *, int), int arg)
+{
+	int64_t end = clock_mono_us() + 120 * 1000000LL;
+	while (!cond(r, arg) && clock_mono_us() < end)
+		assert_true(sd_event_run(r->ev, 10000) >= 0);
+	if (!cond(r, arg))
+		fail_msg("state %s, frame %d: condition never met", scan_state_name(r->scan->state), r->scan->next);
+}
+
+static void run_for(struct rig *r, int ms)
+{
+	int64_t end = clock_mono_us() + ms * 1000LL;
+	while (clock_mono_us() < end)
+		assert_true(sd_event_run(r->ev, 10000) >= 0);
+}
+
+/* In the state asked for; past the first frame (with frames in the worker)
+ * for the states that come back at every stop. */
+static bool in_state(struct rig *r, int s)
+{
+	return (int)r->scan->state == s && (s == SCAN_HOMING || r->scan->next >= 1);
+}
+
+static bool scan_done(struct rig *r, int n)
+{
+	return r->done >= n;
+}
+
+static void test_busy_refused(void **state)
+{
+	char err[512];
+	struct rig *r = rig_new(tmpdir_pathf("%s/scans", (const char *)*state), 3);
+	assert_int_equal(scanctl_start(r->scan, NULL, err, sizeof(err)), 0);
+	char id[64];
+	snprintf(id, sizeof(id), "%s", r->scan->id);
+	assert_int_equal(scanctl_start(r->scan, NULL, err, sizeof(err)), -EBUSY);
+	assert_non_null(strstr(err, "busy: scan "));
+	assert_non_null(strstr(err, id));
+	assert_non_null(strstr(err, "homing"));
+	/* refused later in the scan too, and the scan under way is untouched */
+	run_until(r, in_state, SCAN_MOVING);
+	assert_int_equal(scanctl_start(r->scan, NULL, err, sizeof(err)), -EBUSY);
+	assert_non_null(strstr(err, "moving"));
+	assert_string_equal(r->scan->id, id);
+	run_until(r, scan_done, 1);
+	assert_int_equal(r->complete, 1);
+	rig_free(r);
+}
+
+static void test_abort_each_state(void **state)
+{
+	static const enum scan_state states[] = { SCAN_HOMING, SCAN_MOVING, SCAN_SETTLING, SCAN_CAPTURING,
+						  SCAN_FINISHING };
+	char err[512];
+	struct rig *r = rig_new(tmpdir_pathf("%s/scans", (const char *)*state), 4);
+	for (size_t i = 0; i < sizeof(states) / sizeof(states[0]); i++) {
+		const char *name = scan_state_name(states[i]);
+		/* the previous abort left the controller ready for the next scan */
+		if (scanctl_start(r->scan, NULL, err, sizeof(err)) < 0)
+			fail_msg("start after the abort before %s: %s", name, err);
+		run_until(r, in_state, (int)states[i]);
+		int frames = r->scan->next;
+		scanctl_abort(r->scan, "test");
+		assert_int_equal(r->done, (int)i + 1);
+		assert_int_equal(r->complete, 0);
+		assert_int_equal(scanctl_state(r->scan), SCAN_IDLE);
+		assert_non_null(strstr(r->scan->last_error, "aborted: test"));
+		struct tt_status st;
+		assert_int_equal(tt_poll(r->tt, &st), 0);
+		if (st.state == TT_MOVING || st.state == TT_HOMING)
+			fail_msg("abort in %s: the table still moves", name);
+		double angle = sim_rig_angle(r->sim);
+		struct scan *s = scan_open(r->dir, err, sizeof(err));
+		if (!s)
+			fail_msg("abort in %s: %s", name, err);
+		if (s->complete)
+			fail_msg("abort in %s: scan.json says complete", name);
+		assert_int_equal(s->nframes, frames);
+		scan_close(s);
+		/* nothing of the aborted scan comes back: no late result closes
+		 * it again, the table stays where it stopped, the slots return */
+		run_for(r, 300);
+		assert_int_equal(r->done, (int)i + 1);
+		assert_int_equal(scanctl_state(r->scan), SCAN_IDLE);
+		assert_near(sim_rig_angle(r->sim), angle, 1e-9);
+		assert_int_equal(worker_backlog(r->scan->worker), 0);
+		assert_null(r->scan->slot);
+		/* finishing: every frame on disk, and still incomplete (no
+		 * registration, no mosaic) */
+		if (states[i] == SCAN_FINISHING)
+			assert_int_equal(frames, 4);
+	}
+	/* and a whole scan after all that */
+	assert_int_equal(scanctl_start(r->scan, NULL, err, sizeof(err)), 0);
+	run_until(r, scan_done, 6);
+	assert_int_equal(r->complete, 1);
+	rig_free(r);
+}
+
+/* --- the slow worker ------------------------------------------------------ */
+
+static char *slurp(const char *path, size_t *len)
+{
+	FILE *f = fopen(path, "rb");
+	if (!f)
+		fail_msg("%s: %s", path, strerror(errno));
+	char *buf = NULL;
+	size_t cap = 0, n = 0, got;
+	do {
+		if (n == cap)
+			assert_non_null(buf = realloc(buf, cap = cap ? 2 * cap : 65536));
+		got = fread(buf + n, 1, cap - n, f);
+		n += got;
+	} while (got > 0);
+	fclose(f);
+	*len = n;
+	return buf;
+}
+
+static void assert_same_file(const char *a, const char *b)
+{
+	size_t na, nb;
+	char *da = slurp(a, &na), *db = slurp(b, &nb);
+	if (na != nb || memcmp(da, db, na) != 0)
+		fail_msg("%s and %s differ", a, b);
+	free(da);
+	free(db);
+}
+
+/* poses.txt without its timestamps (each run grabs at its own time). */
+static void assert_same_poses(const char *a, const char *b, int want)
+{
+	FILE *fa = fopen(a, "r"), *fb = fopen(b, "r");
+	assert_non_null(fa);
+	assert_non_null(fb);
+	char la[512], lb[512];
+	int n = 0;
+	while (fgets(la, sizeof(la), fa)) {
+		assert_non_null(fgets(lb, sizeof(lb), fb));
+		if (la[0] == '#')
+			continue;
+		const char *pa = strchr(la, ' '), *pb = strchr(lb, ' ');
+		assert_non_null(pa);
+		assert_non_null(pb);
+		if (strcmp(pa, pb) != 0)
+			fail_msg("pose %d: %s against %s", n, la, lb);
+		n++;
+	}
+	assert_null(fgets(lb, sizeof(lb), fb));
+	fclose(fa);
+	fclose(fb);
+	assert_int_equal(n, want);
+}
+
+/* One whole scan of stops in a fresh rig (the simulator's frames depend on
+ * the seed and the frame's number only); its directory into dir. */
+static int one_scan(const char *root, int stops, char *dir, size_t dirlen)
+{
+	char err[512];
+	struct rig *r = rig_new(root, stops);
+	if (scanctl_start(r->scan, NULL, err, sizeof(err)) < 0)
+		fail_msg("%s", err);
+	run_until(r, scan_done, 1);
+	assert_int_equal(r->complete, 1);
+	assert_int_equal(r->scan->poses_done, stops);
+	int waits = r->scan->slot_waits;
+	snprintf(dir, dirlen, "%s", r->dir);
+	rig_free(r);
+	return waits;
+}
+
+static void test_slow_worker(void **state)
+{
+	const int stops = 5;
+	char fast[1100], slow[1100], err[512];
+	int waits = one_scan(tmpdir_pathf("%s/fast", (const char *)*state), stops, fast, sizeof(fast));
+	assert_int_equal(waits, 0);
+	/* 0.8 s a frame: the three slots are full long before the first is
+	 * free again, whatever the machine's speed */
+	setenv("TOFMOSAIC_TEST_WORKER_DELAY_MS", "800", 1);
+	waits = one_scan(tmpdir_pathf("%s/slow", (const char *)*state), stops, slow, sizeof(slow));
+	unsetenv("TOFMOSAIC_TEST_WORKER_DELAY_MS");
+	if (waits < 1)
+		fail_msg("the slow worker never made the scan wait");
+
+	struct scan *s = scan_open(slow, err, sizeof(err));
+	if (!s)
+		fail_msg("%s", err);
+	assert_true(s->complete);
+	assert_int_equal(s->nframes, stops);
+	scan_close(s);
+	for (int i = 0; i < stops; i++)
+		for (int k = 0; k < 3; k++) {
+			static const char *const what[] = { "depth", "amplitude", "confidence" };
+			assert_same_file(tmpdir_pathf("%s/frames/%04d_%s.png", fast, i, what[k]),
+					 tmpdir_pathf("%s/frames/%04d_%s.png", slow, i, what[k]));
+		}
+	assert_same_poses(tmpdir_pathf("%s/poses.txt", fast), tmpdir_pathf("%s/poses.txt", slow), stops);
+	assert_same_file(tmpdir_pathf("%s/mosaic/depth.png", fast), tmpdir_pathf("%s/mosaic/depth.png", slow));
+	assert_same_file(tmpdir_pathf("%s/mosaic/amplitude.png", fast),
+			 tmpdir_pathf("%s/mosaic/amplitude.png", slow));
+}
+
+int main(void)
+{
+	const struct CMUnitTest tests[] = {
+		cmocka_unit_test_setup_teardown(test_busy_refused, tmpdir_setup, tmpdir_teardown),
+		cmocka_unit_test_setup_teardown(test_abort_each_state, tmpdir_setup, tmpdir_teardown),
+		cmocka_unit_test_setup_teardown(test_slow_worker, tmpdir_setup, tmpdir_teardown),
+	};
+	return cmocka_run_group_tests(tests, NULL, NULL);
+}
