@@ -74,4 +74,13 @@ struct scan_mosaic_result {
 int scan_mosaic(const char *dir, const char *poses_path, const struct mosaic_params *p, bool do_fsync,
 		struct mosaic **keep, struct scan_mosaic_result *res, char *err, size_t errlen);
 
+/* scan_mosaic() in its two halves, for the daemon's worker, which hands the
+ * mosaic over for publishing between them: _build loads and builds (*keep
+ * gets the mosaic on success, the caller's to free), _save writes its files
+ * and fills res->preview. 0 or -errno with a sentence in err. */
+int scan_mosaic_build(const char *dir, const char *poses_path, const struct mosaic_params *p,
+		      struct mosaic **keep, struct scan_mosaic_result *res, char *err, size_t errlen);
+int scan_mosaic_save(const char *dir, const char *poses_path, const struct mosaic *m, bool do_fsync,
+		     struct scan_mosaic_result *res, char *err, size_t errlen);
+
 #endif

@@ -80,6 +80,7 @@ struct scan_ctl {
 	/* the pipeline's figures (monotonic µs, ms): make bench reads the log line */
 	int64_t t_last_frame_us;
 	double busy_ms, busy_after_ms, last_pair_ms, finish_ms;
+	double published_ms, busy_after_pub_ms, load_ms, build_ms;   /* at the mosaic's publish */
 
 	int scans_completed, scans_failed, frames_published, frames_dropped;
 	scan_state_fn observer;
@@ -415,6 +416,17 @@ static void on_worker_result(const struct worker_result *r, void *ud)
 		}
 		return;
 	}
+	if (r->kind == WORKER_MOSAIC_BUILT) {
+		/* published now; the worker writes its files meanwhile */
+		size_t bytes = 0;
+		if (c->p.bus && bus_publish_mosaic(c->p.bus, c->id, r->mosaic, &bytes) < 0)
+			log_warn("scan %s: publishing the mosaic (%zu bytes) failed, ignoring", c->id, bytes);
+		c->published_ms = (double)(clock_mono_us() - c->t_last_frame_us) / 1000.0;
+		c->busy_after_pub_ms = c->busy_after_ms;
+		c->load_ms = r->mres.load_ms;
+		c->build_ms = r->mres.build_ms;
+		return;
+	}
 	if (r->kind == WORKER_MOSAIC) {
 		if (r->rc < 0) {
 			snprintf(c->last_error, sizeof(c->last_error), "mosaic: %s", r->err);
@@ -422,19 +434,16 @@ static void on_worker_result(const struct worker_result *r, void *ud)
 		} else {
 			log_info("scan %s: mosaic %dx%d from %d of %d frames in %.1f ms: %s", c->id, r->mres.width,
 				 r->mres.height, r->mres.frames_used, r->mres.frames, r->mres.build_ms, r->mres.preview);
-			size_t bytes = 0;
-			if (c->p.bus && bus_publish_mosaic(c->p.bus, c->id, r->mosaic, &bytes) < 0)
-				log_warn("scan %s: publishing the mosaic (%zu bytes) failed, ignoring", c->id, bytes);
-			/* the figures make bench reports (DESIGN.md: <= 100 ms of
-			 * compute after the last frame) */
-			double wall_ms = (double)(clock_mono_us() - c->t_last_frame_us) / 1000.0;
-			log_info("scan %s: pipeline: last frame to mosaic published %.1f ms; compute after the last "
-				 "frame %.1f ms (last pair %.1f, loop closure %.1f, mosaic %.1f: loading %.1f, building %.1f, "
-				 "writing %.1f); "
-				 "worker busy %.1f ms, %.1f %% of it before the last frame; %d stops waited %.1f ms for a slot",
-				 c->id, wall_ms, c->busy_after_ms, c->last_pair_ms, c->finish_ms, job_ms, r->mres.load_ms,
-				 r->mres.build_ms, r->mres.save_ms,
-				 c->busy_ms, c->busy_ms > 0 ? 100.0 * (c->busy_ms - c->busy_after_ms) / c->busy_ms : 0.0,
+			/* the figures make bench reports, on the daemon's clock
+			 * (DESIGN.md: <= 100 ms of compute after the last frame) */
+			double closed_ms = (double)(clock_mono_us() - c->t_last_frame_us) / 1000.0;
+			log_info("scan %s: pipeline: last frame to mosaic published %.1f ms, to its files written %.1f ms; "
+				 "compute after the last frame %.1f ms to the publish (last pair %.1f, loop closure %.1f, "
+				 "mosaic loading %.1f, building %.1f); writing the mosaic %.1f ms; worker busy %.1f ms, "
+				 "%.1f %% of it before the last frame; %d stops waited %.1f ms for a slot",
+				 c->id, c->published_ms, closed_ms, c->busy_after_pub_ms, c->last_pair_ms, c->finish_ms,
+				 c->load_ms, c->build_ms, job_ms, c->busy_ms,
+				 c->busy_ms > 0 ? 100.0 * (c->busy_ms - c->busy_after_ms) / c->busy_ms : 0.0,
 				 c->slot_waits, (double)c->waited_us / 1000.0);
 		}
 		mosaic_free(r->mosaic);

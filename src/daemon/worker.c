@@ -88,7 +88,8 @@ static void push_result(struct worker *w, struct worker_result *r, int slot)
 	} else {
 		/* cannot happen with the bounds above; never leak the scan */
 		scanreg_free(r->reg);
-		mosaic_free(r->mosaic);
+		if (r->kind != WORKER_MOSAIC_BUILT)
+			mosaic_free(r->mosaic);
 		if (slot >= 0)
 			w->slot_busy[slot] = false;
 	}
@@ -148,8 +149,16 @@ static void run_job(struct worker *w, struct job *j)
 		/* the one place the worker touches files: the frames are read back
 		 * from the scan directory rather than kept, so a long scan costs no
 		 * memory, and the main thread never waits on the disk for it */
+		r.rc = scan_mosaic_build(j->dir, NULL, &j->mosaic, &r.mosaic, &r.mres, r.err, sizeof(r.err));
+		if (r.rc == 0) {
+			/* lent to the main thread to publish while the files are
+			 * written: both only read it until WORKER_MOSAIC */
+			r.kind = WORKER_MOSAIC_BUILT;
+			push_result(w, &r, -1);
+			r.busy_from_us = clock_mono_us();
+			r.rc = scan_mosaic_save(j->dir, NULL, r.mosaic, j->do_fsync, &r.mres, r.err, sizeof(r.err));
+		}
 		r.kind = WORKER_MOSAIC;
-		r.rc = scan_mosaic(j->dir, NULL, &j->mosaic, j->do_fsync, &r.mosaic, &r.mres, r.err, sizeof(r.err));
 		push_result(w, &r, -1);
 		break;
 	case JOB_QUIT:
@@ -224,7 +233,8 @@ static int on_results(sd_event_source *s, int fd, uint32_t revents, void *ud)
 		pthread_mutex_unlock(&w->lock);
 		if (r.scan_seq != want) {
 			scanreg_free(r.reg);
-			mosaic_free(r.mosaic);
+			if (r.kind != WORKER_MOSAIC_BUILT)
+				mosaic_free(r.mosaic);
 			continue;
 		}
 		w->fn(&r, w->ud);
@@ -297,8 +307,10 @@ void worker_free(struct worker *w)
 		pthread_join(w->thread, NULL);
 	}
 	for (int i = 0; i < w->res_len; i++) {
-		scanreg_free(w->results[(w->res_head + i) % w->res_cap].r.reg);
-		mosaic_free(w->results[(w->res_head + i) % w->res_cap].r.mosaic);
+		struct worker_result *r = &w->results[(w->res_head + i) % w->res_cap].r;
+		scanreg_free(r->reg);
+		if (r->kind != WORKER_MOSAIC_BUILT)
+			mosaic_free(r->mosaic);
 	}
 	sd_event_source_unref(w->src);
 	if (w->efd >= 0)

@@ -21,6 +21,8 @@ struct worker;
 enum worker_result_kind {
 	WORKER_STEP,    /* one frame registered (or left out: err set) */
 	WORKER_DONE,    /* the scan's registration is finished: reg is the caller's now */
+	WORKER_MOSAIC_BUILT, /* the mosaic is built, its files not yet written: mosaic is
+			      * lent for reading (publishing) until WORKER_MOSAIC */
 	WORKER_MOSAIC,  /* the mosaic is on disk: mosaic is the caller's now (or rc < 0) */
 };
 
@@ -31,7 +33,7 @@ struct worker_result {
 	struct scanreg_step step;    /* WORKER_STEP */
 	struct scanreg *reg;         /* WORKER_DONE: free with scanreg_free */
 	struct scanreg_result res;   /* WORKER_DONE: points into reg */
-	struct mosaic *mosaic;       /* WORKER_MOSAIC: free with mosaic_free */
+	struct mosaic *mosaic;       /* WORKER_MOSAIC: free with mosaic_free; _BUILT: lent */
 	struct scan_mosaic_result mres;
 	int64_t frame_utime;         /* WORKER_STEP: the registered frame's acquisition time */
 	int64_t busy_from_us, busy_to_us; /* monotonic: when the worker ran the job */
@@ -62,8 +64,9 @@ void worker_release(struct worker *w, struct tm_frame *slot);
 int worker_submit(struct worker *w, struct tm_frame *slot);
 /* After the last frame: close the loop and report WORKER_DONE. */
 int worker_finish(struct worker *w);
-/* After WORKER_DONE and poses.txt on disk: ray-cast DIR's mosaic, write its
- * files and report WORKER_MOSAIC. 0 or -ENOBUFS / -ENAMETOOLONG. */
+/* After WORKER_DONE and poses.txt on disk: ray-cast DIR's mosaic, report
+ * WORKER_MOSAIC_BUILT (it can be published before its files are written),
+ * write its files and report WORKER_MOSAIC. 0 or -ENOBUFS / -ENAMETOOLONG. */
 int worker_mosaic(struct worker *w, const char *dir, const struct mosaic_params *p, bool do_fsync);
 /* Drops the scan under way: its queued jobs go (their slots back to the
  * pool) and its results are not reported. */

@@ -354,15 +354,11 @@ int mosaic_load_range(const char *dir, const struct mosaic_geom *g, uint16_t *mm
 
 /* --- the entry point ------------------------------------------------------ */
 
-int scan_mosaic(const char *dir, const char *poses_path, const struct mosaic_params *p, bool do_fsync,
-		struct mosaic **keep, struct scan_mosaic_result *res, char *err, size_t errlen)
+int scan_mosaic_build(const char *dir, const char *poses_path, const struct mosaic_params *p,
+		      struct mosaic **keep, struct scan_mosaic_result *res, char *err, size_t errlen)
 {
 	double t0 = ms_now();
-	if (keep)
-		*keep = NULL;
-	struct scan_mosaic_result dummy;
-	if (!res)
-		res = &dummy;
+	*keep = NULL;
 	memset(res, 0, sizeof(*res));
 	char ppath[1100];
 	if (!dir || strlen(dir) > 1000) {
@@ -443,24 +439,12 @@ int scan_mosaic(const char *dir, const char *poses_path, const struct mosaic_par
 		store_seterr(err, errlen, "%s: %s", dir, why);
 		goto out;
 	}
-	const char *base = strrchr(dir, '/');
-	base = base && base[1] ? base + 1 : dir;
-	const char *pname = poses_path ? poses_path : "poses.txt";
-	struct mosaic_save_info info = { .scan_id = base, .poses = pname, .do_fsync = do_fsync };
-	double ts = ms_now();
-	r = mosaic_save(dir, m, &info, err, errlen);
-	res->save_ms = ms_now() - ts;
-	if (r < 0)
-		goto out;
-	snprintf(res->preview, sizeof(res->preview), "%s/mosaic/preview.png", dir);
 	res->width = m->g.width;
 	res->height = m->g.height;
 	res->frames = m->nframes;
 	res->frames_used = m->frames_used;
-	if (keep) {
-		*keep = m;
-		m = NULL;
-	}
+	*keep = m;
+	m = NULL;
 out:
 	mosaic_free(m);
 	for (int i = 0; frames && i < nf; i++)
@@ -470,5 +454,40 @@ out:
 	free(te);
 	scan_close(s);
 	res->total_ms = ms_now() - t0;
+	return r;
+}
+
+int scan_mosaic_save(const char *dir, const char *poses_path, const struct mosaic *m, bool do_fsync,
+		     struct scan_mosaic_result *res, char *err, size_t errlen)
+{
+	double t0 = ms_now();
+	const char *base = strrchr(dir, '/');
+	base = base && base[1] ? base + 1 : dir;
+	const char *pname = poses_path ? poses_path : "poses.txt";
+	struct mosaic_save_info info = { .scan_id = base, .poses = pname, .do_fsync = do_fsync };
+	int r = mosaic_save(dir, m, &info, err, errlen);
+	res->save_ms = ms_now() - t0;
+	res->total_ms += res->save_ms;
+	if (r == 0)
+		snprintf(res->preview, sizeof(res->preview), "%s/mosaic/preview.png", dir);
+	return r;
+}
+
+int scan_mosaic(const char *dir, const char *poses_path, const struct mosaic_params *p, bool do_fsync,
+		struct mosaic **keep, struct scan_mosaic_result *res, char *err, size_t errlen)
+{
+	struct scan_mosaic_result dummy;
+	struct mosaic *m = NULL;
+	if (keep)
+		*keep = NULL;
+	if (!res)
+		res = &dummy;
+	int r = scan_mosaic_build(dir, poses_path, p, &m, res, err, errlen);
+	if (r == 0)
+		r = scan_mosaic_save(dir, poses_path, m, do_fsync, res, err, errlen);
+	if (r == 0 && keep)
+		*keep = m;
+	else
+		mosaic_free(m);
 	return r;
 }
