@@ -1,9 +1,11 @@
 /* main.c - tofmosaicd: parts up in dependency order, one sd-event loop,
  * parts down in reverse.
  *
- * Threads: for now only the main thread, which owns the control state, LCM,
- * the turntable and the camera; every event source (signals, the scan
- * timer, the status timer, LCM's fd) is a file descriptor in its loop. */
+ * Threads: the main thread owns the control state, LCM, the turntable and
+ * the camera; every event source (signals, the scan timer, the status
+ * timer, LCM's fd, the worker's eventfd) is a file descriptor in its loop.
+ * The registration worker (worker.c, which writes its threading down) is
+ * the only other thread; the scan controller starts it. */
 #include <errno.h>
 #include <getopt.h>
 #include <signal.h>
