@@ -77,6 +77,8 @@ struct scan_ctl {
 	int last_reg_index;      /* the frame the next pose is relative to */
 	struct tm_frame *slot;   /* the worker's slot the stop is grabbed for, NULL without */
 	int grabbed;             /* frames grabbed at this stop so far */
+	bool finish_queued;      /* the worker has the loop closure */
+	int stop_frames;         /* of how many (latched: a reload must not change it mid-stop) */
 	/* the pipeline's figures (monotonic µs, ms): make bench reads the log line */
 	int64_t t_last_frame_us;
 	double busy_ms, busy_after_ms, last_pair_ms, finish_ms;
@@ -203,7 +205,7 @@ static int frames_per_stop(const struct scan_ctl *c)
  * is kept). */
 static int grab_one(struct scan_ctl *c)
 {
-	const int n = frames_per_stop(c);
+	const int n = c->stop_frames;
 	struct tm_frame *f = c->frame;
 	size_t npx = (size_t)f->width * (size_t)f->height;
 	if (n == 1)
@@ -259,8 +261,9 @@ static void finish_scan(struct scan_ctl *c)
 		return;   /* aborted by an observer */
 	(void)sd_event_source_set_enabled(c->tick, SD_EVENT_OFF);
 	if (c->worker) {
-		/* the scan closes when the worker hands back the registration */
-		if (worker_finish(c->worker) < 0)
+		/* the scan closes when the worker hands back the registration
+		 * (the loop closure was queued with the last frame) */
+		if (!c->finish_queued)
 			fail(c, "registration: cannot queue the loop closure");
 		return;
 	}
@@ -286,6 +289,7 @@ static void begin_capture(struct scan_ctl *c)
 		c->wait_since_us = 0;
 	}
 	c->grabbed = 0;
+	c->stop_frames = frames_per_stop(c);
 	set_state(c, SCAN_CAPTURING);
 	arm(c, 0);
 }
@@ -310,6 +314,10 @@ static void stop_done(struct scan_ctl *c)
 		}
 		c->slot = NULL;
 	}
+	/* and the loop closure right after the last frame, also while it is
+	 * written */
+	if (c->worker && c->next + 1 == c->planned)
+		c->finish_queued = worker_finish(c->worker) == 0;
 	int rc = scan_writer_add_frame(c->writer, f, err, sizeof(err));
 	if (rc < 0) {
 		fail(c, "store: %s", err);
@@ -337,7 +345,7 @@ static void stop_done(struct scan_ctl *c)
 /* One frame of the stop; the timer brings the next. */
 static void capture(struct scan_ctl *c)
 {
-	const int n = frames_per_stop(c);
+	const int n = c->stop_frames;
 	int rc = grab_one(c);
 	if (rc == -EAGAIN && c->grab_tries < c->p.cfg->scan.grab_retries) {
 		/* a camera that missed one frame usually delivers the next: the
@@ -675,6 +683,7 @@ int scanctl_start(struct scan_ctl *c, const struct scan_request *req, char *why,
 	c->slot_waits = 0;
 	c->wait_since_us = c->waited_us = 0;
 	c->t_last_frame_us = 0;
+	c->finish_queued = false;
 	c->busy_ms = c->busy_after_ms = c->last_pair_ms = c->finish_ms = 0;
 	c->last_error[0] = '\0';
 	int rc = make_scan_dir(c, why, whylen);
