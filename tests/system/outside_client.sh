@@ -2,10 +2,10 @@
 # An outside client on the network: tofmosaicd runs as a service with a
 # config file (simulated parts, a channel prefix of its own), and
 # tools/tofmosaic-listen - lcm-gen's Python types over LCM, no code of the
-# daemon - decodes every status, frame, pose and the mosaic of a scan and
-# saves the mosaic. Its PNGs equal the scan directory's mosaic pixel for
-# pixel, and `tofmosaic process` on a copy of the directory makes the same
-# mosaic again.
+# daemon - decodes every status, frame, pose and the mosaic of a scan that
+# `tofmosaic scan` starts and follows, and saves the mosaic. Its PNGs equal
+# the scan directory's mosaic pixel for pixel, and `tofmosaic process` on a
+# copy of the directory makes the same mosaic again.
 . "$(dirname "$0")/lib.bash"; netns_reexec "$@"
 
 # Debian's python3 (a python3 earlier on PATH may not see its packages)
@@ -55,7 +55,12 @@ lc = lib.lcm_create(sys.argv[2].encode())
 for m in (b"\x00" * 5, f.encode()):
     assert lib.lcm_publish(lc, b"BOX7_FRAME", m, len(m)) == 0
 PY
-kill -USR1 $DPID
+# the scan as an operator starts it: the client, over LCM, to its end
+"$CLI" scan --config "$T/box.conf" --json --timeout 60 >"$T/scan.json" 2>"$T/scan.err" \
+  || { cat "$T/scan.err" "$T/daemon.log"; fail "tofmosaic scan failed"; }
+sdir=$($PY -c 'import json,sys; j=json.load(open(sys.argv[1])); assert j["complete"]; print(j["scan_dir"])' "$T/scan.json") \
+  || fail "tofmosaic scan --json: $(cat "$T/scan.json")"
+ok "tofmosaic scan: complete, $sdir"
 # the forged frames make the listener exit 1, having gone on
 rc=0; wait $LPID || rc=$?
 totals=$(tail -1 "$T/listen.out")
@@ -75,6 +80,7 @@ ok "decoded $nstatus status, 8 frames (zlib), 8 poses and the mosaic on BOX7_*"
 
 id=$(sed -n 's/^mosaic \([^ ]*\) .*/\1/p' "$T/listen.out")
 dir=$T/scans/$id
+[ "$dir" = "$sdir" ] || fail "the client said $sdir, the mosaic on the bus is of $dir"
 n=100
 until grep -q '"complete": true' "$dir/scan.json" 2>/dev/null; do
   [ $((n -= 1)) -gt 0 ] || fail "$dir/scan.json never said complete"
