@@ -62,6 +62,7 @@ struct worker {
 	uint64_t seq;          /* the scan the main thread wants results of */
 	int64_t beat_us;
 	int backlog;
+	int64_t stall_at_us, stall_us; /* tests only: TOFMOSAICD_TEST_STALL_WORKER */
 	/* worker-thread only */
 	struct scanreg *reg;
 	uint64_t reg_seq;
@@ -140,10 +141,36 @@ static void run_job(struct worker *w, struct job *j)
 	}
 }
 
+/* Tests only: TOFMOSAICD_TEST_STALL_WORKER=AFTER_S,FOR_S makes the thread
+ * stop answering AFTER_S seconds after it starts, for FOR_S seconds, as a
+ * hung registration would: how tests/system/sd_notify.sh sees the watchdog
+ * go unfed. Not in --help: nothing in the field should set it. */
+static void stall_setup(struct worker *w)
+{
+	const char *v = getenv("TOFMOSAICD_TEST_STALL_WORKER");
+	double after, len;
+	if (v && sscanf(v, "%lf,%lf", &after, &len) == 2 && after >= 0 && len > 0) {
+		w->stall_at_us = clock_mono_us() + (int64_t)(after * 1e6);
+		w->stall_us = (int64_t)(len * 1e6);
+	}
+}
+
+static void stall_maybe(struct worker *w)
+{
+	if (!w->stall_us || clock_mono_us() < w->stall_at_us)
+		return;
+	int64_t us = w->stall_us;
+	w->stall_us = 0;
+	struct timespec ts = { .tv_sec = us / 1000000, .tv_nsec = (us % 1000000) * 1000 };
+	while (nanosleep(&ts, &ts) < 0 && errno == EINTR)
+		;
+}
+
 static void *worker_main(void *arg)
 {
 	struct worker *w = arg;
 	for (;;) {
+		stall_maybe(w);
 		pthread_mutex_lock(&w->lock);
 		while (w->job_len == 0) {
 			w->beat_us = clock_mono_us();
@@ -151,6 +178,12 @@ static void *worker_main(void *arg)
 			clock_gettime(CLOCK_REALTIME, &ts);
 			ts.tv_sec += 1;   /* wake up now and then to show it is alive */
 			pthread_cond_timedwait(&w->wake, &w->lock, &ts);
+			if (w->stall_us && clock_mono_us() >= w->stall_at_us)
+				break;
+		}
+		if (w->job_len == 0) {
+			pthread_mutex_unlock(&w->lock);
+			continue;
 		}
 		struct job j = w->jobs[w->job_head];
 		w->job_head = (w->job_head + 1) % w->job_cap;
@@ -243,6 +276,7 @@ struct worker *worker_new(sd_event *ev, int nslots, int width, int height, worke
 		goto fail;
 	}
 	w->beat_us = clock_mono_us();
+	stall_setup(w);
 	if ((rc = pthread_create(&w->thread, NULL, worker_main, w)) != 0) {
 		errno = rc;
 		goto fail;
