@@ -14,6 +14,7 @@
 struct tm_config {
 	struct {
 		char log_level[16];       /* error | warning | info | debug */
+		double ready_wait_s;      /* READY=1 waits this long for the camera */
 	} daemon;
 	struct {
 		char url[CFG_STR_MAX];    /* LCM provider URL */

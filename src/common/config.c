@@ -147,6 +147,11 @@ static const char *check_usb_id(const char *v)
 const struct cfg_key cfg_keys[] = {
 	K_ENUM(daemon, log_level, "info", log_levels, RELOAD,
 	       "Least severe message that is logged"),
+	/* systemd's READY=1 waits for every part; the camera is the one that
+	 * may be unplugged for hours, so the wait for it is bounded (below the
+	 * unit's TimeoutStartSec=) and then STATUS= says it is missing */
+	K_DBL(daemon, ready_wait_s, "30", 0, 3600, RESTART,
+	      "At start-up READY=1 waits this long for the camera, then is sent without it [s]"),
 
 	K_STR(lcm, url, "udpm://239.255.76.67:7667?ttl=0", RESTART,
 	      "LCM provider URL (udpm://GROUP:PORT?ttl=N, memq://, tcpq://HOST:PORT)", check_url),

@@ -11,9 +11,9 @@
 #include <stdlib.h>
 #include <string.h>
 #include <unistd.h>
-#include <systemd/sd-daemon.h>
 #include <systemd/sd-event.h>
 
+#include "daemon/notify.h"
 #include "daemon/panel_glue.h"
 #include "daemon/presence.h"
 #include "daemon/scan.h"
@@ -41,6 +41,7 @@ struct daemon {
 	struct bus *bus;
 	struct scan_ctl *scan;
 	struct daemon_panel *panel;   /* [panel]: button and LED, NULL without */
+	struct notify *notify;        /* READY=1, STATUS=, WATCHDOG=1 to systemd */
 	struct vis_turntable calib;   /* [turntable] calibration, valid false when none */
 	sd_event_source *status_timer, *bus_io;
 };
@@ -110,7 +111,7 @@ static int on_stop_signal(sd_event_source *s, const struct signalfd_siginfo *si,
 {
 	struct daemon *d = ud;
 	log_info("%s: stopping", strsignal((int)si->ssi_signo));
-	(void)sd_notify(0, "STOPPING=1");
+	notify_stopping(d->notify);
 	scanctl_abort(d->scan, strsignal((int)si->ssi_signo));
 	if (d->exit_code == 0 && d->scan_once)
 		d->exit_code = 1;
@@ -139,7 +140,7 @@ static int on_hup(sd_event_source *s, const struct signalfd_siginfo *si, void *u
 	struct tm_config next;
 	char err[512];
 	int nerr = 0;
-	(void)sd_notify(0, "RELOADING=1");
+	notify_reloading(d->notify);
 	cfg_defaults(&next);
 	if (d->config_path && cfg_load(&next, d->config_path, err, sizeof(err), &nerr) < 0) {
 		log_err("config: reload refused, keeping the running one: %s%s", err,
@@ -154,7 +155,7 @@ static int on_hup(sd_event_source *s, const struct signalfd_siginfo *si, void *u
 		}
 		log_info("config: reloaded %s", d->config_path ? d->config_path : "(defaults)");
 	}
-	(void)sd_notify(0, "READY=1");
+	notify_reloaded(d->notify);
 	return 0;
 }
 
@@ -241,11 +242,18 @@ static int setup(struct daemon *d)
 	if (rc < 0)
 		return rc;
 	(void)sd_event_source_set_enabled(d->status_timer, SD_EVENT_ON);
+	/* last: READY=1 goes out from here once every part is up */
+	if (!(d->notify = notify_new(d->ev, d->scan, d->scan_once ? 0 : d->cfg.daemon.ready_wait_s, err,
+				     sizeof(err)))) {
+		log_err("%s", err);
+		return -errno;
+	}
 	return 0;
 }
 
 static void teardown(struct daemon *d)
 {
+	notify_free(d->notify);
 	dpanel_free(d->panel);
 	scanctl_free(d->scan);
 	sd_event_source_unref(d->status_timer);
@@ -331,7 +339,6 @@ int main(int argc, char **argv)
 		teardown(&d);
 		return 1;
 	}
-	(void)sd_notify(0, "READY=1\nSTATUS=idle");
 	if (d.scan_once) {
 		rc = scanctl_start(d.scan, NULL, err, sizeof(err));
 		if (rc < 0) {

@@ -67,6 +67,8 @@ struct scan_ctl {
 	int scans_completed, scans_failed, frames_published, frames_dropped;
 	scan_state_fn observer;
 	void *observer_ud;
+	scan_changed_fn changed;      /* the daemon's STATUS= to systemd */
+	void *changed_ud;
 };
 
 const char *scan_state_name(enum scan_state s)
@@ -646,8 +648,41 @@ int scanctl_set_part(struct scan_ctl *c, const char *name, enum bus_health healt
 	return 0;
 }
 
+void scanctl_set_changed_hook(struct scan_ctl *c, scan_changed_fn fn, void *ud)
+{
+	c->changed = fn;
+	c->changed_ud = ud;
+}
+
+int scanctl_summary(const struct scan_ctl *c, char *buf, size_t len)
+{
+	enum scan_state s = scanctl_state(c);
+	switch (s) {
+	case SCAN_IDLE:
+		/* the last scan's end stays in view until the next begins */
+		if (c->last_error[0])
+			return snprintf(buf, len, "idle; scan %s: %s", c->id, c->last_error);
+		return snprintf(buf, len, "idle");
+	case SCAN_NO_CAMERA:
+		return snprintf(buf, len, "no camera: %s", c->no_camera);
+	case SCAN_ERROR:
+		return snprintf(buf, len, "error: scan %s: %s", c->id, c->last_error);
+	case SCAN_HOMING:
+		return snprintf(buf, len, "homing, scan %s", c->id);
+	default:
+		return snprintf(buf, len, "%s %d/%d, scan %s", scan_state_name(s), c->next, c->planned, c->id);
+	}
+}
+
+bool scanctl_worker_alive(const struct scan_ctl *c, int64_t max_age_us)
+{
+	return !c->worker || worker_alive(c->worker, max_age_us);
+}
+
 void scanctl_publish_status(struct scan_ctl *c)
 {
+	if (c->changed)
+		c->changed(c, c->changed_ud);
 	if (!c->p.bus)
 		return;
 	const struct cam_info *ci = c->p.cam ? cam_get_info(c->p.cam) : NULL;

@@ -6,6 +6,7 @@
 
 #include <stdbool.h>
 #include <stddef.h>
+#include <stdint.h>
 #include <systemd/sd-event.h>
 
 #include "tofmosaic/bus.h"
@@ -71,6 +72,15 @@ enum scan_state scanctl_state(const struct scan_ctl *ctl);
 typedef void (*scan_state_fn)(struct scan_ctl *ctl, enum scan_state s, int done, int planned, void *ud);
 void scanctl_set_observer(struct scan_ctl *ctl, scan_state_fn fn, void *ud);
 const char *scan_state_name(enum scan_state s);
+/* Called whenever status_t is published (on every change, and from the
+ * periodic timer), before it goes out; one hook, fn NULL removes it. */
+typedef void (*scan_changed_fn)(struct scan_ctl *ctl, void *ud);
+void scanctl_set_changed_hook(struct scan_ctl *ctl, scan_changed_fn fn, void *ud);
+/* One line for people (systemd's STATUS=): "idle", "moving 3/8, scan ID",
+ * "no camera: why", "error: scan ID: why". Returns what snprintf does. */
+int scanctl_summary(const struct scan_ctl *ctl, char *buf, size_t len);
+/* The registration thread answered within max_age_us (true without one). */
+bool scanctl_worker_alive(const struct scan_ctl *ctl, int64_t max_age_us);
 /* Adds or updates a part of the daemon's own (the panel, ...) in status_t's
  * health list. 0, or -ENOSPC when there is no room for another. */
 int scanctl_set_part(struct scan_ctl *ctl, const char *name, enum bus_health health, const char *detail);

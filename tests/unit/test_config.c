@@ -245,7 +245,7 @@ static void test_table_is_consistent(void **state)
 			fail_msg("[%s] %s: default '%s' is not printed as written", k->section, k->name, k->def);
 		free(text);
 	}
-	assert_int_equal(n, 142);   /* 52 + [gpio_stepper] 23 + [panel] 9 + [modbus] 35 + [sr4k] [usb] [replay] 23 */
+	assert_int_equal(n, 143);   /* 53 + [gpio_stepper] 23 + [panel] 9 + [modbus] 35 + [sr4k] [usb] [replay] 23 */
 
 	/* every field of struct tm_config has a row: sorted by offset, the rows
 	 * neither overlap nor leave a gap a field could hide in */
@@ -817,7 +817,8 @@ static void test_print_load_round_trip(void **state)
 	assert_non_null(strstr(text, "\nstep_deg = 0.30000000000000004\n"));
 	assert_non_null(strstr(text, "\namplitude_gain = 12000\n"));
 	assert_non_null(strstr(text, "\nfx = 1000\n"));
-	assert_true(strncmp(text, "[daemon]\nlog_level = info\n\n[lcm]\n", 33) == 0);
+	const char *head = "[daemon]\nlog_level = info\nready_wait_s = 30\n\n[lcm]\n";
+	assert_true(strncmp(text, head, strlen(head)) == 0);
 	free(text);
 }
 
