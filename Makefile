@@ -253,13 +253,39 @@ conf: $(DAEMON)
 	$(Q)$(DAEMON) --print-default-config >conf/tofmosaic.conf
 
 # --- install ----------------------------------------------------------------
-install: all
-	install -d $(DESTDIR)$(BINDIR) $(DESTDIR)$(SYSCONFDIR)/tofmosaic
-	install -m 0755 $(DAEMON) $(CLI) $(DESTDIR)$(BINDIR)/
-	install -m 0644 conf/*.conf $(DESTDIR)$(SYSCONFDIR)/tofmosaic/
+# systemd, udev, sysctl and sysusers read PREFIX/lib/... for PREFIX /usr and
+# /usr/local alike. The unit is written with BINDIR and SYSCONFDIR in place
+# of its /usr/local paths. A config already installed is the operator's: it
+# is kept, and the new one goes beside it as .new. After a real install:
+#   systemd-sysusers; udevadm control --reload; udevadm trigger
+#   sysctl --system; systemctl daemon-reload; systemctl enable --now tofmosaicd
+UNITDIR      ?= $(PREFIX)/lib/systemd/system
+UDEVRULESDIR ?= $(PREFIX)/lib/udev/rules.d
+SYSCTLDIR    ?= $(PREFIX)/lib/sysctl.d
+SYSUSERSDIR  ?= $(PREFIX)/lib/sysusers.d
+SD_FILES     := $(UNITDIR)/tofmosaicd.service $(UDEVRULESDIR)/70-tofmosaic.rules \
+                $(SYSCTLDIR)/60-tofmosaic-lcm.conf $(SYSUSERSDIR)/tofmosaic.conf
 
+install: all
+	install -d $(DESTDIR)$(BINDIR) $(DESTDIR)$(SYSCONFDIR)/tofmosaic $(DESTDIR)$(UNITDIR) \
+	  $(DESTDIR)$(UDEVRULESDIR) $(DESTDIR)$(SYSCTLDIR) $(DESTDIR)$(SYSUSERSDIR)
+	install -m 0755 $(DAEMON) $(CLI) $(DESTDIR)$(BINDIR)/
+	for f in conf/*.conf; do \
+	  t=$(DESTDIR)$(SYSCONFDIR)/tofmosaic/$${f##*/}; \
+	  if [ -e "$$t" ] && ! cmp -s "$$f" "$$t"; then \
+	    install -m 0644 "$$f" "$$t.new" && echo "install: kept $$t, the new one is $$t.new"; \
+	  else install -m 0644 "$$f" "$$t"; fi; \
+	done
+	sed -e 's|/usr/local/bin/|$(BINDIR)/|g' -e 's|/usr/local/etc/|$(SYSCONFDIR)/|g' \
+	  systemd/tofmosaicd.service >$(DESTDIR)$(UNITDIR)/tofmosaicd.service
+	chmod 0644 $(DESTDIR)$(UNITDIR)/tofmosaicd.service
+	install -m 0644 systemd/udev/70-tofmosaic.rules $(DESTDIR)$(UDEVRULESDIR)/
+	install -m 0644 systemd/sysctl.d/60-tofmosaic-lcm.conf $(DESTDIR)$(SYSCTLDIR)/
+	install -m 0644 systemd/sysusers.d/tofmosaic.conf $(DESTDIR)$(SYSUSERSDIR)/
+
+# The config and the scans (/var/lib/tofmosaic) are the operator's: kept.
 uninstall:
-	rm -f $(DESTDIR)$(BINDIR)/tofmosaicd $(DESTDIR)$(BINDIR)/tofmosaic
+	rm -f $(DESTDIR)$(BINDIR)/tofmosaicd $(DESTDIR)$(BINDIR)/tofmosaic $(addprefix $(DESTDIR),$(SD_FILES))
 
 clean:
 	rm -rf build
