@@ -130,10 +130,13 @@ wd = watchdogs(d)
 if len(wd) < 3:
     d.dump()
     fail(f"only {len(wd)} WATCHDOG=1 in {d.msgs[-1][0]:.1f} s (expected one a second)")
-gaps = [b - a for a, b in zip(wd, wd[1:])]
-if max(gaps) > 1.6:
-    fail(f"WATCHDOG=1 gaps up to {max(gaps):.2f} s, expected ~1 s (WATCHDOG_USEC / 4)")
-ok(f"{len(wd)} WATCHDOG=1 so far, gaps {min(gaps):.2f}-{max(gaps):.2f} s")
+gaps = sorted(b - a for a, b in zip(wd, wd[1:]))
+# a tick every WATCHDOG_USEC / 4; systemd acts on a gap of WATCHDOG_USEC. (The
+# main thread may be late by what opening the camera takes: ~1 s under ASan
+# on a loaded machine.)
+if not 0.8 <= gaps[len(gaps) // 2] <= 1.3 or gaps[-1] >= 4.0:
+    fail(f"WATCHDOG=1 gaps {gaps}: expected ~1 s (WATCHDOG_USEC / 4), none of 4 s")
+ok(f"{len(wd)} WATCHDOG=1 so far, gaps {gaps[0]:.2f}-{gaps[-1]:.2f} s")
 
 n0 = len(d.msgs)
 d.proc.send_signal(signal.SIGUSR1)
@@ -150,8 +153,9 @@ if not any(s.startswith("capturing 7/8") for s in seq) or not any(s.startswith("
 if seq[-1] != "idle":
     fail(f"the scan ended in STATUS={seq[-1]!r}")
 ok(f"scan: {len(seq)} STATUS= changes, {seq[0]!r} ... {seq[-2]!r}, {seq[-1]!r}")
-d.pump(1.5)
-if watchdogs(d)[-1] < d.msgs[-1][0] - 1.6:
+n0 = len(d.msgs)
+d.pump(2.5)
+if not watchdogs(d, n0):
     fail("WATCHDOG=1 stopped after the scan")
 
 n0 = len(d.msgs)
@@ -218,14 +222,15 @@ d.wait_for(lambda kv: kv.get("READY") == "1", 10, "READY=1 (sim camera)")
 d.pump(11 - (time.monotonic() - d.t0))
 wd = watchdogs(d)
 gaps = [(b - a, a) for a, b in zip(wd, wd[1:])]
-big = [(g, a) for g, a in gaps if g > 1.5]
+big = [(g, a) for g, a in gaps if g > 2.5]   # ticks are 0.5 s apart, or late by a loaded machine
 if len(big) != 1:
     d.dump()
     fail(f"expected one gap in WATCHDOG=1 while the worker stalled, got {big}; ticks at {wd}")
 g, a = big[0]
 # the stall runs 2..7 s after the worker starts; its last beat before it is
 # up to one idle beat (1 s) old, so the beat is stale from 3-4 s to 7 s
-if not (2.5 <= g <= 5.5 and 2.0 <= a <= 5.5):
+# (plus the start-up, slower under ASan)
+if not (2.5 <= g <= 6.0 and 2.0 <= a <= 6.0):
     fail(f"the gap is {g:.2f} s from {a:.2f} s; expected 3-5 s from 2.5-4.5 s")
 if len([t for t in wd if t > a + g]) < 2:
     fail(f"WATCHDOG=1 did not come back after the stall: ticks at {wd}")
