@@ -13,10 +13,10 @@
 #include <stdlib.h>
 #include <string.h>
 #include <unistd.h>
-#include <systemd/sd-daemon.h>
 #include <systemd/sd-event.h>
 
 #include "daemon/commands.h"
+#include "daemon/notify.h"
 #include "daemon/panel_glue.h"
 #include "daemon/presence.h"
 #include "daemon/scan.h"
@@ -45,6 +45,7 @@ struct daemon {
 	struct scan_ctl *scan;
 	struct daemon_panel *panel;   /* [panel]: button and LED, NULL without */
 	struct daemon_commands *commands; /* PREFIX_COMMAND */
+	struct notify *notify;        /* READY=1, STATUS=, WATCHDOG=1 to systemd */
 	struct vis_turntable calib;   /* [turntable] calibration, valid false when none */
 	sd_event_source *status_timer, *bus_io;
 };
@@ -114,7 +115,7 @@ static int on_stop_signal(sd_event_source *s, const struct signalfd_siginfo *si,
 {
 	struct daemon *d = ud;
 	log_info("%s: stopping", strsignal((int)si->ssi_signo));
-	(void)sd_notify(0, "STOPPING=1");
+	notify_stopping(d->notify);
 	scanctl_abort(d->scan, strsignal((int)si->ssi_signo));
 	if (d->exit_code == 0 && d->scan_once)
 		d->exit_code = 1;
@@ -152,7 +153,7 @@ static int on_hup(sd_event_source *s, const struct signalfd_siginfo *si, void *u
 	struct tm_config next;
 	char err[512];
 	int nerr = 0;
-	(void)sd_notify(0, "RELOADING=1");
+	notify_reloading(d->notify);
 	cfg_defaults(&next);
 	if (d->config_path && cfg_load(&next, d->config_path, err, sizeof(err), &nerr) < 0) {
 		log_err("config: reload refused, keeping the running one: %s%s", err,
@@ -174,7 +175,7 @@ static int on_hup(sd_event_source *s, const struct signalfd_siginfo *si, void *u
 		config_part_ok(d, "reloaded");
 	}
 	scanctl_publish_status(d->scan);
-	(void)sd_notify(0, "READY=1");
+	notify_reloaded(d->notify);
 	return 0;
 }
 
@@ -265,11 +266,18 @@ static int setup(struct daemon *d)
 	if (rc < 0)
 		return rc;
 	(void)sd_event_source_set_enabled(d->status_timer, SD_EVENT_ON);
+	/* last: READY=1 goes out from here once every part is up */
+	if (!(d->notify = notify_new(d->ev, d->scan, d->scan_once ? 0 : d->cfg.daemon.ready_wait_s, err,
+				     sizeof(err)))) {
+		log_err("%s", err);
+		return -errno;
+	}
 	return 0;
 }
 
 static void teardown(struct daemon *d)
 {
+	notify_free(d->notify);
 	dpanel_free(d->panel);
 	dcmd_free(d->commands);
 	scanctl_free(d->scan);
@@ -357,7 +365,6 @@ int main(int argc, char **argv)
 		return 1;
 	}
 	config_part_ok(&d, "loaded");
-	(void)sd_notify(0, "READY=1\nSTATUS=idle");
 	if (d.scan_once) {
 		rc = scanctl_start(d.scan, NULL, err, sizeof(err));
 		if (rc < 0) {
