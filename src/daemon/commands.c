@@ -11,6 +11,7 @@
  * Every command gets one answer: a status_t with its seq and "accepted" or
  * the reason it was refused. A refused command changes nothing. */
 #include <errno.h>
+#include <limits.h>
 #include <lcm/lcm.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -154,7 +155,19 @@ struct daemon_commands *dcmd_new(const struct tm_config *cfg, struct bus *bus, s
 		goto inval;
 	}
 	if (file[0]) {
-		char why[512];
+		char why[512], cred[PATH_MAX];
+		/* Under systemd the daemon runs as its own user and cannot read a
+		 * root-only key; a drop-in's LoadCredential=NAME:PATH hands it
+		 * over as $CREDENTIALS_DIRECTORY/NAME (the daemon's, mode 0400).
+		 * A credential named as the file is taken in its place; the
+		 * client, run by root, still reads the file itself. */
+		const char *cdir = getenv("CREDENTIALS_DIRECTORY");
+		const char *base = strrchr(file, '/') ? strrchr(file, '/') + 1 : file;
+		if (cdir && cdir[0] && base[0] && (size_t)snprintf(cred, sizeof(cred), "%s/%s", cdir, base) < sizeof(cred) &&
+		    access(cred, F_OK) == 0) {
+			log_info("commands: the secret from the credential %s", cred);
+			file = cred;
+		}
 		int rc = cmd_secret_load(file, true, geteuid(), dc->key, &dc->keylen, why, sizeof(why));
 		if (rc < 0) {
 			snprintf(err, errlen, "commands: [commands] secret_file %s", why);

@@ -155,6 +155,17 @@ rc=0; timeout 10 "$DAEMON" --config "$C" 2>"$T/err.txt" || rc=$?
 [ $rc = 1 ] && grep -q "secret_file $T/secret: mode 0644 lets group or others read it" "$T/err.txt" ||
   fail "world-readable secret: exit $rc: $(cat "$T/err.txt")"
 ok "world-readable secret refused at start: $(grep secret "$T/err.txt")"
+# under systemd a drop-in's LoadCredential=secret:PATH hands the key over as
+# $CREDENTIALS_DIRECTORY/secret, the daemon's own and 0400: taken instead
+mkdir -p "$T/creds"; cp "$T/secret" "$T/creds/secret"; chmod 400 "$T/creds/secret"
+CREDENTIALS_DIRECTORY=$T/creds "$DAEMON" --config "$C" 2>"$T/err.txt" &
+cpid=$!
+for _ in $(seq 50); do grep -q "from the credential" "$T/err.txt" && break; sleep 0.1; done
+sleep 0.5
+kill -0 $cpid 2>/dev/null && grep -q "the secret from the credential $T/creds/secret" "$T/err.txt" ||
+  fail "the credential was not taken: $(cat "$T/err.txt")"
+kill -TERM $cpid; wait $cpid || true
+ok "the key as a systemd credential is taken in the file's place"
 make_config "$T/nokey.conf" "$NET" commands.network=true
 rc=0; timeout 10 "$DAEMON" --config "$T/nokey.conf" 2>"$T/err.txt" || rc=$?
 [ $rc = 1 ] && grep -q "needs \[commands\] secret_file" "$T/err.txt" || fail "network without a secret: exit $rc"
