@@ -1,11 +1,10 @@
 /* command.c - command_t: safe decoding, field checks, HMAC-SHA256, the
  * replay cache, the secret file and the client's encoder.
  *
- * lcm-gen 1.3.1's decoder trusts the lengths on the wire: a negative string
- * or hmac length becomes a memcpy of ~2^64 bytes, and a string without its
- * NUL is later read past its end by strlen. So the bytes are walked once
- * (wire_check) before the generated decoder sees them; the decoder then
- * does the real work into a zeroed struct, cleaned up on every path. */
+ * The bytes are walked once (wire_check, with bus/wire.h: lcm-gen 1.3.1's
+ * decoder trusts the lengths on the wire) before the generated decoder
+ * sees them; the decoder then does the real work into a zeroed struct,
+ * cleaned up on every path. */
 #include <errno.h>
 #include <fcntl.h>
 #include <math.h>
@@ -19,6 +18,7 @@
 #include <openssl/evp.h>
 #include <openssl/hmac.h>
 
+#include "bus/wire.h"
 #include "tofmosaic/command.h"
 #include "tofmosaic/config.h"
 #include "tofmosaic/mosaic.h"
@@ -48,47 +48,6 @@ int cmd_limits_from_config(const struct tm_config *cfg, struct cmd_limits *out)
 	return 0;
 }
 
-/* Big-endian integers of the wire format. */
-static int64_t be(const uint8_t *p, int n)
-{
-	uint64_t v = 0;
-	for (int i = 0; i < n; i++)
-		v = v << 8 | p[i];
-	if (n < 8 && (v >> (8 * n - 1)))
-		v |= ~(uint64_t)0 << (8 * n);   /* sign-extend */
-	return (int64_t)v;
-}
-
-/* A string at *pos: length (with its NUL) within the buffer, the NUL last
- * and nowhere else. */
-static int wire_string(const uint8_t *b, size_t len, size_t *pos, const char *name, char *why, size_t whylen)
-{
-	if (len - *pos < 4) {
-		snprintf(why, whylen, "malformed command: truncated before %s", name);
-		return -EPROTO;
-	}
-	int64_t n = be(b + *pos, 4);
-	*pos += 4;
-	if (n < 1 || (uint64_t)n > len - *pos) {
-		snprintf(why, whylen, "malformed command: %s length %lld outside the message", name, (long long)n);
-		return -EPROTO;
-	}
-	if (memchr(b + *pos, '\0', (size_t)n) != b + *pos + n - 1) {
-		snprintf(why, whylen, "malformed command: %s is not one NUL-terminated string", name);
-		return -EPROTO;
-	}
-	*pos += (size_t)n;
-	return 0;
-}
-
-static int need(size_t len, size_t pos, size_t n, const char *name, char *why, size_t whylen)
-{
-	if (len - pos >= n)
-		return 0;
-	snprintf(why, whylen, "malformed command: truncated before %s", name);
-	return -EPROTO;
-}
-
 /* The layout of command_t: fingerprint, utime, seq, nonce, sender, command,
  * stops, step_deg, projection, hmac_len, hmac. Exactly len bytes. */
 static int wire_check(const uint8_t *b, size_t len, char *why, size_t whylen)
@@ -99,19 +58,19 @@ static int wire_check(const uint8_t *b, size_t len, char *why, size_t whylen)
 		snprintf(why, whylen, "malformed command: %zu bytes, more than a command (%d)", len, CMD_MAX_BYTES);
 		return -EPROTO;
 	}
-	if ((rc = need(len, pos, 32, "sender", why, whylen)) < 0)
+	if ((rc = wire_need("command", len, pos, 32, "sender", why, whylen)) < 0)
 		return rc;
 	pos = 32;
-	if ((rc = wire_string(b, len, &pos, "sender", why, whylen)) < 0)
+	if ((rc = wire_string("command", b, len, &pos, "sender", why, whylen)) < 0)
 		return rc;
-	if ((rc = need(len, pos, 1 + 4 + 8, "projection", why, whylen)) < 0)
+	if ((rc = wire_need("command", len, pos, 1 + 4 + 8, "projection", why, whylen)) < 0)
 		return rc;
 	pos += 1 + 4 + 8;
-	if ((rc = wire_string(b, len, &pos, "projection", why, whylen)) < 0)
+	if ((rc = wire_string("command", b, len, &pos, "projection", why, whylen)) < 0)
 		return rc;
-	if ((rc = need(len, pos, 2, "hmac_len", why, whylen)) < 0)
+	if ((rc = wire_need("command", len, pos, 2, "hmac_len", why, whylen)) < 0)
 		return rc;
-	int64_t h = be(b + pos, 2);
+	int64_t h = wire_be(b + pos, 2);
 	pos += 2;
 	if (h != 0 && h != CMD_HMAC_LEN) {
 		snprintf(why, whylen, "malformed command: hmac_len %lld (0 or %d)", (long long)h, CMD_HMAC_LEN);

@@ -26,6 +26,7 @@
 #include <time.h>
 #include <unistd.h>
 
+#include "bus/status_wire.h"
 #include "cli/commands.h"
 #include "tofmosaic/clock.h"
 #include "tofmosaic/command.h"
@@ -49,7 +50,8 @@ struct client {
 	int count;                   /* watch: statuses to print, 0 = until Ctrl-C */
 	struct cmd cmd;              /* start overrides */
 	lcm_t *lcm;
-	tofmosaic_status_t_subscription_t *sub;
+	bool said_bad;               /* a malformed status was reported */
+	lcm_subscription_t *sub;     /* raw bytes: walked by status_decode before decoding */
 	char status_ch[96], command_ch[96];
 	uint8_t key[CMD_SECRET_MAX];
 	size_t keylen;
@@ -162,12 +164,23 @@ static int setup(struct client *cl, int argc, char **argv)
 	return 0;
 }
 
-static void on_status(const lcm_recv_buf_t *rbuf, const char *channel, const tofmosaic_status_t *msg, void *ud)
+/* A status from the network: anyone on the LAN may send one, so its bytes
+ * are walked before they are decoded; a bad one is skipped, said once. */
+static void on_status(const lcm_recv_buf_t *rbuf, const char *channel, void *ud)
 {
 	struct client *cl = ud;
+	tofmosaic_status_t m;
+	char why[256];
+	if (status_decode(rbuf->data, rbuf->data_size, &m, why, sizeof(why)) < 0) {
+		if (!cl->said_bad)
+			fprintf(stderr, "tofmosaic %s: %s: %s, ignoring\n", cl->name, channel, why);
+		cl->said_bad = true;
+		return;
+	}
 	if (cl->st)
 		tofmosaic_status_t_destroy(cl->st);
-	cl->st = tofmosaic_status_t_copy(msg);
+	cl->st = tofmosaic_status_t_copy(&m);
+	tofmosaic_status_t_decode_cleanup(&m);
 	cl->got = cl->st != NULL;
 }
 
@@ -180,7 +193,7 @@ static int connect_bus(struct client *cl)
 	}
 	snprintf(cl->status_ch, sizeof(cl->status_ch), "%s_STATUS", cl->cfg.lcm.channel_prefix);
 	snprintf(cl->command_ch, sizeof(cl->command_ch), "%s_COMMAND", cl->cfg.lcm.channel_prefix);
-	if (!(cl->sub = tofmosaic_status_t_subscribe(cl->lcm, cl->status_ch, on_status, cl))) {
+	if (!(cl->sub = lcm_subscribe(cl->lcm, cl->status_ch, on_status, cl))) {
 		fprintf(stderr, "tofmosaic %s: cannot subscribe to %s\n", cl->name, cl->status_ch);
 		return EXIT_FAILED;
 	}
@@ -192,7 +205,7 @@ static void disconnect(struct client *cl)
 	if (cl->st)
 		tofmosaic_status_t_destroy(cl->st);
 	if (cl->sub)
-		tofmosaic_status_t_unsubscribe(cl->lcm, cl->sub);
+		lcm_unsubscribe(cl->lcm, cl->sub);
 	if (cl->lcm)
 		lcm_destroy(cl->lcm);
 	OPENSSL_cleanse(cl->key, sizeof(cl->key));

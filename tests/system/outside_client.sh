@@ -5,7 +5,9 @@
 # daemon - decodes every status, frame, pose and the mosaic of a scan that
 # `tofmosaic scan` starts and follows, and saves the mosaic. Its PNGs equal
 # the scan directory's mosaic pixel for pixel, and `tofmosaic process` on a
-# copy of the directory makes the same mosaic again.
+# copy of the directory makes the same mosaic again. Forged frames and a
+# forged status (a string length of 4 GB) are reported and skipped by both
+# the listener and the client.
 . "$(dirname "$0")/lib.bash"; netns_reexec "$@"
 
 # Debian's python3 (a python3 earlier on PATH may not see its packages)
@@ -55,23 +57,44 @@ lc = lib.lcm_create(sys.argv[2].encode())
 for m in (b"\x00" * 5, f.encode()):
     assert lib.lcm_publish(lc, b"BOX7_FRAME", m, len(m)) == 0
 PY
-# the scan as an operator starts it: the client, over LCM, to its end
+# the scan as an operator starts it: the client, over LCM, to its end,
+# while a hostile host sends a status_t whose first string claims 4 GB
+$PY - "$LCM_URL" <<'PY' &
+import ctypes, struct, sys, time
+lib = ctypes.CDLL("liblcm.so.1")
+lib.lcm_create.restype = ctypes.c_void_p
+lib.lcm_create.argtypes = [ctypes.c_char_p]
+lib.lcm_publish.argtypes = [ctypes.c_void_p, ctypes.c_char_p, ctypes.c_char_p, ctypes.c_uint]
+lc = lib.lcm_create(sys.argv[1].encode())
+bad = bytes(25) + struct.pack('>I', 0xfffffff0) + b'idle\0'
+for _ in range(100):
+    lib.lcm_publish(lc, b"BOX7_STATUS", bad, len(bad))
+    time.sleep(0.1)
+PY
+FPID=$!
+cleanup_hooks+=("kill $FPID 2>/dev/null")
 "$CLI" scan --config "$T/box.conf" --json --timeout 60 >"$T/scan.json" 2>"$T/scan.err" \
   || { cat "$T/scan.err" "$T/daemon.log"; fail "tofmosaic scan failed"; }
+kill $FPID 2>/dev/null || true
+grep -q "BOX7_STATUS: malformed status: state_name length" "$T/scan.err" \
+  || { cat "$T/scan.err"; fail "the client did not report the forged status"; }
+ok "the client skipped a forged status: $(head -1 "$T/scan.err")"
 sdir=$($PY -c 'import json,sys; j=json.load(open(sys.argv[1])); assert j["complete"]; print(j["scan_dir"])' "$T/scan.json") \
   || fail "tofmosaic scan --json: $(cat "$T/scan.json")"
 ok "tofmosaic scan: complete, $sdir"
-# the forged frames make the listener exit 1, having gone on
+# the forged frames (and statuses) make the listener exit 1, having gone on
 rc=0; wait $LPID || rc=$?
 totals=$(tail -1 "$T/listen.out")
 echo "$totals"
-[[ $rc = 1 && $totals =~ ^totals:\ status\ ([0-9]+)\ frame\ 8\ pose\ 8\ mosaic\ 1\ errors\ 2$ ]] \
-  || { cat "$T/listen.err" "$T/daemon.log"; fail "expected every status, 8 frames, 8 poses and a mosaic decoded, 2 errors, exit 1: $totals, exit $rc"; }
-nstatus=${BASH_REMATCH[1]}
+[[ $rc = 1 && $totals =~ ^totals:\ status\ ([0-9]+)\ frame\ 8\ pose\ 8\ mosaic\ 1\ errors\ ([0-9]+)$ ]] \
+  || { cat "$T/listen.err" "$T/daemon.log"; fail "expected every status, 8 frames, 8 poses and a mosaic decoded, errors, exit 1: $totals, exit $rc"; }
+nstatus=${BASH_REMATCH[1]} nerr=${BASH_REMATCH[2]}
 grep -q "BOX7_FRAME: cannot use a 5-byte message: too short" "$T/listen.err" && grep -q "BOX7_FRAME: .*zlib" "$T/listen.err" \
   || { cat "$T/listen.err"; fail "the forged frames were not reported"; }
-[ "$(wc -l <"$T/listen.err")" = 2 ] || { cat "$T/listen.err"; fail "the listener complained of more"; }
-ok "the two forged frames reported and skipped: $(tr '\n' '|' <"$T/listen.err")"
+nfs=$(grep -c "BOX7_STATUS: " "$T/listen.err" || true)
+[ "$(grep -vc "BOX7_STATUS: " "$T/listen.err")" = 2 ] && [ "$nfs" -ge 1 ] && [ $((nfs + 2)) = "$nerr" ] \
+  || { cat "$T/listen.err"; fail "the listener complained of more than the forged frames and statuses"; }
+ok "the two forged frames and $nfs forged statuses reported and skipped: $(grep -v STATUS "$T/listen.err" | tr '\n' '|')"
 for s in homing moving settling capturing finishing; do
   grep -q "^status .* $s " "$T/listen.out" || fail "no status said $s"
 done
