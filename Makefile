@@ -6,6 +6,7 @@
 #   make bench           the figures DESIGN.md names
 #   make SANITIZE=1      build with ASan and UBSan (into build/san)
 #   make fuzz            libFuzzer targets with clang, each for FUZZ_SECONDS
+#   make soak            SOAK_SCANS (1000) scans through the running daemon: RSS, fds, threads
 #   make install         binaries, conf/ and systemd files under DESTDIR/PREFIX
 #   make lcmtypes-python / lcmtypes-java   LCM bindings for subscribers and lcm-spy
 #
@@ -112,7 +113,7 @@ ALL_OBJS   := $(LIB_OBJS) $(MAIN_SRCS:%.c=$(O)/%.o) $(addsuffix .o,$(basename $(
               $(addsuffix .o,$(basename $(TOOL_SRCS:%=$(O)/%))) $(FUZZ_SRCS:%.c=$(O)/%.o) $(O)/tests/fuzz/replay_main.o
 
 .PHONY: all deps demo demo-run check check-run tests bench bench-run install uninstall clean \
-        lcmtypes-python lcmtypes-java fuzz fuzz-build fuzz-run replay-build
+        lcmtypes-python lcmtypes-java fuzz fuzz-build fuzz-run replay-build soak soak-run
 .DEFAULT_GOAL := all
 
 all: $(DAEMON) $(CLI) $(LIB)
@@ -227,6 +228,13 @@ bench:
 
 bench-run: tests
 	$(Q)tools/bench $(O)
+
+SOAK_SCANS ?= 1000
+soak: deps
+	$(Q)$(MAKE) --no-print-directory soak-run
+
+soak-run: tests
+	$(Q)tools/soak --scans $(SOAK_SCANS) --build $(O) --check
 
 fuzz:
 	$(Q)tools/install-deps --fuzz
