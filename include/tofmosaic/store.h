@@ -36,8 +36,8 @@ int store_write_atomic(const char *path, const void *data, size_t len, bool do_f
  * NUL-terminated (not counted in *len). 0, -EFBIG, or -errno. */
 int store_read_file(const char *path, size_t max, char **out, size_t *len);
 
-/* Removes the NAME.tmp-XXXXXX files a killed writer left in DIR and in
- * DIR/frames (which may be missing). Returns how many were removed, or
+/* Removes the NAME.tmp-XXXXXX files a killed writer left in DIR, DIR/frames
+ * and DIR/mosaic (either may be missing). Returns how many were removed, or
  * -errno. */
 int store_clean_temporaries(const char *dir);
 
@@ -126,6 +126,16 @@ typedef void (*store_removed_fn)(const char *name, bool complete, enum store_pru
  * is still short with no scan left to remove; -errno; a sentence in err. */
 int store_prune(const char *root, const struct store_retention *p, store_removed_fn fn, void *ud,
 		char *err, size_t errlen);
+/* Called for each scan under root that recovery found cut off: its
+ * temporary files removed (or -errno), and whether scan.json says complete. */
+typedef void (*store_recovered_fn)(const char *name, bool complete, int removed, void *ud);
+
+/* After a crash or a power cut (the daemon's start): finishes removals
+ * that were cut off and removes every scan directory's temporary files,
+ * calling fn for each scan that had any or is incomplete. Touches only
+ * scan directories, as store_prune. 0 or -errno (root unreadable). */
+int store_recover(const char *root, store_recovered_fn fn, void *ud);
+
 /* Bytes free to an unprivileged writer on path's file system. 0 or -errno. */
 int store_free_bytes(const char *path, uint64_t *out);
 

@@ -25,6 +25,7 @@
 #include "tofmosaic/camera.h"
 #include "tofmosaic/config.h"
 #include "tofmosaic/log.h"
+#include "tofmosaic/store.h"
 #include "tofmosaic/sim_rig.h"
 #include "tofmosaic/turntable.h"
 
@@ -198,6 +199,33 @@ static int load_calibration(struct daemon *d)
 	return 0;
 }
 
+static void on_recovered(const char *name, bool complete, int removed, void *ud)
+{
+	int *incomplete = ud;
+	if (removed < 0)
+		log_warn("store: scan %s: its temporary files cannot be removed: %s", name, strerror(-removed));
+	else if (removed > 0)
+		log_warn("store: scan %s was cut off (the daemon or the box stopped while writing it): %d temporary "
+			 "file%s removed; scan.json says %s", name, removed, removed == 1 ? "" : "s",
+			 complete ? "complete" : "incomplete");
+	if (!complete)
+		(*incomplete)++;
+}
+
+/* A daemon killed or a box losing power mid-scan leaves temporary files
+ * (never a scan.json that claims more than is there): cleaned at start, so
+ * that nothing half-written lingers for the operator or a copy. */
+static void recover_store(struct daemon *d)
+{
+	int incomplete = 0;
+	int rc = store_recover(d->cfg.store.root, on_recovered, &incomplete);
+	if (rc < 0)
+		log_warn("store: %s: %s, not checked for cut-off scans", d->cfg.store.root, strerror(-rc));
+	else if (incomplete)
+		log_info("store: %d incomplete scan%s under %s (their frames can still be registered with "
+			 "tofmosaic process)", incomplete, incomplete == 1 ? "" : "s", d->cfg.store.root);
+}
+
 static int setup(struct daemon *d)
 {
 	char err[512];
@@ -245,6 +273,7 @@ static int setup(struct daemon *d)
 		log_err("lcm: watching its fd: %s", strerror(-rc));
 		return rc;
 	}
+	recover_store(d);
 	struct scan_parts parts = { .cfg = &d->cfg, .cam = presence_camera(d->camera), .tt = d->tt,
 				    .bus = d->bus, .register_frames = true, .calib = &d->calib,
 				    .camera_lost = presence_lost_cb, .camera_lost_ud = d->camera };

@@ -241,8 +241,15 @@ int store_clean_temporaries(const char *dir)
 	memcpy(frames, dir, dlen);
 	memcpy(frames + dlen, "/frames", sizeof("/frames"));
 	int m = clean_one(frames);
-	free(frames);
 	if (m == -ENOENT || m == -ENOTDIR)
 		m = 0;
-	return m < 0 ? m : n + m;
+	/* and the mosaic's, a sibling of the same length */
+	memcpy(frames + dlen, "/mosaic", sizeof("/mosaic"));
+	int k = clean_one(frames);
+	free(frames);
+	if (k == -ENOENT || k == -ENOTDIR)
+		k = 0;
+	if (m < 0 || k < 0)
+		return m < 0 ? m : k;
+	return n + m + k;
 }

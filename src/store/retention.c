@@ -199,3 +199,22 @@ out:
 	free(v);
 	return r;
 }
+
+int store_recover(const char *root, store_recovered_fn fn, void *ud)
+{
+	struct found *v;
+	int n;
+	int r = list_scans(root, NULL, &v, &n);
+	if (r < 0)
+		return r == -ENOENT ? 0 : r;   /* no store yet: nothing to recover */
+	char path[PATH_MAX];
+	for (int i = 0; i < n; i++) {
+		if (snprintf(path, sizeof(path), "%s/%s", root, v[i].name) >= (int)sizeof(path))
+			continue;
+		int removed = store_clean_temporaries(path);
+		if ((removed != 0 || !v[i].complete) && fn)
+			fn(v[i].name, v[i].complete, removed, ud);
+	}
+	free(v);
+	return 0;
+}
