@@ -266,24 +266,38 @@ static int send_command(struct client *cl, int code)
 		return EXIT_FAILED;
 	}
 	rc = lcm_publish(cl->lcm, cl->command_ch, buf, (unsigned)len);
-	free(buf);
 	if (rc < 0) {
+		free(buf);
 		fprintf(stderr, "tofmosaic %s: publishing on %s failed\n", cl->name, cl->command_ch);
 		return EXIT_FAILED;
 	}
+	/* UDP may lose the command or its answer (most under a flood): the same
+	 * bytes again every RESEND_S while none came; the daemon answers a copy
+	 * of a command it already decided with that decision, doing nothing twice */
+	const double RESEND_S = 0.5;
 	int64_t end = clock_mono_us() + (int64_t)(cl->timeout_s * 1e6);
+	int64_t resend = clock_mono_us() + (int64_t)(RESEND_S * 1e6);
 	for (;;) {
-		double left = (double)(end - clock_mono_us()) / 1e6;
-		int got = left > 0 ? next_status(cl, left) : 0;
-		if (got < 0)
-			return EXIT_INTERRUPTED;
-		if (got == 0) {
+		int64_t now = clock_mono_us();
+		if (now >= end) {
+			free(buf);
 			fprintf(stderr, "tofmosaic %s: no daemon answered on %s within %g s (LCM %s)\n", cl->name,
 				cl->status_ch, cl->timeout_s, cl->cfg.lcm.url);
 			return EXIT_NO_DAEMON;
 		}
-		if (cl->st->command_seq != c.seq)
+		if (now >= resend) {
+			(void)lcm_publish(cl->lcm, cl->command_ch, buf, (unsigned)len);
+			resend = now + (int64_t)(RESEND_S * 1e6);
+		}
+		int64_t until = (resend < end ? resend : end) - now;
+		int got = next_status(cl, (double)until / 1e6);
+		if (got < 0) {
+			free(buf);
+			return EXIT_INTERRUPTED;
+		}
+		if (got == 0 || cl->st->command_seq != c.seq)
 			continue;
+		free(buf);
 		if (strcmp(cl->st->command_reply, "accepted") == 0)
 			return 0;
 		if (!cl->json)

@@ -40,13 +40,62 @@ struct daemon_commands {
 	uint8_t key[CMD_SECRET_MAX];
 	size_t keylen;
 	struct cmd_replay replay;
+	/* refusals in the current second: a flood (hostile or a runaway
+	 * script) must not fill the journal or turn every packet into a
+	 * status on the network; what is not said is counted and summed up */
+	int64_t window_us;
+	int logged, answered, unlogged, unanswered;
+	struct recent {
+		uint8_t *bytes;
+		size_t len;
+		char reply[512];
+		bool ok;
+	} recent[16];
+	unsigned nrecent;
 };
+#define RECENT 16
+
+#define REFUSALS_LOGGED_PER_S 5
+#define REFUSALS_ANSWERED_PER_S 50
+
+static void refusal_window(struct daemon_commands *dc)
+{
+	int64_t now = clock_mono_us();
+	if (now - dc->window_us < 1000000)
+		return;
+	if (dc->unlogged || dc->unanswered)
+		log_warn("commands: %d more refused in the last %.1f s not logged, %d not answered (a flood?)",
+			 dc->unlogged, (double)(now - dc->window_us) / 1e6, dc->unanswered);
+	dc->window_us = now;
+	dc->logged = dc->answered = dc->unlogged = dc->unanswered = 0;
+}
+
+/* A refusal: logged and answered, up to the rates above; always counted
+ * (status_t.commands_refused). */
+static void refused(struct daemon_commands *dc, int64_t seq, const char *logline, const char *why)
+{
+	refusal_window(dc);
+	if (dc->logged < REFUSALS_LOGGED_PER_S) {
+		dc->logged++;
+		log_warn("%s", logline);
+	} else {
+		dc->unlogged++;
+	}
+	if (dc->answered < REFUSALS_ANSWERED_PER_S) {
+		dc->answered++;
+		scanctl_publish_reply(dc->scan, seq, why, true);
+	} else {
+		dc->unanswered++;
+		scanctl_count_refused(dc->scan);
+	}
+}
 
 static void refuse(struct daemon_commands *dc, const struct cmd *c, const char *why)
 {
-	log_warn("command %s (seq %lld) from %.63s refused: %s", cmd_code_name(c->code), (long long)c->seq,
-		 c->sender[0] ? c->sender : "?", why);
-	scanctl_publish_reply(dc->scan, c->seq, why, true);
+	char line[768];
+	snprintf(line, sizeof(line), "command %s (seq %lld) from %.63s refused: %.600s", cmd_code_name(c->code),
+		 (long long)c->seq, c->sender[0] ? c->sender : "?", why);
+	refused(dc, c->seq, line, why);
 }
 
 static bool busy(enum scan_state s)
@@ -54,45 +103,65 @@ static bool busy(enum scan_state s)
 	return s != SCAN_IDLE && s != SCAN_ERROR && s != SCAN_NO_CAMERA;
 }
 
-static void act(struct daemon_commands *dc, const struct cmd *c)
+/* What a command decided, kept to answer its retransmissions: the client
+ * sends the same bytes again while no answer comes (UDP loses packets,
+ * most under a flood), and a start whose "accepted" was lost must not be
+ * refused as "busy" by its own second copy, nor a signed one as replayed. */
+static void remember(struct daemon_commands *dc, const void *data, size_t len, const char *reply, bool ok)
 {
-	char why[512];
+	struct recent *r = &dc->recent[dc->nrecent++ % RECENT];
+	free(r->bytes);
+	r->bytes = malloc(len);
+	r->len = r->bytes ? len : 0;
+	if (r->bytes)
+		memcpy(r->bytes, data, len);
+	snprintf(r->reply, sizeof(r->reply), "%s", reply);
+	r->ok = ok;
+}
+
+static const struct recent *recalled(const struct daemon_commands *dc, const void *data, size_t len)
+{
+	for (int i = 0; i < RECENT; i++)
+		if (dc->recent[i].bytes && dc->recent[i].len == len && memcmp(dc->recent[i].bytes, data, len) == 0)
+			return &dc->recent[i];
+	return NULL;
+}
+
+static void act(struct daemon_commands *dc, const struct cmd *c, const void *data, size_t len)
+{
+	char why[512] = "";
 	int rc;
 	enum scan_state s = scanctl_state(dc->scan);
 	log_info("command %s (seq %lld) from %s", cmd_code_name(c->code), (long long)c->seq, c->sender);
 	switch (c->code) {
 	case CMD_START: {
 		struct scan_request req = { .stops = c->stops, .step_deg = c->step_deg, .projection = c->projection };
-		if (scanctl_start(dc->scan, &req, why, sizeof(why)) < 0) {
-			refuse(dc, c, why);
-			return;
-		}
+		(void)scanctl_start(dc->scan, &req, why, sizeof(why));
 		break;
 	}
 	case CMD_ABORT:
 		if (!busy(s)) {
-			refuse(dc, c, "nothing to abort: no scan is running");
-			return;
+			snprintf(why, sizeof(why), "nothing to abort: no scan is running");
+			break;
 		}
-		snprintf(why, sizeof(why), "abort command from %.63s", c->sender);
-		scanctl_abort(dc->scan, why);
+		char reason[96];
+		snprintf(reason, sizeof(reason), "abort command from %.63s", c->sender);
+		scanctl_abort(dc->scan, reason);
 		break;
 	case CMD_HOME:
-		if (busy(s)) {
+		if (busy(s))
 			snprintf(why, sizeof(why), "busy: the table is %s; abort first", scan_state_name(s));
-			refuse(dc, c, why);
-			return;
-		}
-		if ((rc = tt_home(dc->tt)) < 0) {
+		else if ((rc = tt_home(dc->tt)) < 0)
 			snprintf(why, sizeof(why), "turntable %s: home: %s", tt_name(dc->tt), strerror(-rc));
-			refuse(dc, c, why);
-			return;
-		}
 		break;
 	case CMD_STATUS:
 		break;
 	}
-	scanctl_publish_reply(dc->scan, c->seq, "accepted", false);
+	remember(dc, data, len, why[0] ? why : "accepted", !why[0]);
+	if (why[0])
+		refuse(dc, c, why);
+	else
+		scanctl_publish_reply(dc->scan, c->seq, "accepted", false);
 }
 
 static void on_command(const lcm_recv_buf_t *rbuf, const char *channel, void *ud)
@@ -108,8 +177,17 @@ static void on_command(const lcm_recv_buf_t *rbuf, const char *channel, void *ud
 	int rc = cmd_parse(rbuf->data, rbuf->data_size, &lim, &c, why, sizeof(why));
 	if (rc == -EPROTO) {
 		/* no seq to answer: the reply says -1 and what was wrong */
-		log_warn("command on %s: %s (%u bytes), refused", channel, why, rbuf->data_size);
-		scanctl_publish_reply(dc->scan, -1, why, true);
+		char line[768];
+		snprintf(line, sizeof(line), "command on %.96s: %.600s (%u bytes), refused", channel, why,
+			 rbuf->data_size);
+		refused(dc, -1, line, why);
+		return;
+	}
+	/* a retransmission of a command already decided: its answer again,
+	 * nothing done twice (exact bytes: a signed one was checked then) */
+	const struct recent *r = rc == 0 ? recalled(dc, rbuf->data, rbuf->data_size) : NULL;
+	if (r) {
+		scanctl_publish_reply(dc->scan, c.seq, r->reply, false);
 		return;
 	}
 	/* who may send comes before what was sent */
@@ -129,7 +207,7 @@ static void on_command(const lcm_recv_buf_t *rbuf, const char *channel, void *ud
 		refuse(dc, &c, why);
 		return;
 	}
-	act(dc, &c);
+	act(dc, &c, rbuf->data, rbuf->data_size);
 }
 
 struct daemon_commands *dcmd_new(const struct tm_config *cfg, struct bus *bus, struct scan_ctl *scan,
@@ -204,5 +282,7 @@ void dcmd_free(struct daemon_commands *dc)
 	if (dc->sub)
 		lcm_unsubscribe(bus_lcm(dc->bus), dc->sub);
 	OPENSSL_cleanse(dc->key, sizeof(dc->key));
+	for (int i = 0; i < RECENT; i++)
+		free(dc->recent[i].bytes);
 	free(dc);
 }

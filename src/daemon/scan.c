@@ -1014,6 +1014,11 @@ void scanctl_publish_status(struct scan_ctl *c)
 	publish(c, -1, "");
 }
 
+void scanctl_count_refused(struct scan_ctl *c)
+{
+	c->commands_refused++;
+}
+
 void scanctl_publish_reply(struct scan_ctl *c, int64_t seq, const char *reply, bool refused)
 {
 	if (refused)

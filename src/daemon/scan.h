@@ -92,5 +92,7 @@ void scanctl_publish_status(struct scan_ctl *ctl);
  * not be read): reply is "accepted" or why not; a refusal counts in
  * commands_refused. */
 void scanctl_publish_reply(struct scan_ctl *ctl, int64_t seq, const char *reply, bool refused);
+/* A refused command counted (commands_refused) but not answered: a flood's. */
+void scanctl_count_refused(struct scan_ctl *ctl);
 
 #endif

@@ -179,10 +179,15 @@ expect_reply "signed with another key" "bad HMAC" "${U[@]}" --code 4 --seq 32 --
 expect_reply "HMAC bit flipped" "bad HMAC" "${U[@]}" --code 4 --seq 33 --key "$T/secret" --bad-hmac
 expect_reply "stale" "stale: sent 100.0 s ago" "${U[@]}" --code 4 --seq 34 --key "$T/secret" --age 100
 expect_reply "from the future" "ahead" "${U[@]}" --code 4 --seq 35 --key "$T/secret" --age -100
+# the same bytes twice: a retransmission (a client resends while no answer
+# comes), answered with the first decision and not acted on again; another
+# command with that nonce is a replay, refused
 out=$("$SEND" "${U[@]}" --code 4 --seq 36 --key "$T/secret" --nonce 777 --repeat 2) || fail "replay: $out"
-[[ $(sed -n 1p <<<"$out") == "36 "*" accepted" && $(sed -n 2p <<<"$out") == *"replayed: nonce 777"* ]] ||
-  fail "replay: $out"
-ok "signed once accepted, the same bytes again refused: $(sed -n 2p <<<"$out")"
+[[ $(sed -n 1p <<<"$out") == "36 "*" accepted" && $(sed -n 2p <<<"$out") == "36 "*" accepted" ]] ||
+  fail "retransmission: $out"
+[ "$(grep -c "command status (seq 36)" "$T/daemon-net.log")" = 1 ] || fail "the retransmission was acted on again"
+expect_reply "the nonce again, another command" "replayed: nonce 777" "${U[@]}" --code 4 --seq 38 --key "$T/secret" --nonce 777
+ok "signed once accepted, its copy answered alike and not acted on, its nonce in another command refused"
 expect_reply "signed but out of range" "stops 1000" "${U[@]}" --code 1 --stops 1000 --seq 37 --key "$T/secret"
 [ "$(nscans)" = 3 ] || fail "a refused network command made a scan"
 rc=0; "$CLI" scan --config "$C" --stops 3 >"$T/scan-net.txt" 2>&1 || rc=$?

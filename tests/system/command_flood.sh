@@ -1,0 +1,75 @@
+#!/bin/bash
+# A flood on the command channel (issue 7's fault): for 5 s a sender
+# publishes as fast as it can, garbage of three kinds and starts (refused:
+# a scan is running), while a scan runs. The scan completes, a client's
+# status request is answered in the middle of it (the client resends while
+# no answer comes), the periodic status keeps coming, the refusals are
+# counted, and the journal gets a summary a second, not a line a packet.
+. "$(dirname "$0")/lib.bash"; netns_reexec "$@"
+
+make_config "$T/f.conf" sim_turntable.time_scale=4 store.fsync=false
+"$DAEMON" --config "$T/f.conf" 2>"$T/daemon.log" &
+DPID=$!
+cleanup_hooks+=("kill $DPID 2>/dev/null")
+for _ in $(seq 50); do "$CLI" status --config "$T/f.conf" --timeout 1 >/dev/null 2>&1 && break; sleep 0.1; done
+"$TOOLS/command_send" --code 1 --seq 9 --sender flood --write "$T/start.bin" >/dev/null
+start_logger "$T/bus.lcmlog"
+
+kill -USR1 $DPID
+sleep 0.5
+/usr/bin/python3 - "$LCM_URL" "$T/start.bin" >"$T/flood.txt" <<'PY' &
+import ctypes, os, sys, time
+lib = ctypes.CDLL("liblcm.so.1")
+lib.lcm_create.restype = ctypes.c_void_p
+lib.lcm_create.argtypes = [ctypes.c_char_p]
+lib.lcm_publish.argtypes = [ctypes.c_void_p, ctypes.c_char_p, ctypes.c_char_p, ctypes.c_uint]
+lc = lib.lcm_create(sys.argv[1].encode())
+start = open(sys.argv[2], 'rb').read()       # a start: refused, a scan is running
+msgs = [start, os.urandom(40), b'\x00' * 3, start[:-5], os.urandom(300)]
+n, t0 = 0, time.time()
+while time.time() - t0 < 5:
+    for m in msgs:
+        lib.lcm_publish(lc, b"TOFMOSAIC_COMMAND", m, len(m))
+        n += 1
+print(n, round(n / (time.time() - t0)))
+PY
+FPID=$!
+sleep 2
+"$CLI" status --config "$T/f.conf" --json --timeout 5 >"$T/mid.json" || fail "no status answer in the middle of the flood"
+ok "a client's status request answered mid-flood: $(head -c 120 "$T/mid.json")"
+wait $FPID
+read -r sent rate <"$T/flood.txt"
+ok "flood: $sent packets in 5 s ($rate/s)"
+
+# the scan ends complete
+for _ in $(seq 300); do
+  d=$(ls -d "$T"/scans/*/ 2>/dev/null | head -1)
+  [ -n "$d" ] && grep -q '"complete": true' "$d/scan.json" 2>/dev/null && break
+  sleep 0.1
+done
+grep -q '"complete": true' "$d/scan.json" || fail "the scan did not complete under the flood: $(tail -3 "$T/daemon.log")"
+ok "the scan completed under the flood"
+sleep 1.5
+stop_logger
+
+# every refusal counted, the journal summed up
+refused=$("$CLI" status --config "$T/f.conf" --json --timeout 5 | /usr/bin/python3 -c 'import json,sys; print(json.load(sys.stdin)["commands_refused"])')
+[ "$refused" -ge 1000 ] && [ "$refused" -le "$sent" ] || fail "$refused refusals counted of $sent sent"
+lines=$(grep -c "refused" "$T/daemon.log" || true)
+grep -q "more refused in the last .* not logged" "$T/daemon.log" || fail "no flood summary in the log"
+[ "$lines" -lt 200 ] || fail "$lines log lines for the flood"
+ok "$refused refusals counted (of $sent sent: the socket drops what the daemon cannot read in time), $lines log lines"
+
+# periodic status: no silence longer than 2.5 periods of 1 s while it lasted
+gap=$(/usr/bin/python3 - "$T/bus.lcmlog" <<'PY'
+import struct, sys
+b = open(sys.argv[1], 'rb').read(); pos = 0; ts = []
+while pos + 28 <= len(b):
+    sync, num, t, cl, dl = struct.unpack('>IqqII', b[pos:pos+28])
+    ch = b[pos+28:pos+28+cl]; pos += 28 + cl + dl
+    if ch == b'TOFMOSAIC_STATUS': ts.append(t)
+print(round(max(b - a for a, b in zip(ts, ts[1:])) / 1e6, 2) if len(ts) > 1 else 99)
+PY
+)
+/usr/bin/python3 -c "import sys; sys.exit(0 if $gap <= 2.5 else 1)" || fail "status went silent for $gap s"
+ok "status kept coming: longest gap $gap s"
