@@ -178,7 +178,7 @@ $(TOOL_BINS): $(O)/testtools/%: $(O)/tests/tools/%.o $(LIB)
 
 # The libmesasr stand-in (tests/standin): what the sr4k backend dlopens in
 # the tests, and a second build that lacks SR_CoordTrfFlt (a missing symbol).
-STANDIN_LIBS := $(O)/tests/libmesasr.so $(O)/tests/libmesasr_nocoord.so
+STANDIN_LIBS := $(O)/tests/libmesasr.so $(O)/tests/libmesasr_nocoord.so $(O)/tests/wallclock_shift.so
 $(O)/tests/libmesasr.so: tests/standin/libmesasr_standin.c
 	$(quiet) CCLD $@
 	$(Q)mkdir -p $(@D)
@@ -187,6 +187,12 @@ $(O)/tests/libmesasr_nocoord.so: tests/standin/libmesasr_standin.c
 	$(quiet) CCLD $@
 	$(Q)mkdir -p $(@D)
 	$(Q)$(CC) -std=gnu11 $(OPT) -Wall -Wextra -Wno-unused-parameter $(SAN_FLAGS) -DSTANDIN_WITHOUT_COORDTRF -fPIC -shared -o $@ $< -lm
+# An LD_PRELOAD that moves one process's wall clock (clock_jump.sh); plain
+# even in the ASan tree (a preloaded library must not need ASan's runtime).
+$(O)/tests/wallclock_shift.so: tests/standin/wallclock_shift.c
+	$(quiet) CCLD $@
+	$(Q)mkdir -p $(@D)
+	$(Q)$(CC) -std=gnu11 $(OPT) -Wall -Wextra -fPIC -shared -o $@ $< -ldl
 
 tests: all $(UNIT_BINS) $(TOOL_BINS) $(STANDIN_LIBS) replay-build
 

@@ -201,7 +201,10 @@ static void *worker_main(void *arg)
 		while (w->job_len == 0) {
 			w->beat_us = clock_mono_us();
 			struct timespec ts;
-			clock_gettime(CLOCK_REALTIME, &ts);
+			/* the monotonic clock (the condition's, set at init): a wall
+			 * clock set back an hour must not put the heartbeat to sleep
+			 * for that hour (tests/system/clock_jump.sh) */
+			clock_gettime(CLOCK_MONOTONIC, &ts);
 			ts.tv_sec += 1;   /* wake up now and then to show it is alive */
 			pthread_cond_timedwait(&w->wake, &w->lock, &ts);
 			if (w->stall_us && clock_mono_us() >= w->stall_at_us)
@@ -282,7 +285,11 @@ struct worker *worker_new(sd_event *ev, int nslots, int width, int height, worke
 		goto nomem;
 	w->efd = -1;
 	pthread_mutex_init(&w->lock, NULL);
-	pthread_cond_init(&w->wake, NULL);
+	pthread_condattr_t ca;
+	pthread_condattr_init(&ca);
+	pthread_condattr_setclock(&ca, CLOCK_MONOTONIC);
+	pthread_cond_init(&w->wake, &ca);
+	pthread_condattr_destroy(&ca);
 	w->nslots = nslots;
 	w->fn = fn;
 	w->ud = ud;
