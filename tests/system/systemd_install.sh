@@ -43,12 +43,12 @@ ok "installed unit runs $(grep -o '/usr/bin/tofmosaicd.*' "$unit"); scans go to 
 
 # --- systemd-analyze verify, in the root as a box would have it -------------
 # The box has systemd's own units (sysinit.target, network-online.target,
-# ...) and /bin/kill (ExecReload=); the DESTDIR has only what make installed.
+# ...) and /bin/sh (ExecReload=); the DESTDIR has only what make installed.
 S=$T/sysroot
 cp -a "$R" "$S"
 mkdir -p "$S/usr/lib/systemd" "$S/bin"
 cp -a /usr/lib/systemd/system "$S/usr/lib/systemd/"
-cp -a /bin/kill "$S/bin/kill"
+cp -L /bin/sh "$S/bin/sh"   # dash, not the symlink to it
 systemd-analyze verify --man=no --root="$S" tofmosaicd.service >"$T/verify.log" 2>&1 || { cat "$T/verify.log"; fail "systemd-analyze verify"; }
 [ ! -s "$T/verify.log" ] || { cat "$T/verify.log"; fail "systemd-analyze verify warns"; }
 mv "$S/usr/bin/tofmosaicd" "$S/usr/bin/tofmosaicd.away"
