@@ -528,12 +528,16 @@ static size_t distance(const char *a, const char *b)
 	return row[lb];
 }
 
-/* Near enough to suggest: about half of the shorter name may differ. */
-static bool is_near(const char *typed, const char *known)
+/* The edit distance when near enough to suggest (about half of the shorter
+ * name may differ), else SIZE_MAX. */
+static size_t near_distance(const char *typed, const char *known)
 {
-	size_t d = distance(typed, known), lt = strlen(typed), lk = strlen(known);
-	size_t m = lt < lk ? lt : lk;
-	return d <= (m / 2 > 1 ? m / 2 : 1);
+	size_t lt = strlen(typed), lk = strlen(known);
+	size_t m = lt < lk ? lt : lk, limit = m / 2 > 1 ? m / 2 : 1;
+	if ((lt > lk ? lt - lk : lk - lt) > limit)
+		return SIZE_MAX;	/* the distance is at least the length difference */
+	size_t d = distance(typed, known);
+	return d <= limit ? d : SIZE_MAX;
 }
 
 /* The section's canonical name (a pointer into the table), or NULL. */
@@ -563,8 +567,8 @@ static void suggest_section(const char *typed, char *buf, size_t n)
 	for (const struct cfg_key *k = cfg_keys; k->name; k++) {
 		if (!starts_section(k))
 			continue;
-		size_t d = distance(typed, k->section);
-		if (d < bestd && is_near(typed, k->section)) {
+		size_t d = near_distance(typed, k->section);
+		if (d < bestd) {
 			best = k->section;
 			bestd = d;
 		}
@@ -583,8 +587,8 @@ static void suggest_key(const char *section, const char *typed, char *buf, size_
 	for (const struct cfg_key *k = cfg_keys; k->name; k++) {
 		if (strcmp(k->section, section) != 0)
 			continue;
-		size_t d = distance(typed, k->name);
-		if (d < bestd && is_near(typed, k->name)) {
+		size_t d = near_distance(typed, k->name);
+		if (d < bestd) {
 			best = k;
 			bestd = d;
 		}
@@ -594,8 +598,8 @@ static void suggest_key(const char *section, const char *typed, char *buf, size_
 		return;
 	}
 	for (const struct cfg_key *k = cfg_keys; k->name; k++) {
-		size_t d = distance(typed, k->name);
-		if (d < bestd && is_near(typed, k->name)) {
+		size_t d = near_distance(typed, k->name);
+		if (d < bestd) {
 			best = k;
 			bestd = d;
 		}
@@ -705,13 +709,15 @@ static int parse_value(const struct cfg_key *k, const char *v, struct tm_config 
 	case CFG_UINT: {
 		long long x = 0;
 		int r = parse_integer(v, k->type == CFG_UINT, &x);
-		fmt_range(k, range, sizeof(range));
+		bool bad = r < 0 || (double)x < k->min || (double)x > k->max;
+		if (bad)	/* only then: shortest-form doubles cost ~30 snprintf calls */
+			fmt_range(k, range, sizeof(range));
 		if (r == -EINVAL) {
 			snprintf(why, n, "bad value '%s': expected a decimal integer in %s",
 				 shown(v, sv, sizeof(sv)), range);
 			return -EINVAL;
 		}
-		if (r < 0 || (double)x < k->min || (double)x > k->max) {
+		if (bad) {
 			snprintf(why, n, "out of range: %s (%s)", shown(v, sv, sizeof(sv)), range);
 			return -EINVAL;
 		}
@@ -727,13 +733,15 @@ static int parse_value(const struct cfg_key *k, const char *v, struct tm_config 
 	case CFG_DOUBLE: {
 		double x = 0;
 		int r = parse_double(v, &x);
-		fmt_range(k, range, sizeof(range));
+		bool bad = r < 0 || x < k->min || x > k->max;
+		if (bad)
+			fmt_range(k, range, sizeof(range));
 		if (r == -EINVAL) {
 			snprintf(why, n, "bad value '%s': expected a decimal number in %s",
 				 shown(v, sv, sizeof(sv)), range);
 			return -EINVAL;
 		}
-		if (r < 0 || x < k->min || x > k->max) {
+		if (bad) {
 			snprintf(why, n, "out of range: %s (%s)", shown(v, sv, sizeof(sv)), range);
 			return -EINVAL;
 		}
