@@ -10,7 +10,8 @@
 #   make install         binaries, conf/ and systemd files under DESTDIR/PREFIX
 #   make lcmtypes-python / lcmtypes-java   LCM bindings for subscribers and lcm-spy
 #
-# V=1 shows every command. CROSS_COMPILE=aarch64-linux-gnu- cross-builds
+# JOBS=N sets the parallel jobs of the demo and check builds (default: the
+# cores). V=1 shows every command. CROSS_COMPILE=aarch64-linux-gnu- cross-builds
 # (point PKG_CONFIG_PATH or PKG_CONFIG at the target's .pc files).
 
 VERSION      := 0.1.0
@@ -24,6 +25,7 @@ CXX          := $(CROSS_COMPILE)g++
 AR           := $(CROSS_COMPILE)ar
 PKG_CONFIG   ?= pkg-config
 LCM_GEN      ?= lcm-gen
+JOBS         ?= $(shell nproc 2>/dev/null || echo 1)
 
 ifeq ($(FUZZ),1)
 CC           := clang
@@ -215,6 +217,7 @@ deps:
 # The README's two commands. Each installs what is missing first, then
 # re-enters make so that the library flags are read after the install.
 demo: deps
+	$(Q)$(MAKE) --no-print-directory -j$(JOBS) all
 	$(Q)$(MAKE) --no-print-directory demo-run
 
 demo-run: all
@@ -224,8 +227,8 @@ check: deps
 	$(Q)$(MAKE) --no-print-directory check-run
 
 check-run:
-	$(Q)$(MAKE) --no-print-directory tests
-	$(Q)$(MAKE) --no-print-directory SANITIZE=1 tests
+	$(Q)$(MAKE) --no-print-directory -j$(JOBS) tests
+	$(Q)$(MAKE) --no-print-directory -j$(JOBS) SANITIZE=1 tests
 	$(Q)tests/run build build/san
 
 bench:
