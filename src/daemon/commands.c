@@ -9,7 +9,8 @@
  * from sending to the group: README, "Commands").
  *
  * Every command gets one answer: a status_t with its seq and "accepted" or
- * the reason it was refused. A refused command changes nothing. */
+ * the reason it was refused; under a flood, as many as the limits below
+ * allow. A refused command changes nothing. */
 #include <errno.h>
 #include <limits.h>
 #include <lcm/lcm.h>
@@ -29,6 +30,8 @@
 #include "tofmosaic/log.h"
 #include "tofmosaic/turntable.h"
 
+#define RECENT 16	/* decided commands kept, per ring, to answer their copies */
+
 struct daemon_commands {
 	const struct tm_config *cfg;
 	struct bus *bus;
@@ -40,24 +43,30 @@ struct daemon_commands {
 	uint8_t key[CMD_SECRET_MAX];
 	size_t keylen;
 	struct cmd_replay replay;
-	/* refusals in the current second: a flood (hostile or a runaway
+	/* commands in the current second: a flood (hostile or a runaway
 	 * script) must not fill the journal or turn every packet into a
 	 * status on the network; what is not said is counted and summed up */
 	int64_t window_us;
 	int logged, answered, unlogged, unanswered;
+	int accepted_logged, accepted_answered, accepted_unlogged, accepted_unanswered;
 	struct recent {
 		uint8_t *bytes;
 		size_t len;
 		char reply[512];
 		bool ok;
-	} recent[16];
-	unsigned nrecent;
+	} recent[2][RECENT];	/* [0] start, abort, home; [1] status requests */
+	unsigned nrecent[2];
 };
-#define RECENT 16
 
 #define REFUSALS_LOGGED_PER_S 5
 #define REFUSALS_ANSWERED_PER_S 50
+#define ACCEPTED_LOGGED_PER_S 10
+#define ACCEPTED_ANSWERED_PER_S 50	/* apart from refusals: a flood of those starves no client */
 
+/* Closes the second that is over, if it is: what was not said in it is
+ * summed up in one line. Called for every command and from the status
+ * timer (dcmd_tick), so a flood's last second is reported when it ends,
+ * not at the next command. */
 static void refusal_window(struct daemon_commands *dc)
 {
 	int64_t now = clock_mono_us();
@@ -66,8 +75,18 @@ static void refusal_window(struct daemon_commands *dc)
 	if (dc->unlogged || dc->unanswered)
 		log_warn("commands: %d more refused in the last %.1f s not logged, %d not answered (a flood?)",
 			 dc->unlogged, (double)(now - dc->window_us) / 1e6, dc->unanswered);
+	if (dc->accepted_unlogged || dc->accepted_unanswered)
+		log_warn("commands: %d more accepted in the last %.1f s not logged, %d not answered (a runaway script?)",
+			 dc->accepted_unlogged, (double)(now - dc->window_us) / 1e6, dc->accepted_unanswered);
 	dc->window_us = now;
 	dc->logged = dc->answered = dc->unlogged = dc->unanswered = 0;
+	dc->accepted_logged = dc->accepted_answered = dc->accepted_unlogged = dc->accepted_unanswered = 0;
+}
+
+void dcmd_tick(struct daemon_commands *dc)
+{
+	if (dc)
+		refusal_window(dc);
 }
 
 /* A refusal: logged and answered, up to the rates above; always counted
@@ -107,9 +126,13 @@ static bool busy(enum scan_state s)
  * sends the same bytes again while no answer comes (UDP loses packets,
  * most under a flood), and a start whose "accepted" was lost must not be
  * refused as "busy" by its own second copy, nor a signed one as replayed. */
-static void remember(struct daemon_commands *dc, const void *data, size_t len, const char *reply, bool ok)
+static void remember(struct daemon_commands *dc, enum cmd_code code, const void *data, size_t len,
+		     const char *reply, bool ok)
 {
-	struct recent *r = &dc->recent[dc->nrecent++ % RECENT];
+	/* status requests in a ring of their own: pollers must not churn out
+	 * the start whose answer a client is still waiting for */
+	int ring = code == CMD_STATUS;
+	struct recent *r = &dc->recent[ring][dc->nrecent[ring]++ % RECENT];
 	free(r->bytes);
 	r->bytes = malloc(len);
 	r->len = r->bytes ? len : 0;
@@ -121,10 +144,33 @@ static void remember(struct daemon_commands *dc, const void *data, size_t len, c
 
 static const struct recent *recalled(const struct daemon_commands *dc, const void *data, size_t len)
 {
-	for (int i = 0; i < RECENT; i++)
-		if (dc->recent[i].bytes && dc->recent[i].len == len && memcmp(dc->recent[i].bytes, data, len) == 0)
-			return &dc->recent[i];
+	for (int ring = 0; ring < 2; ring++)
+		for (int i = 0; i < RECENT; i++) {
+			const struct recent *r = &dc->recent[ring][i];
+			if (r->bytes && r->len == len && memcmp(r->bytes, data, len) == 0)
+				return r;
+		}
 	return NULL;
+}
+
+/* An accepted command's answer (log: first time, not a copy), within the
+ * limits above: only status requests can come fast enough to meet them. */
+static void accepted(struct daemon_commands *dc, const struct cmd *c, const char *reply, bool log)
+{
+	refusal_window(dc);
+	if (log && dc->accepted_logged < ACCEPTED_LOGGED_PER_S) {
+		dc->accepted_logged++;
+		log_info("command %s (seq %lld) from %.63s: accepted", cmd_code_name(c->code), (long long)c->seq,
+			 c->sender);
+	} else if (log) {
+		dc->accepted_unlogged++;
+	}
+	if (dc->accepted_answered < ACCEPTED_ANSWERED_PER_S) {
+		dc->accepted_answered++;
+		scanctl_publish_reply(dc->scan, c->seq, reply, false);
+	} else {
+		dc->accepted_unanswered++;
+	}
 }
 
 static void act(struct daemon_commands *dc, const struct cmd *c, const void *data, size_t len)
@@ -132,7 +178,6 @@ static void act(struct daemon_commands *dc, const struct cmd *c, const void *dat
 	char why[512] = "";
 	int rc;
 	enum scan_state s = scanctl_state(dc->scan);
-	log_info("command %s (seq %lld) from %s", cmd_code_name(c->code), (long long)c->seq, c->sender);
 	switch (c->code) {
 	case CMD_START: {
 		struct scan_request req = { .stops = c->stops, .step_deg = c->step_deg, .projection = c->projection };
@@ -157,11 +202,12 @@ static void act(struct daemon_commands *dc, const struct cmd *c, const void *dat
 	case CMD_STATUS:
 		break;
 	}
-	remember(dc, data, len, why[0] ? why : "accepted", !why[0]);
-	if (why[0])
+	remember(dc, c->code, data, len, why[0] ? why : "accepted", !why[0]);
+	if (why[0]) {
 		refuse(dc, c, why);
-	else
-		scanctl_publish_reply(dc->scan, c->seq, "accepted", false);
+		return;
+	}
+	accepted(dc, c, "accepted", true);
 }
 
 static void on_command(const lcm_recv_buf_t *rbuf, const char *channel, void *ud)
@@ -187,7 +233,16 @@ static void on_command(const lcm_recv_buf_t *rbuf, const char *channel, void *ud
 	 * nothing done twice (exact bytes: a signed one was checked then) */
 	const struct recent *r = rc == 0 ? recalled(dc, rbuf->data, rbuf->data_size) : NULL;
 	if (r) {
-		scanctl_publish_reply(dc->scan, c.seq, r->reply, false);
+		if (r->ok) {
+			accepted(dc, &c, r->reply, false);
+		} else {
+			/* a copy of a refusal is a refusal: counted, and answered
+			 * and logged only within the flood limits */
+			char line[768];
+			snprintf(line, sizeof(line), "command %s (seq %lld) from %.63s refused again: %.600s",
+				 cmd_code_name(c.code), (long long)c.seq, c.sender[0] ? c.sender : "?", r->reply);
+			refused(dc, c.seq, line, r->reply);
+		}
 		return;
 	}
 	/* who may send comes before what was sent */
@@ -282,7 +337,8 @@ void dcmd_free(struct daemon_commands *dc)
 	if (dc->sub)
 		lcm_unsubscribe(bus_lcm(dc->bus), dc->sub);
 	OPENSSL_cleanse(dc->key, sizeof(dc->key));
-	for (int i = 0; i < RECENT; i++)
-		free(dc->recent[i].bytes);
+	for (int ring = 0; ring < 2; ring++)
+		for (int i = 0; i < RECENT; i++)
+			free(dc->recent[ring][i].bytes);
 	free(dc);
 }

@@ -20,4 +20,8 @@ struct daemon_commands *dcmd_new(const struct tm_config *cfg, struct bus *bus, s
 				 struct tt *tt, char *err, size_t errlen);
 void dcmd_free(struct daemon_commands *dc);
 
+/* From the daemon's status timer: sums up what a flood left unsaid soon
+ * after its second is over, not at the next command. */
+void dcmd_tick(struct daemon_commands *dc);
+
 #endif

@@ -100,6 +100,7 @@ static int on_status_timer(sd_event_source *s, uint64_t usec, void *ud)
 {
 	struct daemon *d = ud;
 	scanctl_publish_status(d->scan);
+	dcmd_tick(d->commands);
 	(void)sd_event_source_set_time_relative(s, (uint64_t)(d->cfg.lcm.status_period_s * 1e6));
 	return 0;
 }

@@ -5,6 +5,7 @@
 # status request is answered in the middle of it (the client resends while
 # no answer comes), the periodic status keeps coming, the refusals are
 # counted, and the journal gets a summary a second, not a line a packet.
+# Then a runaway script's valid requests: logged and answered within limits.
 . "$(dirname "$0")/lib.bash"; netns_reexec "$@"
 
 make_config "$T/f.conf" sim_turntable.time_scale=4 store.fsync=false
@@ -60,16 +61,61 @@ grep -q "more refused in the last .* not logged" "$T/daemon.log" || fail "no flo
 [ "$lines" -lt 200 ] || fail "$lines log lines for the flood"
 ok "$refused refusals counted (of $sent sent: the socket drops what the daemon cannot read in time), $lines log lines"
 
-# periodic status: no silence longer than 2.5 periods of 1 s while it lasted
-gap=$(/usr/bin/python3 - "$T/bus.lcmlog" <<'PY'
-import struct, sys
+# periodic status: no silence longer than 2.5 periods of 1 s while it
+# lasted; and no storm either: the refusals, copies of a refused start
+# among them, are answered at most 50 a second (a wall-clock second may
+# hold the tail of the daemon's previous one-second window: 120)
+read -r gap busiest < <(/usr/bin/python3 - "$T/bus.lcmlog" <<'PY'
+import collections, struct, sys
 b = open(sys.argv[1], 'rb').read(); pos = 0; ts = []
 while pos + 28 <= len(b):
     sync, num, t, cl, dl = struct.unpack('>IqqII', b[pos:pos+28])
     ch = b[pos+28:pos+28+cl]; pos += 28 + cl + dl
     if ch == b'TOFMOSAIC_STATUS': ts.append(t)
-print(round(max(b - a for a, b in zip(ts, ts[1:])) / 1e6, 2) if len(ts) > 1 else 99)
+gap = round(max(b - a for a, b in zip(ts, ts[1:])) / 1e6, 2) if len(ts) > 1 else 99
+per_s = collections.Counter(t // 1000000 for t in ts)
+print(gap, max(per_s.values()) if per_s else 0)
 PY
 )
 /usr/bin/python3 -c "import sys; sys.exit(0 if $gap <= 2.5 else 1)" || fail "status went silent for $gap s"
-ok "status kept coming: longest gap $gap s"
+[ "$busiest" -le 120 ] || fail "$busiest status messages in one second of the flood (answers unlimited?)"
+ok "status kept coming: longest gap $gap s; at most $busiest status messages in a second"
+
+# a runaway script: distinct, valid status requests as fast as it can for
+# 2 s. Each is accepted, but the journal gets at most 10 lines a second
+# and a summary, and the answers stay within 50 a second.
+for i in $(seq 40); do
+  "$TOOLS/command_send" --code 4 --seq $((1000 + i)) --sender runaway --write "$T/status$i.bin" >/dev/null
+done
+start_logger "$T/bus2.lcmlog"
+/usr/bin/python3 - "$LCM_URL" "$T" <<'PY'
+import ctypes, sys, time
+lib = ctypes.CDLL("liblcm.so.1")
+lib.lcm_create.restype = ctypes.c_void_p
+lib.lcm_create.argtypes = [ctypes.c_char_p]
+lib.lcm_publish.argtypes = [ctypes.c_void_p, ctypes.c_char_p, ctypes.c_char_p, ctypes.c_uint]
+lc = lib.lcm_create(sys.argv[1].encode())
+msgs = [open(f"{sys.argv[2]}/status{i}.bin", 'rb').read() for i in range(1, 41)]
+t0 = time.time()
+while time.time() - t0 < 2:
+    for m in msgs:
+        lib.lcm_publish(lc, b"TOFMOSAIC_COMMAND", m, len(m))
+PY
+sleep 1.5
+stop_logger
+accepted_lines=$(grep -c "from runaway: accepted" "$T/daemon.log" || true)
+grep -q "more accepted in the last .* not logged" "$T/daemon.log" || fail "no summary of the runaway's commands"
+[ "$accepted_lines" -le 40 ] || fail "$accepted_lines log lines for 2 s of status requests"
+busiest=$(/usr/bin/python3 - "$T/bus2.lcmlog" <<'PY'
+import collections, struct, sys
+b = open(sys.argv[1], 'rb').read(); pos = 0; n = collections.Counter()
+while pos + 28 <= len(b):
+    sync, num, t, cl, dl = struct.unpack('>IqqII', b[pos:pos+28])
+    ch = b[pos+28:pos+28+cl]; pos += 28 + cl + dl
+    if ch == b'TOFMOSAIC_STATUS': n[t // 1000000] += 1
+print(max(n.values()) if n else 0)
+PY
+)
+[ "$busiest" -le 120 ] || fail "$busiest status answers in one second of the runaway"
+"$CLI" status --config "$T/f.conf" --timeout 5 >/dev/null || fail "no status answer after the runaway"
+ok "runaway status requests: $accepted_lines log lines and a summary, at most $busiest answers a second"
