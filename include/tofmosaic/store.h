@@ -41,6 +41,15 @@ int store_read_file(const char *path, size_t max, char **out, size_t *len);
  * -errno. */
 int store_clean_temporaries(const char *dir);
 
+/* A scan directory in use: a shared flock(2) on the directory, taken by
+ * every writer (the daemon's scan from its start to its mosaic, tofmosaic
+ * process, mosaic and import) for as long as it writes. store_recover and
+ * store_prune leave a directory alone while anyone holds it, so a second
+ * daemon or an offline command never loses its files to a starting one.
+ * Returns the descriptor to release, or -errno. */
+int store_scan_hold(const char *dir);
+void store_scan_release(int fd);
+
 /* --- 16-bit PNG (through libpng) --------------------------------------- */
 
 /* Encodes width*height uint16 as a 16-bit grey PNG; *out is malloc'd.
@@ -116,7 +125,8 @@ struct store_retention {
 
 enum store_pruned { STORE_PRUNED_COUNT, STORE_PRUNED_SPACE };
 
-/* Called for every scan removed (rc 0) or that could not be (rc -errno). */
+/* Called for every scan removed (rc 0) or that could not be (rc -errno;
+ * -EBUSY: held by a writer, store_scan_hold). */
 typedef void (*store_removed_fn)(const char *name, bool complete, enum store_pruned why, int rc, void *ud);
 
 /* Removes the oldest scans under root beyond keep_scans, then more of the
@@ -127,7 +137,8 @@ typedef void (*store_removed_fn)(const char *name, bool complete, enum store_pru
 int store_prune(const char *root, const struct store_retention *p, store_removed_fn fn, void *ud,
 		char *err, size_t errlen);
 /* Called for each scan under root that recovery found cut off: its
- * temporary files removed (or -errno), and whether scan.json says complete. */
+ * temporary files removed (or -errno; -EBUSY: held by a writer, left
+ * alone), and whether scan.json says complete. */
 typedef void (*store_recovered_fn)(const char *name, bool complete, int removed, void *ud);
 
 /* After a crash or a power cut (the daemon's start): finishes removals

@@ -120,11 +120,20 @@ int cmd_process(int argc, char **argv)
 		snprintf(err, sizeof(err), "%s: no frame could be registered", dir);
 		goto fail;
 	}
-	snprintf(path, sizeof(path), "%s/poses.txt", s->dir);
-	if (registration_write_poses(path, &res, true, err, sizeof(err)) < 0)
+	/* held while written: a daemon starting on this store now leaves the
+	 * temporaries alone */
+	int hold = store_scan_hold(s->dir);
+	if (hold < 0) {
+		snprintf(err, sizeof(err), "%.900s: cannot lock: %s", s->dir, strerror(-hold));
 		goto fail;
+	}
+	snprintf(path, sizeof(path), "%s/poses.txt", s->dir);
+	int wr = registration_write_poses(path, &res, true, err, sizeof(err));
 	snprintf(path, sizeof(path), "%s/registration.json", s->dir);
-	if (registration_write_json(path, &res, &params, true, err, sizeof(err)) < 0)
+	if (wr == 0)
+		wr = registration_write_json(path, &res, &params, true, err, sizeof(err));
+	store_scan_release(hold);
+	if (wr < 0)
 		goto fail;
 	int flagged = 0;
 	for (int i = 0; i < res.nedges; i++)

@@ -203,7 +203,9 @@ static int load_calibration(struct daemon *d)
 static void on_recovered(const char *name, bool complete, int removed, void *ud)
 {
 	int *incomplete = ud;
-	if (removed < 0)
+	if (removed == -EBUSY)
+		log_info("store: scan %s is being written by another process: left alone", name);
+	else if (removed < 0)
 		log_warn("store: scan %s: its temporary files cannot be removed: %s", name, strerror(-removed));
 	else if (removed > 0)
 		log_warn("store: scan %s was cut off (the daemon or the box stopped while writing it): %d temporary "

@@ -155,7 +155,10 @@ static void on_pruned(const char *name, bool complete, enum store_pruned why, in
 		snprintf(reason, sizeof(reason), "[store] keep_scans = %d", cfg->store.keep_scans);
 	else
 		snprintf(reason, sizeof(reason), "under [store] min_free_mb = %d", cfg->store.min_free_mb);
-	if (rc < 0) {
+	if (rc == -EBUSY) {
+		log_info("store: scan %s/%s is being written by another process: kept (%s)", cfg->store.root,
+			 name, reason);
+	} else if (rc < 0) {
 		log_warn("store: cannot remove scan %s/%s (%s): %s, ignoring", cfg->store.root, name, reason,
 			 strerror(-rc));
 	} else {

@@ -11,6 +11,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/file.h>
 #include <sys/stat.h>
 #include <unistd.h>
 
@@ -193,13 +194,33 @@ fail:
 	return r;
 }
 
-/* Removes NAME.tmp-* regular files (and stray symlinks) in one directory.
- * Returns how many, or -errno. */
+/* NAME.tmp-XXXXXX as mkstemp makes it, and nothing looser: an operator's
+ * notes.tmp-1 is not ours to remove. */
+static bool is_temporary(const char *name)
+{
+	size_t n = strlen(name), s = sizeof(TMP_SUFFIX) - 1;
+	if (n <= s || strncmp(name + n - s, ".tmp-", 5) != 0)
+		return false;
+	for (size_t i = n - 6; i < n; i++)
+		if (!((name[i] >= 'a' && name[i] <= 'z') || (name[i] >= 'A' && name[i] <= 'Z') ||
+		      (name[i] >= '0' && name[i] <= '9')))
+			return false;
+	return true;
+}
+
+/* Removes NAME.tmp-XXXXXX regular files (and stray symlinks) in one
+ * directory, never through a symlink to it. Returns how many, or -errno. */
 static int clean_one(const char *dir)
 {
-	DIR *d = opendir(dir);
-	if (!d)
-		return -errno;
+	int fd = open(dir, O_RDONLY | O_DIRECTORY | O_NOFOLLOW | O_CLOEXEC);
+	if (fd < 0)
+		return errno == ELOOP ? -ENOTDIR : -errno;
+	DIR *d = fdopendir(fd);
+	if (!d) {
+		int e = errno;
+		close(fd);
+		return -e;
+	}
 	int dfd = dirfd(d);
 	int n = 0, r = 0;
 	for (;;) {
@@ -210,7 +231,7 @@ static int clean_one(const char *dir)
 				r = -errno;
 			break;
 		}
-		if (!strstr(de->d_name, ".tmp-"))
+		if (!is_temporary(de->d_name))
 			continue;
 		struct stat st;
 		if (fstatat(dfd, de->d_name, &st, AT_SYMLINK_NOFOLLOW) < 0) {
@@ -252,4 +273,39 @@ int store_clean_temporaries(const char *dir)
 	if (m < 0 || k < 0)
 		return m < 0 ? m : k;
 	return n + m + k;
+}
+
+int store_scan_hold(const char *dir)
+{
+	int fd = open(dir, O_RDONLY | O_DIRECTORY | O_CLOEXEC);
+	if (fd < 0)
+		return -errno;
+	/* waits only while a recovery cleans this directory (milliseconds) */
+	while (flock(fd, LOCK_SH) < 0) {
+		if (errno != EINTR) {
+			int e = errno;
+			close(fd);
+			return -e;
+		}
+	}
+	return fd;
+}
+
+void store_scan_release(int fd)
+{
+	if (fd >= 0)
+		close(fd);
+}
+
+int store_scan_try_exclusive(const char *dir)
+{
+	int fd = open(dir, O_RDONLY | O_DIRECTORY | O_NOFOLLOW | O_CLOEXEC);
+	if (fd < 0)
+		return -errno;
+	if (flock(fd, LOCK_EX | LOCK_NB) < 0) {
+		int e = errno == EWOULDBLOCK ? EBUSY : errno;
+		close(fd);
+		return -e;
+	}
+	return fd;
 }

@@ -465,7 +465,13 @@ int scan_mosaic_save(const char *dir, const char *poses_path, const struct mosai
 	base = base && base[1] ? base + 1 : dir;
 	const char *pname = poses_path ? poses_path : "poses.txt";
 	struct mosaic_save_info info = { .scan_id = base, .poses = pname, .do_fsync = do_fsync };
+	int hold = store_scan_hold(dir);
+	if (hold < 0) {
+		store_seterr(err, errlen, "%s: cannot lock: %s", dir, strerror(-hold));
+		return hold;
+	}
 	int r = mosaic_save(dir, m, &info, err, errlen);
+	store_scan_release(hold);
 	res->save_ms = ms_now() - t0;
 	res->total_ms += res->save_ms;
 	if (r == 0)

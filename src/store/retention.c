@@ -143,9 +143,14 @@ static int remove_scan(const char *root, const struct found *f)
 	if (snprintf(from, sizeof(from), "%s/%s", root, f->name) >= (int)sizeof(from) ||
 	    snprintf(to, sizeof(to), "%s/" REMOVING_PREFIX "%s", root, f->name) >= (int)sizeof(to))
 		return -ENAMETOOLONG;
-	if (rename(from, to) < 0)
-		return -errno;
-	return rm_tree(to);
+	/* a scan someone is writing (an offline command, another daemon)
+	 * stays; the lock goes with the directory through the rename */
+	int lk = store_scan_try_exclusive(from);
+	if (lk < 0)
+		return lk;
+	int r = rename(from, to) < 0 ? -errno : rm_tree(to);
+	close(lk);
+	return r;
 }
 
 int store_prune(const char *root, const struct store_retention *p, store_removed_fn fn, void *ud,
@@ -211,7 +216,12 @@ int store_recover(const char *root, store_recovered_fn fn, void *ud)
 	for (int i = 0; i < n; i++) {
 		if (snprintf(path, sizeof(path), "%s/%s", root, v[i].name) >= (int)sizeof(path))
 			continue;
-		int removed = store_clean_temporaries(path);
+		/* held: being written by another process (a second daemon on
+		 * this root, tofmosaic process): its temporaries are live */
+		int lk = store_scan_try_exclusive(path);
+		int removed = lk < 0 ? lk : store_clean_temporaries(path);
+		if (lk >= 0)
+			close(lk);
 		if ((removed != 0 || !v[i].complete) && fn)
 			fn(v[i].name, v[i].complete, removed, ud);
 	}

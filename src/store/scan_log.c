@@ -33,6 +33,7 @@ struct scan_log {
 	bool do_fsync;
 	int error;          /* the first write error (-errno), 0 while all is well */
 	struct scan_log_stats st;
+	int hold;           /* store_scan_hold: the log's temporary is live for the whole scan */
 };
 
 struct scan_log *scan_log_open(const char *dir, bool do_fsync, char *err, size_t errlen)
@@ -43,6 +44,12 @@ struct scan_log *scan_log_open(const char *dir, bool do_fsync, char *err, size_t
 		store_seterr(err, errlen, "%s/" SCAN_LOG_NAME ": out of memory", dir);
 		errno = ENOMEM;
 		return NULL;
+	}
+	if ((l->hold = store_scan_hold(dir)) < 0) {
+		r = l->hold;
+		store_seterr(err, errlen, "%s/" SCAN_LOG_NAME ": cannot lock the scan directory: %s", dir,
+			     strerror(-r));
+		goto fail;
 	}
 	if (snprintf(l->path, sizeof(l->path), "%s/" SCAN_LOG_NAME, dir) >= (int)sizeof(l->path) ||
 	    snprintf(l->tmp, sizeof(l->tmp), "%s.tmp-XXXXXX", l->path) >= (int)sizeof(l->tmp)) {
@@ -72,6 +79,7 @@ fail:
 		close(fd);
 		(void)unlink(l->tmp);
 	}
+	store_scan_release(l->hold);
 	free(l);
 	errno = -r;
 	return NULL;
@@ -142,6 +150,7 @@ int scan_log_close(struct scan_log *l, bool keep, char *err, size_t errlen)
 		store_seterr(err, errlen, "%s: %s", l->path, strerror(-r));
 	else if (keep && l->do_fsync)
 		(void)store_sync_parent(l->path);
+	store_scan_release(l->hold);
 	free(l);
 	return r;
 }

@@ -34,6 +34,7 @@ struct scan_writer {
 	bool finished;
 	int nframes, cap;
 	struct written_frame *frames;
+	int hold;               /* store_scan_hold: recovery and retention keep off */
 };
 
 /* mkdir -p; an existing directory is fine, an existing file is not. */
@@ -167,6 +168,7 @@ struct scan_writer *scan_writer_create(const char *dir, const struct tm_intrinsi
 		r = -ENOMEM;
 		goto fail;
 	}
+	w->hold = -1;
 	snprintf(w->dir, sizeof(w->dir), "%s", dir);
 	/* "a/b/" and "a/b" are one scan; keep messages free of "//" */
 	for (size_t n = strlen(w->dir); n > 1 && w->dir[n - 1] == '/'; n--)
@@ -178,6 +180,11 @@ struct scan_writer *scan_writer_create(const char *dir, const struct tm_intrinsi
 	snprintf(frames, sizeof(frames), "%s/frames", w->dir);
 	if ((r = mkdir_p(w->dir)) < 0) {
 		store_seterr(err, errlen, "%s: cannot create: %s", w->dir, strerror(-r));
+		goto fail;
+	}
+	if ((w->hold = store_scan_hold(w->dir)) < 0) {
+		r = w->hold;
+		store_seterr(err, errlen, "%s: cannot lock: %s", w->dir, strerror(-r));
 		goto fail;
 	}
 	if ((r = mkdir_p(frames)) < 0) {
@@ -352,6 +359,7 @@ void scan_writer_free(struct scan_writer *w)
 {
 	if (!w)
 		return;
+	store_scan_release(w->hold);
 	free(w->frames);
 	free(w);
 }

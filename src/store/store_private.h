@@ -28,6 +28,11 @@ const char *scan_check_path(const char *path);
  * durable. 0 or -errno (EINVAL from a file system that cannot is 0). */
 int store_sync_parent(const char *path);
 
+/* An exclusive flock on a scan directory, without waiting, never through
+ * a symlink: the descriptor to close, -EBUSY while a writer holds it
+ * (store_scan_hold), or -errno. */
+int store_scan_try_exclusive(const char *dir);
+
 struct json_t;
 
 /* Writes root as pretty JSON (2-space indent, reals with the fewest digits

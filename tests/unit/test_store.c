@@ -1059,10 +1059,18 @@ static void test_clean_temporaries(void **state)
 	assert_false(file_exists(tmpdir_pathf("%s/scan.json.tmp-Ab12Cd", dir)));
 	assert_int_equal(store_clean_temporaries(dir), 0);
 	assert_int_equal(store_clean_temporaries(tmpdir_pathf("%s/none", dir)), -ENOENT);
-	/* no frames/ is fine */
+	/* no frames/ is fine; only mkstemp's NAME.tmp-XXXXXX is ours */
 	assert_int_equal(mkdir(tmpdir_pathf("%s/bare", dir), 0755), 0);
-	write_file(tmpdir_pathf("%s/bare/x.tmp-1", dir), "x", 1);
+	write_file(tmpdir_pathf("%s/bare/notes.tmp-1", dir), "x", 1);
+	write_file(tmpdir_pathf("%s/bare/poses.txt.tmp-Q1w2E3", dir), "x", 1);
 	assert_int_equal(store_clean_temporaries(tmpdir_pathf("%s/bare", dir)), 1);
+	assert_true(file_exists(tmpdir_pathf("%s/bare/notes.tmp-1", dir)));
+	/* a mosaic/ that is a symlink is not followed */
+	assert_int_equal(mkdir(tmpdir_pathf("%s/shared", dir), 0755), 0);
+	write_file(tmpdir_pathf("%s/shared/other.png.tmp-aaaaaa", dir), "x", 1);
+	assert_int_equal(symlink(tmpdir_pathf("%s/shared", dir), tmpdir_pathf("%s/bare/mosaic", dir)), 0);
+	assert_int_equal(store_clean_temporaries(tmpdir_pathf("%s/bare", dir)), 0);
+	assert_true(file_exists(tmpdir_pathf("%s/shared/other.png.tmp-aaaaaa", dir)));
 }
 
 /* --- TUM ------------------------------------------------------------------- */
@@ -1292,6 +1300,57 @@ static void check_not_scans(const char *root)
 	assert_true(file_exists(tmpdir_pathf("%s/file.json", root)));
 }
 
+/* A scan another process is writing (store_scan_hold): recovery and
+ * retention leave it and its temporaries alone, and take it once free. */
+static void on_recovered_count(const char *name, bool complete, int removed, void *ud)
+{
+	(void)name;
+	(void)complete;
+	int *v = ud;
+	if (removed == -EBUSY)
+		v[0]++;
+	else if (removed > 0)
+		v[1] += removed;
+}
+
+static void test_held_scan_left_alone(void **state)
+{
+	char root[2048], d[2100];
+	snprintf(root, sizeof(root), "%s/scans", (const char *)*state);
+	assert_int_equal(mkdir(root, 0755), 0);
+	struct tm_frame *fr[3];
+	snprintf(d, sizeof(d), "%s/live", root);
+	write_scan3(d, fr, false);
+	free3(fr);
+	write_file(tmpdir_pathf("%s/bus.lcmlog.tmp-Zx9Yw8", d), "x", 1);
+	int hold = store_scan_hold(d);
+	assert_true(hold >= 0);
+	int seen[2] = { 0, 0 };
+	assert_int_equal(store_recover(root, on_recovered_count, seen), 0);
+	assert_int_equal(seen[0], 1);
+	assert_true(file_exists(tmpdir_pathf("%s/bus.lcmlog.tmp-Zx9Yw8", d)));
+	/* a second holder shares; retention keeps it too */
+	int hold2 = store_scan_hold(d);
+	assert_true(hold2 >= 0);
+	struct store_retention rp = { .keep_scans = 1 };
+	char err[256];
+	aged_scan(root, "newer", true, 0);
+	struct timespec ts[2] = { { .tv_sec = time(NULL) - 500 }, { .tv_sec = time(NULL) - 500 } };
+	assert_int_equal(utimensat(AT_FDCWD, tmpdir_pathf("%s/scan.json", d), ts, 0), 0);
+	assert_int_equal(store_prune(root, &rp, NULL, NULL, err, sizeof(err)), 0);
+	assert_true(file_exists(tmpdir_pathf("%s/scan.json", d)));
+	store_scan_release(hold2);
+	store_scan_release(hold);
+	seen[0] = seen[1] = 0;
+	assert_int_equal(store_recover(root, on_recovered_count, seen), 0);
+	assert_int_equal(seen[0], 0);
+	assert_int_equal(seen[1], 1);
+	assert_false(file_exists(tmpdir_pathf("%s/bus.lcmlog.tmp-Zx9Yw8", d)));
+	assert_int_equal(store_prune(root, &rp, NULL, NULL, err, sizeof(err)), 0);
+	assert_false(file_exists(tmpdir_pathf("%s/scan.json", d)));
+	assert_true(file_exists(tmpdir_pathf("%s/newer/scan.json", root)));
+}
+
 static void test_prune_count(void **state)
 {
 	char root[2048];
@@ -1408,6 +1467,7 @@ int main(void)
 		cmocka_unit_test_setup_teardown(test_scan_log_write_fails, tmpdir_setup, tmpdir_teardown),
 		cmocka_unit_test_setup_teardown(test_prune_count, tmpdir_setup, tmpdir_teardown),
 		cmocka_unit_test_setup_teardown(test_prune_space, tmpdir_setup, tmpdir_teardown),
+		cmocka_unit_test_setup_teardown(test_held_scan_left_alone, tmpdir_setup, tmpdir_teardown),
 	};
 	return cmocka_run_group_tests(tests, NULL, NULL);
 }
