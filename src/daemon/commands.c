@@ -47,8 +47,9 @@ struct daemon_commands {
 	 * script) must not fill the journal or turn every packet into a
 	 * status on the network; what is not said is counted and summed up */
 	int64_t window_us;
-	int logged, answered, unlogged, unanswered;
-	int accepted_logged, accepted_answered, accepted_unlogged, accepted_unanswered;
+	struct budget {
+		int logged, answered, unlogged, unanswered;
+	} refusals, accepts;
 	struct recent {
 		uint8_t *bytes;
 		size_t len;
@@ -63,50 +64,57 @@ struct daemon_commands {
 #define ACCEPTED_LOGGED_PER_S 10
 #define ACCEPTED_ANSWERED_PER_S 50	/* apart from refusals: a flood of those starves no client */
 
+/* Within the budget's limit for this second: spend one; else count one
+ * that was not said. */
+static bool spend(int *used, int *over, int limit)
+{
+	if (*used < limit) {
+		(*used)++;
+		return true;
+	}
+	(*over)++;
+	return false;
+}
+
 /* Closes the second that is over, if it is: what was not said in it is
  * summed up in one line. Called for every command and from the status
  * timer (dcmd_tick), so a flood's last second is reported when it ends,
  * not at the next command. */
-static void refusal_window(struct daemon_commands *dc)
+static void close_window(struct daemon_commands *dc)
 {
 	int64_t now = clock_mono_us();
 	if (now - dc->window_us < 1000000)
 		return;
-	if (dc->unlogged || dc->unanswered)
+	double secs = (double)(now - dc->window_us) / 1e6;
+	const struct budget *r = &dc->refusals, *a = &dc->accepts;
+	if (r->unlogged || r->unanswered)
 		log_warn("commands: %d more refused in the last %.1f s not logged, %d not answered (a flood?)",
-			 dc->unlogged, (double)(now - dc->window_us) / 1e6, dc->unanswered);
-	if (dc->accepted_unlogged || dc->accepted_unanswered)
+			 r->unlogged, secs, r->unanswered);
+	if (a->unlogged || a->unanswered)
 		log_warn("commands: %d more accepted in the last %.1f s not logged, %d not answered (a runaway script?)",
-			 dc->accepted_unlogged, (double)(now - dc->window_us) / 1e6, dc->accepted_unanswered);
+			 a->unlogged, secs, a->unanswered);
 	dc->window_us = now;
-	dc->logged = dc->answered = dc->unlogged = dc->unanswered = 0;
-	dc->accepted_logged = dc->accepted_answered = dc->accepted_unlogged = dc->accepted_unanswered = 0;
+	dc->refusals = dc->accepts = (struct budget){ 0 };
 }
 
 void dcmd_tick(struct daemon_commands *dc)
 {
 	if (dc)
-		refusal_window(dc);
+		close_window(dc);
 }
 
 /* A refusal: logged and answered, up to the rates above; always counted
  * (status_t.commands_refused). */
 static void refused(struct daemon_commands *dc, int64_t seq, const char *logline, const char *why)
 {
-	refusal_window(dc);
-	if (dc->logged < REFUSALS_LOGGED_PER_S) {
-		dc->logged++;
+	struct budget *b = &dc->refusals;
+	close_window(dc);
+	if (spend(&b->logged, &b->unlogged, REFUSALS_LOGGED_PER_S))
 		log_warn("%s", logline);
-	} else {
-		dc->unlogged++;
-	}
-	if (dc->answered < REFUSALS_ANSWERED_PER_S) {
-		dc->answered++;
+	if (spend(&b->answered, &b->unanswered, REFUSALS_ANSWERED_PER_S))
 		scanctl_publish_reply(dc->scan, seq, why, true);
-	} else {
-		dc->unanswered++;
+	else
 		scanctl_count_refused(dc->scan);
-	}
 }
 
 static void refuse(struct daemon_commands *dc, const struct cmd *c, const char *why)
@@ -157,20 +165,13 @@ static const struct recent *recalled(const struct daemon_commands *dc, const voi
  * limits above: only status requests can come fast enough to meet them. */
 static void accepted(struct daemon_commands *dc, const struct cmd *c, const char *reply, bool log)
 {
-	refusal_window(dc);
-	if (log && dc->accepted_logged < ACCEPTED_LOGGED_PER_S) {
-		dc->accepted_logged++;
+	struct budget *b = &dc->accepts;
+	close_window(dc);
+	if (log && spend(&b->logged, &b->unlogged, ACCEPTED_LOGGED_PER_S))
 		log_info("command %s (seq %lld) from %.63s: accepted", cmd_code_name(c->code), (long long)c->seq,
 			 c->sender);
-	} else if (log) {
-		dc->accepted_unlogged++;
-	}
-	if (dc->accepted_answered < ACCEPTED_ANSWERED_PER_S) {
-		dc->accepted_answered++;
+	if (spend(&b->answered, &b->unanswered, ACCEPTED_ANSWERED_PER_S))
 		scanctl_publish_reply(dc->scan, c->seq, reply, false);
-	} else {
-		dc->accepted_unanswered++;
-	}
 }
 
 static void act(struct daemon_commands *dc, const struct cmd *c, const void *data, size_t len)

@@ -275,20 +275,27 @@ int store_clean_temporaries(const char *dir)
 	return n + m + k;
 }
 
-int store_scan_hold(const char *dir)
+/* DIR opened (flags: O_NOFOLLOW or 0) and flock(op) on it, retried
+ * across signals: the descriptor, or -errno (-EBUSY for LOCK_NB). */
+static int lock_dir(const char *dir, int flags, int op)
 {
-	int fd = open(dir, O_RDONLY | O_DIRECTORY | O_CLOEXEC);
+	int fd = open(dir, O_RDONLY | O_DIRECTORY | O_CLOEXEC | flags);
 	if (fd < 0)
 		return -errno;
-	/* waits only while a recovery cleans this directory (milliseconds) */
-	while (flock(fd, LOCK_SH) < 0) {
+	while (flock(fd, op) < 0) {
 		if (errno != EINTR) {
-			int e = errno;
+			int e = errno == EWOULDBLOCK ? EBUSY : errno;
 			close(fd);
 			return -e;
 		}
 	}
 	return fd;
+}
+
+int store_scan_hold(const char *dir)
+{
+	/* waits only while a recovery cleans this directory (milliseconds) */
+	return lock_dir(dir, 0, LOCK_SH);
 }
 
 void store_scan_release(int fd)
@@ -299,13 +306,5 @@ void store_scan_release(int fd)
 
 int store_scan_try_exclusive(const char *dir)
 {
-	int fd = open(dir, O_RDONLY | O_DIRECTORY | O_NOFOLLOW | O_CLOEXEC);
-	if (fd < 0)
-		return -errno;
-	if (flock(fd, LOCK_EX | LOCK_NB) < 0) {
-		int e = errno == EWOULDBLOCK ? EBUSY : errno;
-		close(fd);
-		return -e;
-	}
-	return fd;
+	return lock_dir(dir, O_NOFOLLOW, LOCK_EX | LOCK_NB);
 }
