@@ -1,6 +1,8 @@
 /* scanreg.h - registering a whole scan, frame by frame as the frames
- * arrive: the paper's chaining of local transforms into poses against frame
- * 0, then (for a full turn) loop closure over a small pose graph.
+ * arrive: each pair a MAP estimate against the turntable prior, chained
+ * into poses against frame 0, then the whole scan adjusted as one rig
+ * (axis + point + per-stop angles over every pair, vis_adjust_rig), which
+ * also closes a full turn's loop.
  *
  * The same code runs in the daemon's worker thread while the table moves on
  * and in `tofmosaic process` on a scan directory. Pure: no files, no logs.
@@ -8,12 +10,13 @@
  *   scanreg_add(frame k)   prepares frame k, registers it to frame k-1 (the
  *                          turntable prior from the commanded angles) and to
  *                          frame k-2 (an extra edge for the graph); chains.
+ *                          With commanded angles, the rig adjustment runs
+ *                          over the pairs so far and (without a stored
+ *                          calibration) its axis, with its uncertainty,
+ *                          becomes the prior of the next pairs.
  *   scanreg_finish()       a scan that came round to its start: registers the
- *                          last frame to the first, optimises the graph,
- *                          spreading the closure error over the chain.
- *
- * Without a stored turntable calibration, the axis is estimated from the
- * scan's own first good poses and the priors of later pairs use it. */
+ *                          last frames to the first; then the whole-scan
+ *                          adjustment and every pose's flag. */
 #ifndef TOFMOSAIC_SCANREG_H
 #define TOFMOSAIC_SCANREG_H
 
@@ -45,6 +48,12 @@ struct scanreg_step {
 	bool self_calibrated;       /* the turntable axis was estimated from this scan just now */
 };
 
+/* How far each final pose may be trusted. */
+struct scanreg_pose_q {
+	bool flagged;               /* do not trust this pose blindly: note says why */
+	char note[112];
+};
+
 struct scanreg_result {
 	int nposes;
 	const struct tm_pose *poses;      /* pose of each frame in frame 0, final; owned by the scanreg */
@@ -56,6 +65,15 @@ struct scanreg_result {
 	struct vis_loop_report loop;
 	struct vis_turntable calib;       /* the calibration the priors used (valid false: bare rotation) */
 	bool calib_from_scan;             /* estimated from this scan rather than given */
+	/* the whole-scan kinematic adjustment (axis + point + angles, every
+	 * pair): what it fitted, and per frame; rig_adjusted false when the
+	 * frames had no commanded angles or the adjustment failed (the poses
+	 * are then the chained pairs, or the pose graph's for a full turn) */
+	bool rig_adjusted;
+	struct vis_rig_report rig;
+	const struct vis_rig_frame *frames;   /* nposes of them, or NULL */
+	const struct scanreg_pose_q *pose_q;  /* nposes of them: every pose's flag */
+	int flagged_poses;
 	double total_ms;                  /* registration compute, all frames */
 	double finish_ms;                 /* of scanreg_finish alone */
 };

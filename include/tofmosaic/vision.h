@@ -79,6 +79,16 @@ struct vis_quality {
 	double prior_dev_m;       /* translation between them */
 	double ms;                /* wall time of the registration */
 	char note[128];           /* why a fallback fired, "" otherwise */
+	/* The MAP view of the pair (vis_register_map). info: the data's own
+	 * information about the result (surfaces and tiepoints, no prior), a
+	 * 6 x 6 row-major matrix in the left tangent of the result (rotation
+	 * vector [rad], then translation [m]): what the whole-scan adjustment
+	 * weighs the pair by. prior_chi2: the result's distance from the prior
+	 * in the prior's own metric (6 degrees of freedom). post_sd_deg/m: the
+	 * largest standard deviation of the result, data and prior together. */
+	double info[36];
+	double prior_chi2;
+	double post_sd_deg, post_sd_m;
 };
 
 const char *vis_method_name(enum vis_method m);
@@ -94,6 +104,18 @@ const char *vis_method_name(enum vis_method m);
 int vis_register(const struct vis_view *prev, const struct vis_view *cur, const struct tm_pose *prior,
 		 const struct vis_params *p, struct tm_pose *out, struct vis_quality *q);
 
+/* The same as a MAP estimate: the data's information plus the prior's,
+ * prior_cov its 6 x 6 covariance (vis_turntable_prior_cov), so that the
+ * directions the surfaces leave free (a plain wall) come from the prior
+ * and not from ICP sliding. The result is flagged, beside vis_register's
+ * reasons, when it and the prior disagree beyond the prior's uncertainty.
+ * prior_cov NULL: the uncalibrated rig's about the prior's own turn.
+ * vis_register is this with p->prior_unknown's behaviour kept (no prior
+ * held at all) and otherwise the uncalibrated covariance. */
+int vis_register_map(const struct vis_view *prev, const struct vis_view *cur, const struct tm_pose *prior,
+		     const double *prior_cov, const struct vis_params *p, struct tm_pose *out,
+		     struct vis_quality *q);
+
 /* --- the turntable --------------------------------------------------------- */
 
 /* The rotation axis in camera coordinates (the same for every table angle:
@@ -105,12 +127,37 @@ struct vis_turntable {
 	double angle_scale;       /* true angle = angle_scale * commanded (gearing error) */
 	double rms_deg, rms_m;    /* fit residuals */
 	int poses;                /* poses the fit used */
+	/* What the calibration knows, as standard deviations (0: not known;
+	 * the prior then falls back to VIS_RIG_* below): of the axis direction,
+	 * of the point across the axis, of one stop's true angle about the
+	 * commanded one (noise and backlash), and of one stop's pose about the
+	 * ideal turn (wobble, play). scans: how many scans it rests on. */
+	double sd_axis_deg, sd_point_m, sd_angle_deg, sd_wobble_deg, sd_wobble_m;
+	int scans;
 };
+
+/* How far an uncalibrated rig may plausibly be from a bare rotation about
+ * the camera's y axis (DESIGN.md: a camera pitched a few degrees on an axis
+ * tilted a degree, a lens centre a few centimetres off the axis), and what
+ * one stop of any table does about its commanded angle. */
+#define VIS_RIG_TILT_DEG 6.0        /* the axis from the camera's y axis */
+#define VIS_RIG_LEVER_M 0.08        /* the axis from the camera centre */
+#define VIS_RIG_ANGLE_DEG 0.3       /* a stop's angle: noise and backlash */
+#define VIS_RIG_WOBBLE_DEG 0.03     /* a stop's pose about the ideal turn */
+#define VIS_RIG_WOBBLE_M 0.0005
 
 /* The prior for a move from from_deg to to_deg: the pose of the camera at
  * to_deg in the camera at from_deg. calib NULL or !valid: a bare rotation
  * about the camera's +y axis (DESIGN.md's uncalibrated case). */
 void vis_turntable_prior(const struct vis_turntable *calib, double from_deg, double to_deg, struct tm_pose *out);
+
+/* The prior's uncertainty for the same move: a 6 x 6 row-major covariance
+ * in the left tangent of the prior pose (rotation vector [rad], then
+ * translation [m]). With a calibration, a pair is one angle (the turn about
+ * the axis, moving the translation with it) plus small residual motion;
+ * without one, the axis itself may be VIS_RIG_TILT_DEG and VIS_RIG_LEVER_M
+ * off, so the rotation across it and the translation grow with the step. */
+void vis_turntable_prior_cov(const struct vis_turntable *calib, double from_deg, double to_deg, double cov[36]);
 
 /* Fits axis, point and angle scale to poses[i] (of frame i in frame 0) taken
  * at commanded angles_deg[i]. Needs at least 3 poses spanning 20° or more.
@@ -143,6 +190,53 @@ struct vis_loop_report {
  * to pose 0; poses[] is then untouched) / -EIO. */
 int vis_optimize_poses(struct tm_pose *poses, int n, const struct vis_edge *edges, int nedges,
 		       struct vis_loop_report *rep);
+
+/* --- the rig: the whole scan as one mechanism ------------------------------- */
+
+/* A turntable scan is not N free poses: it is one axis, the camera's place
+ * on it and N angles. vis_adjust_rig refines all poses jointly as
+ *     pose_i = Turn(axis, point, phi_i) * D_i
+ * (phi_0 = 0 and pose_0 = identity: frame 0 is the reference), phi_i the
+ * true angle of stop i about the commanded one, D_i a small deviation of
+ * the stop (wobble, play), from every registered pair, each weighed by its
+ * data information (vis_quality.info) under a robust (Cauchy) kernel. The
+ * rig's prior is the calibration given (with its sd_* figures) or, without
+ * one, the uncalibrated VIS_RIG_* figures about the camera's y axis. A
+ * full turn closes inside the model: the loop pair is one more edge. */
+struct vis_rig_edge {
+	int from, to;             /* frame positions */
+	struct tm_pose rel;       /* pose of `to` in `from`, measured */
+	double info[36];          /* its data information (row-major, left tangent) */
+};
+
+/* What the adjustment reports per frame and for the whole. */
+struct vis_rig_frame {
+	double angle_deg;         /* the true angle estimated, about frame 0's */
+	double sd_deg, sd_m;      /* the largest standard deviation of its pose */
+	double dev_deg, dev_m;    /* its deviation from the ideal turn */
+	double worst_chi2;        /* the largest normalised misfit of an edge it is in */
+	bool outlier;             /* an edge it is in was down-weighted as an outlier */
+};
+
+struct vis_rig_report {
+	struct vis_turntable rig; /* the fitted axis, point and their sd_* (valid on success) */
+	int iterations;
+	double rms_deg, rms_m;    /* the edges' misfit after the adjustment */
+	double before_deg, before_m;  /* the worst edge misfit with the poses as given */
+	double after_deg, after_m;    /* ... and after */
+	int outliers;             /* edges down-weighted below half */
+	double ms;
+};
+
+/* Adjusts poses[0..n-1] (in: a start such as the chained pairs; out: the
+ * adjusted poses; poses[0] stays the identity) given the commanded angles
+ * (angles_deg, n of them) and the edges. frames may be NULL, else n of
+ * them are filled; edge_chi2 may be NULL, else nedges normalised misfits.
+ * 0, or -EINVAL (fewer than 2 frames, an edge out of range, a frame no
+ * edge reaches, a pose or angle not finite; poses untouched) / -EIO. */
+int vis_adjust_rig(struct tm_pose *poses, const double *angles_deg, int n, const struct vis_rig_edge *edges,
+		   int nedges, const struct vis_turntable *calib, struct vis_rig_report *rep,
+		   struct vis_rig_frame *frames, double *edge_chi2);
 
 /* --- the camera model ---------------------------------------------------------- */
 

@@ -135,9 +135,17 @@ int cmd_process(int argc, char **argv)
 	store_scan_release(hold);
 	if (wr < 0)
 		goto fail;
-	int flagged = 0;
-	for (int i = 0; i < res.nedges; i++)
-		flagged += res.edges[i].q.flagged && res.edges[i].to == res.edges[i].from + 1;
+	int flagged = res.flagged_poses;
+	if (res.rig_adjusted)
+		printf("rig adjusted over %d pairs in %.1f ms: axis (%.4f, %.4f, %.4f) ± %.3f°, point (%.1f, %.1f, %.1f) mm"
+		       " ± %.1f mm; %d outlier pair%s\n",
+		       res.nedges, res.rig.ms, res.rig.rig.axis[0], res.rig.rig.axis[1], res.rig.rig.axis[2],
+		       res.rig.rig.sd_axis_deg, res.rig.rig.point[0] * 1e3, res.rig.rig.point[1] * 1e3,
+		       res.rig.rig.point[2] * 1e3, res.rig.rig.sd_point_m * 1e3, res.rig.outliers,
+		       res.rig.outliers == 1 ? "" : "s");
+	for (int i = 0; i < res.nposes; i++)
+		if (res.pose_q[i].flagged)
+			printf("pose of frame %u FLAGGED: %s\n", res.indices[i], res.pose_q[i].note);
 	if (res.loop_closed)
 		printf("loop closed: %.3f° / %.1f mm before, %.3f° / %.1f mm after\n", res.loop.before_deg,
 		       res.loop.before_m * 1000, res.loop.after_deg, res.loop.after_m * 1000);

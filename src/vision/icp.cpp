@@ -232,6 +232,12 @@ Iso3 se3_exp(const Vec6 &x)
 
 } /* namespace */
 
+Eigen::Matrix<double, 6, 6> icp_information(const vis_view &prev, const vis_view &cur, const Iso3 &T,
+					     const IcpParams &ip)
+{
+	return one_pass(prev, cur, T, ip.dist_min_m, ip, 1, true).H;
+}
+
 void icp_compare(const vis_view &prev, const vis_view &cur, const Iso3 &T0, const Iso3 &T1, const IcpParams &ip,
 		 double *c0, double *c1)
 {
@@ -297,7 +303,8 @@ IcpResult icp_point_to_plane(const vis_view &prev, const vis_view &cur, const Is
 		Vec6 xs0;
 		xs0.head<3>() = L * aa.angle() * aa.axis();
 		xs0.tail<3>() = D.translation();
-		const double lreg = 1.0 / (ip.hold_m * ip.hold_m);
+		const bool map = ip.prior_T && ip.prior_info;
+		const double lreg = map ? 0.0 : 1.0 / (ip.hold_m * ip.hold_m);
 		Eigen::SelfAdjointEigenSolver<Mat6> es(Hs);
 		int held = 0;
 		for (int e = 0; e < 6; e++)
@@ -312,7 +319,17 @@ IcpResult icp_point_to_plane(const vis_view &prev, const vis_view &cur, const Is
 		res.min_eig_ratio = es.eigenvalues()(0) / std::max(1e-300, es.eigenvalues()(5));
 		Mat6 A = Hs + lreg * Mat6::Identity();
 		Vec6 bp = bs + lreg * xs0;
-		if (ip.t_prior && ip.prior_sigma_t > 0) {
+		if (map) {
+			/* the prior: T' = exp(x) T, and T' prior^-1 = exp(x) exp(x0)
+			 * ~ exp(x + x0) to first order, x0 = log(T prior^-1) */
+			const Iso3 D0 = T * ip.prior_T->inverse();
+			Eigen::AngleAxisd a0(D0.linear());
+			Vec6 x0;
+			x0.head<3>() = a0.angle() * a0.axis();
+			x0.tail<3>() = D0.translation();
+			A.noalias() += sc.asDiagonal() * (*ip.prior_info) * sc.asDiagonal();
+			bp.noalias() += sc.asDiagonal() * ((*ip.prior_info) * x0);
+		} else if (ip.t_prior && ip.prior_sigma_t > 0) {
 			/* the turntable's translation: t' = t - [t]x w + dt after the step */
 			const Vec3 tc = T.translation();
 			Mat3 tx;
@@ -341,7 +358,8 @@ IcpResult icp_point_to_plane(const vis_view &prev, const vis_view &cur, const Is
 	 * (its step, from a converging estimate, changes them by less than
 	 * their own noise; a pass over every pixel saved) */
 	if (!ended_fine)
-		ps = one_pass(prev, cur, T, gate, ip, ip.fine_stride, false);
+		ps = one_pass(prev, cur, T, gate, ip, ip.fine_stride, true);
+	res.info = ps.H;
 	res.points = ps.inl;
 	res.ties = ps.ties;
 	res.rms = ps.inl ? std::sqrt(ps.ss_inl / ps.inl) : 0.0;

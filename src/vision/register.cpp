@@ -123,6 +123,54 @@ void deviation(const Iso3 &T, const Iso3 &prior, double *deg, double *m)
 	*m = (T.translation() - prior.translation()).norm();
 }
 
+using Mat6 = Eigen::Matrix<double, 6, 6>;
+using Vec6 = Eigen::Matrix<double, 6, 1>;
+
+/* The data's information as the normal equations give it counts every
+ * pixel as an independent measurement; SR4000 pixels are not (the camera's
+ * own denoising filter spreads each over its neighbours, and multipath,
+ * flying pixels and the lens model's error are shared by whole regions).
+ * The information the pair reports, and against which the prior is
+ * weighed, is the normal equations' times this. Chosen on the project's
+ * own simulator (the tuned family) alone: at 0.01 rotations that the data
+ * fix to 0.05 deg looked ten times worse and most pairs were flagged; 1
+ * and 0.25 gave the same per-pair medians there (0.013-0.025 deg); the
+ * smaller trusts the pixels less, as real frames with their correlated
+ * errors ask. */
+constexpr double kInfoScale = 0.25;
+/* The result and the prior disagree: chi-square of 6 degrees of freedom
+ * beyond its 0.999 quantile. */
+constexpr double kChi2Flag = 22.46;
+/* A pair known worse than this (its largest standard deviation, data and
+ * prior together) is flagged: the targets' worst pair (DESIGN.md). */
+constexpr double kPostSdFlagDeg = 0.3, kPostSdFlagM = 0.010;
+
+/* The prior of a MAP estimate, as the ICP weighs it. */
+struct MapPrior {
+	bool on = false;
+	Mat6 info_icp = Mat6::Zero();  /* the prior's information over kInfoScale */
+	Mat6 info = Mat6::Zero();      /* ... and as it is */
+};
+
+Vec6 tangent(const Iso3 &T, const Iso3 &prior)
+{
+	const Iso3 D = T * prior.inverse();
+	Eigen::AngleAxisd a(D.linear());
+	Vec6 x;
+	x.head<3>() = a.angle() * a.axis();
+	x.tail<3>() = D.translation();
+	return x;
+}
+
+void set_map(IcpParams *ip, const Iso3 &prior, const MapPrior &mp)
+{
+	if (!mp.on)
+		return;
+	ip->prior_T = &prior;
+	ip->prior_info = &mp.info_icp;
+	ip->t_prior = nullptr;
+}
+
 struct FeatOut {
 	bool ok = false;
 	Iso3 T = Iso3::Identity();
@@ -220,10 +268,12 @@ struct DenseOut {
 	bool ok = false;
 	Iso3 T = Iso3::Identity();
 	int frozen = 0;
+	Mat6 info = Mat6::Zero();
+	bool info_full = false;   /* info from a pass over every pixel */
 };
 
 DenseOut dense_step(const vis_view &prev, const vis_view &cur, const Iso3 &start, const std::vector<Tie> *ties,
-		    const Iso3 &prior, const vis_params &p, vis_quality *q)
+		    const Iso3 &prior, const vis_params &p, const MapPrior &mp, vis_quality *q)
 {
 	DenseOut d;
 	if (p.icp_iterations <= 0)
@@ -253,6 +303,7 @@ DenseOut dense_step(const vis_view &prev, const vis_view &cur, const Iso3 &start
 		ip.fine_stride = ip.stride;
 		ip.fine_iterations = ip.fine_max = 1;
 	}
+	set_map(&ip, prior, mp);
 	IcpResult r = icp_point_to_plane(prev, cur, start, ip);
 	q->dense_points = r.points;
 	q->dense_rms_m = r.rms;
@@ -275,6 +326,8 @@ DenseOut dense_step(const vis_view &prev, const vis_view &cur, const Iso3 &start
 	d.ok = true;
 	d.T = r.T;
 	d.frozen = r.weak;
+	d.info = r.info;
+	d.info_full = ip.fine_stride == 1;
 	return d;
 }
 
@@ -311,7 +364,7 @@ std::vector<Tie> rematch(const vis_view &prev, const vis_view &cur, const Iso3 &
 /* The refinement over every pixel from a coarse estimate T (the dense
  * step's, or the tiepoints'), holding ties (or none) */
 bool polish_step(const vis_view &prev, const vis_view &cur, const Iso3 &T, const std::vector<Tie> *ties,
-		 const Iso3 &prior, const vis_params &p, vis_quality *q, DenseOut *d)
+		 const Iso3 &prior, const vis_params &p, const MapPrior &mp, vis_quality *q, DenseOut *d)
 {
 	if (p.icp_iterations <= 0)
 		return false;
@@ -329,6 +382,7 @@ bool polish_step(const vis_view &prev, const vis_view &cur, const Iso3 &T, const
 		ip.t_prior = &prior;
 		ip.prior_sigma_t = 0.05 * th + 0.003;
 	}
+	set_map(&ip, prior, mp);
 	IcpResult r = icp_point_to_plane(prev, cur, T, ip);
 	if (!r.ok)
 		return false;
@@ -341,15 +395,17 @@ bool polish_step(const vis_view &prev, const vis_view &cur, const Iso3 &T, const
 	d->ok = true;
 	d->T = r.T;
 	d->frozen = r.weak;
+	d->info = r.info;
+	d->info_full = ip.fine_stride == 1;
 	return true;
 }
 
 /* polish_step with the tiepoints matched again about T */
 bool retie_step(const vis_view &prev, const vis_view &cur, const Iso3 &T, const Iso3 &prior, const vis_params &p,
-		vis_quality *q, DenseOut *d)
+		const MapPrior &mp, vis_quality *q, DenseOut *d)
 {
 	std::vector<Tie> ties = rematch(prev, cur, T);
-	if ((int)ties.size() < kRematchMin || !polish_step(prev, cur, T, &ties, prior, p, q, d))
+	if ((int)ties.size() < kRematchMin || !polish_step(prev, cur, T, &ties, prior, p, mp, q, d))
 		return false;
 	q->refine_ties = (int)ties.size();
 	return true;
@@ -383,6 +439,13 @@ extern "C" const char *vis_method_name(enum vis_method m)
 
 extern "C" int vis_register(const struct vis_view *prev, const struct vis_view *cur, const struct tm_pose *prior,
 			    const struct vis_params *pp, struct tm_pose *out, struct vis_quality *q)
+{
+	return vis_register_map(prev, cur, prior, nullptr, pp, out, q);
+}
+
+extern "C" int vis_register_map(const struct vis_view *prev, const struct vis_view *cur,
+				const struct tm_pose *prior, const double *prior_cov, const struct vis_params *pp,
+				struct tm_pose *out, struct vis_quality *q)
 {
 	auto t0 = std::chrono::steady_clock::now();
 	vis_quality dummy_q;
@@ -429,8 +492,31 @@ extern "C" int vis_register(const struct vis_view *prev, const struct vis_view *
 	try {
 		single_thread_opencv();
 		const Iso3 T_prior = iso_from_pose(*prior);
+		MapPrior mp;
+		if (!p.prior_unknown) {
+			double cov[36];
+			if (prior_cov)
+				std::memcpy(cov, prior_cov, sizeof(cov));
+			else
+				vis_turntable_prior_cov(nullptr, 0.0, rot_angle(T_prior.linear()) * 57.29577951308232, cov);
+			Mat6 C = Eigen::Map<const Eigen::Matrix<double, 6, 6, Eigen::RowMajor>>(cov);
+			if (!C.allFinite()) {
+				note(q, "the prior's covariance is not finite");
+				return finish(-EINVAL);
+			}
+			C = 0.5 * (C + C.transpose());
+			Eigen::SelfAdjointEigenSolver<Mat6> es(C);
+			if (es.info() != Eigen::Success || !(es.eigenvalues()(0) > 0)) {
+				note(q, "the prior's covariance is not positive definite");
+				return finish(-EINVAL);
+			}
+			mp.on = true;
+			mp.info = es.eigenvectors() * es.eigenvalues().cwiseInverse().asDiagonal() *
+				  es.eigenvectors().transpose();
+			mp.info_icp = mp.info / kInfoScale;
+		}
 		FeatOut fo = features_step(*prev, *cur, T_prior, p, q);
-		DenseOut d = dense_step(*prev, *cur, fo.ok ? fo.T : T_prior, fo.ok ? &fo.ties : nullptr, T_prior, p, q);
+		DenseOut d = dense_step(*prev, *cur, fo.ok ? fo.T : T_prior, fo.ok ? &fo.ties : nullptr, T_prior, p, mp, q);
 		/* Matching again wants a start good to a pixel or so: the tiepoints'
 		 * pose, or a dense one. A dense estimate the surfaces left loose (a
 		 * wall) stays flagged whatever the new tiepoints do: that is the
@@ -438,10 +524,10 @@ extern "C" int vis_register(const struct vis_view *prev, const struct vis_view *
 		 * low-texture room they halve the error of such pairs; on the unit
 		 * test's wall they make it worse, 0.58 -> 0.97 deg: flagged either way.) */
 		const int loose = fo.ok ? 0 : d.frozen;
-		if ((d.ok || fo.ok) && !retie_step(*prev, *cur, d.ok ? d.T : fo.T, T_prior, p, q, &d) && d.ok) {
+		if ((d.ok || fo.ok) && !retie_step(*prev, *cur, d.ok ? d.T : fo.T, T_prior, p, mp, q, &d) && d.ok) {
 			/* no new tiepoints: the coarse estimate polished with the old ones */
 			DenseOut f;
-			if (polish_step(*prev, *cur, d.T, fo.ok ? &fo.ties : nullptr, T_prior, p, q, &f))
+			if (polish_step(*prev, *cur, d.T, fo.ok ? &fo.ties : nullptr, T_prior, p, mp, q, &f))
 				d = f;
 		}
 		Iso3 T;
@@ -475,6 +561,43 @@ extern "C" int vis_register(const struct vis_view *prev, const struct vis_view *
 		}
 		if (fo.ok && d.ok && d.frozen)   /* the tiepoints hold them: a remark, no flag */
 			note(q, "surfaces constrain %d of 6 directions weakly", d.frozen);
+		/* what the data say of the result, scaled to what they are worth */
+		Mat6 info = Mat6::Zero();
+		if (rc == 0) {
+			if (d.ok && d.info_full) {
+				info = d.info;
+			} else {
+				IcpParams ip;
+				ip.ties = fo.ok ? &fo.ties : nullptr;
+				info = icp_information(*prev, *cur, T, ip);
+			}
+			info *= kInfoScale;
+		}
+		Eigen::Map<Eigen::Matrix<double, 6, 6, Eigen::RowMajor>>(q->info) = 0.5 * (info + info.transpose());
+		if (mp.on) {
+			const Vec6 x0 = tangent(T, T_prior);
+			q->prior_chi2 = x0.dot(mp.info * x0);
+			Mat6 post = (info + mp.info).inverse();
+			double sr = 0, st = 0;
+			Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> er(post.topLeftCorner<3, 3>()),
+				et(post.bottomRightCorner<3, 3>());
+			sr = std::sqrt(std::max(0.0, er.eigenvalues()(2)));
+			st = std::sqrt(std::max(0.0, et.eigenvalues()(2)));
+			q->post_sd_deg = sr * 57.29577951308232;
+			q->post_sd_m = st;
+			if (rc == 0 && q->prior_chi2 > kChi2Flag) {
+				q->flagged = true;
+				note(q, "the data and the prior disagree (chi2 %.0f, %.0f allowed)", q->prior_chi2,
+				     kChi2Flag);
+			}
+			if (rc == 0 && (q->post_sd_deg > kPostSdFlagDeg || q->post_sd_m > kPostSdFlagM)) {
+				q->flagged = true;
+				note(q, "known to %.2f deg / %.1f mm only", q->post_sd_deg, q->post_sd_m * 1e3);
+			} else if (rc == 0 && q->method == VIS_METHOD_DENSE && d.frozen) {
+				/* the prior holds what the surfaces leave free well enough */
+				q->flagged = false;
+			}
+		}
 		*out = pose_from_iso(T);
 		deviation(T, T_prior, &q->prior_dev_deg, &q->prior_dev_m);
 		return finish(rc);

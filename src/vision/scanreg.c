@@ -1,7 +1,8 @@
-/* scanreg.c - a whole scan's registration: chain, extra edges, self
- * calibration, loop closure. The pairwise work is vis_register's; this
- * file decides which pairs to register and with which prior, and how much
- * each edge counts in the graph. */
+/* scanreg.c - a whole scan's registration: chain, extra edges, the rig
+ * adjustment (which calibrates the scan's own axis and closes a full
+ * turn), every pose's flag. The pairwise work is vis_register_map's and the
+ * adjustment vis_adjust_rig's; this file decides which pairs to register,
+ * with which prior and uncertainty, and what a pose's flag says. */
 #include <errno.h>
 #include <math.h>
 #include <stdio.h>
@@ -19,12 +20,18 @@
  * it down; later ones only cost time). */
 #define SELF_CALIB_MAX_POSES 8
 
+/* A pose known worse than this after the adjustment is flagged (the
+ * targets' worst pair, DESIGN.md). */
+#define FLAG_SD_DEG 0.3
+#define FLAG_SD_M 0.010
+
 struct scanreg {
 	struct tm_intrinsics intr;
 	struct vis_params p;
-	struct vis_turntable calib;
+	struct vis_turntable calib;   /* what the priors use */
+	struct vis_turntable given;   /* the stored calibration, if any */
 	bool calib_given, calib_from_scan;
-	struct vis_view *first, *prev, *prev2;
+	struct vis_view *first, *second, *prev, *prev2;
 	int n, cap;
 	struct tm_pose *poses;
 	uint32_t *indices;
@@ -37,6 +44,11 @@ struct scanreg {
 	double total_ms, finish_ms;
 	bool loop_closed;
 	struct vis_loop_report loop;
+	bool rig_adjusted;
+	struct vis_rig_report rig;
+	struct vis_rig_frame *frames;
+	struct scanreg_pose_q *pose_q;
+	int flagged_poses;
 };
 
 struct scanreg *scanreg_new(const struct tm_intrinsics *intr, const struct vis_params *p,
@@ -60,6 +72,7 @@ struct scanreg *scanreg_new(const struct tm_intrinsics *intr, const struct vis_p
 		vis_params_default(&r->p);
 	if (calib && calib->valid) {
 		r->calib = *calib;
+		r->given = *calib;
 		r->calib_given = true;
 	}
 	r->chain_good = true;
@@ -70,11 +83,16 @@ void scanreg_free(struct scanreg *r)
 {
 	if (!r)
 		return;
+	/* each view once: first and second are kept, prev and prev2 may be them */
 	vis_view_free(r->first);
-	if (r->prev != r->first)
+	if (r->second != r->first)
+		vis_view_free(r->second);
+	if (r->prev != r->first && r->prev != r->second)
 		vis_view_free(r->prev);
-	if (r->prev2 != r->first && r->prev2 != r->prev)
+	if (r->prev2 != r->first && r->prev2 != r->second && r->prev2 != r->prev)
 		vis_view_free(r->prev2);
+	free(r->frames);
+	free(r->pose_q);
 	free(r->poses);
 	free(r->indices);
 	free(r->utimes);
@@ -104,7 +122,13 @@ static int grow(struct scanreg *r)
 	bool *h = realloc(r->has_angle, (size_t)cap * sizeof(*h));
 	if (h)
 		r->has_angle = h;
-	if (!p || !ix || !ut || !a || !h)
+	struct vis_rig_frame *fr = realloc(r->frames, (size_t)cap * sizeof(*fr));
+	if (fr)
+		r->frames = fr;
+	struct scanreg_pose_q *pq = realloc(r->pose_q, (size_t)cap * sizeof(*pq));
+	if (pq)
+		r->pose_q = pq;
+	if (!p || !ix || !ut || !a || !h || !fr || !pq)
 		return -ENOMEM;
 	r->cap = cap;
 	return 0;
@@ -151,8 +175,11 @@ void scanreg_pair_params(const struct vis_params *base, bool prior_known, struct
 	}
 }
 
+/* Registers b to a about prior; the prior's uncertainty is the turntable's
+ * for a move from a's commanded angle to angle_b (NAN: unknown, the
+ * uncalibrated rig's about the prior's own turn). */
 static int register_edge(struct scanreg *r, const struct vis_view *va, int a, const struct vis_view *vb, int b,
-			 const struct tm_pose *prior, bool prior_known, struct scanreg_edge *e)
+			 const struct tm_pose *prior, bool prior_known, double angle_b, struct scanreg_edge *e)
 {
 	struct vis_params p;
 	scanreg_pair_params(&r->p, prior_known, &p);
@@ -160,28 +187,66 @@ static int register_edge(struct scanreg *r, const struct vis_view *va, int a, co
 	e->from = a;
 	e->to = b;
 	e->prior = *prior;
-	e->status = vis_register(va, vb, prior, &p, &e->rel, &e->q);
+	double cov[36];
+	bool have_cov = prior_known && r->has_angle[a] && isfinite(angle_b);
+	if (have_cov)
+		vis_turntable_prior_cov(r->calib.valid ? &r->calib : NULL, r->angles[a], angle_b, cov);
+	e->status = vis_register_map(va, vb, prior, have_cov ? cov : NULL, &p, &e->rel, &e->q);
 	return e->status;
 }
 
-/* Until a calibration exists, fit one to the scan's own poses as soon as a
- * few pairs decided by data span enough angle. */
-static bool maybe_self_calibrate(struct scanreg *r)
+/* The rig adjustment over the edges so far (every frame with a commanded
+ * angle). Without a stored calibration its fit becomes the priors' rig
+ * once it knows the axis better than an uncalibrated guess. 0, or -errno
+ * (the poses are then the chain's). */
+static int adjust_rig(struct scanreg *r, bool *adopted)
 {
-	if (r->calib_given || !r->chain_good || r->n < 4 || r->n > SELF_CALIB_MAX_POSES)
-		return false;
-	for (int i = 0; i < r->n; i++)
+	int n = r->n;
+	if (adopted)
+		*adopted = false;
+	if (n < 2)
+		return -EINVAL;
+	for (int i = 0; i < n; i++)
 		if (!r->has_angle[i])
-			return false;
-	struct vis_turntable fit;
-	if (vis_fit_turntable(r->poses, r->angles, r->n, &fit) < 0 || !fit.valid)
-		return false;
-	/* a fit that does not explain the poses is worse than the bare prior */
-	if (fit.rms_deg > 0.3 || fit.rms_m > 0.01)
-		return false;
-	r->calib = fit;
-	r->calib_from_scan = true;
-	return true;
+			return -EINVAL;
+	struct vis_rig_edge *ge = calloc((size_t)(r->nedges ? r->nedges : 1), sizeof(*ge));
+	if (!ge)
+		return -ENOMEM;
+	int m = 0;
+	for (int i = 0; i < r->nedges; i++) {
+		if (!r->edges[i].used)
+			continue;
+		ge[m].from = r->edges[i].from;
+		ge[m].to = r->edges[i].to;
+		ge[m].rel = r->edges[i].rel;
+		memcpy(ge[m].info, r->edges[i].q.info, sizeof(ge[m].info));
+		m++;
+	}
+	struct vis_rig_report rep;
+	int rc = m ? vis_adjust_rig(r->poses, r->angles, n, ge, m, r->calib_given ? &r->given : NULL, &rep,
+				    r->frames, NULL)
+		   : -EINVAL;
+	free(ge);
+	if (rc < 0) {
+		r->rig_adjusted = false;
+		return rc;
+	}
+	r->rig = rep;
+	r->rig_adjusted = true;
+	if (!r->calib_given && rep.rig.valid && rep.rig.sd_axis_deg < 0.5 * VIS_RIG_TILT_DEG &&
+	    rep.rig.sd_point_m < 0.5 * VIS_RIG_LEVER_M) {
+		/* a stop's angle and wobble as the rig is known to do them, not
+		 * as a handful of stops happened to show */
+		struct vis_turntable c = rep.rig;
+		c.sd_angle_deg = fmax(c.sd_angle_deg, VIS_RIG_ANGLE_DEG);
+		c.sd_wobble_deg = fmax(c.sd_wobble_deg, VIS_RIG_WOBBLE_DEG);
+		c.sd_wobble_m = fmax(c.sd_wobble_m, VIS_RIG_WOBBLE_M);
+		if (adopted)
+			*adopted = !r->calib_from_scan;
+		r->calib = c;
+		r->calib_from_scan = true;
+	}
+	return 0;
 }
 
 int scanreg_add(struct scanreg *r, const struct tm_frame *f, struct scanreg_step *out,
@@ -209,7 +274,8 @@ int scanreg_add(struct scanreg *r, const struct tm_frame *f, struct scanreg_step
 		struct tm_pose prior;
 		struct scanreg_edge e;
 		prior_between(r, k - 1, f->angle_deg, has, &prior);
-		int rc = register_edge(r, r->prev, k - 1, v, k, &prior, has && r->has_angle[k - 1], &e);
+		int rc = register_edge(r, r->prev, k - 1, v, k, &prior, has && r->has_angle[k - 1],
+				       has ? f->angle_deg : NAN, &e);
 		if (rc < 0) {
 			snprintf(err, errlen, "registration: frame %u to %u failed: %s", f->index,
 				 r->indices[k - 1], strerror(-rc));
@@ -235,23 +301,29 @@ int scanreg_add(struct scanreg *r, const struct tm_frame *f, struct scanreg_step
 			struct tm_pose guess, inv;
 			geom_pose_inverse(&r->poses[k - 2], &inv);
 			geom_pose_compose(&inv, &r->poses[k], &guess);
-			rc = register_edge(r, r->prev2, k - 2, v, k, &guess, true, &e);
+			rc = register_edge(r, r->prev2, k - 2, v, k, &guess, true, has ? f->angle_deg : NAN, &e);
 			e.used = rc == 0;
 			if (rc >= 0)
 				(void)add_edge(r, &e);
 		}
-		if (r->prev2 && r->prev2 != r->first)
+		if (r->prev2 && r->prev2 != r->first && r->prev2 != r->second)
 			vis_view_free(r->prev2);
 		r->prev2 = r->prev;
 		r->prev = v;
+		if (k == 1)
+			r->second = v;
 	}
 	r->indices[k] = f->index;
 	r->utimes[k] = f->utime;
 	r->angles[k] = has ? f->angle_deg : 0.0;
 	r->has_angle[k] = has;
 	r->n++;
+	/* the whole scan so far as one rig: later priors know the axis */
+	bool adopted = false;
+	if (r->n >= 3)
+		(void)adjust_rig(r, &adopted);
 	out->global = r->poses[k];
-	out->self_calibrated = maybe_self_calibrate(r);
+	out->self_calibrated = adopted;
 	r->total_ms += (double)(clock_mono_us() - t0) / 1000.0;
 	return 0;
 }
@@ -284,6 +356,71 @@ static double median_step(const struct scanreg *r)
 	return m ? steps[m / 2] : 0.0;
 }
 
+/* The frames before the first that a full turn brings back into view:
+ * (from, to) with `to` one of the first two frames, registered about the
+ * chain's idea of their relative pose (the loop's error is what is left). */
+static int loop_edge(struct scanreg *r, int a, const struct vis_view *va, int b, const struct vis_view *vb)
+{
+	int n = r->n;
+	double angle_b = r->angles[b] + 360.0;
+	if (!va || !vb || angle_b - r->angles[a] > MAX_PAIR_DEG + 1e-9 || angle_b - r->angles[a] <= 0)
+		return 0;
+	struct tm_pose prior;
+	struct scanreg_edge e;
+	prior_between(r, a, angle_b, true, &prior);
+	int rc = register_edge(r, va, a, vb, b, &prior, true, angle_b, &e);
+	if (rc < 0)
+		return a == n - 1 && b == 0 ? rc : 0;
+	e.used = rc == 0;
+	if (add_edge(r, &e) < 0)
+		return -ENOMEM;
+	return rc;
+}
+
+/* Every pose's flag after the adjustment. */
+static void flag_poses(struct scanreg *r)
+{
+	int n = r->n;
+	r->flagged_poses = 0;
+	for (int i = 0; i < n; i++) {
+		struct scanreg_pose_q *pq = &r->pose_q[i];
+		memset(pq, 0, sizeof(*pq));
+		if (i == 0)
+			continue;
+		bool reached = false, chain_fallback = false;
+		for (int k = 0; k < r->nedges; k++) {
+			const struct scanreg_edge *e = &r->edges[k];
+			if (e->to != i && e->from != i)
+				continue;
+			reached |= e->used;
+			if (e->to == i && e->from == i - 1 && e->status != 0)
+				chain_fallback = true;
+		}
+		size_t len = 0;
+#define ADD_NOTE(...)                                                                                  \
+	do {                                                                                           \
+		if (len < sizeof(pq->note))                                                            \
+			len += (size_t)snprintf(pq->note + len, sizeof(pq->note) - len, "%s", len ? "; " : ""); \
+		if (len < sizeof(pq->note))                                                            \
+			len += (size_t)snprintf(pq->note + len, sizeof(pq->note) - len, __VA_ARGS__);  \
+		pq->flagged = true;                                                                    \
+	} while (0)
+		if (!reached)
+			ADD_NOTE("no pair registered it: the turntable's word alone");
+		else if (chain_fallback && !r->rig_adjusted)
+			ADD_NOTE("its pair fell back to the turntable prior");
+		if (r->rig_adjusted) {
+			const struct vis_rig_frame *f = &r->frames[i];
+			if (f->outlier)
+				ADD_NOTE("its pairs disagree with the rest of the scan (chi2 %.0f)", f->worst_chi2);
+			if (f->sd_deg > FLAG_SD_DEG || f->sd_m > FLAG_SD_M)
+				ADD_NOTE("known to %.2f deg / %.1f mm only", f->sd_deg, f->sd_m * 1e3);
+		}
+#undef ADD_NOTE
+		r->flagged_poses += pq->flagged;
+	}
+}
+
 int scanreg_finish(struct scanreg *r, struct scanreg_result *out, char *err, size_t errlen)
 {
 	int64_t t0 = clock_mono_us();
@@ -296,18 +433,31 @@ int scanreg_finish(struct scanreg *r, struct scanreg_result *out, char *err, siz
 	bool full_turn = angles && step > 0 && r->angles[n - 1] - r->angles[0] + step >= 360.0 - 0.5 * step;
 
 	if (full_turn && !r->loop_closed) {
-		struct tm_pose prior;
-		struct scanreg_edge e;
-		prior_between(r, n - 1, r->angles[0] + 360.0, true, &prior);
-		int rc = register_edge(r, r->prev, n - 1, r->first, 0, &prior, true, &e);
+		/* the last frames back to the first two, as far as they overlap */
+		int rc = loop_edge(r, n - 1, r->prev, 0, r->first);
 		if (rc < 0) {
 			snprintf(err, errlen, "registration: loop closure failed: %s", strerror(-rc));
 			return rc;
 		}
-		e.used = rc == 0;
-		if (add_edge(r, &e) < 0)
-			return -ENOMEM;
-		if (rc == 0) {
+		if (n >= 4) {
+			if (loop_edge(r, n - 2, r->prev2, 0, r->first) == -ENOMEM ||
+			    loop_edge(r, n - 1, r->prev, 1, r->second) == -ENOMEM)
+				return -ENOMEM;
+		}
+		int used = 0;
+		for (int i = 0; i < r->nedges; i++)
+			used += r->edges[i].used && r->edges[i].to <= 1 && r->edges[i].from >= n - 2;
+		struct vis_loop_report before;
+		memset(&before, 0, sizeof(before));
+		if (used && adjust_rig(r, NULL) == 0) {
+			r->loop_closed = true;
+			r->loop.before_deg = r->rig.before_deg;
+			r->loop.before_m = r->rig.before_m;
+			r->loop.after_deg = r->rig.after_deg;
+			r->loop.after_m = r->rig.after_m;
+			r->loop.iterations = r->rig.iterations;
+		} else if (used) {
+			/* no rig model (the adjustment failed): the plain pose graph */
 			struct vis_edge *ge = calloc((size_t)r->nedges, sizeof(*ge));
 			if (!ge)
 				return -ENOMEM;
@@ -329,7 +479,10 @@ int scanreg_finish(struct scanreg *r, struct scanreg_result *out, char *err, siz
 			}
 			r->loop_closed = true;
 		}
+	} else if (angles) {
+		(void)adjust_rig(r, NULL);
 	}
+	flag_poses(r);
 	r->finish_ms = (double)(clock_mono_us() - t0) / 1000.0;
 	out->nposes = n;
 	out->poses = r->poses;
@@ -341,6 +494,11 @@ int scanreg_finish(struct scanreg *r, struct scanreg_result *out, char *err, siz
 	out->loop = r->loop;
 	out->calib = r->calib;
 	out->calib_from_scan = r->calib_from_scan;
+	out->rig_adjusted = r->rig_adjusted;
+	out->rig = r->rig;
+	out->frames = r->rig_adjusted ? r->frames : NULL;
+	out->pose_q = r->pose_q;
+	out->flagged_poses = r->flagged_poses;
 	out->total_ms = r->total_ms + r->finish_ms;
 	out->finish_ms = r->finish_ms;
 	return 0;

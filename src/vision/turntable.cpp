@@ -275,7 +275,63 @@ void prior(const struct vis_turntable *calib, double from_deg, double to_deg, st
 	tm_lie::to_c(P, out);
 }
 
+/* The covariance of the prior for a turn by d [rad] (see vision.h). */
+void prior_cov(const struct vis_turntable *calib, double d, double cov[36])
+{
+	Eigen::Vector3d a = Eigen::Vector3d::UnitY(), p = Eigen::Vector3d::Zero();
+	bool calibrated = calib && calib->valid;
+	if (calibrated) {
+		a = Eigen::Vector3d(calib->axis[0], calib->axis[1], calib->axis[2]);
+		p = Eigen::Vector3d(calib->point[0], calib->point[1], calib->point[2]);
+		calibrated = a.allFinite() && p.allFinite() && a.norm() > 1e-9;
+		if (calibrated)
+			a.normalize();
+		else
+			a = Eigen::Vector3d::UnitY(), p = Eigen::Vector3d::Zero();
+	}
+	auto pick = [&](double v, double fallback) { return calibrated && v > 0 && std::isfinite(v) ? v : fallback; };
+	/* what is not known of the axis: across it, the rotation and the
+	 * translation of a turn by d are off by about |d| times the tilt and
+	 * the lever arm (t = (I - R) p ~ d p x a) */
+	const double tilt = pick(calib ? calib->sd_axis_deg : 0, VIS_RIG_TILT_DEG) * kDeg;
+	const double lever = pick(calib ? calib->sd_point_m : 0, VIS_RIG_LEVER_M);
+	/* a stop's angle: two stops make a pair */
+	const double ang = std::sqrt(2.0) * pick(calib ? calib->sd_angle_deg : 0, VIS_RIG_ANGLE_DEG) * kDeg;
+	const double wr = std::sqrt(2.0) * pick(calib ? calib->sd_wobble_deg : 0, VIS_RIG_WOBBLE_DEG) * kDeg;
+	const double wt = std::sqrt(2.0) * pick(calib ? calib->sd_wobble_m : 0, VIS_RIG_WOBBLE_M);
+	const double ad = std::fabs(d);
+	Eigen::Matrix<double, 6, 6> C = Eigen::Matrix<double, 6, 6>::Zero();
+	/* the angle moves the pose along the turn itself: (a, p x a) */
+	Eigen::Matrix<double, 6, 1> J;
+	J.head<3>() = a;
+	J.tail<3>() = p.cross(a);
+	C += ang * ang * J * J.transpose();
+	const Eigen::Matrix3d across = Eigen::Matrix3d::Identity() - a * a.transpose();
+	C.topLeftCorner<3, 3>() += (ad * tilt) * (ad * tilt) * across + wr * wr * Eigen::Matrix3d::Identity();
+	C.bottomRightCorner<3, 3>() += (ad * lever) * (ad * lever) * across + wt * wt * Eigen::Matrix3d::Identity();
+	/* the uncalibrated axis may also tilt the turn's translation out of
+	 * the plane across y: a lever of up to VIS_RIG_LEVER_M on an axis
+	 * VIS_RIG_TILT_DEG off */
+	if (!calibrated)
+		C.bottomRightCorner<3, 3>() += std::pow(ad * lever * tilt, 2) * a * a.transpose();
+	for (int i = 0; i < 6; i++)
+		for (int j = 0; j < 6; j++)
+			cov[6 * i + j] = C(i, j);
+}
+
 } // namespace
+
+void vis_turntable_prior_cov(const struct vis_turntable *calib, double from_deg, double to_deg, double cov[36])
+{
+	if (!cov)
+		return;
+	try {
+		prior_cov(calib, (to_deg - from_deg) * kDeg, cov);
+	} catch (...) {
+		for (int i = 0; i < 36; i++)
+			cov[i] = i % 7 == 0 ? 1.0 : 0.0;
+	}
+}
 
 void vis_turntable_prior(const struct vis_turntable *calib, double from_deg, double to_deg, struct tm_pose *out)
 {

@@ -269,6 +269,13 @@ struct IcpParams {
 	double tie_sigma_scale = 1.0;   /* > 1 trusts the keypoints less than their noise model says */
 	const Iso3 *t_prior = nullptr;  /* the turntable's prediction: its translation held, softly, */
 	double prior_sigma_t = 0;       /* ... to this [m] (0: not at all) */
+	/* The MAP form: the prior pose with its information matrix (6 x 6, left
+	 * tangent about prior_T: rotation vector [rad], then translation [m]),
+	 * added to every step's normal equations. Set, it replaces the hold
+	 * and t_prior: the directions the data leave free come from the prior
+	 * in proportion to what each side knows, not from where ICP started. */
+	const Iso3 *prior_T = nullptr;
+	const Eigen::Matrix<double, 6, 6> *prior_info = nullptr;
 };
 
 struct IcpResult {
@@ -281,6 +288,9 @@ struct IcpResult {
 	int frozen = 0;            /* directions the data fix worse than hold_m: held at the start */
 	int weak = 0;              /* directions the data fix worse than weak_m */
 	double min_eig_ratio = 0;
+	/* the data's information at T (surfaces and tiepoints, no prior), in
+	 * the left tangent (rotation [rad], translation [m]) */
+	Eigen::Matrix<double, 6, 6> info = Eigen::Matrix<double, 6, 6>::Zero();
 };
 
 /* Registers cur to prev from T_start (pose of cur in prev). */
@@ -288,6 +298,11 @@ IcpResult icp_point_to_plane(const vis_view &prev, const vis_view &cur, const Is
 /* The robust cost of two estimates over the pairs and tiepoints that both
  * have (the overlap changes as the estimate moves; the fit is compared on
  * what both explain). */
+/* The data's information at T: one pass over every pixel (and ip.ties),
+ * the normal equations' matrix in the left tangent (rotation [rad],
+ * translation [m]), each residual in units of its own noise. */
+Eigen::Matrix<double, 6, 6> icp_information(const vis_view &prev, const vis_view &cur, const Iso3 &T,
+					     const IcpParams &ip);
 void icp_compare(const vis_view &prev, const vis_view &cur, const Iso3 &T0, const Iso3 &T1, const IcpParams &ip,
 		 double *c0, double *c1);
 
