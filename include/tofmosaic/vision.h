@@ -145,6 +145,12 @@ struct vis_turntable {
 #define VIS_RIG_ANGLE_DEG 0.3       /* a stop's angle: noise and backlash */
 #define VIS_RIG_WOBBLE_DEG 0.03     /* a stop's pose about the ideal turn */
 #define VIS_RIG_WOBBLE_M 0.0005
+/* How well one scan knows its rig at best (its poses share their errors):
+ * a one-scan calibration is never said to be better, and one that says
+ * nothing of its own uncertainty (written before calibrations did) is
+ * taken as this. */
+#define VIS_CALIB_SD_AXIS_DEG 0.3
+#define VIS_CALIB_SD_POINT_M 0.005
 
 /* The prior for a move from from_deg to to_deg: the pose of the camera at
  * to_deg in the camera at from_deg. calib NULL or !valid: a bare rotation

@@ -157,6 +157,8 @@ int cmd_calibrate(int argc, char **argv)
 	       tt.point[1], tt.point[2]);
 	printf("angle scale %.6f\n", tt.angle_scale);
 	printf("residuals %.3f deg, %.2f mm RMS over %d poses\n", tt.rms_deg, tt.rms_m * 1e3, tt.poses);
+	printf("known to: axis %.3f deg, point %.2f mm; a stop's angle %.3f deg, its wobble %.3f deg / %.2f mm\n",
+	       tt.sd_axis_deg, tt.sd_point_m * 1e3, tt.sd_angle_deg, tt.sd_wobble_deg, tt.sd_wobble_m * 1e3);
 
 	if (out)
 		snprintf(outpath, sizeof(outpath), "%s", out);

@@ -113,6 +113,22 @@ static int parse_object(const json_t *o, struct vis_turntable *out, char *err, s
 	    (r = get_num(o, "rms_m", 0, 1000, false, &t.rms_m, err, errlen)) < 0 ||
 	    (r = get_num(o, "poses", 0, SCAN_MAX_FRAMES, false, &poses, err, errlen)) < 0)
 		return r;
+	/* its uncertainty: optional (older files have none; the prior then
+	 * takes VIS_CALIB_SD_*) */
+	double scans = 0;
+	if ((r = get_num(o, "sd_axis_deg", 0, 90, false, &t.sd_axis_deg, err, errlen)) < 0 ||
+	    (r = get_num(o, "sd_point_m", 0, 10, false, &t.sd_point_m, err, errlen)) < 0 ||
+	    (r = get_num(o, "sd_angle_deg", 0, 90, false, &t.sd_angle_deg, err, errlen)) < 0 ||
+	    (r = get_num(o, "sd_wobble_deg", 0, 90, false, &t.sd_wobble_deg, err, errlen)) < 0 ||
+	    (r = get_num(o, "sd_wobble_m", 0, 10, false, &t.sd_wobble_m, err, errlen)) < 0 ||
+	    (r = get_num(o, "scans", 0, 1e9, false, &scans, err, errlen)) < 0)
+		return r;
+	json_t *sv = json_object_get(o, "scans");
+	if (sv && !json_is_integer(sv)) {
+		store_seterr(err, errlen, "scans: expected an integer");
+		return -EINVAL;
+	}
+	t.scans = (int)scans;
 	json_t *pv = json_object_get(o, "poses");
 	if (pv && !json_is_integer(pv)) {
 		store_seterr(err, errlen, "poses: expected an integer");
@@ -243,7 +259,10 @@ static bool fill_object(json_t *o, const struct vis_turntable *t)
 	return put(o, "axis", vec3(t->axis)) && put(o, "point", vec3(t->point)) &&
 	       put(o, "angle_scale", json_real(t->angle_scale)) && put(o, "rms_deg", json_real(t->rms_deg)) &&
 	       put(o, "rms_m", json_real(t->rms_m)) && put(o, "poses", json_integer(t->poses)) &&
-	       put(o, "tilt_deg", json_real(calib_tilt_deg(t))) && put(o, "lever_m", json_real(calib_lever_m(t)));
+	       put(o, "tilt_deg", json_real(calib_tilt_deg(t))) && put(o, "lever_m", json_real(calib_lever_m(t))) &&
+	       put(o, "sd_axis_deg", json_real(t->sd_axis_deg)) && put(o, "sd_point_m", json_real(t->sd_point_m)) &&
+	       put(o, "sd_angle_deg", json_real(t->sd_angle_deg)) && put(o, "sd_wobble_deg", json_real(t->sd_wobble_deg)) &&
+	       put(o, "sd_wobble_m", json_real(t->sd_wobble_m)) && put(o, "scans", json_integer(t->scans));
 }
 
 static bool writable(const struct vis_turntable *t)

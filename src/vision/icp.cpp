@@ -232,10 +232,32 @@ Iso3 se3_exp(const Vec6 &x)
 
 } /* namespace */
 
+namespace {
+
+/* The information as a proper one: symmetric, no negative directions
+ * (rounding), with the rotations in metres at the scene's mean range while
+ * it is decomposed, as the steps take them. */
+Mat6 kept_information(const Mat6 &H, double L)
+{
+	Vec6 sc;
+	sc << 1.0 / L, 1.0 / L, 1.0 / L, 1, 1, 1;
+	Mat6 Hs = sc.asDiagonal() * H * sc.asDiagonal();
+	Eigen::SelfAdjointEigenSolver<Mat6> es(0.5 * (Hs + Hs.transpose()));
+	if (es.info() != Eigen::Success)
+		return Mat6::Zero();
+	Vec6 ev = es.eigenvalues().cwiseMax(0.0);
+	Mat6 K = es.eigenvectors() * ev.asDiagonal() * es.eigenvectors().transpose();
+	Vec6 inv = sc.cwiseInverse();
+	return inv.asDiagonal() * K * inv.asDiagonal();
+}
+
+} /* namespace */
+
 Eigen::Matrix<double, 6, 6> icp_information(const vis_view &prev, const vis_view &cur, const Iso3 &T,
 					     const IcpParams &ip)
 {
-	return one_pass(prev, cur, T, ip.dist_min_m, ip, 1, true).H;
+	Pass ps = one_pass(prev, cur, T, ip.dist_min_m, ip, 1, true);
+	return kept_information(ps.H, ps.pairs ? std::max(0.5, ps.range_sum / ps.pairs) : 2.0);
 }
 
 void icp_compare(const vis_view &prev, const vis_view &cur, const Iso3 &T0, const Iso3 &T1, const IcpParams &ip,
@@ -359,7 +381,7 @@ IcpResult icp_point_to_plane(const vis_view &prev, const vis_view &cur, const Is
 	 * their own noise; a pass over every pixel saved) */
 	if (!ended_fine)
 		ps = one_pass(prev, cur, T, gate, ip, ip.fine_stride, true);
-	res.info = ps.H;
+	res.info = kept_information(ps.H, ps.pairs ? std::max(0.5, ps.range_sum / ps.pairs) : 2.0);
 	res.points = ps.inl;
 	res.ties = ps.ties;
 	res.rms = ps.inl ? std::sqrt(ps.ss_inl / ps.inl) : 0.0;

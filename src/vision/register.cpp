@@ -313,7 +313,17 @@ DenseOut dense_step(const vis_view &prev, const vis_view &cur, const Iso3 &start
 	}
 	double c0, c1;
 	icp_compare(prev, cur, start, r.T, ip, &c0, &c1);
-	if (!(c1 <= c0)) {
+	if (mp.on) {
+		/* a MAP estimate is better when data and prior together say so */
+		const Vec6 x0 = tangent(start, prior), x1 = tangent(r.T, prior);
+		c0 += x0.dot(mp.info_icp * x0);
+		c1 += x1.dot(mp.info_icp * x1);
+	}
+	if (!(c1 <= c0) && mp.on) {
+		/* data and prior together like the start best: it stands, as
+		 * the surfaces saw it (from the prior, a verified prior) */
+		r.T = start;
+	} else if (!(c1 <= c0)) {
 		note(q, "dense: no better than its start (cost %.3f vs %.3f)", c1, c0);
 		return d;
 	}
@@ -564,7 +574,10 @@ extern "C" int vis_register_map(const struct vis_view *prev, const struct vis_vi
 		/* what the data say of the result, scaled to what they are worth */
 		Mat6 info = Mat6::Zero();
 		if (rc == 0) {
-			if (d.ok && d.info_full) {
+			/* tiepoints that no RANSAC vouched for (matched again about
+			 * a dense estimate from the prior) are not information: on
+			 * a wall they fix in-plane motion wrongly and confidently */
+			if (d.ok && d.info_full && fo.ok) {
 				info = d.info;
 			} else {
 				IcpParams ip;
@@ -585,6 +598,21 @@ extern "C" int vis_register_map(const struct vis_view *prev, const struct vis_vi
 			st = std::sqrt(std::max(0.0, et.eigenvalues()(2)));
 			q->post_sd_deg = sr * 57.29577951308232;
 			q->post_sd_m = st;
+			/* with the prior's uncertainty known, what the surfaces leave
+			 * free is the prior's, and flagged only if the prior itself is
+			 * too loose to hold it: a plain wall's normals are noise that
+			 * the information counts as structure (on the simulator's wall
+			 * a pair claimed 0.26 deg and was 0.65 deg off), so a weak
+			 * direction is not trusted to the data */
+			if (rc == 0 && q->method == VIS_METHOD_DENSE) {
+				Mat6 Cp = mp.info.inverse();
+				Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> pr(Cp.topLeftCorner<3, 3>()),
+					pt(Cp.bottomRightCorner<3, 3>());
+				const bool prior_holds = std::sqrt(std::max(0.0, pr.eigenvalues()(2))) * 57.29577951308232 <=
+								 kPostSdFlagDeg &&
+							 std::sqrt(std::max(0.0, pt.eigenvalues()(2))) <= kPostSdFlagM;
+				q->flagged = d.frozen > 0 && !prior_holds;
+			}
 			if (rc == 0 && q->prior_chi2 > kChi2Flag) {
 				q->flagged = true;
 				note(q, "the data and the prior disagree (chi2 %.0f, %.0f allowed)", q->prior_chi2,
@@ -593,9 +621,6 @@ extern "C" int vis_register_map(const struct vis_view *prev, const struct vis_vi
 			if (rc == 0 && (q->post_sd_deg > kPostSdFlagDeg || q->post_sd_m > kPostSdFlagM)) {
 				q->flagged = true;
 				note(q, "known to %.2f deg / %.1f mm only", q->post_sd_deg, q->post_sd_m * 1e3);
-			} else if (rc == 0 && q->method == VIS_METHOD_DENSE && d.frozen) {
-				/* the prior holds what the surfaces leave free well enough */
-				q->flagged = false;
 			}
 		}
 		*out = pose_from_iso(T);

@@ -50,9 +50,6 @@ const double kDeg = M_PI / 180.0;
 /* Cauchy's scale on an edge's chi-square (6 degrees of freedom): a pair
  * whose misfit is this far beyond its own information counts half. */
 const double kCauchyC2 = 25.0;
-/* A stored calibration that says nothing of its uncertainty (written
- * before it did): as well known as one good full turn makes it. */
-const double kCalibSdAxisDeg = 0.3, kCalibSdPointM = 0.005;
 const int kMaxIterations = 30;
 
 struct State {
@@ -116,6 +113,7 @@ struct Problem {
 	double sd_wr = 0, sd_wt = 0;  /* of a stop's deviation */
 	Vec3 a0 = Vec3::UnitY(), p0 = Vec3::Zero();
 	double sd_a = 0, sd_p = 0;
+	bool robust = false;          /* Cauchy's kernel on the edges (else least squares) */
 };
 
 /* Unknown v of s moved by h, in the scratch copy t (equal to s elsewhere),
@@ -194,10 +192,28 @@ VecX edge_resid(const Problem &pb, const State &s, int e)
 	return log6(tm_lie::compose(P, tm_lie::inverse(pb.Z[(size_t)e])));
 }
 
-VecX dev_resid(const State &s, int i)
+/* A stop's deviation from the ideal turn, log(Turn(phi_i)^-1 pose_i),
+ * whitened: across the axis and in
+ * translation by the wobble the rig allows; about the axis it must be
+ * nothing (the turn is the angle's: were it the deviation's too, the two
+ * would trade, and the angle would drift to its prior). */
+constexpr double kAboutAxisShare = 1e-3;
+
+VecX dev_raw(const State &s, int i)
 {
 	Pose M = tm_lie::about_line(s.a, s.p, s.phi[(size_t)i]);
 	return log6(tm_lie::compose(tm_lie::inverse(M), s.T[(size_t)i]));
+}
+
+VecX dev_resid(const Problem &pb, const State &s, int i)
+{
+	VecX d = dev_raw(s, i), r(7);
+	const Vec3 w = d.head<3>();
+	const double along = w.dot(s.a);
+	r.head<3>() = (w - along * s.a) / pb.sd_wr;
+	r[3] = along / (kAboutAxisShare * pb.sd_wr);
+	r.tail<3>() = d.tail<3>() / pb.sd_wt;
+	return r;
 }
 
 VecX rig_resid(const Problem &pb, const State &s, const Vec3 &c1, const Vec3 &c2)
@@ -221,15 +237,24 @@ double cauchy_w(double chi2)
 	return 1.0 / (1.0 + chi2 / kCauchyC2);
 }
 
+double edge_w(const Problem &pb, double chi2)
+{
+	return pb.robust ? cauchy_w(chi2) : 1.0;
+}
+
+double edge_cost(const Problem &pb, double chi2)
+{
+	return pb.robust ? kCauchyC2 * std::log1p(chi2 / kCauchyC2) : chi2;
+}
+
 /* The robust cost with the weights each edge has at this state. */
 double cost(const Problem &pb, const State &s, const Vec3 &c1, const Vec3 &c2)
 {
 	double c = 0;
 	for (int e = 0; e < pb.nedges; e++)
-		c += kCauchyC2 * std::log1p(edge_chi2(pb, s, e) / kCauchyC2);
+		c += edge_cost(pb, edge_chi2(pb, s, e));
 	for (int i = 1; i < pb.n; i++) {
-		VecX d = dev_resid(s, i);
-		c += d.head<3>().squaredNorm() / (pb.sd_wr * pb.sd_wr) + d.tail<3>().squaredNorm() / (pb.sd_wt * pb.sd_wt);
+		c += dev_resid(pb, s, i).squaredNorm();
 		double da = s.phi[(size_t)i] - pb.scale * pb.cmd[(size_t)i];
 		c += da * da / (pb.sd_phi * pb.sd_phi);
 	}
@@ -255,17 +280,15 @@ void normal_equations(const Problem &pb, const State &s, const Vec3 &c1, const V
 					vars.push_back(pose_ix(f) + k);
 		if (vars.empty())
 			continue;
-		const double w = cauchy_w(edge_chi2(pb, s, e));
+		const double w = edge_w(pb, edge_chi2(pb, s, e));
 		add_block(s, t, b1, b2, vars, pb.L[(size_t)e], w, [&](const State &x) { return edge_resid(pb, x, e); }, H, g);
 	}
-	MatX Wd = MatX::Zero(6, 6);
-	Wd.diagonal() << 1 / (pb.sd_wr * pb.sd_wr), 1 / (pb.sd_wr * pb.sd_wr), 1 / (pb.sd_wr * pb.sd_wr),
-		1 / (pb.sd_wt * pb.sd_wt), 1 / (pb.sd_wt * pb.sd_wt), 1 / (pb.sd_wt * pb.sd_wt);
+	const MatX Wd = MatX::Identity(7, 7);
 	for (int i = 1; i < pb.n; i++) {
 		std::vector<int> vars = { 0, 1, 2, 3 };
 		for (int k = 0; k < 7; k++)
 			vars.push_back(pose_ix(i) + k);
-		add_block(s, t, b1, b2, vars, Wd, 1.0, [&](const State &x) { return dev_resid(x, i); }, H, g);
+		add_block(s, t, b1, b2, vars, Wd, 1.0, [&](const State &x) { return dev_resid(pb, x, i); }, H, g);
 		/* the angle's prior: linear, by hand */
 		const int ai = angle_ix(i);
 		const double wa = 1.0 / (pb.sd_phi * pb.sd_phi);
@@ -352,8 +375,8 @@ int adjust(struct tm_pose *poses, const double *angles_deg, int n, const struct 
 		pb.scale = std::isfinite(calib->angle_scale) && calib->angle_scale > 0 ? calib->angle_scale : 1.0;
 	}
 	auto pick = [&](double v, double fallback) { return cal && v > 0 && std::isfinite(v) ? v : fallback; };
-	pb.sd_a = pick(calib ? calib->sd_axis_deg : 0, cal ? kCalibSdAxisDeg : VIS_RIG_TILT_DEG) * kDeg;
-	pb.sd_p = pick(calib ? calib->sd_point_m : 0, cal ? kCalibSdPointM : VIS_RIG_LEVER_M);
+	pb.sd_a = pick(calib ? calib->sd_axis_deg : 0, cal ? VIS_CALIB_SD_AXIS_DEG : VIS_RIG_TILT_DEG) * kDeg;
+	pb.sd_p = pick(calib ? calib->sd_point_m : 0, cal ? VIS_CALIB_SD_POINT_M : VIS_RIG_LEVER_M);
 	pb.sd_phi = std::sqrt(2.0) * std::max(VIS_RIG_ANGLE_DEG, pick(calib ? calib->sd_angle_deg : 0, 0)) * kDeg;
 	pb.sd_wr = std::sqrt(2.0) * std::max(VIS_RIG_WOBBLE_DEG, pick(calib ? calib->sd_wobble_deg : 0, 0)) * kDeg;
 	pb.sd_wt = std::sqrt(2.0) * std::max(VIS_RIG_WOBBLE_M, pick(calib ? calib->sd_wobble_m : 0, 0));
@@ -376,9 +399,14 @@ int adjust(struct tm_pose *poses, const double *angles_deg, int n, const struct 
 	const int N = 4 + 7 * (n - 1);
 	MatX H(N, N);
 	VecX g(N);
-	double c = cost(pb, s, c1, c2), lambda = 1e-6;
 	int it = 0;
-	for (; it < kMaxIterations; it++) {
+	/* least squares first, from wherever the chain left the poses, then
+	 * Cauchy's kernel from there: started robust from far off, every
+	 * edge looks like an outlier and a wrong one can hold its frames */
+	for (int phase = 0; phase < 2; phase++) {
+	pb.robust = phase == 1;
+	double c = cost(pb, s, c1, c2), lambda = 1e-6;
+	for (int pit = 0; pit < kMaxIterations; pit++, it++) {
 		normal_equations(pb, s, c1, c2, H, g);
 		Vec3 b1, b2;
 		basis(s.a, &b1, &b2);
@@ -406,6 +434,7 @@ int adjust(struct tm_pose *poses, const double *angles_deg, int n, const struct 
 			break;
 		}
 	}
+	}
 	/* the covariance at the solution, with the weights it ends with */
 	normal_equations(pb, s, c1, c2, H, g);
 	Eigen::LDLT<MatX> ldlt(H);
@@ -428,7 +457,7 @@ int adjust(struct tm_pose *poses, const double *angles_deg, int n, const struct 
 	for (int i = 1; i < n; i++) {
 		scc += pb.cmd[(size_t)i] * pb.cmd[(size_t)i];
 		spc += s.phi[(size_t)i] * pb.cmd[(size_t)i];
-		VecX d = dev_resid(s, i);
+		VecX d = dev_raw(s, i);
 		sdr += d.head<3>().squaredNorm();
 		sdt += d.tail<3>().squaredNorm();
 	}
@@ -469,7 +498,7 @@ int adjust(struct tm_pose *poses, const double *angles_deg, int n, const struct 
 				const int b = pose_ix(i);
 				f.sd_deg = largest_sd(C.block<3, 3>(b, b)) / kDeg;
 				f.sd_m = largest_sd(C.block<3, 3>(b + 3, b + 3));
-				VecX d = dev_resid(s, i);
+				VecX d = dev_raw(s, i);
 				f.dev_deg = d.head<3>().norm() / kDeg;
 				f.dev_m = d.tail<3>().norm();
 			}

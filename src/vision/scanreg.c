@@ -377,6 +377,23 @@ static int loop_edge(struct scanreg *r, int a, const struct vis_view *va, int b,
 	return rc;
 }
 
+/* The worst misfit of the pairs that close the loop (from the last frames
+ * to the first two) against the poses as they stand. */
+static void loop_misfit(const struct scanreg *r, double *deg, double *m)
+{
+	*deg = *m = 0;
+	for (int k = 0; k < r->nedges; k++) {
+		const struct scanreg_edge *e = &r->edges[k];
+		if (!e->used || e->to > 1 || e->from < r->n - 2)
+			continue;
+		struct tm_pose inv, pred;
+		geom_pose_inverse(&r->poses[e->from], &inv);
+		geom_pose_compose(&inv, &r->poses[e->to], &pred);
+		*deg = fmax(*deg, TM_RAD2DEG(geom_rotation_angle_between(&pred, &e->rel)));
+		*m = fmax(*m, geom_translation_between(&pred, &e->rel));
+	}
+}
+
 /* Every pose's flag after the adjustment. */
 static void flag_poses(struct scanreg *r)
 {
@@ -447,14 +464,14 @@ int scanreg_finish(struct scanreg *r, struct scanreg_result *out, char *err, siz
 		int used = 0;
 		for (int i = 0; i < r->nedges; i++)
 			used += r->edges[i].used && r->edges[i].to <= 1 && r->edges[i].from >= n - 2;
-		struct vis_loop_report before;
-		memset(&before, 0, sizeof(before));
+		/* the closure misfit: the loop pairs' against the poses */
+		double bd, bm;
+		loop_misfit(r, &bd, &bm);
 		if (used && adjust_rig(r, NULL) == 0) {
 			r->loop_closed = true;
-			r->loop.before_deg = r->rig.before_deg;
-			r->loop.before_m = r->rig.before_m;
-			r->loop.after_deg = r->rig.after_deg;
-			r->loop.after_m = r->rig.after_m;
+			r->loop.before_deg = bd;
+			r->loop.before_m = bm;
+			loop_misfit(r, &r->loop.after_deg, &r->loop.after_m);
 			r->loop.iterations = r->rig.iterations;
 		} else if (used) {
 			/* no rig model (the adjustment failed): the plain pose graph */

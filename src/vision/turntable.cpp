@@ -239,12 +239,32 @@ int fit(const struct tm_pose *poses, const double *angles_deg, int n, struct vis
 	if (!(m.s > kMinScale && m.s < kMaxScale) || !m.a.allFinite() || !m.p.allFinite())
 		return -EINVAL;
 
-	double sr = 0, st = 0;
+	double sr = 0, st = 0, sa = 0, sx = 0;
 	for (int i = 0; i < n; i++) {
 		Pose M = model_pose(m, theta[i]);
-		sr += tm_lie::log_so3(M.R.transpose() * T[i].R).squaredNorm();
+		const Eigen::Vector3d w = tm_lie::log_so3(M.R.transpose() * T[i].R);
+		sr += w.squaredNorm();
+		sa += std::pow(w.dot(m.a), 2);
+		sx += (w - w.dot(m.a) * m.a).squaredNorm();
 		st += (T[i].t - M.t).squaredNorm();
 	}
+	/* what the fit knows: its covariance scaled by how well the model
+	 * explains the poses (the residuals' own variance, not the nominal
+	 * one the residuals were scaled by) */
+	const int dof = std::max(1, 6 * n - 6);
+	const double s2 = std::max(1.0, res.squaredNorm() / dof);
+	Eigen::Matrix<double, 6, 6> cov = JtJ.inverse() * s2;
+	/* The poses of one scan share their errors (one registration made
+	 * them all), which the formal covariance treats as independent: a
+	 * single scan knows its axis no better than VIS_CALIB_SD_* whatever
+	 * the fit says; more scans (the box's own calibration) do better. */
+	out->sd_axis_deg = std::hypot(std::sqrt(std::max(0.0, std::max(cov(0, 0), cov(1, 1)))) / kDeg,
+				      VIS_CALIB_SD_AXIS_DEG);
+	out->sd_point_m = std::hypot(std::sqrt(std::max(0.0, std::max(cov(2, 2), cov(3, 3)))), VIS_CALIB_SD_POINT_M);
+	out->sd_angle_deg = std::sqrt(sa / n) / kDeg;
+	out->sd_wobble_deg = std::sqrt(sx / (2.0 * n)) / kDeg;
+	out->sd_wobble_m = std::sqrt(st / (3.0 * n));
+	out->scans = 1;
 	for (int k = 0; k < 3; k++) {
 		out->axis[k] = m.a[k];
 		out->point[k] = m.p[k];
@@ -293,12 +313,13 @@ void prior_cov(const struct vis_turntable *calib, double d, double cov[36])
 	/* what is not known of the axis: across it, the rotation and the
 	 * translation of a turn by d are off by about |d| times the tilt and
 	 * the lever arm (t = (I - R) p ~ d p x a) */
-	const double tilt = pick(calib ? calib->sd_axis_deg : 0, VIS_RIG_TILT_DEG) * kDeg;
-	const double lever = pick(calib ? calib->sd_point_m : 0, VIS_RIG_LEVER_M);
+	const double tilt = pick(calib ? calib->sd_axis_deg : 0, calibrated ? VIS_CALIB_SD_AXIS_DEG : VIS_RIG_TILT_DEG) * kDeg;
+	const double lever = pick(calib ? calib->sd_point_m : 0, calibrated ? VIS_CALIB_SD_POINT_M : VIS_RIG_LEVER_M);
 	/* a stop's angle: two stops make a pair */
-	const double ang = std::sqrt(2.0) * pick(calib ? calib->sd_angle_deg : 0, VIS_RIG_ANGLE_DEG) * kDeg;
-	const double wr = std::sqrt(2.0) * pick(calib ? calib->sd_wobble_deg : 0, VIS_RIG_WOBBLE_DEG) * kDeg;
-	const double wt = std::sqrt(2.0) * pick(calib ? calib->sd_wobble_m : 0, VIS_RIG_WOBBLE_M);
+	/* a stop's angle and wobble: never less than any table does */
+	const double ang = std::sqrt(2.0) * std::max(pick(calib ? calib->sd_angle_deg : 0, 0), VIS_RIG_ANGLE_DEG) * kDeg;
+	const double wr = std::sqrt(2.0) * std::max(pick(calib ? calib->sd_wobble_deg : 0, 0), VIS_RIG_WOBBLE_DEG) * kDeg;
+	const double wt = std::sqrt(2.0) * std::max(pick(calib ? calib->sd_wobble_m : 0, 0), VIS_RIG_WOBBLE_M);
 	const double ad = std::fabs(d);
 	Eigen::Matrix<double, 6, 6> C = Eigen::Matrix<double, 6, 6>::Zero();
 	/* the angle moves the pose along the turn itself: (a, p x a) */
