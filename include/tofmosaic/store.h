@@ -74,6 +74,11 @@ struct scan_writer;
  * a sentence in err. */
 struct scan_writer *scan_writer_create(const char *dir, const struct tm_intrinsics *intr,
 				       int planned, bool do_fsync, char *err, size_t errlen);
+struct vis_turntable;
+/* The calibration the registration's priors use, written as scan.json's
+ * "turntable" with the next scan.json (NULL or !valid: none), so that
+ * reprocessing the scan needs nothing outside it. */
+void scan_writer_set_turntable(struct scan_writer *w, const struct vis_turntable *t);
 /* Writes the frame's PNGs, then scan.json listing it. The frame's index
  * names its files (frames/%04u_depth.png ...); a frame whose index was
  * already added replaces that entry in place (a stop grabbed again). The

@@ -170,6 +170,27 @@ void vis_turntable_prior_cov(const struct vis_turntable *calib, double from_deg,
  * 0, or -EINVAL (too few or degenerate) with *out->valid false. */
 int vis_fit_turntable(const struct tm_pose *poses, const double *angles_deg, int n, struct vis_turntable *out);
 
+/* What one scan does to a calibration kept over many (vis_rig_merge). */
+enum vis_rig_verdict {
+	VIS_RIG_STARTED = 0,      /* there was none: the scan's fit starts it */
+	VIS_RIG_REFINED = 1,      /* the scan agrees: the two are combined */
+	VIS_RIG_CHANGED = 2,      /* it disagrees beyond both uncertainties: the rig changed
+				     (camera remounted, axis knocked), a new estimate starts */
+};
+/* Disagreement (in joint standard deviations of the axis or the point)
+ * beyond which a scan's rig is another rig. */
+#define VIS_RIG_CHANGED_SIGMAS 4.0
+
+/* Combines a stored calibration (NULL or !valid: none) with one scan's
+ * rig fit (vis_rig_report.rig, its sd_* figures floored at what one scan
+ * can know, VIS_CALIB_SD_*): the axis and point weighted by their
+ * information, the angle noise, wobble and gearing by the scans each rests
+ * on. *out is the calibration to keep; *sigmas (may be NULL) the
+ * disagreement. The scan's fit must be valid (else VIS_RIG_STARTED with
+ * *out a copy of stored). */
+enum vis_rig_verdict vis_rig_merge(const struct vis_turntable *stored, const struct vis_turntable *scan,
+				   struct vis_turntable *out, double *sigmas);
+
 /* --- the pose graph ---------------------------------------------------------- */
 
 struct vis_edge {

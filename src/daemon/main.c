@@ -8,6 +8,7 @@
  * the only other thread; the scan controller starts it. */
 #include <errno.h>
 #include <getopt.h>
+#include <limits.h>
 #include <signal.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -23,8 +24,10 @@
 #include "tofmosaic/bus.h"
 #include "tofmosaic/calib.h"
 #include "tofmosaic/camera.h"
+#include "tofmosaic/clock.h"
 #include "tofmosaic/config.h"
 #include "tofmosaic/log.h"
+#include "tofmosaic/rig_state.h"
 #include "tofmosaic/store.h"
 #include "tofmosaic/sim_rig.h"
 #include "tofmosaic/turntable.h"
@@ -47,11 +50,14 @@ struct daemon {
 	struct daemon_panel *panel;   /* [panel]: button and LED, NULL without */
 	struct daemon_commands *commands; /* PREFIX_COMMAND */
 	struct notify *notify;        /* READY=1, STATUS=, WATCHDOG=1 to systemd */
-	struct vis_turntable calib;   /* [turntable] calibration, valid false when none */
+	struct vis_turntable calib;   /* what the priors use: [turntable] calibration, else the learned one */
+	struct vis_turntable given;   /* [turntable] calibration, valid false when none */
+	struct rig_state learned;     /* [turntable] learn: the box's own, STORE_ROOT/rig.json */
 	sd_event_source *status_timer, *bus_io;
 };
 
 static int load_calibration(struct daemon *d);
+static void rig_part(struct daemon *d);
 
 static void usage(FILE *out)
 {
@@ -166,13 +172,15 @@ static int on_hup(sd_event_source *s, const struct signalfd_siginfo *si, void *u
 		snprintf(detail, sizeof(detail), "reload refused, running the previous config: %.200s", err);
 		(void)scanctl_set_part(d->scan, "config", BUS_HEALTH_DEGRADED, detail);
 	} else {
-		struct vis_turntable old = d->calib;
+		struct vis_turntable old = d->calib, old_given = d->given;
 		cfg_apply_reload(&d->cfg, &next, warn_restart, NULL);
 		(void)log_set_level_name(d->cfg.daemon.log_level);
 		if (load_calibration(d) < 0) {
 			d->calib = old;
+			d->given = old_given;
 			log_warn("config: keeping the previous turntable calibration");
 		}
+		rig_part(d);
 		log_info("config: reloaded %s", d->config_path ? d->config_path : "(defaults)");
 		config_part_ok(d, "reloaded");
 	}
@@ -196,8 +204,78 @@ static int load_calibration(struct daemon *d)
 	if (c.valid)
 		log_info("turntable calibration %s: axis tilt %.3f°, lever arm %.1f mm", d->cfg.turntable.calibration,
 			 calib_tilt_deg(&c), calib_lever_m(&c) * 1000.0);
-	d->calib = c;
+	d->given = c;
+	d->calib = c.valid ? c : d->learned.calib;
 	return 0;
+}
+
+static void rig_path(const struct daemon *d, char *out, size_t len)
+{
+	snprintf(out, len, "%s/%s", d->cfg.store.root, RIG_STATE_FILE);
+}
+
+/* The rig calibration as a part of the status: which one the priors use,
+ * and how old and well founded the learned one is. */
+static void rig_part(struct daemon *d)
+{
+	char detail[256], learned[200];
+	rig_state_describe(&d->learned, clock_utime(), learned, sizeof(learned));
+	if (d->given.valid)
+		snprintf(detail, sizeof(detail), "calibration %s in use; learned: %s", d->cfg.turntable.calibration,
+			 learned);
+	else if (!d->cfg.turntable.learn)
+		snprintf(detail, sizeof(detail), "no calibration, none learned ([turntable] learn = false)");
+	else
+		snprintf(detail, sizeof(detail), "learned: %s", learned);
+	bool changed = d->learned.nhistory && !strcmp(d->learned.history[d->learned.nhistory - 1].verdict, "changed");
+	(void)scanctl_set_part(d->scan, "rig", d->calib.valid && !changed ? BUS_HEALTH_OK : BUS_HEALTH_DEGRADED,
+			       detail);
+}
+
+/* The learned calibration, if [turntable] learn. A damaged file is set
+ * aside (STORE_ROOT/rig.json.damaged), not trusted and not lost. */
+static void load_learned(struct daemon *d)
+{
+	memset(&d->learned, 0, sizeof(d->learned));
+	if (!d->cfg.turntable.learn)
+		return;
+	char path[PATH_MAX], err[600];
+	rig_path(d, path, sizeof(path));
+	int rc = rig_state_load(path, &d->learned, err, sizeof(err));
+	if (rc < 0) {
+		char aside[PATH_MAX + 16];
+		snprintf(aside, sizeof(aside), "%s.damaged", path);
+		log_warn("rig calibration: %s; set aside as %s, starting anew", err,
+			 rename(path, aside) == 0 ? aside : "(could not move it)");
+		memset(&d->learned, 0, sizeof(d->learned));
+	} else if (rc == 0 && d->learned.calib.valid) {
+		log_info("rig calibration %s: from %d scans, axis tilt %.3f° known to %.3f°, lever arm %.1f mm", path,
+			 d->learned.calib.scans, calib_tilt_deg(&d->learned.calib), d->learned.calib.sd_axis_deg,
+			 calib_lever_m(&d->learned.calib) * 1e3);
+	}
+}
+
+static void on_registered(const struct scanreg_result *res, const char *scan_id, void *ud)
+{
+	struct daemon *d = ud;
+	if (!d->cfg.turntable.learn)
+		return;
+	char note[300], path[PATH_MAX], err[600];
+	struct rig_state next = d->learned;
+	int v = rig_state_learn(&next, res, scan_id, clock_utime(), note, sizeof(note));
+	rig_path(d, path, sizeof(path));
+	if (rig_state_save(path, &next, d->cfg.store.fsync, err, sizeof(err)) < 0) {
+		log_warn("rig calibration: %s, ignoring: the next scan uses the previous one", err);
+		return;
+	}
+	d->learned = next;
+	if (v == VIS_RIG_CHANGED)
+		log_warn("scan %s: %s", scan_id, note);
+	else
+		log_info("scan %s: %s", scan_id, note);
+	if (!d->given.valid)
+		d->calib = d->learned.calib;
+	rig_part(d);
 }
 
 static void on_recovered(const char *name, bool complete, int removed, void *ud)
@@ -251,6 +329,7 @@ static int setup(struct daemon *d)
 	(void)sd_event_add_signal(d->ev, NULL, SIGHUP, on_hup, d);
 	(void)sd_event_add_signal(d->ev, NULL, SIGUSR1, on_usr1, d);
 
+	load_learned(d);
 	if ((rc = load_calibration(d)) < 0)
 		return rc;
 	if (any_sim && !(d->rig = sim_rig_new())) {
@@ -279,7 +358,8 @@ static int setup(struct daemon *d)
 	recover_store(d);
 	struct scan_parts parts = { .cfg = &d->cfg, .cam = presence_camera(d->camera), .tt = d->tt,
 				    .bus = d->bus, .register_frames = true, .calib = &d->calib,
-				    .camera_lost = presence_lost_cb, .camera_lost_ud = d->camera };
+				    .camera_lost = presence_lost_cb, .camera_lost_ud = d->camera,
+				    .registered = on_registered, .registered_ud = d };
 	if (!(d->scan = scanctl_new(d->ev, &parts, on_scan_done, d))) {
 		log_err("scan: %s", strerror(errno));
 		return -errno;
@@ -397,6 +477,7 @@ int main(int argc, char **argv)
 		return 1;
 	}
 	config_part_ok(&d, "loaded");
+	rig_part(&d);
 	if (d.scan_once) {
 		rc = scanctl_start(d.scan, NULL, err, sizeof(err));
 		if (rc < 0) {

@@ -615,9 +615,17 @@ static void on_worker_result(const struct worker_result *r, void *ud)
 			snprintf(c->last_error, sizeof(c->last_error), "store: %s", err);
 			log_err("scan %s: %s", c->id, c->last_error);
 			ok = false;
-		} else if (r->res.loop_closed) {
-			log_info("scan %s: loop closed: %.3f° / %.1f mm -> %.3f° / %.1f mm", c->id, r->res.loop.before_deg,
-				 r->res.loop.before_m * 1000, r->res.loop.after_deg, r->res.loop.after_m * 1000);
+		} else {
+			if (r->res.loop_closed)
+				log_info("scan %s: loop closed: %.3f° / %.1f mm -> %.3f° / %.1f mm", c->id,
+					 r->res.loop.before_deg, r->res.loop.before_m * 1000, r->res.loop.after_deg,
+					 r->res.loop.after_m * 1000);
+			for (int i = 0; i < r->res.nposes; i++)
+				if (r->res.pose_q[i].flagged)
+					log_warn("scan %s: pose of frame %u flagged: %s", c->id, r->res.indices[i],
+						 r->res.pose_q[i].note);
+			if (c->p.registered)
+				c->p.registered(&r->res, c->id, c->p.registered_ud);
 		}
 	}
 	if (ok) {
@@ -874,6 +882,9 @@ int scanctl_start(struct scan_ctl *c, const struct scan_request *req, char *why,
 		drop_scan_dir(c);
 		return rc;
 	}
+	/* the priors' calibration goes with the scan: reprocessing it offline
+	 * registers it as the box did */
+	scan_writer_set_turntable(c->writer, c->p.calib);
 	c->log_rc = 0;
 	if (c->p.bus && !(c->log = scan_log_open(c->dir, cfg->store.fsync, err, sizeof(err)))) {
 		rc = -errno;

@@ -30,6 +30,8 @@ enum scan_state {
 	SCAN_NO_CAMERA = 8,  /* idle, but there is no camera to scan with */
 };
 
+struct scanreg_result;
+
 struct scan_parts {
 	const struct tm_config *cfg;
 	struct cam *cam;
@@ -42,6 +44,11 @@ struct scan_parts {
 	 * after the scan has been closed */
 	void (*camera_lost)(void *ud);
 	void *camera_lost_ud;
+	/* called (if not NULL) with a scan's registration once every frame is
+	 * on disk and poses.txt and registration.json are written: what the
+	 * box learns of its rig */
+	void (*registered)(const struct scanreg_result *res, const char *scan_id, void *ud);
+	void *registered_ud;
 };
 
 /* A start request; 0 means "as configured" (projection: the mosaic's

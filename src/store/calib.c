@@ -77,7 +77,7 @@ static int get_num(const json_t *obj, const char *key, double lo, double hi, boo
 }
 
 /* The object's keys into out (out->valid true on success). */
-static int parse_object(const json_t *o, struct vis_turntable *out, char *err, size_t errlen)
+int calib_object_parse(const json_t *o, struct vis_turntable *out, char *err, size_t errlen)
 {
 	memset(out, 0, sizeof(*out));
 	if (!json_is_object(o)) {
@@ -173,7 +173,7 @@ int calib_parse_json(const char *text, size_t len, struct vis_turntable *out, ch
 		store_seterr(err, errlen, "version: expected %d", CALIB_VERSION);
 		r = -EINVAL;
 	} else {
-		r = parse_object(root, out, err, errlen);
+		r = calib_object_parse(root, out, err, errlen);
 	}
 	json_decref(root);
 	return r;
@@ -234,7 +234,7 @@ int calib_load_scan(const char *dir, struct vis_turntable *out, char *err, size_
 		r = -EINVAL;
 	} else if (!o) {
 		r = 1;
-	} else if ((r = parse_object(o, out, why, sizeof(why))) < 0) {
+	} else if ((r = calib_object_parse(o, out, why, sizeof(why))) < 0) {
 		store_seterr(err, errlen, "%s: turntable.%s", path, why);
 	}
 	json_decref(root);
@@ -254,7 +254,7 @@ static json_t *vec3(const double v[3])
 }
 
 /* The object's keys into o (which may hold others). */
-static bool fill_object(json_t *o, const struct vis_turntable *t)
+bool calib_object_fill(json_t *o, const struct vis_turntable *t)
 {
 	return put(o, "axis", vec3(t->axis)) && put(o, "point", vec3(t->point)) &&
 	       put(o, "angle_scale", json_real(t->angle_scale)) && put(o, "rms_deg", json_real(t->rms_deg)) &&
@@ -284,7 +284,7 @@ int calib_save(const char *path, const struct vis_turntable *t, bool do_fsync, c
 	}
 	json_t *root = json_object();
 	bool ok = root && put(root, "format", json_string(CALIB_FORMAT)) &&
-		  put(root, "version", json_integer(CALIB_VERSION)) && fill_object(root, t);
+		  put(root, "version", json_integer(CALIB_VERSION)) && calib_object_fill(root, t);
 	int r = store_write_json(path, ok ? root : NULL, do_fsync, err, errlen);
 	json_decref(root);
 	return r;
@@ -318,7 +318,7 @@ int calib_save_scan(const char *dir, const struct vis_turntable *t, bool do_fsyn
 		return r < 0 ? r : -EINVAL;
 	}
 	json_t *o = json_object();
-	bool ok = o && fill_object(o, t);
+	bool ok = o && calib_object_fill(o, t);
 	if (!ok)
 		json_decref(o);
 	if (!ok || json_object_set_new(root, "turntable", o) != 0) {

@@ -17,6 +17,7 @@
 #include <jansson.h>
 
 #include "store/store_private.h"
+#include "tofmosaic/vision.h"
 #include "tofmosaic/geom.h"
 #include "tofmosaic/store.h"
 
@@ -35,6 +36,7 @@ struct scan_writer {
 	int nframes, cap;
 	struct written_frame *frames;
 	int hold;               /* store_scan_hold: recovery and retention keep off */
+	struct vis_turntable turntable;   /* the priors' calibration, into scan.json (valid false: none) */
 };
 
 /* mkdir -p; an existing directory is fine, an existing file is not. */
@@ -114,6 +116,15 @@ static json_t *scan_json(const struct scan_writer *w, bool complete)
 	     put(root, "version", json_integer(SCAN_VERSION)) && put(root, "camera", json_incref(cam)) &&
 	     put(root, "frames", json_incref(frames)) && put(root, "planned", json_integer(w->planned)) &&
 	     put(root, "complete", json_boolean(complete));
+	if (ok && w->turntable.valid) {
+		json_t *t = json_object();
+		if (!t || !calib_object_fill(t, &w->turntable)) {
+			json_decref(t);
+			ok = false;
+		} else {
+			ok = put(root, "turntable", t);   /* taken whatever happens */
+		}
+	}
 	json_decref(dist);
 	json_decref(cam);
 	json_decref(frames);
@@ -228,6 +239,14 @@ static int write_png(const struct scan_writer *w, const char *rel, const uint16_
 	if (r < 0)
 		store_seterr(err, errlen, "%s: %s", path, strerror(-r));
 	return r;
+}
+
+void scan_writer_set_turntable(struct scan_writer *w, const struct vis_turntable *t)
+{
+	if (t && t->valid)
+		w->turntable = *t;
+	else
+		memset(&w->turntable, 0, sizeof(w->turntable));
 }
 
 int scan_writer_add_frame(struct scan_writer *w, const struct tm_frame *f, char *err, size_t errlen)

@@ -34,6 +34,13 @@ int store_sync_parent(const char *path);
 int store_scan_try_exclusive(const char *dir);
 
 struct json_t;
+struct vis_turntable;
+
+/* The calibration object's keys (calib.c), shared with the rig state's
+ * file that embeds one: 0 with out->valid, or -EINVAL with why in err. */
+int calib_object_parse(const struct json_t *o, struct vis_turntable *out, char *err, size_t errlen);
+/* Sets the keys into o; false when out of memory. */
+bool calib_object_fill(struct json_t *o, const struct vis_turntable *t);
 
 /* Writes root as pretty JSON (2-space indent, reals with the fewest digits
  * that read back to the same values) plus a newline, atomically, to path.

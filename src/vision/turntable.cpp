@@ -316,8 +316,9 @@ void prior_cov(const struct vis_turntable *calib, double d, double cov[36])
 	const double tilt = pick(calib ? calib->sd_axis_deg : 0, calibrated ? VIS_CALIB_SD_AXIS_DEG : VIS_RIG_TILT_DEG) * kDeg;
 	const double lever = pick(calib ? calib->sd_point_m : 0, calibrated ? VIS_CALIB_SD_POINT_M : VIS_RIG_LEVER_M);
 	/* a stop's angle: two stops make a pair */
-	/* a stop's angle and wobble: never less than any table does */
-	const double ang = std::sqrt(2.0) * std::max(pick(calib ? calib->sd_angle_deg : 0, 0), VIS_RIG_ANGLE_DEG) * kDeg;
+	/* a stop's angle as the calibration measured it; its wobble never
+	 * less than any table does */
+	const double ang = std::sqrt(2.0) * pick(calib ? calib->sd_angle_deg : 0, VIS_RIG_ANGLE_DEG) * kDeg;
 	const double wr = std::sqrt(2.0) * std::max(pick(calib ? calib->sd_wobble_deg : 0, 0), VIS_RIG_WOBBLE_DEG) * kDeg;
 	const double wt = std::sqrt(2.0) * std::max(pick(calib ? calib->sd_wobble_m : 0, 0), VIS_RIG_WOBBLE_M);
 	const double ad = std::fabs(d);
@@ -376,4 +377,71 @@ int vis_fit_turntable(const struct tm_pose *poses, const double *angles_deg, int
 		std::memset(out, 0, sizeof(*out));
 		return -EIO;
 	}
+}
+
+extern "C" enum vis_rig_verdict vis_rig_merge(const struct vis_turntable *stored, const struct vis_turntable *scan,
+					      struct vis_turntable *out, double *sigmas)
+{
+	if (sigmas)
+		*sigmas = 0;
+	if (!out)
+		return VIS_RIG_STARTED;
+	if (!scan || !scan->valid) {
+		if (stored && stored->valid)
+			*out = *stored;
+		else
+			std::memset(out, 0, sizeof(*out));
+		return VIS_RIG_STARTED;
+	}
+	vis_turntable f = *scan;
+	f.sd_axis_deg = std::hypot(f.sd_axis_deg, VIS_CALIB_SD_AXIS_DEG);
+	f.sd_point_m = std::hypot(f.sd_point_m, VIS_CALIB_SD_POINT_M);
+	f.scans = std::max(1, f.scans);
+	const Eigen::Vector3d a2(f.axis[0], f.axis[1], f.axis[2]), p2(f.point[0], f.point[1], f.point[2]);
+	if (!stored || !stored->valid || !a2.allFinite() || !p2.allFinite()) {
+		*out = f;
+		return VIS_RIG_STARTED;
+	}
+	const vis_turntable &s0 = *stored;
+	const double sa1 = s0.sd_axis_deg > 0 ? s0.sd_axis_deg : VIS_CALIB_SD_AXIS_DEG;
+	const double sp1 = s0.sd_point_m > 0 ? s0.sd_point_m : VIS_CALIB_SD_POINT_M;
+	const Eigen::Vector3d a1 = Eigen::Vector3d(s0.axis[0], s0.axis[1], s0.axis[2]).normalized();
+	const Eigen::Vector3d p1(s0.point[0], s0.point[1], s0.point[2]);
+	const double da = std::atan2(a1.cross(a2.normalized()).norm(), a1.dot(a2.normalized())) / kDeg;
+	const double dp = (p1 - p2).norm();
+	const double sig = std::max(da / std::hypot(sa1, f.sd_axis_deg), dp / std::hypot(sp1, f.sd_point_m));
+	if (sigmas)
+		*sigmas = sig;
+	if (sig > VIS_RIG_CHANGED_SIGMAS) {
+		*out = f;
+		return VIS_RIG_CHANGED;
+	}
+	/* information-weighted: w = 1 / sd^2 */
+	const double wa1 = 1 / (sa1 * sa1), wa2 = 1 / (f.sd_axis_deg * f.sd_axis_deg);
+	const double wp1 = 1 / (sp1 * sp1), wp2 = 1 / (f.sd_point_m * f.sd_point_m);
+	Eigen::Vector3d a = (wa1 * a1 + wa2 * a2.normalized()).normalized();
+	Eigen::Vector3d p = (wp1 * p1 + wp2 * p2) / (wp1 + wp2);
+	p -= p.dot(a) * a;
+	vis_turntable m = f;
+	for (int k = 0; k < 3; k++) {
+		m.axis[k] = a[k];
+		m.point[k] = p[k];
+	}
+	m.sd_axis_deg = 1 / std::sqrt(wa1 + wa2);
+	m.sd_point_m = 1 / std::sqrt(wp1 + wp2);
+	const int n1 = std::max(1, s0.scans), n2 = f.scans;
+	auto pooled = [&](double x1, double x2) {
+		return std::sqrt((n1 * x1 * x1 + n2 * x2 * x2) / (n1 + n2));
+	};
+	m.sd_angle_deg = pooled(s0.sd_angle_deg, f.sd_angle_deg);
+	m.sd_wobble_deg = pooled(s0.sd_wobble_deg, f.sd_wobble_deg);
+	m.sd_wobble_m = pooled(s0.sd_wobble_m, f.sd_wobble_m);
+	m.angle_scale = (n1 * s0.angle_scale + n2 * f.angle_scale) / (n1 + n2);
+	m.rms_deg = pooled(s0.rms_deg, f.rms_deg);
+	m.rms_m = pooled(s0.rms_m, f.rms_m);
+	m.poses = s0.poses + f.poses;
+	m.scans = n1 + n2;
+	m.valid = true;
+	*out = m;
+	return VIS_RIG_REFINED;
 }

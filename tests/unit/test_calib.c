@@ -25,6 +25,7 @@
 #include "tofmosaic/calib.h"
 #include "tofmosaic/frame.h"
 #include "tofmosaic/geom.h"
+#include "tofmosaic/rig_state.h"
 #include "tofmosaic/store.h"
 #include "tofmosaic/vision.h"
 
@@ -327,6 +328,152 @@ static void test_cli_calibrate(void **state)
 	assert_int_equal(run_calibrate(dir, "--bogus", NULL), 2);
 }
 
+/* --- the box's own calibration --------------------------------------------- */
+
+/* t with its axis tilted further by deg about the camera's x axis */
+static struct vis_turntable tilted(struct vis_turntable t, double deg)
+{
+	double c = cos(TM_DEG2RAD(deg)), sn = sin(TM_DEG2RAD(deg)), y = t.axis[1], z = t.axis[2];
+	t.axis[1] = c * y - sn * z;
+	t.axis[2] = sn * y + c * z;
+	double d = 0;
+	for (int k = 0; k < 3; k++)
+		d += t.point[k] * t.axis[k];
+	for (int k = 0; k < 3; k++)
+		t.point[k] -= d * t.axis[k];
+	return t;
+}
+
+static double axis_angle_deg(const struct vis_turntable *a, const struct vis_turntable *b)
+{
+	double d = 0;
+	for (int k = 0; k < 3; k++)
+		d += a->axis[k] * b->axis[k];
+	return TM_RAD2DEG(acos(fmin(1.0, d)));
+}
+
+/* Scans that agree refine the kept calibration, whose uncertainty falls as
+ * they add up; a scan 3 degrees off (the camera remounted) is another rig:
+ * flagged as changed, and the new estimate is that scan's, not a blend. */
+static void test_rig_merge_and_change(void **state)
+{
+	(void)state;
+	struct vis_turntable a = rig(), fit = a, kept;
+	fit.sd_axis_deg = 0.05; /* what one scan says of itself: floored at VIS_CALIB_SD_AXIS_DEG */
+	fit.sd_point_m = 0.001;
+	fit.scans = 1;
+	double sig = -1;
+	assert_int_equal(vis_rig_merge(NULL, &fit, &kept, &sig), VIS_RIG_STARTED);
+	assert_near(kept.sd_axis_deg, hypot(0.05, VIS_CALIB_SD_AXIS_DEG), 1e-12);
+	assert_int_equal(kept.scans, 1);
+	double sd1 = kept.sd_axis_deg;
+	for (int i = 0; i < 3; i++) {
+		struct vis_turntable f = tilted(fit, i % 2 ? 0.1 : -0.1), next;
+		assert_int_equal(vis_rig_merge(&kept, &f, &next, &sig), VIS_RIG_REFINED);
+		assert_true(sig < 1.0);
+		kept = next;
+	}
+	assert_int_equal(kept.scans, 4);
+	assert_near(kept.sd_axis_deg, sd1 / 2, 1e-9); /* four scans of the same worth */
+	assert_true(axis_angle_deg(&kept, &a) < 0.05);
+	struct vis_turntable moved = tilted(fit, 3.0), next;
+	assert_int_equal(vis_rig_merge(&kept, &moved, &next, &sig), VIS_RIG_CHANGED);
+	assert_true(sig > VIS_RIG_CHANGED_SIGMAS);
+	assert_true(axis_angle_deg(&next, &moved) < 1e-9);
+	assert_int_equal(next.scans, 1);
+}
+
+/* A result as scanreg_finish leaves it for a scan of n frames over span. */
+struct fake_res {
+	struct scanreg_result res;
+	struct vis_rig_frame frames[32];
+	struct scanreg_pose_q pq[32];
+};
+
+static void fake_scan(struct fake_res *f, int n, double span, const struct vis_turntable *fit)
+{
+	memset(f, 0, sizeof(*f));
+	f->res.nposes = n;
+	f->res.rig_adjusted = true;
+	f->res.rig.rig = *fit;
+	f->res.frames = f->frames;
+	f->res.pose_q = f->pq;
+	for (int i = 0; i < n; i++)
+		f->frames[i].angle_deg = span * i / (n - 1);
+}
+
+/* The record: learnt, saved, read back whole; a bad scan is skipped with
+ * its reason; a changed rig is in the history and in the description. */
+static void test_rig_state_learns(void **state)
+{
+	const char *dir = *state;
+	struct rig_state s;
+	memset(&s, 0, sizeof(s));
+	char note[300], err[512], text[256];
+	rig_state_describe(&s, 0, text, sizeof(text));
+	assert_non_null(strstr(text, "none yet"));
+	struct vis_turntable fit = rig();
+	fit.sd_axis_deg = 0.05;
+	fit.sd_point_m = 0.001;
+	fit.sd_angle_deg = 0.1;
+	fit.scans = 1;
+	static struct fake_res f;
+	fake_scan(&f, 8, 70, &fit);
+	assert_int_equal(rig_state_learn(&s, &f.res, "scan-1", 1000000, note, sizeof(note)), VIS_RIG_STARTED);
+	fake_scan(&f, 24, 345, &fit);
+	assert_int_equal(rig_state_learn(&s, &f.res, "scan-2", 2000000, note, sizeof(note)), VIS_RIG_REFINED);
+	assert_non_null(strstr(note, "refined"));
+	/* too short a span: not a lesson */
+	fake_scan(&f, 8, 35, &fit);
+	assert_int_equal(rig_state_learn(&s, &f.res, "scan-3", 3000000, note, sizeof(note)), -1);
+	assert_non_null(strstr(note, "span"));
+	/* half the poses flagged: neither */
+	fake_scan(&f, 8, 70, &fit);
+	for (int i = 0; i < 4; i++)
+		f.pq[i].flagged = true;
+	f.res.flagged_poses = 4;
+	assert_int_equal(rig_state_learn(&s, &f.res, "scan-4", 4000000, note, sizeof(note)), -1);
+	assert_int_equal(s.calib.scans, 2);
+	assert_int_equal(s.nhistory, 4);
+
+	const char *path = tmpdir_pathf("%s/%s", dir, RIG_STATE_FILE);
+	struct rig_state back;
+	assert_int_equal(rig_state_load(path, &back, err, sizeof(err)), 1); /* none yet */
+	assert_int_equal(rig_state_save(path, &s, false, err, sizeof(err)), 0);
+	assert_int_equal(rig_state_load(path, &back, err, sizeof(err)), 0);
+	assert_same_calib(&back.calib, &s.calib, 0);
+	assert_true(back.calib.sd_axis_deg == s.calib.sd_axis_deg && back.calib.scans == 2);
+	assert_int_equal(back.nhistory, 4);
+	assert_string_equal(back.history[1].verdict, "refined");
+	assert_string_equal(back.history[3].verdict, "skipped");
+	assert_string_equal(back.history[2].scan, "scan-3");
+	assert_true(back.updated_utime == 2000000 && back.since_utime == 1000000);
+
+	/* the camera remounted 3 degrees off */
+	struct vis_turntable moved = tilted(fit, 3.0);
+	fake_scan(&f, 24, 345, &moved);
+	assert_int_equal(rig_state_learn(&back, &f.res, "scan-5", 5000000, note, sizeof(note)), VIS_RIG_CHANGED);
+	assert_non_null(strstr(note, "rig changed"));
+	assert_int_equal(back.calib.scans, 1);
+	assert_true(back.since_utime == 5000000);
+	rig_state_describe(&back, 5000000 + 3600000000LL, text, sizeof(text));
+	assert_non_null(strstr(text, "rig changed"));
+	assert_non_null(strstr(text, "1.0 h ago"));
+
+	/* a damaged file names its key */
+	write_text(path, "{\"format\": \"tofmosaic-rig-state\", \"version\": 1, \"history\": [{\"utime\": \"x\"}]}");
+	assert_true(rig_state_load(path, &back, err, sizeof(err)) < 0);
+	assert_non_null(strstr(err, "history[0].utime"));
+	assert_false(back.calib.valid);
+	/* the history keeps the newest RIG_HISTORY_MAX */
+	for (int i = 0; i < RIG_HISTORY_MAX + 5; i++) {
+		fake_scan(&f, 24, 345, &moved);
+		(void)rig_state_learn(&s, &f.res, "again", 6000000 + i, note, sizeof(note));
+	}
+	assert_int_equal(s.nhistory, RIG_HISTORY_MAX);
+	assert_true(s.history[RIG_HISTORY_MAX - 1].utime == 6000000 + RIG_HISTORY_MAX + 4);
+}
+
 int main(void)
 {
 	const struct CMUnitTest tests[] = {
@@ -334,6 +481,8 @@ int main(void)
 		cmocka_unit_test_setup_teardown(test_file_refusals, tmpdir_setup, tmpdir_teardown),
 		cmocka_unit_test_setup_teardown(test_in_scan_json, tmpdir_setup, tmpdir_teardown),
 		cmocka_unit_test_setup_teardown(test_cli_calibrate, tmpdir_setup, tmpdir_teardown),
+		cmocka_unit_test(test_rig_merge_and_change),
+		cmocka_unit_test_setup_teardown(test_rig_state_learns, tmpdir_setup, tmpdir_teardown),
 	};
 	return cmocka_run_group_tests(tests, NULL, NULL);
 }

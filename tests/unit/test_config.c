@@ -164,6 +164,7 @@ static void test_defaults_are_as_specified(void **state)
 	assert_true(c.turntable.speed_dps == 30 && c.turntable.accel_dps2 == 60);
 	assert_true(c.turntable.home_timeout_s == 60 && c.turntable.move_timeout_s == 30);
 	assert_string_equal(c.turntable.calibration, "");
+	assert_true(c.turntable.learn);
 	assert_true(c.sim_turntable.time_scale == 1 && c.sim_turntable.backlash_deg == 0.1);
 	assert_true(c.sim_turntable.angle_noise_deg == 0.02);
 	assert_true(c.sim_turntable.home_offset_deg == 37);
@@ -245,7 +246,7 @@ static void test_table_is_consistent(void **state)
 			fail_msg("[%s] %s: default '%s' is not printed as written", k->section, k->name, k->def);
 		free(text);
 	}
-	assert_int_equal(n, 153);   /* 55 + [gpio_stepper] 23 + [panel] 9 + [modbus] 35 + [sr4k] [usb] [replay] 23 + [commands] 8 */
+	assert_int_equal(n, 154);   /* 56 + [gpio_stepper] 23 + [panel] 9 + [modbus] 35 + [sr4k] [usb] [replay] 23 + [commands] 8 */
 
 	/* every field of struct tm_config has a row: sorted by offset, the rows
 	 * neither overlap nor leave a gap a field could hide in */

@@ -3,6 +3,8 @@
  *
  * Written in the C side's terms on purpose: the truth is built with geom.h,
  * not with the Eigen code under test. */
+#include <errno.h>
+#include <math.h>
 #include <setjmp.h>
 #include <stdarg.h>
 #include <stddef.h>
@@ -446,7 +448,12 @@ static void test_prior_round_trip(void **state)
 		}
 	}
 	/* the prior formula itself: Rot(axis, scale d), t = (I - R) point */
-	struct vis_turntable c = { true, { 0, 0, 1 }, { 0.1, 0, 0 }, 2.0, 0, 0, 0 };
+	struct vis_turntable c;
+	memset(&c, 0, sizeof(c));
+	c.valid = true;
+	c.axis[2] = 1;
+	c.point[0] = 0.1;
+	c.angle_scale = 2.0;
 	struct tm_pose pr;
 	vis_turntable_prior(&c, 10.0, 55.0, &pr);
 	assert_near(pr.q[2], sin(TM_DEG2RAD(45)), 1e-12); /* 90 degrees about z */
@@ -520,6 +527,207 @@ static void test_fit_refusals(void **state)
 	assert_int_equal(vis_fit_turntable(poses, angles, NLOOP, NULL), -EINVAL);
 }
 
+/* --- the rig adjustment ------------------------------------------------------ */
+
+/* A full turn of NLOOP stops on the simulator's tilted axis with a 5 cm
+ * lever; the true angles are the commanded ones plus 0.15 deg of noise and
+ * a 0.2 deg backlash; exact k->k+1, k->k+2 and loop edges. */
+struct rig_case {
+	double a[3], p[3];
+	double cmd[NLOOP], phi[NLOOP];   /* [deg]; phi about frame 0's */
+	struct tm_pose truth[NLOOP], start[NLOOP];
+	struct vis_rig_edge edges[3 * NLOOP];
+	int nedges;
+};
+
+static void make_rig_case(struct rig_case *c, double info_rot, double info_trans)
+{
+	struct rng r;
+	rng_seed(&r, 12, 34);
+	sim_axis(c->a);
+	lever_point(c->a, 0.05, c->p);
+	double true0 = 0;
+	for (int k = 0; k < NLOOP; k++) {
+		double g[2];
+		rng_gauss2(&r, &g[0], &g[1]);
+		c->cmd[k] = 10.0 + STEP_DEG * k;
+		double truth = c->cmd[k] + 0.15 * g[0] + (k ? 0.2 : 0.0);
+		if (k == 0)
+			true0 = truth;
+		c->phi[k] = truth - true0;
+		c->truth[k] = turn(c->a, c->p, TM_DEG2RAD(c->phi[k]));
+		/* the start: a bare turn about the camera's y axis by the command */
+		double y[3] = { 0, 1, 0 }, o[3] = { 0, 0, 0 };
+		c->start[k] = turn(y, o, TM_DEG2RAD(c->cmd[k] - c->cmd[0]));
+	}
+	c->nedges = 0;
+	for (int k = 0; k < NLOOP; k++)
+		for (int d = 1; d <= 2; d++) {
+			int from = k, to = (k + d) % NLOOP;
+			if (k + d >= NLOOP && !(d == 1 && k == NLOOP - 1))
+				continue;
+			struct vis_rig_edge *e = &c->edges[c->nedges++];
+			e->from = from;
+			e->to = to;
+			e->rel = relative(&c->truth[from], &c->truth[to]);
+			memset(e->info, 0, sizeof(e->info));
+			for (int j = 0; j < 3; j++) {
+				e->info[7 * j] = info_rot;
+				e->info[7 * (j + 3)] = info_trans;
+			}
+		}
+}
+
+static void test_rig_exact(void **state)
+{
+	(void)state;
+	static struct rig_case c;
+	make_rig_case(&c, 1e10, 1e10);
+	struct tm_pose poses[NLOOP];
+	memcpy(poses, c.start, sizeof(poses));
+	struct vis_rig_report rep;
+	struct vis_rig_frame fr[NLOOP];
+	assert_int_equal(vis_adjust_rig(poses, c.cmd, NLOOP, c.edges, c.nedges, NULL, &rep, fr, NULL), 0);
+	printf("rig, exact: %d iterations, %.2f ms; axis err %.2e, point err %.2e m\n", rep.iterations, rep.ms,
+	       fabs(rep.rig.axis[0] - c.a[0]) + fabs(rep.rig.axis[1] - c.a[1]) + fabs(rep.rig.axis[2] - c.a[2]),
+	       fabs(rep.rig.point[0] - c.p[0]) + fabs(rep.rig.point[1] - c.p[1]) + fabs(rep.rig.point[2] - c.p[2]));
+	assert_true(rep.rig.valid);
+	for (int k = 0; k < 3; k++) {
+		assert_near(rep.rig.axis[k], c.a[k], 1e-6);
+		assert_near(rep.rig.point[k], c.p[k], 1e-6);
+	}
+	for (int i = 0; i < NLOOP; i++) {
+		assert_near(TM_DEG2RAD(fr[i].angle_deg), TM_DEG2RAD(c.phi[i]), 1e-6);
+		assert_true(rot_between(&poses[i], &c.truth[i]) < 1e-6);
+		assert_true(geom_translation_between(&poses[i], &c.truth[i]) < 1e-6);
+		assert_false(fr[i].outlier);
+	}
+	assert_int_equal(rep.outliers, 0);
+	/* what is left: the rig's prior pulling the axis towards y, a few
+	 * hundredths of a microradian against edges known to 1e-5 */
+	assert_true(rep.after_deg < 1e-4 && rep.after_m < 1e-6);
+	/* the start was a bare turn about y: the loop misfit before */
+	assert_true(rep.before_deg > 0.5);
+	/* the backlash and the noise are the angles' spread about the command */
+	assert_true(rep.rig.sd_angle_deg > 0.05 && rep.rig.sd_angle_deg < 0.4);
+}
+
+/* One pair off by 1.5 degrees: down-weighted and its frames flagged as
+ * outliers, the rest of the scan as if it were not there. */
+static void test_rig_outlier(void **state)
+{
+	(void)state;
+	static struct rig_case c;
+	/* a registration's real worth: 0.02 deg, 0.3 mm */
+	make_rig_case(&c, 1.0 / pow(TM_DEG2RAD(0.02), 2), 1.0 / pow(0.0003, 2));
+	int bad = 7;   /* a k -> k+2 edge */
+	assert_int_equal(c.edges[bad].to, c.edges[bad].from + 2);
+	double rv[3] = { 0, TM_DEG2RAD(1.5), 0 }, t0[3] = { 0, 0, 0 };
+	c.edges[bad].rel = perturb(&c.edges[bad].rel, rv, t0);
+	struct tm_pose poses[NLOOP];
+	memcpy(poses, c.start, sizeof(poses));
+	struct vis_rig_report rep;
+	struct vis_rig_frame fr[NLOOP];
+	double chi2[3 * NLOOP];
+	assert_int_equal(vis_adjust_rig(poses, c.cmd, NLOOP, c.edges, c.nedges, NULL, &rep, fr, chi2), 0);
+	double wr, wt;
+	max_error(poses, c.truth, NLOOP, &wr, &wt);
+
+	printf("rig, one pair 1.5 deg off: worst pose %.4f deg / %.3f mm, %d outliers, its chi2 %.0f\n", wr,
+	       wt * 1e3, rep.outliers, chi2[bad]);
+	assert_int_equal(rep.outliers, 1);
+	assert_true(chi2[bad] > 100);
+	assert_true(fr[c.edges[bad].from].outlier && fr[c.edges[bad].to].outlier);
+	int flagged = 0;
+	for (int i = 0; i < NLOOP; i++)
+		flagged += fr[i].outlier;
+	assert_int_equal(flagged, 2);
+	assert_true(wr < 0.01);
+	assert_true(wt < 0.0005);
+}
+
+static void test_rig_refusals(void **state)
+{
+	(void)state;
+	static struct rig_case c;
+	make_rig_case(&c, 1e8, 1e8);
+	struct tm_pose poses[NLOOP];
+	memcpy(poses, c.start, sizeof(poses));
+	assert_int_equal(vis_adjust_rig(poses, c.cmd, 1, c.edges, c.nedges, NULL, NULL, NULL, NULL), -EINVAL);
+	assert_int_equal(vis_adjust_rig(NULL, c.cmd, NLOOP, c.edges, c.nedges, NULL, NULL, NULL, NULL), -EINVAL);
+	c.edges[3].to = NLOOP;
+	assert_int_equal(vis_adjust_rig(poses, c.cmd, NLOOP, c.edges, c.nedges, NULL, NULL, NULL, NULL), -EINVAL);
+	c.edges[3].to = 4;
+	c.edges[5].info[0] = NAN;
+	assert_int_equal(vis_adjust_rig(poses, c.cmd, NLOOP, c.edges, c.nedges, NULL, NULL, NULL, NULL), -EINVAL);
+	c.edges[5].info[0] = 1e8;
+	double cmd[NLOOP];
+	memcpy(cmd, c.cmd, sizeof(cmd));
+	cmd[2] = INFINITY;
+	assert_int_equal(vis_adjust_rig(poses, cmd, NLOOP, c.edges, c.nedges, NULL, NULL, NULL, NULL), -EINVAL);
+	/* refused: the poses untouched */
+	assert_memory_equal(poses, c.start, sizeof(poses));
+}
+
+/* The prior's covariance: with a calibration, a pair is one angle (the
+ * turn, moving the translation with it) plus small motion; without one,
+ * the rotation across y and the translation grow with the step. */
+static void cross3(const double a[3], const double b[3], double out[3])
+{
+	out[0] = a[1] * b[2] - a[2] * b[1];
+	out[1] = a[2] * b[0] - a[0] * b[2];
+	out[2] = a[0] * b[1] - a[1] * b[0];
+}
+
+static void test_prior_covariance(void **state)
+{
+	(void)state;
+	double cov[36];
+	vis_turntable_prior_cov(NULL, 0, 10, cov);
+	double th = TM_DEG2RAD(10);
+	/* across y: tilt times the step */
+	assert_true(sqrt(cov[0]) > 0.8 * th * TM_DEG2RAD(VIS_RIG_TILT_DEG));
+	assert_true(sqrt(cov[21]) > 0.8 * th * VIS_RIG_LEVER_M);
+	/* about y: the angle's noise, not the tilt */
+	assert_true(sqrt(cov[7]) < 2 * TM_DEG2RAD(VIS_RIG_ANGLE_DEG));
+	struct vis_turntable t;
+	memset(&t, 0, sizeof(t));
+	t.valid = true;
+	sim_axis(t.axis);
+	lever_point(t.axis, 0.05, t.point);
+	t.angle_scale = 1;
+	t.sd_axis_deg = 0.05;
+	t.sd_point_m = 0.001;
+	t.sd_angle_deg = 0.15;
+	t.sd_wobble_deg = 0.01;
+	t.sd_wobble_m = 0.0002;
+	vis_turntable_prior_cov(&t, 0, 10, cov);
+	/* the largest direction is the turn (a, p x a) */
+	double J[6] = { t.axis[0], t.axis[1], t.axis[2] }, pxa[3];
+	cross3(t.point, t.axis, pxa);
+	for (int k = 0; k < 3; k++)
+		J[3 + k] = pxa[k];
+	double jcj = 0, jj = 0;
+	for (int i = 0; i < 6; i++) {
+		jj += J[i] * J[i];
+		for (int j = 0; j < 6; j++)
+			jcj += J[i] * cov[6 * i + j] * J[j];
+	}
+	double sd_turn = sqrt(jcj / (jj * jj));
+	assert_near(sd_turn, sqrt(2.0) * TM_DEG2RAD(0.15), 0.1 * TM_DEG2RAD(0.15));
+	/* across the axis, a few hundredths of a degree: the axis known to
+	 * 0.05 deg over a 10 deg turn, and any table's wobble */
+	double c[3];
+	const double ex[3] = { 1, 0, 0 };
+	cross3(t.axis, ex, c);
+	normalize(c);
+	double ccc = 0;
+	for (int i = 0; i < 3; i++)
+		for (int j = 0; j < 3; j++)
+			ccc += c[i] * cov[6 * i + j] * c[j];
+	assert_true(sqrt(ccc) < sqrt(2.0) * TM_DEG2RAD(VIS_RIG_WOBBLE_DEG) + TM_DEG2RAD(0.01));
+}
+
 int main(void)
 {
 	const struct CMUnitTest tests[] = {
@@ -532,6 +740,10 @@ int main(void)
 		cmocka_unit_test(test_prior_round_trip),
 		cmocka_unit_test(test_prior_uncalibrated),
 		cmocka_unit_test(test_fit_refusals),
+		cmocka_unit_test(test_rig_exact),
+		cmocka_unit_test(test_rig_outlier),
+		cmocka_unit_test(test_rig_refusals),
+		cmocka_unit_test(test_prior_covariance),
 	};
 	return cmocka_run_group_tests(tests, NULL, NULL);
 }

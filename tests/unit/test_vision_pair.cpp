@@ -11,6 +11,8 @@
 #include <vector>
 
 /* every C++ header before cmocka.h, whose fail() macro breaks libstdc++ */
+#include <Eigen/Eigenvalues>
+
 #include "vision/vision_internal.hpp"
 
 extern "C" {
@@ -253,9 +255,9 @@ void test_wall_falls_back(void **)
 	vis_quality q;
 	int rc = vis_register(va, vb, &prior, nullptr, &out, &q);
 	Iso3 T = true_pair(a, b), E = iso_from_pose(out);
-	printf("wall: rc %d, %s, flagged %d, %d tiepoints, %d inliers, %.3f deg, %.1f mm; %s\n", rc,
-	       vis_method_name(q.method), q.flagged, q.tiepoints, q.inliers, rot_err_deg(E.linear(), T.linear()),
-	       (E.translation() - T.translation()).norm() * 1e3, q.note);
+	printf("wall: rc %d, %s, flagged %d, %d tiepoints, %d inliers, %.3f deg, %.1f mm, sd %.3f deg / %.1f mm; %s\n",
+	       rc, vis_method_name(q.method), q.flagged, q.tiepoints, q.inliers, rot_err_deg(E.linear(), T.linear()),
+	       (E.translation() - T.translation()).norm() * 1e3, q.post_sd_deg, q.post_sd_m * 1e3, q.note);
 	assert_true(rc == 0 || rc == 1);
 	assert_true(q.method == VIS_METHOD_DENSE || q.method == VIS_METHOD_PRIOR);
 	assert_true(q.flagged);
@@ -268,6 +270,83 @@ void test_wall_falls_back(void **)
 	vis_params p;
 	vis_params_default(&p);
 	assert_true(q.prior_dev_deg <= p.gate_rot_deg && q.prior_dev_m <= p.gate_trans_m);
+	vis_view_free(va);
+	vis_view_free(vb);
+	tm_frame_free(a);
+	tm_frame_free(b);
+	sim_close(&s);
+}
+
+/* The MAP step on a plane-only pair. A plain wall fixes its normal
+ * translation and two rotations; the in-plane translations and the turn
+ * about the normal are the data's to leave free. Started 3 cm off along
+ * the wall, ICP without a prior (and no hold) stays wherever it slid to;
+ * with the prior (the truth, known to a millimetre and a few hundredths of
+ * a degree, as a calibrated rig knows it) the free directions come back to
+ * it while the wall still decides its normal. */
+void test_map_plane_holds(void **)
+{
+	Sim s;
+	sim_open(&s, "wall", true);
+	tm_frame *a = grab(&s, 0), *b = grab(&s, 10);
+	vis_view *va = view_of(&s, a), *vb = view_of(&s, b);
+	const Iso3 T = true_pair(a, b);
+	Iso3 start = T;
+	start.translation() += Vec3(0.03, 0.02, 0.0);   /* along the wall z = 2 m */
+	IcpParams free_ip;
+	free_ip.iterations = 20;
+	free_ip.dist0_m = 0.05;
+	free_ip.hold_m = 1e6;   /* no hold: only the data */
+	IcpResult r0 = icp_point_to_plane(*va, *vb, start, free_ip);
+	const double slide = (r0.T.translation() - T.translation()).head<2>().norm();
+
+	Eigen::Matrix<double, 6, 6> C = Eigen::Matrix<double, 6, 6>::Zero();
+	C.diagonal() << std::pow(0.03 * M_PI / 180, 2), std::pow(0.03 * M_PI / 180, 2), std::pow(0.03 * M_PI / 180, 2),
+		1e-6, 1e-6, 1e-6;
+	Eigen::Matrix<double, 6, 6> L = C.inverse();
+	IcpParams map_ip = free_ip;
+	map_ip.prior_T = &T;
+	map_ip.prior_info = &L;
+	IcpResult r1 = icp_point_to_plane(*va, *vb, start, map_ip);
+	const double held = (r1.T.translation() - T.translation()).norm();
+	printf("plane only, started 36 mm off along the wall: %.1f mm off without the prior, %.2f mm with it"
+	       " (%.4f deg); %d of 6 directions weak\n",
+	       slide * 1e3, held * 1e3, rot_err_deg(r1.T.linear(), T.linear()), r1.weak);
+	assert_true(r0.ok && r1.ok);
+	assert_true(r0.weak >= 1);           /* the wall leaves directions free */
+	assert_true(slide > 0.02);           /* and without a prior they stay off */
+	assert_true(held < 0.002);           /* with it, they come from the prior */
+	assert_true(rot_err_deg(r1.T.linear(), T.linear()) < 0.05);
+	/* the information reported is the data's alone: the free directions
+	 * show as (nearly) nothing there */
+	Eigen::SelfAdjointEigenSolver<Eigen::Matrix<double, 6, 6>> es(r1.info);
+	assert_true(es.eigenvalues()(0) < 1e-3 * es.eigenvalues()(5));
+
+	/* the same through vis_register_map with the calibrated covariance:
+	 * not flagged (the prior knows what the wall does not), a wrong prior
+	 * 2 cm across the wall's normal (the direction the data fix) is */
+	tm_pose prior = pose_from_iso(T), out;
+	double cov[36];
+	for (int i = 0; i < 36; i++)
+		cov[i] = C(i / 6, i % 6);
+	vis_quality q;
+	int rc = vis_register_map(va, vb, &prior, cov, nullptr, &out, &q);
+	Iso3 E = iso_from_pose(out);
+	printf("wall, calibrated MAP: rc %d, %s, flagged %d, %.3f deg, %.2f mm, chi2 %.1f, sd %.3f deg / %.2f mm; %s\n", rc,
+	       vis_method_name(q.method), q.flagged, rot_err_deg(E.linear(), T.linear()),
+	       (E.translation() - T.translation()).norm() * 1e3, q.prior_chi2, q.post_sd_deg, q.post_sd_m * 1e3, q.note);
+	assert_int_equal(rc, 0);
+	assert_false(q.flagged);
+	assert_true(rot_err_deg(E.linear(), T.linear()) < 0.05);
+	assert_true((E.translation() - T.translation()).norm() < 0.002);
+	Iso3 Tw = T;
+	Tw.translation() += T.linear() * Vec3(0, 0, 0.0) + Vec3(0, 0, 0.02);
+	prior = pose_from_iso(Tw);
+	rc = vis_register_map(va, vb, &prior, cov, nullptr, &out, &q);
+	printf("wall, prior 20 mm off the wall's normal: rc %d, flagged %d, chi2 %.0f; %s\n", rc, q.flagged, q.prior_chi2,
+	       q.note);
+	assert_true(rc == 0 || rc == 1);
+	assert_true(q.flagged);
 	vis_view_free(va);
 	vis_view_free(vb);
 	tm_frame_free(a);
@@ -372,6 +451,7 @@ int main(void)
 		cmocka_unit_test(test_icp_converges),
 		cmocka_unit_test(test_room_pairs),
 		cmocka_unit_test(test_wall_falls_back),
+		cmocka_unit_test(test_map_plane_holds),
 		cmocka_unit_test(test_bad_input),
 		cmocka_unit_test(test_method_names),
 	};
