@@ -62,7 +62,7 @@ struct tm_config {
 		double home_timeout_s;
 		double move_timeout_s;
 		char calibration[CFG_STR_MAX]; /* turntable calibration file (JSON), "" = none */
-		bool learn;               /* keep and refine the rig's calibration in store root/rig.json */
+		bool learn;               /* keep and refine the rig's calibration in store root/.rig.json */
 	} turntable;
 	struct {
 		double time_scale;        /* >1 runs the simulated mechanics faster than real time */

@@ -1,4 +1,4 @@
-/* rig_state.h - the box's own rig calibration, kept in STORE_ROOT/rig.json
+/* rig_state.h - the box's own rig calibration, kept in STORE_ROOT/.rig.json
  * and refined by every good scan (store/rig_state.c):
  *
  *   {
@@ -27,7 +27,7 @@
 
 #define RIG_STATE_FORMAT "tofmosaic-rig-state"
 #define RIG_STATE_VERSION 1
-#define RIG_STATE_FILE "rig.json"
+#define RIG_STATE_FILE ".rig.json"
 #define RIG_HISTORY_MAX 32
 
 struct rig_history {

@@ -20,12 +20,14 @@
 #include <unistd.h>
 
 #include "cli/commands.h"
+#include "tofmosaic/calib.h"
 #include "tofmosaic/camera.h"
 #include "tofmosaic/clock.h"
 #include "tofmosaic/config.h"
 #include "tofmosaic/frame.h"
 #include "tofmosaic/log.h"
 #include "tofmosaic/panel.h"
+#include "tofmosaic/rig_state.h"
 #include "tofmosaic/sim_rig.h"
 #include "tofmosaic/turntable.h"
 
@@ -269,13 +271,48 @@ static void check_panel(struct report *r, const struct tm_config *cfg)
 	panel_free(p);
 }
 
+/* The rig calibration the priors would use, and how old and well founded
+ * the box's learned one is. A named calibration that does not load is a
+ * failure (the daemon refuses to start); a damaged learned one is not (the
+ * daemon sets it aside and starts anew), but it is said. */
+static void check_rig(struct report *r, const struct tm_config *cfg)
+{
+	char err[600], line[300];
+	if (cfg->turntable.calibration[0]) {
+		struct vis_turntable t;
+		if (calib_load(cfg->turntable.calibration, &t, err, sizeof(err)) < 0) {
+			fail(r, "rig", err, "run 'tofmosaic calibrate' on a processed full turn, or empty [turntable] calibration");
+			return;
+		}
+		pass(r, "rig", "calibration %s: axis tilt %.3f°, lever arm %.1f mm%s", cfg->turntable.calibration,
+		     calib_tilt_deg(&t), calib_lever_m(&t) * 1e3, t.sd_axis_deg > 0 ? "" : " (no uncertainty recorded)");
+		return;
+	}
+	if (!cfg->turntable.learn) {
+		pass(r, "rig", "no calibration, none learned ([turntable] learn = false): each scan estimates its own axis");
+		return;
+	}
+	char path[CFG_STR_MAX + 16];
+	snprintf(path, sizeof(path), "%s/%s", cfg->store.root, RIG_STATE_FILE);
+	struct rig_state s;
+	int rc = rig_state_load(path, &s, err, sizeof(err));
+	if (rc < 0) {
+		snprintf(line, sizeof(line), "%.280s", err);
+		fail(r, "rig", line, "nothing to do by hand: the daemon sets it aside (.rig.json.damaged) and the next good scan starts anew");
+		return;
+	}
+	rig_state_describe(&s, clock_utime(), line, sizeof(line));
+	pass(r, "rig", "%s: %s", path, rc == 1 ? "none learned yet: the first good scan starts one" : line);
+}
+
 static void selftest_usage(FILE *out)
 {
 	fprintf(out, "usage: tofmosaic selftest [--config FILE] [--set S.KEY=VALUE]... [--no-motion]\n"
-		     "                          [--only camera|turntable|panel]\n"
+		     "                          [--only camera|turntable|panel|rig]\n"
 		     "  Checks every configured part of the box: the camera opens and acquires, the\n"
 		     "  turntable answers, homes and moves 1 deg (not with --no-motion), the button reads\n"
-		     "  and the LED toggles. Prints PASS/FAIL per part and how to fix each failure.\n"
+		     "  and the LED toggles, the rig calibration in use loads. Prints PASS/FAIL per part\n"
+		     "  and how to fix each failure.\n"
 		     "  Stop tofmosaicd first: it holds the devices. Exit: 0 all passed, 1 a failure.\n");
 }
 
@@ -314,8 +351,8 @@ int cmd_selftest(int argc, char **argv)
 			return 2;
 		}
 	}
-	if (only && strcmp(only, "camera") && strcmp(only, "turntable") && strcmp(only, "panel")) {
-		fprintf(stderr, "tofmosaic selftest: --only camera, turntable or panel, not '%s'\n", only);
+	if (only && strcmp(only, "camera") && strcmp(only, "turntable") && strcmp(only, "panel") && strcmp(only, "rig")) {
+		fprintf(stderr, "tofmosaic selftest: --only camera, turntable, panel or rig, not '%s'\n", only);
 		return 2;
 	}
 
@@ -355,6 +392,8 @@ int cmd_selftest(int argc, char **argv)
 		check_turntable(&r, &cfg, rig, move);
 	if (!only || strcmp(only, "panel") == 0)
 		check_panel(&r, &cfg);
+	if (!only || strcmp(only, "rig") == 0)
+		check_rig(&r, &cfg);
 	sim_rig_free(rig);
 	printf("%d passed, %d failed\n", r.passed, r.failed);
 	return r.failed ? 1 : 0;

@@ -253,7 +253,7 @@ const struct cfg_key cfg_keys[] = {
 	      "Calibration from 'tofmosaic calibrate' (JSON file; empty: none, the prior is a bare turn about camera y)",
 	      NULL),
 	K_BOOL(turntable, learn, "true", RELOAD,
-	       "Keep the rig's calibration in [store] root/rig.json, refined by every good scan (used when calibration is empty)"),
+	       "Keep the rig's calibration in [store] root/.rig.json, refined by every good scan (used when calibration is empty)"),
 
 	K_DBL(sim_turntable, time_scale, "1", 0.01, 1000, RESTART,
 	      "The simulated mechanics run this many times faster than real time [1]"),

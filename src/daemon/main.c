@@ -52,7 +52,7 @@ struct daemon {
 	struct notify *notify;        /* READY=1, STATUS=, WATCHDOG=1 to systemd */
 	struct vis_turntable calib;   /* what the priors use: [turntable] calibration, else the learned one */
 	struct vis_turntable given;   /* [turntable] calibration, valid false when none */
-	struct rig_state learned;     /* [turntable] learn: the box's own, STORE_ROOT/rig.json */
+	struct rig_state learned;     /* [turntable] learn: the box's own, STORE_ROOT/.rig.json */
 	sd_event_source *status_timer, *bus_io;
 };
 
@@ -233,7 +233,7 @@ static void rig_part(struct daemon *d)
 }
 
 /* The learned calibration, if [turntable] learn. A damaged file is set
- * aside (STORE_ROOT/rig.json.damaged), not trusted and not lost. */
+ * aside (STORE_ROOT/.rig.json.damaged), not trusted and not lost. */
 static void load_learned(struct daemon *d)
 {
 	memset(&d->learned, 0, sizeof(d->learned));

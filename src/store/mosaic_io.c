@@ -131,7 +131,42 @@ static int write_ply(const char *dir, const struct mosaic *m, bool do_fsync, cha
 	return r;
 }
 
-static json_t *mosaic_json(const struct mosaic *m, const struct mosaic_save_info *info)
+/* The frames used whose pose the registration flagged, from
+ * DIR/registration.json ("rig" "frames"), as [{"index", "note"}]: a mosaic
+ * says which of its frames stand on a pose not to be trusted blindly. Only
+ * for the scan's own poses.txt; a registration.json that is missing or
+ * unreadable gives an empty list (the mosaic does not depend on it). */
+static json_t *flagged_poses_json(const char *dir, const struct mosaic *m, const struct mosaic_save_info *info)
+{
+	json_t *list = json_array();
+	if (!list || !dir || (info && info->poses && strcmp(info->poses, "poses.txt") != 0))
+		return list;
+	char path[1100], *text = NULL;
+	size_t len = 0;
+	snprintf(path, sizeof(path), "%s/registration.json", dir);
+	if (store_read_file(path, STORE_MAX_FILE, &text, &len) < 0)
+		return list;
+	json_t *reg = json_loadb(text, len, 0, NULL);
+	free(text);
+	json_t *frames = json_object_get(json_object_get(reg, "rig"), "frames");
+	for (size_t i = 0; json_is_array(frames) && i < json_array_size(frames); i++) {
+		json_t *f = json_array_get(frames, i), *ix = json_object_get(f, "index"),
+		       *note = json_object_get(f, "note");
+		if (!json_is_true(json_object_get(f, "flagged")) || !json_is_integer(ix))
+			continue;
+		bool used = false;
+		for (int k = 0; k < m->nframes && !used; k++)
+			used = m->frames[k].status == MOSAIC_FRAME_USED &&
+			       (json_int_t)m->frames[k].index == json_integer_value(ix);
+		if (used)
+			json_array_append_new(list, json_pack("{sIss}", "index", json_integer_value(ix), "note",
+							      json_is_string(note) ? json_string_value(note) : ""));
+	}
+	json_decref(reg);
+	return list;
+}
+
+static json_t *mosaic_json(const char *dir, const struct mosaic *m, const struct mosaic_save_info *info)
 {
 	const struct mosaic_geom *g = &m->g;
 	json_t *root = json_object(), *used = json_array(), *out = json_array(), *gains = json_array();
@@ -162,6 +197,7 @@ static json_t *mosaic_json(const struct mosaic *m, const struct mosaic_save_info
 	     put(root, "axis_fit_rms_m", json_real(m->axis_fit_rms_m)) &&
 	     put(root, "poses", json_string(info && info->poses ? info->poses : "")) &&
 	     put(root, "frames_used", json_incref(used)) && put(root, "frames_left_out", json_incref(out)) &&
+	     put(root, "flagged_poses", flagged_poses_json(dir, m, info)) &&
 	     put(root, "gains", json_incref(gains)) && put(root, "valid_pixels", json_integer(m->valid)) &&
 	     put(root, "files", json_incref(files));
 	json_decref(used);
@@ -231,7 +267,7 @@ int mosaic_save(const char *dir, const struct mosaic *m, const struct mosaic_sav
 		r = write_ply(dir, m, do_fsync, err, errlen);
 	if (r < 0)
 		return r;
-	json_t *root = mosaic_json(m, info);
+	json_t *root = mosaic_json(dir, m, info);
 	char path[1400];
 	snprintf(path, sizeof(path), "%s/mosaic.json", dir);
 	r = store_write_json(path, root, do_fsync, err, errlen);

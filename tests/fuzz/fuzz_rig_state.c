@@ -1,5 +1,5 @@
 /* fuzz_rig_state.c - rig_state_parse_json (the box's learned rig
- * calibration, STORE_ROOT/rig.json) on arbitrary bytes. What it accepts is
+ * calibration, STORE_ROOT/.rig.json) on arbitrary bytes. What it accepts is
  * usable as it stands: a calibration that is either absent or a unit axis
  * with its point nearest the camera centre and uncertainties that are not
  * negative, a history no longer than its bound with terminated strings;

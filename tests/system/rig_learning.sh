@@ -1,6 +1,6 @@
 #!/bin/bash
 # The box keeps its own rig calibration: a full turn teaches it
-# (STORE_ROOT/rig.json), the next scan's priors use it and say so in
+# (STORE_ROOT/.rig.json), the next scan's priors use it and say so in
 # scan.json and registration.json, `tofmosaic process` reprocesses that
 # scan exactly as the box registered it, and its poses are nearer the truth;
 # the camera remounted (the simulated camera pitched 3 degrees more) is
@@ -40,17 +40,17 @@ PY
 }
 
 dir1=$(scan "$T/d1.log")
-[ -s "$T/scans/rig.json" ] || fail "no rig.json after a full turn"
+[ -s "$T/scans/.rig.json" ] || fail "no .rig.json after a full turn"
 grep -q "rig calibration a new estimate from this scan" "$T/d1.log" || { grep rig "$T/d1.log"; fail "the first scan did not start an estimate"; }
-grep -q '"verdict": "started"' "$T/scans/rig.json" || fail "rig.json: no 'started' in the history"
+grep -q '"verdict": "started"' "$T/scans/.rig.json" || fail ".rig.json: no 'started' in the history"
 grep -q '"source": "estimated from this scan"' "$dir1/registration.json" || fail "scan 1 should estimate its own axis"
 ! grep -q '"turntable"' "$dir1/scan.json" || fail "scan 1 had no calibration to record"
 read -r d1 m1 <<<"$(abs_error "$dir1")"
-ok "a full turn starts the box's calibration: rig.json; scan 1 worst frame $d1° / $m1 mm"
+ok "a full turn starts the box's calibration: .rig.json; scan 1 worst frame $d1° / $m1 mm"
 
 dir2=$(scan "$T/d2.log")
 grep -q "rig calibration refined: 2 scans" "$T/d2.log" || { grep rig "$T/d2.log"; fail "the second scan did not refine it"; }
-grep -q '"scans": 2' "$T/scans/rig.json" || fail "rig.json should rest on 2 scans"
+grep -q '"scans": 2' "$T/scans/.rig.json" || fail ".rig.json should rest on 2 scans"
 grep -q '"turntable"' "$dir2/scan.json" || fail "scan 2's scan.json does not record the calibration its priors used"
 grep -q '"source": "stored calibration"' "$dir2/registration.json" || fail "scan 2 did not use the learned calibration"
 read -r d2 m2 <<<"$(abs_error "$dir2")"
@@ -66,7 +66,7 @@ ok "tofmosaic process reprocesses scan 2 as the box did, from the scan directory
 # the camera remounted: pitched 3 degrees more
 dir3=$(scan "$T/d3.log" --set sim.pitch_deg=6)
 grep -q "the rig changed" "$T/d3.log" || { grep rig "$T/d3.log"; fail "a remounted camera went unnoticed"; }
-python3 - "$T/scans/rig.json" <<'PY' || fail "rig.json after the change: $(cat "$T/scans/rig.json" | head -c 400)"
+python3 - "$T/scans/.rig.json" <<'PY' || fail ".rig.json after the change: $(cat "$T/scans/.rig.json" | head -c 400)"
 import json, sys
 s = json.load(open(sys.argv[1]))
 h = s["history"]
@@ -75,10 +75,10 @@ assert s["calibration"]["scans"] == 1
 PY
 ok "a remounted camera: 'the rig changed', a new estimate from that scan"
 
-# a damaged rig.json is set aside, not trusted and not lost
-echo '{"format": "tofmosaic-rig-state", "version": 1, "calibration": {"axis": [0, 0' >"$T/scans/rig.json"
+# a damaged .rig.json is set aside, not trusted and not lost
+echo '{"format": "tofmosaic-rig-state", "version": 1, "calibration": {"axis": [0, 0' >"$T/scans/.rig.json"
 dir4=$(scan "$T/d4.log" --set scan.stops=8 --set scan.step_deg=10)
 [ -d "$dir4" ] || fail "no scan directory: $dir4"
-grep -q "rig.json.damaged" "$T/d4.log" || { cat "$T/d4.log"; fail "a damaged rig.json was not set aside"; }
-[ -s "$T/scans/rig.json.damaged" ] || fail "the damaged rig.json is gone"
-ok "a damaged rig.json is set aside as rig.json.damaged and the scan goes on"
+grep -q ".rig.json.damaged" "$T/d4.log" || { cat "$T/d4.log"; fail "a damaged .rig.json was not set aside"; }
+[ -s "$T/scans/.rig.json.damaged" ] || fail "the damaged .rig.json is gone"
+ok "a damaged .rig.json is set aside as .rig.json.damaged and the scan goes on"
