@@ -249,8 +249,9 @@ static void load_learned(struct daemon *d)
 			 rename(path, aside) == 0 ? aside : "(could not move it)");
 		memset(&d->learned, 0, sizeof(d->learned));
 	} else if (rc == 0 && d->learned.calib.valid) {
-		log_info("rig calibration %s: from %d scans, axis tilt %.3f° known to %.3f°, lever arm %.1f mm", path,
-			 d->learned.calib.scans, calib_tilt_deg(&d->learned.calib), d->learned.calib.sd_axis_deg,
+		log_info("rig calibration %s: from %d scan%s, axis tilt %.3f° known to %.3f°, lever arm %.1f mm", path,
+			 d->learned.calib.scans, d->learned.calib.scans == 1 ? "" : "s",
+			 calib_tilt_deg(&d->learned.calib), d->learned.calib.sd_axis_deg,
 			 calib_lever_m(&d->learned.calib) * 1e3);
 	}
 }
