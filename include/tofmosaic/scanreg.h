@@ -10,10 +10,11 @@
  *   scanreg_add(frame k)   prepares frame k, registers it to frame k-1 (the
  *                          turntable prior from the commanded angles) and to
  *                          frame k-2 (an extra edge for the graph); chains.
- *                          With commanded angles, the rig adjustment runs
- *                          over the pairs so far and (without a stored
- *                          calibration) its axis, with its uncertainty,
- *                          becomes the prior of the next pairs.
+ *                          Without a stored calibration, the rig
+ *                          adjustment runs over the pairs so far (after
+ *                          each of the first 8 frames, then every 4th) and
+ *                          its axis, with its uncertainty, becomes the
+ *                          prior of the next pairs.
  *   scanreg_finish()       a scan that came round to its start: registers the
  *                          last frames to the first; then the whole-scan
  *                          adjustment and every pose's flag. */

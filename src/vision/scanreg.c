@@ -20,6 +20,11 @@
  * it down; later ones only cost time). */
 #define SELF_CALIB_MAX_POSES 8
 
+/* The rig adjustment while frames arrive: after each of the first frames,
+ * then every few (scanreg_add). */
+#define INCREMENTAL_EVERY_AFTER 8
+#define INCREMENTAL_EVERY 4
+
 /* A pose known worse than this after the adjustment is flagged (the
  * targets' worst pair, DESIGN.md). */
 #define FLAG_SD_DEG 0.3
@@ -318,9 +323,14 @@ int scanreg_add(struct scanreg *r, const struct tm_frame *f, struct scanreg_step
 	r->angles[k] = has ? f->angle_deg : 0.0;
 	r->has_angle[k] = has;
 	r->n++;
-	/* the whole scan so far as one rig: later priors know the axis */
+	/* the whole scan so far as one rig, so that later priors know the
+	 * axis: while it is being learnt (the first INCREMENTAL_EVERY_AFTER
+	 * frames), then every INCREMENTAL_EVERY frames; a scan with a stored
+	 * calibration has its priors already and is adjusted once, at the end.
+	 * (A dense solve each frame grew to 30-70 ms a frame by the 36th.) */
 	bool adopted = false;
-	if (r->n >= 3)
+	if (r->n >= 3 && !r->calib_given &&
+	    (r->n <= INCREMENTAL_EVERY_AFTER || r->n % INCREMENTAL_EVERY == 0))
 		(void)adjust_rig(r, &adopted);
 	out->global = r->poses[k];
 	out->self_calibrated = adopted;
