@@ -150,6 +150,7 @@ struct MapPrior {
 	bool on = false;
 	Mat6 info_icp = Mat6::Zero();  /* the prior's information over kInfoScale */
 	Mat6 info = Mat6::Zero();      /* ... and as it is */
+	Mat6 cov = Mat6::Zero();       /* its covariance */
 };
 
 Vec6 tangent(const Iso3 &T, const Iso3 &prior)
@@ -521,6 +522,7 @@ extern "C" int vis_register_map(const struct vis_view *prev, const struct vis_vi
 				return finish(-EINVAL);
 			}
 			mp.on = true;
+			mp.cov = C;
 			mp.info = es.eigenvectors() * es.eigenvalues().cwiseInverse().asDiagonal() *
 				  es.eigenvectors().transpose();
 			mp.info_icp = mp.info / kInfoScale;
@@ -605,9 +607,8 @@ extern "C" int vis_register_map(const struct vis_view *prev, const struct vis_vi
 			 * a pair claimed 0.26 deg and was 0.65 deg off), so a weak
 			 * direction is not trusted to the data */
 			if (rc == 0 && q->method == VIS_METHOD_DENSE) {
-				Mat6 Cp = mp.info.inverse();
-				Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> pr(Cp.topLeftCorner<3, 3>()),
-					pt(Cp.bottomRightCorner<3, 3>());
+				Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> pr(mp.cov.topLeftCorner<3, 3>()),
+					pt(mp.cov.bottomRightCorner<3, 3>());
 				const bool prior_holds = std::sqrt(std::max(0.0, pr.eigenvalues()(2))) * 57.29577951308232 <=
 								 kPostSdFlagDeg &&
 							 std::sqrt(std::max(0.0, pt.eigenvalues()(2))) <= kPostSdFlagM;

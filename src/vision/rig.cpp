@@ -482,11 +482,12 @@ int adjust(struct tm_pose *poses, const double *angles_deg, int n, const struct 
 	rig.poses = n;
 	rig.scans = 1;
 
+	std::vector<double> chi2((size_t)nedges);
 	for (int e = 0; e < nedges; e++) {
-		double x2 = edge_chi2(pb, s, e);
+		chi2[(size_t)e] = edge_chi2(pb, s, e);
 		if (edge_chi2_out)
-			edge_chi2_out[e] = x2;
-		if (cauchy_w(x2) < 0.5)
+			edge_chi2_out[e] = chi2[(size_t)e];
+		if (cauchy_w(chi2[(size_t)e]) < 0.5)
 			r.outliers++;
 	}
 	if (frames) {
@@ -504,7 +505,7 @@ int adjust(struct tm_pose *poses, const double *angles_deg, int n, const struct 
 			}
 		}
 		for (int e = 0; e < nedges; e++) {
-			double x2 = edge_chi2(pb, s, e);
+			const double x2 = chi2[(size_t)e];
 			for (int fi : { edges[e].from, edges[e].to }) {
 				vis_rig_frame &f = frames[fi];
 				f.worst_chi2 = std::max(f.worst_chi2, x2);

@@ -45,7 +45,6 @@ struct scanreg {
 	bool *has_angle;
 	int nedges, edge_cap;
 	struct scanreg_edge *edges;
-	bool chain_good;              /* every chain pair so far was decided by data */
 	double total_ms, finish_ms;
 	bool loop_closed;
 	struct vis_loop_report loop;
@@ -80,7 +79,6 @@ struct scanreg *scanreg_new(const struct tm_intrinsics *intr, const struct vis_p
 		r->given = *calib;
 		r->calib_given = true;
 	}
-	r->chain_good = true;
 	return r;
 }
 
@@ -293,8 +291,6 @@ int scanreg_add(struct scanreg *r, const struct tm_frame *f, struct scanreg_step
 			snprintf(err, errlen, "registration: out of memory");
 			return -ENOMEM;
 		}
-		if (rc != 0)
-			r->chain_good = false;
 		out->local = e.rel;
 		out->q = e.q;
 		geom_pose_compose(&r->poses[k - 1], &e.rel, &r->poses[k]);

@@ -299,15 +299,15 @@ void prior(const struct vis_turntable *calib, double from_deg, double to_deg, st
 void prior_cov(const struct vis_turntable *calib, double d, double cov[36])
 {
 	Eigen::Vector3d a = Eigen::Vector3d::UnitY(), p = Eigen::Vector3d::Zero();
-	bool calibrated = calib && calib->valid;
-	if (calibrated) {
-		a = Eigen::Vector3d(calib->axis[0], calib->axis[1], calib->axis[2]);
-		p = Eigen::Vector3d(calib->point[0], calib->point[1], calib->point[2]);
-		calibrated = a.allFinite() && p.allFinite() && a.norm() > 1e-9;
-		if (calibrated)
-			a.normalize();
-		else
-			a = Eigen::Vector3d::UnitY(), p = Eigen::Vector3d::Zero();
+	bool calibrated = false;
+	if (calib && calib->valid) {
+		const Eigen::Vector3d ca(calib->axis[0], calib->axis[1], calib->axis[2]);
+		const Eigen::Vector3d cp(calib->point[0], calib->point[1], calib->point[2]);
+		calibrated = ca.allFinite() && cp.allFinite() && ca.norm() > 1e-9;
+		if (calibrated) {
+			a = ca.normalized();
+			p = cp;
+		}
 	}
 	auto pick = [&](double v, double fallback) { return calibrated && v > 0 && std::isfinite(v) ? v : fallback; };
 	/* what is not known of the axis: across it, the rotation and the
