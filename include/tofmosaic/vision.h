@@ -85,10 +85,16 @@ struct vis_quality {
 	 * vector [rad], then translation [m]): what the whole-scan adjustment
 	 * weighs the pair by. prior_chi2: the result's distance from the prior
 	 * in the prior's own metric (6 degrees of freedom). post_sd_deg/m: the
-	 * largest standard deviation of the result, data and prior together. */
+	 * largest standard deviation of the result, data and prior together.
+	 * data_pose: the pose the data alone favour, the result with the
+	 * prior's pull taken out (to first order, in the directions the data
+	 * fix; elsewhere the result's): what the whole-scan adjustment, which
+	 * weighs the rig's prior itself, measures the pair by, so that a prior
+	 * is not counted twice (once in the pair, once in the adjustment). */
 	double info[36];
 	double prior_chi2;
 	double post_sd_deg, post_sd_m;
+	struct tm_pose data_pose;
 };
 
 const char *vis_method_name(enum vis_method m);

@@ -172,6 +172,80 @@ void set_map(IcpParams *ip, const Iso3 &prior, const MapPrior &mp)
 	ip->t_prior = nullptr;
 }
 
+/* How far the data alone would move the MAP result T (vis_quality's
+ * data_pose). At the MAP optimum the data's gradient balances the prior's,
+ * so the data alone, to first order, want T moved by
+ * delta = info^-1 * prior_info * tangent(T, prior) (info: the data's,
+ * scaled as the prior was weighed against it). Solved in the eigenbasis of
+ * the data's information, rotations scaled to metres at 2 m: a direction
+ * the data know nothing of keeps the MAP's value, and a direction whose
+ * move would be larger than kDataMoveMax (beyond where one linearisation
+ * holds) keeps it too; both weigh next to nothing in the adjustment.
+ * (Keeping the MAP's value wherever the data know a direction worse than
+ * 5 mm, too, made the tuned family's low-texture room 0.11 deg a pair
+ * worse.) Seen
+ * on the tuned family: with priors from an incremental rig fit, pairs
+ * followed the prior's axis error (0.03 deg a pair in roll on a 24 x 15 deg
+ * scan), and the adjustment, taking the pairs for data, kept it. */
+constexpr double kDataMoveMax = 0.01;   /* [m, and rad x 2 m] */
+
+Iso3 without_prior(const Iso3 &T, const Iso3 &prior, const Mat6 &info, const MapPrior &mp)
+{
+	const double L = 2.0;
+	Vec6 sc;
+	sc << 1.0 / L, 1.0 / L, 1.0 / L, 1, 1, 1;
+	const Mat6 Hs = sc.asDiagonal() * info * sc.asDiagonal();
+	const Vec6 gs = sc.asDiagonal() * (mp.info * tangent(T, prior));
+	Eigen::SelfAdjointEigenSolver<Mat6> es(0.5 * (Hs + Hs.transpose()));
+	if (es.info() != Eigen::Success)
+		return T;
+	const double floor_info = 1e-9 * std::max(1e-300, es.eigenvalues()(5));
+	Vec6 ds = Vec6::Zero();
+	for (int k = 0; k < 6; k++) {
+		const double lam = es.eigenvalues()(k);
+		if (!(lam > floor_info))
+			continue;
+		const double step = es.eigenvectors().col(k).dot(gs) / lam;
+		if (std::fabs(step) <= kDataMoveMax)
+			ds += step * es.eigenvectors().col(k);
+	}
+	const Vec6 dx = sc.asDiagonal() * ds;
+	Iso3 E = Iso3::Identity();
+	const double a = dx.head<3>().norm();
+	if (a > 1e-15)
+		E.linear() = Eigen::AngleAxisd(a, dx.head<3>() / a).toRotationMatrix();
+	E.translation() = dx.tail<3>();
+	return E * T;
+}
+
+/* Whether the prior holds what the data leave weak: the pose known from
+ * the data's strong directions alone (those the ICP does not call weak,
+ * rotations at 2 m) and the prior, to the flag's limits. A loose prior in
+ * a direction the data fix well (the angle along the turn, usually) does
+ * not matter. */
+bool prior_holds_weak(const Mat6 &info, const MapPrior &mp)
+{
+	const double L = 2.0;
+	const double weak_m = IcpParams().weak_m;
+	Vec6 sc;
+	sc << 1.0 / L, 1.0 / L, 1.0 / L, 1, 1, 1;
+	const Mat6 Hs = sc.asDiagonal() * info * sc.asDiagonal();
+	Eigen::SelfAdjointEigenSolver<Mat6> es(0.5 * (Hs + Hs.transpose()));
+	if (es.info() != Eigen::Success)
+		return false;
+	Vec6 ev = es.eigenvalues();
+	for (int k = 0; k < 6; k++)
+		if (!(ev(k) * weak_m * weak_m >= kInfoScale))
+			ev(k) = 0;
+	const Mat6 strong = sc.cwiseInverse().asDiagonal() * (es.eigenvectors() * ev.asDiagonal() *
+							      es.eigenvectors().transpose()) *
+			    sc.cwiseInverse().asDiagonal();
+	const Mat6 post = (strong + mp.info).inverse();
+	Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> pr(post.topLeftCorner<3, 3>()), pt(post.bottomRightCorner<3, 3>());
+	return std::sqrt(std::max(0.0, pr.eigenvalues()(2))) * 57.29577951308232 <= kPostSdFlagDeg &&
+	       std::sqrt(std::max(0.0, pt.eigenvalues()(2))) <= kPostSdFlagM;
+}
+
 struct FeatOut {
 	bool ok = false;
 	Iso3 T = Iso3::Identity();
@@ -470,8 +544,11 @@ extern "C" int vis_register_map(const struct vis_view *prev, const struct vis_vi
 	q->flagged = true;
 	q->scale = 1.0;
 	*out = tm_pose{ { 0, 0, 0 }, { 0, 0, 0, 1 } };
+	bool data_pose_set = false;
 	auto finish = [&](int rc) {
 		q->ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+		if (!data_pose_set)
+			q->data_pose = *out;
 		return rc;
 	};
 	if (!prior || !prior_ok(*prior)) {
@@ -606,14 +683,8 @@ extern "C" int vis_register_map(const struct vis_view *prev, const struct vis_vi
 			 * the information counts as structure (on the simulator's wall
 			 * a pair claimed 0.26 deg and was 0.65 deg off), so a weak
 			 * direction is not trusted to the data */
-			if (rc == 0 && q->method == VIS_METHOD_DENSE) {
-				Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> pr(mp.cov.topLeftCorner<3, 3>()),
-					pt(mp.cov.bottomRightCorner<3, 3>());
-				const bool prior_holds = std::sqrt(std::max(0.0, pr.eigenvalues()(2))) * 57.29577951308232 <=
-								 kPostSdFlagDeg &&
-							 std::sqrt(std::max(0.0, pt.eigenvalues()(2))) <= kPostSdFlagM;
-				q->flagged = d.frozen > 0 && !prior_holds;
-			}
+			if (rc == 0 && q->method == VIS_METHOD_DENSE)
+				q->flagged = d.frozen > 0 && !prior_holds_weak(info, mp);
 			if (rc == 0 && q->prior_chi2 > kChi2Flag) {
 				q->flagged = true;
 				note(q, "the data and the prior disagree (chi2 %.0f, %.0f allowed)", q->prior_chi2,
@@ -626,6 +697,10 @@ extern "C" int vis_register_map(const struct vis_view *prev, const struct vis_vi
 		}
 		*out = pose_from_iso(T);
 		deviation(T, T_prior, &q->prior_dev_deg, &q->prior_dev_m);
+		if (rc == 0 && mp.on && d.ok) {
+			q->data_pose = pose_from_iso(without_prior(T, T_prior, info, mp));
+			data_pose_set = true;
+		}
 		return finish(rc);
 	} catch (const std::bad_alloc &) {
 		note(q, "out of memory");

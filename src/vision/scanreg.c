@@ -221,7 +221,9 @@ static int adjust_rig(struct scanreg *r, bool *adopted)
 			continue;
 		ge[m].from = r->edges[i].from;
 		ge[m].to = r->edges[i].to;
-		ge[m].rel = r->edges[i].rel;
+		/* what the data alone say: the adjustment weighs the rig's prior
+		 * itself, and a pair pulled towards it would count it twice */
+		ge[m].rel = r->edges[i].q.data_pose;
 		memcpy(ge[m].info, r->edges[i].q.info, sizeof(ge[m].info));
 		m++;
 	}
@@ -384,7 +386,11 @@ static int loop_edge(struct scanreg *r, int a, const struct vis_view *va, int b,
 }
 
 /* The worst misfit of the pairs that close the loop (from the last frames
- * to the first two) against the poses as they stand. */
+ * to the first two, as registration.json lists them) against the poses as
+ * they stand. Not what the rig adjustment minimises: it weighs what the
+ * data alone say (vis_quality.data_pose) by their information, every
+ * direction on its own, so the worst angle of a loop pair can grow a
+ * little where the pair knows a direction poorly. */
 static void loop_misfit(const struct scanreg *r, double *deg, double *m)
 {
 	*deg = *m = 0;

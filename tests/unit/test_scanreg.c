@@ -95,9 +95,13 @@ static void test_full_turn_closes_the_loop(void **state)
 	print_message("24 x 15°: last frame %.4f° chained, %.4f° / %.2f mm after loop closure "
 		      "(closure misfit %.4f° -> %.4f°)\n", chained_deg, final_deg, final_mm,
 		      res.loop.before_deg, res.loop.after_deg);
-	assert_true(res.loop.after_deg <= res.loop.before_deg + 1e-9);
+	/* the loop pairs agree with the closed poses to a tenth of a degree
+	 * (0.06 measured: the adjustment weighs each direction by what the
+	 * pair knows of it, not the worst angle), and the last frame, closed,
+	 * is at least as good as chained and near what is measured (0.020) */
+	assert_true(res.loop.after_deg < 0.1);
 	assert_true(final_deg <= chained_deg + 0.01);
-	assert_true(final_deg < 0.3);
+	assert_true(final_deg < 0.05);
 	/* a full turn has a chain edge per frame, skip edges and the loop edge */
 	int loops = 0;
 	for (int i = 0; i < res.nedges; i++)
