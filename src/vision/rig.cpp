@@ -377,6 +377,12 @@ int adjust(struct tm_pose *poses, const double *angles_deg, int n, const struct 
 	auto pick = [&](double v, double fallback) { return cal && v > 0 && std::isfinite(v) ? v : fallback; };
 	pb.sd_a = pick(calib ? calib->sd_axis_deg : 0, cal ? VIS_CALIB_SD_AXIS_DEG : VIS_RIG_TILT_DEG) * kDeg;
 	pb.sd_p = pick(calib ? calib->sd_point_m : 0, cal ? VIS_CALIB_SD_POINT_M : VIS_RIG_LEVER_M);
+	/* a stop's angle and deviation: sqrt(2) looser than the per-stop
+	 * figures (the calibration's, or the floors). Exactly per stop was
+	 * tried and was no better on the tuned family (the 8 x 10 deg
+	 * uncalibrated scan 0.012 -> 0.026 deg a pair, the full turns a few
+	 * thousandths better): the looser deviations let a short scan's pairs
+	 * keep what their data say when its axis is known badly. */
 	pb.sd_phi = std::sqrt(2.0) * pick(calib ? calib->sd_angle_deg : 0, VIS_RIG_ANGLE_DEG) * kDeg;
 	pb.sd_wr = std::sqrt(2.0) * std::max(VIS_RIG_WOBBLE_DEG, pick(calib ? calib->sd_wobble_deg : 0, 0)) * kDeg;
 	pb.sd_wt = std::sqrt(2.0) * std::max(VIS_RIG_WOBBLE_M, pick(calib ? calib->sd_wobble_m : 0, 0));
