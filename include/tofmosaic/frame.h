@@ -13,6 +13,11 @@
 #define TM_SR4K_HEIGHT 144
 /* Amplitude bit 15: the pixel was saturated; its depth is not valid. */
 #define TM_AMP_SATURATED 0x8000u
+/* Nearer than this an SR4000 reading is not a distance (its operating
+ * range starts at 0.1 m): a wrapped far surface, or nothing. Every source
+ * of frames (camera backends, the simulator, the importer) writes depth 0
+ * there. */
+#define TM_MIN_DEPTH_M 0.1
 
 /* OpenCV pinhole + Brown-Conrady model: dist = k1, k2, p1, p2, k3. */
 struct tm_intrinsics {

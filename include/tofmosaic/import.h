@@ -15,7 +15,7 @@
  *  - x, y, z per pixel in OpenCV camera axes: the files have x and y
  *    positive at column 0 and row 0 (the camera's own frame), so both are
  *    negated; z is as recorded. NaN stays NaN.
- *  - depth = z in mm, 0 where z is not finite, below IMP_MIN_DEPTH_M (zero,
+ *  - depth = z in mm, 0 where z is not finite, below TM_MIN_DEPTH_M (zero,
  *    negative, or the near-zero reading of a 30 MHz camera's range wrapped
  *    past 5 m) or beyond 16 bits (65.535 m).
  *  - amplitude and confidence as recorded. The text format's numbers are
@@ -37,9 +37,6 @@
 #define IMP_HEIGHT 144
 #define IMP_PIXELS (IMP_WIDTH * IMP_HEIGHT)
 #define IMP_BDAT_SIZE ((size_t)IMP_PIXELS * (3 * 4 + 2 * 2)) /* 405,504 */
-/* Nearer than this an SR4000 reading is not a distance (its operating
- * range starts at 0.1 m): a wrapped far surface, or nothing. */
-#define IMP_MIN_DEPTH_M 0.1
 /* A finite x, y or z beyond this is not an SR4000 reading (10 m is the
  * longest range, at 15 MHz): the file is damaged or in another format. */
 #define IMP_MAX_COORD_M 100.0

@@ -282,7 +282,9 @@ static void sim_render(struct cam_sim *cs, const double r[9], const double o[3],
 			}
 			double zmm = dist * cs->cz[p] * 1000.0;
 			out->amplitude[p] = (uint16_t)(amp < 32767.0 ? lround(amp) : 0x7fff);
-			out->depth[p] = zmm > 0 && zmm < 65535.5 ? (uint16_t)lround(zmm) : 0;
+			/* a wrapped far surface comes back near: no data, as the real
+			 * camera's backend and the importer say (TM_MIN_DEPTH_M) */
+			out->depth[p] = zmm >= TM_MIN_DEPTH_M * 1000.0 && zmm < 65535.5 ? (uint16_t)lround(zmm) : 0;
 			/* from the amplitude as reported, as a camera would */
 			out->confidence[p] = out->depth[p] ? sim_confidence(cs, out->amplitude[p]) : 0;
 			if (cs->saturation && charge > SIM_SAT_LEVEL) {

@@ -13,7 +13,7 @@
  *
  *  - depth = z in mm; 0 where the amplitude has bit 15 set (saturated), the
  *    raw distance is 0 (below the amplitude threshold, or no return), z is
- *    not finite, nearer than IMP_MIN_DEPTH_M (a far surface wrapped past the
+ *    not finite, nearer than TM_MIN_DEPTH_M (a far surface wrapped past the
  *    non-ambiguity range reads near zero) or beyond 16 bits of mm;
  *  - amplitude as the camera reports it (bit 15 kept: the registration masks
  *    on it);
@@ -40,7 +40,6 @@
 #include "camera/camera_private.h"
 #include "tofmosaic/clock.h"
 #include "tofmosaic/config.h"
-#include "tofmosaic/import.h"
 #include "tofmosaic/vision.h"
 
 /* --- what libMesaSR.h declares (only what is used) ----------------------- */
@@ -133,7 +132,7 @@ static int sr4k_convert(const struct sr4k_images *in, int w, int h, struct tm_fr
 		uint16_t a = in->amplitude[i];
 		double zm = in->z[i];
 		bool ok = !(a & TM_AMP_SATURATED) && in->distance[i] != 0 && isfinite(zm) &&
-			  zm >= IMP_MIN_DEPTH_M && zm * 1000.0 < 65535.5;
+			  zm >= TM_MIN_DEPTH_M && zm * 1000.0 < 65535.5;
 		out->amplitude[i] = a;
 		out->depth[i] = ok ? (uint16_t)lround(zm * 1000.0) : 0;
 		if (out->depth[i] == 0)

@@ -69,7 +69,7 @@ static int record_alloc(struct imp_record *r)
 static uint16_t depth_mm(double z)
 {
 	double mm = round(z * 1000.0);
-	if (!isfinite(z) || z < IMP_MIN_DEPTH_M || mm > 65535.0)
+	if (!isfinite(z) || z < TM_MIN_DEPTH_M || mm > 65535.0)
 		return 0;
 	return (uint16_t)mm;
 }

@@ -11,6 +11,7 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "tofmosaic/frame.h"
 #include "tofmosaic/import.h"
 
 int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size);
@@ -28,7 +29,7 @@ static void check_record(const struct imp_record *r)
 		} else {
 			/* a depth only where z is a distance, and equal to it in mm
 			 * (z is a float of what the text said: 0.01 mm of slack) */
-			if (!isfinite(z) || z < IMP_MIN_DEPTH_M || fabs(z * 1000.0 - r->depth[i]) > 0.51)
+			if (!isfinite(z) || z < TM_MIN_DEPTH_M || fabs(z * 1000.0 - r->depth[i]) > 0.51)
 				abort();
 		}
 		if ((isfinite(r->x[i]) && fabs(r->x[i]) > IMP_MAX_COORD_M) ||

@@ -66,7 +66,7 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
 	for (size_t i = 0; i < npx; i++) {
 		if (f.depth[i]) {
 			seen++;
-			if ((amp[i] & TM_AMP_SATURATED) || dist[i] == 0 || !(z[i] >= IMP_MIN_DEPTH_M))
+			if ((amp[i] & TM_AMP_SATURATED) || dist[i] == 0 || !(z[i] >= TM_MIN_DEPTH_M))
 				abort();
 		} else if (f.confidence[i]) {
 			abort();

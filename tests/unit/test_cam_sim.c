@@ -590,6 +590,24 @@ static void test_range_wrap(void **state)
 	assert_near(f->depth[centre], 5500, 2);
 	cam_destroy(c);
 
+	/* a wall just past the unambiguous range comes back nearer than the
+	 * SR4000's 0.1 m: no data, as the real camera's backend says, never a
+	 * depth of a few centimetres */
+	cfg.camera.modulation_mhz = 30;
+	cfg.sim.lever_z = -(nar + 0.05 - 2.0);
+	c = make_cam(NULL);
+	assert_int_equal(cam_grab(c, f), 0);
+	assert_int_equal(f->depth[centre], 0);
+	assert_int_equal(f->confidence[centre], 0);
+	int near = 0, kept = 0;
+	for (int p = 0; p < NPIX; p++) {
+		near += f->depth[p] > 0 && f->depth[p] < TM_MIN_DEPTH_M * 1000.0;
+		kept += f->depth[p] >= TM_MIN_DEPTH_M * 1000.0;
+	}
+	assert_int_equal(near, 0);
+	assert_true(kept > 0);   /* the corners, farther, wrap past 0.1 m */
+	cam_destroy(c);
+
 	/* what wraps is dim: the same wall at 2 m is (5.5/2)^2 brighter */
 	cfg.camera.modulation_mhz = 30;
 	cfg.sim.lever_z = 0;
