@@ -1,5 +1,6 @@
 /* info.c - tofmosaic info SCAN_DIR: check a scan directory and summarise it. */
 #include <stdio.h>
+#include <string.h>
 
 #include "cli/commands.h"
 #include "tofmosaic/frame.h"
@@ -9,7 +10,11 @@
  * found; prints one summary line per frame. */
 int cmd_info(int argc, char **argv)
 {
-	if (argc != 2) {
+	if (argc == 2 && (strcmp(argv[1], "--help") == 0 || strcmp(argv[1], "-h") == 0)) {
+		printf("usage: tofmosaic info SCAN_DIR\n  checks every file of the scan directory and summarises it\n");
+		return 0;
+	}
+	if (argc != 2 || argv[1][0] == '-') {
 		fprintf(stderr, "usage: tofmosaic info SCAN_DIR\n");
 		return 2;
 	}

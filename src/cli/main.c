@@ -39,7 +39,8 @@ static void usage(FILE *out)
 	fprintf(out, "Usage: tofmosaic COMMAND [ARG]...\n\nCommands:\n");
 	for (size_t i = 0; i < sizeof(commands) / sizeof(commands[0]); i++)
 		fprintf(out, "  %-10s %-12s %s\n", commands[i].name, commands[i].args, commands[i].help);
-	fprintf(out, "\n  --help, --version\n  scan, abort, home, status, watch, list: --config FILE, --timeout S, --json\n\n"
+	fprintf(out, "\n  --help, --version; COMMAND --help: its usage\n"
+		"  scan, abort, home, status, watch: --config FILE, --timeout S, --json; list: --config FILE, --json\n\n"
 		"Exit: 0 done, 1 failed or refused, 2 usage, 3 no daemon answered, 4 the scan failed or was aborted.\n");
 }
 

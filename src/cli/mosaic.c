@@ -9,12 +9,17 @@
 #include "tofmosaic/mosaic.h"
 #include "tofmosaic/mosaic_io.h"
 
+static int usage_to(FILE *out, int rc)
+{
+	fprintf(out, "usage: tofmosaic mosaic SCAN_DIR [--poses FILE] "
+		     "[--projection cylindrical|spherical|planar] [--pixel-deg DEG] [--no-fsync]\n"
+		     "  poses default to SCAN_DIR/poses.txt (TUM: timestamp tx ty tz qx qy qz qw)\n");
+	return rc;
+}
+
 static int usage(void)
 {
-	fprintf(stderr, "usage: tofmosaic mosaic SCAN_DIR [--poses FILE] "
-			"[--projection cylindrical|spherical|planar] [--pixel-deg DEG] [--no-fsync]\n"
-			"  poses default to SCAN_DIR/poses.txt (TUM: timestamp tx ty tz qx qy qz qw)\n");
-	return 2;
+	return usage_to(stderr, 2);
 }
 
 int cmd_mosaic(int argc, char **argv)
@@ -25,7 +30,9 @@ int cmd_mosaic(int argc, char **argv)
 	bool do_fsync = true;
 	for (int i = 1; i < argc; i++) {
 		const char *a = argv[i];
-		if (strcmp(a, "--poses") == 0 && i + 1 < argc) {
+		if (strcmp(a, "--help") == 0 || strcmp(a, "-h") == 0) {
+			return usage_to(stdout, 0);
+		} else if (strcmp(a, "--poses") == 0 && i + 1 < argc) {
 			poses = argv[++i];
 		} else if (strcmp(a, "--projection") == 0 && i + 1 < argc) {
 			if (mosaic_projection_parse(argv[++i], &p.projection) < 0) {

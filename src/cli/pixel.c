@@ -3,6 +3,7 @@
  * frame 0's camera], then the range and the ray; exit 1 for an empty pixel. */
 #include <math.h>
 #include <stdio.h>
+#include <string.h>
 #include <stdlib.h>
 
 #include "cli/commands.h"
@@ -11,6 +12,11 @@
 
 int cmd_pixel(int argc, char **argv)
 {
+	if (argc == 2 && (strcmp(argv[1], "--help") == 0 || strcmp(argv[1], "-h") == 0)) {
+		printf("usage: tofmosaic pixel SCAN_DIR U V   (U column, V row, from 0)\n"
+		       "  the 3D point of the mosaic's pixel (U, V)\n");
+		return 0;
+	}
 	if (argc != 4) {
 		fprintf(stderr, "usage: tofmosaic pixel SCAN_DIR U V   (U column, V row, from 0)\n");
 		return 2;

@@ -68,14 +68,18 @@ static void on_sigint(int sig)
 
 static void usage(FILE *out, const char *name)
 {
-	fprintf(out, "usage: tofmosaic %s [--config FILE] [--timeout S]", name);
+	const bool is_list = strcmp(name, "list") == 0;   /* reads the disk: no daemon, no timeout */
+	fprintf(out, "usage: tofmosaic %s [--config FILE]%s", name, is_list ? "" : " [--timeout S]");
 	if (strcmp(name, "scan") == 0)
 		fprintf(out, " [--stops N] [--step DEG] [--projection P]");
 	if (strcmp(name, "watch") == 0)
 		fprintf(out, " [--count N]");
-	fprintf(out, " [--json]\n"
-		"exit: 0 done, 1 refused or failed, 2 usage, 3 no daemon answered within --timeout (default 5 s),\n"
-		"      4 the scan failed or was aborted\n");
+	fprintf(out, " [--json]\n");
+	if (is_list)
+		fprintf(out, "exit: 0 done, 1 failed, 2 usage\n");
+	else
+		fprintf(out, "exit: 0 done, 1 refused or failed, 2 usage, 3 no daemon answered within --timeout (default 5 s),\n"
+			"      4 the scan failed or was aborted\n");
 }
 
 static bool parse_double(const char *s, double *out)
@@ -107,6 +111,10 @@ static int setup(struct client *cl, int argc, char **argv)
 		case 'c': config = optarg; break;
 		case 'j': cl->json = true; break;
 		case 't':
+			if (strcmp(cl->name, "list") == 0) {
+				fprintf(stderr, "tofmosaic list: --timeout: list reads the disk, it asks no daemon\n");
+				return EXIT_USAGE;
+			}
 			if (!parse_double(optarg, &cl->timeout_s) || cl->timeout_s <= 0 || cl->timeout_s > 86400) {
 				fprintf(stderr, "tofmosaic %s: --timeout %s: expected seconds > 0\n", cl->name, optarg);
 				return EXIT_USAGE;
