@@ -25,9 +25,13 @@ ok "a missing line: $(grep -o 'turntable gpio:.*' "$T/bad.log")"
 # says which chip it looked for and what there is
 "$DAEMON" --config conf/examples/pi-gpio-stepper.conf --print-config >"$T/example.txt" 2>&1 ||
   { cat "$T/example.txt"; fail "conf/examples/pi-gpio-stepper.conf does not load"; }
+# the example is a real box: the SR4000, not the simulated camera
+awk '/^\[camera\]/ { c = 1; next } /^\[/ { c = 0 } c && /^backend *=/ { print $3 }' "$T/example.txt" | grep -qx sr4k ||
+  fail "conf/examples/pi-gpio-stepper.conf does not use the sr4k camera"
 if ! ls /dev/gpiochip* >/dev/null 2>&1; then
+  # (the simulated camera here, so that the turntable is what fails)
   "$DAEMON" --config conf/examples/pi-gpio-stepper.conf --set store.root="$T/ex" --set lcm.url=memq:// \
-    --scan-once >/dev/null 2>"$T/ex.log" && fail "the Pi example started without a GPIO chip"
+    --set camera.backend=sim --scan-once >/dev/null 2>"$T/ex.log" && fail "the Pi example started without a GPIO chip"
   grep -q "turntable gpio: GPIO chip 'pinctrl-rp1': no chip has that name or label (this machine has no GPIO chips in /dev)" "$T/ex.log" ||
     { cat "$T/ex.log"; fail "no clear error for a missing chip"; }
   ok "the Pi example on this machine: $(grep -o 'turntable gpio:.*' "$T/ex.log")"
