@@ -78,6 +78,7 @@ enum mosaic_axis_source {
 	MOSAIC_AXIS_CALIBRATION = 1,  /* params.turntable */
 	MOSAIC_AXIS_POSES = 2,        /* fitted to the frames' poses */
 	MOSAIC_AXIS_CAMERA_Y = 3,     /* neither: the reference camera's y axis */
+	MOSAIC_AXIS_SCAN_RIG = 4,     /* params.turntable, fitted to this scan (turntable_from_scan) */
 };
 const char *mosaic_axis_source_name(enum mosaic_axis_source s);
 
@@ -103,6 +104,7 @@ struct mosaic_params {
 	bool extent_set;
 	double az_min_deg, az_max_deg, el_min_deg, el_max_deg;
 	struct vis_turntable turntable;  /* .valid: the calibrated axis (camera coordinates) */
+	bool turntable_from_scan; /* turntable is the registration's fit to this scan, not a stored calibration */
 	bool centre_set;          /* use centre[] instead of the one on the axis */
 	double centre[3];
 	double min_confidence;    /* pixels below it (0..65535) are not used */

@@ -13,7 +13,9 @@
  *   DIR/mosaic.json           "format": "tofmosaic-mosaic", "version": 1,
  *                             the geometry (projection, width, height,
  *                             full_turn, centre, axis, forward, u0, du, v0,
- *                             dv: see mosaic.h), axis_source, pixel_deg,
+ *                             dv: see mosaic.h), axis_source ("calibration",
+ *                             "scan_rig": the registration's fit to this scan,
+ *                             "poses", "camera_y"), pixel_deg,
  *                             the pose file, frames_used [indices],
  *                             frames_left_out [{index, reason}], gains,
  *                             valid_pixels, the files

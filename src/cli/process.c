@@ -157,8 +157,10 @@ int cmd_process(int argc, char **argv)
 	       res.nposes, s->nframes, res.total_ms, flagged, skipped, s->dir, s->dir);
 	if (want_mosaic) {
 		struct scan_mosaic_result mres;
-		if (res.calib.valid)
+		if (res.calib.valid) {
 			mp.turntable = res.calib;
+			mp.turntable_from_scan = res.calib_from_scan;
+		}
 		if (scan_mosaic(s->dir, NULL, &mp, true, NULL, &mres, err, sizeof(err)) < 0)
 			goto fail;
 		printf("mosaic %dx%d from %d of %d frames in %.1f ms: %s\n", mres.width, mres.height, mres.frames_used,

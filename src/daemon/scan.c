@@ -634,8 +634,10 @@ static void on_worker_result(const struct worker_result *r, void *ud)
 		mosaic_params_default(&mp);
 		if (c->projection)
 			mp.projection = (enum mosaic_projection)c->projection;
-		if (r->res.calib.valid)
+		if (r->res.calib.valid) {
 			mp.turntable = r->res.calib;
+			mp.turntable_from_scan = r->res.calib_from_scan;
+		}
 		scanreg_free(r->reg);
 		if (worker_mosaic(c->worker, c->dir, &mp, c->p.cfg->store.fsync) == 0)
 			return;

@@ -246,7 +246,7 @@ Axis fit_axis(const std::vector<Mat3> &R, const std::vector<Vec3> &t, const mosa
 			a.point = Vec3(p.turntable.point[0], p.turntable.point[1], p.turntable.point[2]);
 			if (!a.point.allFinite())
 				a.point.setZero();
-			a.source = MOSAIC_AXIS_CALIBRATION;
+			a.source = p.turntable_from_scan ? MOSAIC_AXIS_SCAN_RIG : MOSAIC_AXIS_CALIBRATION;
 			if (a.dir.y() < 0)
 				a.dir = -a.dir;
 			return a;
@@ -1449,6 +1449,8 @@ const char *mosaic_axis_source_name(enum mosaic_axis_source s)
 		return "poses";
 	case MOSAIC_AXIS_CAMERA_Y:
 		return "camera_y";
+	case MOSAIC_AXIS_SCAN_RIG:
+		return "scan_rig";
 	}
 	return "?";
 }

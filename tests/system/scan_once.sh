@@ -42,6 +42,16 @@ for f in mosaic.json mosaic/depth.png mosaic/amplitude.png mosaic/preview.png mo
   [ -s "$dir/$f" ] || fail "the daemon wrote no $f"
 done
 cp "$dir/mosaic/depth.png" "$T/live-depth.png"
+# the mosaic says where its axis came from as the registration does
+python3 - "$dir" <<'PY' || fail "mosaic.json and registration.json disagree on the axis"
+import json, sys
+d = sys.argv[1]
+src = json.load(open(d + "/registration.json"))["turntable"]["source"]
+ax = json.load(open(d + "/mosaic.json"))["axis_source"]
+want = {"estimated from this scan": "scan_rig", "stored calibration": "calibration"}[src]
+if ax != want:
+    sys.exit("mosaic.json axis_source %r, registration.json turntable %r" % (ax, src))
+PY
 "$CLI" process --quiet "$dir" >"$T/process.txt" || { cat "$T/process.txt"; fail "tofmosaic process failed"; }
 cmp -s "$T/live-poses.txt" "$dir/poses.txt" || { diff "$T/live-poses.txt" "$dir/poses.txt" | head; fail "offline poses differ from the daemon's"; }
 cmp -s "$T/live-depth.png" "$dir/mosaic/depth.png" || fail "offline mosaic differs from the daemon's"

@@ -508,6 +508,13 @@ static void test_axis_from_poses_and_calibration(void **state)
 	assert_near(m->g.axis[1], 1, 1e-12);
 	assert_near(m->g.centre[2], -0.05, 1e-12);
 	mosaic_free(m);
+	/* the same axis, fitted to this scan by its registration, says so */
+	p.turntable_from_scan = true;
+	m = build(s, &p);
+	assert_int_equal(m->axis_source, MOSAIC_AXIS_SCAN_RIG);
+	assert_string_equal(mosaic_axis_source_name(m->axis_source), "scan_rig");
+	assert_near(m->g.axis[1], 1, 1e-12);
+	mosaic_free(m);
 	sim_scan_free(s);
 }
 
