@@ -105,6 +105,7 @@ static void on_scan_done(struct scan_ctl *ctl, bool complete, const char *dir, v
 static int on_status_timer(sd_event_source *s, uint64_t usec, void *ud)
 {
 	struct daemon *d = ud;
+	scanctl_check_idle_table(d->scan);
 	scanctl_publish_status(d->scan);
 	dcmd_tick(d->commands);
 	(void)sd_event_source_set_time_relative(s, (uint64_t)(d->cfg.lcm.status_period_s * 1e6));

@@ -68,6 +68,7 @@ struct scan_ctl {
 	char no_camera[300];     /* why there is no camera (p.cam NULL) */
 	int grab_tries;          /* timed-out grabs retried at this stop */
 	char tt_fault[128];      /* the table's last fault, "" while it answers and has none */
+	int64_t idle_poll_us;    /* when the table was last read between scans */
 	struct {                 /* parts the daemon adds: the panel, the config, ... */
 		char name[16];
 		enum bus_health health;
@@ -400,6 +401,30 @@ static void finish_scan(struct scan_ctl *c)
 	close_scan(c, true);
 }
 
+/* The table at a stop, read again: a drive can raise an alarm (or stop
+ * answering) while it settles or while the camera grabs, after it said it
+ * was in position. A stop counts only if the table was healthy from its
+ * arrival to the end of its grab; else the scan fails here and the stop's
+ * frame is not kept. true: healthy. */
+static bool table_still_ok(struct scan_ctl *c, const char *when)
+{
+	struct tt_status st;
+	int rc = tt_poll(c->p.tt, &st);
+	if (rc < 0) {
+		snprintf(c->tt_fault, sizeof(c->tt_fault), "poll: %s", strerror(-rc));
+		fail(c, "turntable %s: %s stop %d: poll: %s", tt_name(c->p.tt), when, c->next, strerror(-rc));
+		return false;
+	}
+	if (st.state == TT_FAULT) {
+		snprintf(c->tt_fault, sizeof(c->tt_fault), "%s", st.fault[0] ? st.fault : "fault");
+		fail(c, "turntable %s: %s stop %d: %s; the stop's frame is not kept", tt_name(c->p.tt), when,
+		     c->next, st.fault[0] ? st.fault : "fault");
+		return false;
+	}
+	c->angle_deg = st.position_deg;
+	return true;
+}
+
 /* Settled at the stop: take a slot for the worker, then capture. */
 static void begin_capture(struct scan_ctl *c)
 {
@@ -417,6 +442,8 @@ static void begin_capture(struct scan_ctl *c)
 		c->waited_us += clock_mono_us() - c->wait_since_us;
 		c->wait_since_us = 0;
 	}
+	if (!table_still_ok(c, "settling at"))
+		return;
 	c->grabbed = 0;
 	c->stop_frames = frames_per_stop(c);
 	set_state(c, SCAN_CAPTURING);
@@ -499,6 +526,8 @@ static void capture(struct scan_ctl *c)
 		return;
 	}
 	c->grab_tries = 0;
+	if (!table_still_ok(c, "capturing at"))
+		return;
 	if (n > 1)
 		average_stop(c, n);
 	stop_done(c);
@@ -1024,6 +1053,28 @@ bool scanctl_worker_alive(const struct scan_ctl *c, int64_t max_age_us)
 
 
 static void publish(struct scan_ctl *c, int64_t command_seq, const char *reply);
+
+/* A poll can take up to a bus timeout when the drive is silent, and it
+ * blocks the loop meanwhile: rarely, then. */
+#define IDLE_TABLE_POLL_US 5000000
+
+void scanctl_check_idle_table(struct scan_ctl *c)
+{
+	if (!c || active(c) || c->state == SCAN_FINISHING || !c->p.tt)
+		return;
+	const int64_t now = clock_mono_us();
+	if (c->idle_poll_us && now - c->idle_poll_us < IDLE_TABLE_POLL_US)
+		return;
+	c->idle_poll_us = now;
+	struct tt_status st;
+	int rc = tt_poll(c->p.tt, &st);
+	if (rc < 0) {
+		snprintf(c->tt_fault, sizeof(c->tt_fault), "poll: %s", strerror(-rc));
+		return;
+	}
+	c->angle_deg = st.position_deg;
+	snprintf(c->tt_fault, sizeof(c->tt_fault), "%s", st.state == TT_FAULT ? (st.fault[0] ? st.fault : "fault") : "");
+}
 
 void scanctl_publish_status(struct scan_ctl *c)
 {

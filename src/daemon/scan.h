@@ -95,6 +95,10 @@ bool scanctl_worker_alive(const struct scan_ctl *ctl, int64_t max_age_us);
 int scanctl_set_part(struct scan_ctl *ctl, const char *name, enum bus_health health, const char *detail);
 /* Publishes status_t now (on change and from the periodic timer). */
 void scanctl_publish_status(struct scan_ctl *ctl);
+/* Between scans: reads the table every 5 s at most, so that
+ * the status shows a drive's alarm (or silence) while no scan runs. Call
+ * it from a periodic timer; it does nothing during a scan. */
+void scanctl_check_idle_table(struct scan_ctl *ctl);
 /* Publishes status_t as the answer to command seq (-1: one whose seq could
  * not be read): reply is "accepted" or why not; a refusal counts in
  * commands_refused. */

@@ -86,6 +86,41 @@ grep -q '"complete": false' "$dir/scan.json" || fail "the failed scan is not mar
 [ -s "$dir/frames/0000_depth.png" ] || fail "the frame taken before the alarm was lost"
 ok "drive alarm mid-scan: '$(grep -o 'drive alarm 0x30: overload' "$T/daemon-alarm.log" | head -1)', scan kept and marked incomplete"
 
+# --- an alarm while the table is at a stop ---------------------------------
+# Raised after the drive said "in position", while the table settles (the
+# scan polls the drive only while it moves, so this is what it must read
+# again): the stop's frame is not kept and the scan is not complete, at the
+# first, a middle and the last stop, over TCP and over RTU.
+alarm_at_stop() { # CONF STOP LABEL
+  local conf=$1 k=$2 label=$3 dir
+  ctl alarm 0 now >/dev/null
+  # homing is motion 1, the move to stop 0 motion 2 (the emulator counts
+  # from its start): stop k is reached when motion k + 2 of this scan has
+  # ended, and the settle (0.8 s) follows
+  local base; base=$(emu_field moves)
+  ( for _ in $(seq 1000); do
+      st=$(ctl status 2>/dev/null) || { sleep 0.02; continue; }
+      if python3 -c "import json,sys; s=json.loads(sys.argv[1]); sys.exit(0 if s['moves'] >= $base + $k + 2 and not s['moving'] and not s['homing'] else 1)" "$st"; then
+        ctl alarm 0x30 now >/dev/null; exit 0
+      fi
+      sleep 0.02
+    done; exit 1 ) &
+  local watcher=$!
+  if dir=$("$DAEMON" --config "$conf" --scan-once 2>"$T/daemon-stop$k.log"); then
+    cat "$T/daemon-stop$k.log"; fail "$label: the scan ended complete through an alarm at stop $k"
+  fi
+  wait "$watcher" || fail "$label: the alarm was never raised at stop $k"
+  grep -q "turntable modbus: settling at stop $k: drive alarm 0x30: overload; the stop's frame is not kept" "$T/daemon-stop$k.log" ||
+    { cat "$T/daemon-stop$k.log" >&2; fail "$label: the alarm at stop $k is not named in the log"; }
+  grep -q '"complete": false' "$dir/scan.json" || fail "$label: an alarm at stop $k left scan.json complete"
+  [ "$(ls "$dir/frames" | grep -c '_depth.png$')" = "$k" ] ||
+    fail "$label: alarm at stop $k: $(ls "$dir/frames" | grep -c '_depth.png$') frames kept, not $k"
+}
+make_config "$T/stop.conf" turntable.backend=modbus turntable.speed_dps=90 turntable.accel_dps2=360 \
+  scan.settle_ms=800 modbus.profile=oriental-az modbus.transport=tcp modbus.host=127.0.0.1 modbus.port="$port"
+for k in 0 4 7; do alarm_at_stop "$T/stop.conf" $k "oriental-az over TCP"; done
+ok "oriental-az over TCP: an alarm while settling at the first, a middle and the last stop fails the scan, that stop's frame not kept"
+
 # --- a drive that answers nothing -----------------------------------------
 ctl alarm 0 now >/dev/null   # (a reset drive for the next scan)
 ctl silent on >/dev/null
@@ -97,3 +132,34 @@ took_ms=$(( ($(date +%s%N) - start) / 1000000 ))
 grep -q "turntable modbus: home: read status 0x007E: no answer (3 tries)" "$T/daemon-silent.log" ||
   { cat "$T/daemon-silent.log"; fail "the silent drive is not named in the log"; }
 ok "silent drive: '$(grep -o 'home: read status.*' "$T/daemon-silent.log" | head -1)' (daemon exited after $took_ms ms)"
+
+# --- the alarm at the last stop over RTU (an AZ on the pty pair) ------------
+stop_emulator
+start_emulator --profile oriental-az --rtu "$T/drive" --slave 1
+make_config "$T/stop-rtu.conf" turntable.backend=modbus turntable.speed_dps=90 turntable.accel_dps2=360 \
+  scan.settle_ms=800 modbus.profile=oriental-az modbus.transport=rtu modbus.device="$T/client" \
+  modbus.parity=none modbus.baud=115200 modbus.slave=1
+alarm_at_stop "$T/stop-rtu.conf" 7 "oriental-az over RTU"
+ok "oriental-az over RTU: an alarm while settling at the last stop fails the scan, that stop's frame not kept"
+
+# --- an alarm between scans shows in the status ------------------------------
+ctl alarm 0 now >/dev/null
+"$DAEMON" --config "$T/stop-rtu.conf" 2>"$T/daemon-idle.log" &
+dpid=$!
+cleanup_hooks+=("kill $dpid 2>/dev/null")
+for _ in $(seq 50); do grep -q "commands: on" "$T/daemon-idle.log" && break; sleep 0.1; done
+turntable_part() { "$CLI" status --config "$T/stop-rtu.conf" --json |
+  python3 -c "import json,sys; print([p['health'] + ' ' + p['detail'] for p in json.load(sys.stdin)['parts'] if p['name'] == 'turntable'][0])"; }
+[[ $(turntable_part) == ok* ]] || fail "idle turntable not ok before the alarm: $(turntable_part)"
+ctl alarm 0x30 now >/dev/null
+seen=
+for _ in $(seq 40); do   # the daemon reads the idle table every 5 s
+  p=$(turntable_part) || true
+  [[ $p == *"drive alarm 0x30: overload"* ]] && { seen=$p; break; }
+  sleep 0.25
+done
+kill -TERM $dpid; rc=0; wait $dpid || rc=$?
+[ -n "$seen" ] || { cat "$T/daemon-idle.log"; fail "an alarm between scans never showed in the status: $(turntable_part 2>&1)"; }
+! grep -q "Sanitizer\|runtime error" "$T/daemon-idle.log" || { cat "$T/daemon-idle.log"; fail "the daemon's sanitizer report"; }
+[ $rc = 0 ] || fail "the idle daemon exited $rc on SIGTERM"
+ok "an alarm between scans shows in the status: turntable $seen"
