@@ -41,6 +41,10 @@ int tt_stop(struct tt *t);
 /* Update and read the state. 0 or -errno (the bus failed). */
 int tt_poll(struct tt *t, struct tt_status *out);
 const char *tt_name(const struct tt *t);
+/* Why a command or poll failed with rc (-errno): the table's own reason
+ * when it has one (a drive's alarm code and name, an exception, "no
+ * answer"), else strerror(-rc). Written to buf (n bytes), returned. */
+const char *tt_error(struct tt *t, int rc, char *buf, size_t n);
 void tt_destroy(struct tt *t);
 const char *tt_state_name(enum tt_state s);
 

@@ -173,7 +173,7 @@ static int wait_done(struct tt *t, enum tt_state busy, double timeout_s, struct 
 			return rc;
 		}
 		if (st->state == TT_FAULT) {
-			snprintf(why, whylen, "fault: %s", st->fault);
+			snprintf(why, whylen, "%s", st->fault[0] ? st->fault : "fault");
 			return -EIO;
 		}
 		if (st->state != busy && st->state != TT_IDLE)
@@ -184,6 +184,26 @@ static int wait_done(struct tt *t, enum tt_state busy, double timeout_s, struct 
 		}
 		usleep(10000);
 	}
+}
+
+/* The fix for a table that failed with this fault text (its own words:
+ * a drive's alarm, an exception, no answer), else the errno's. */
+static const char *fix_for_table(const char *fault, int e, const struct tm_config *cfg)
+{
+	const bool az = strcmp(cfg->turntable.backend, "modbus") == 0 && strcmp(cfg->modbus.profile, "oriental-az") == 0;
+	if (az && (strstr(fault, "alarm 0x62") || strstr(fault, "alarm 0x63") || strstr(fault, "alarm 0x4A") ||
+		   strstr(fault, "without HOME-END")))
+		return "ZHOME returns to the home preset on the drive: set it once (P-PRESET, e.g. in MEXE02 or "
+		       "with the P-PRESET input, at the table's zero), then home again";
+	if (strstr(fault, "drive alarm"))
+		return "the drive is in alarm (named above): remove its cause (the drive manual's alarm list), "
+		       "then home again (homing resets the alarm)";
+	if (strstr(fault, "exception"))
+		return "the drive refused a command (the exception above): check the value it names against the "
+		       "drive's ranges ([modbus] and [turntable] speeds, gearing) and the profile";
+	if (strstr(fault, "no answer"))
+		return fix_for("turntable", ETIMEDOUT, cfg);
+	return fix_for("turntable", e, cfg);
 }
 
 static void check_turntable(struct report *r, const struct tm_config *cfg, struct sim_rig *rig, bool move)
@@ -203,20 +223,31 @@ static void check_turntable(struct report *r, const struct tm_config *cfg, struc
 		tt_destroy(t);
 		return;
 	}
+	/* a drive that does not answer, or (without motion, which would reset
+	 * it) one in alarm, fails here with its own words */
+	if (st.state == TT_FAULT && (!move || strstr(st.fault, "no answer"))) {
+		snprintf(what, sizeof(what), "%s: %s", tt_name(t), st.fault[0] ? st.fault : "fault");
+		fail(r, "turntable", what, fix_for_table(st.fault, EIO, cfg));
+		tt_destroy(t);
+		return;
+	}
 	if (!move) {
 		pass(r, "turntable", "%s answers: %s at %.2f deg (not moved: --no-motion)", tt_name(t),
 		     tt_state_name(st.state), st.position_deg);
 		tt_destroy(t);
 		return;
 	}
-	char why[256];
+	char why[256] = "";
 	int64_t t0 = clock_mono_us();
-	if ((rc = tt_home(t)) < 0 ||
-	    (rc = wait_done(t, TT_HOMING, cfg->turntable.home_timeout_s, &st, why, sizeof(why))) < 0) {
-		if (rc < 0 && why[0] == '\0')
+	if ((rc = tt_home(t)) < 0)
+		tt_error(t, rc, why, sizeof(why));
+	else
+		rc = wait_done(t, TT_HOMING, cfg->turntable.home_timeout_s, &st, why, sizeof(why));
+	if (rc < 0) {
+		if (why[0] == '\0')
 			snprintf(why, sizeof(why), "%s", strerror(-rc));
 		snprintf(what, sizeof(what), "%s: homing failed: %s", tt_name(t), why);
-		fail(r, "turntable", what, fix_for("turntable", rc == -EIO ? ETIMEDOUT : -rc, cfg));
+		fail(r, "turntable", what, fix_for_table(why, -rc, cfg));
 		(void)tt_stop(t);
 		tt_destroy(t);
 		return;
@@ -224,13 +255,16 @@ static void check_turntable(struct report *r, const struct tm_config *cfg, struc
 	double home_s = (double)(clock_mono_us() - t0) / 1e6, home_deg = st.position_deg;
 	why[0] = '\0';
 	t0 = clock_mono_us();
-	if ((rc = tt_move_to(t, home_deg + TEST_MOVE_DEG)) < 0 ||
-	    (rc = wait_done(t, TT_MOVING, cfg->turntable.move_timeout_s, &st, why, sizeof(why))) < 0) {
+	if ((rc = tt_move_to(t, home_deg + TEST_MOVE_DEG)) < 0)
+		tt_error(t, rc, why, sizeof(why));
+	else
+		rc = wait_done(t, TT_MOVING, cfg->turntable.move_timeout_s, &st, why, sizeof(why));
+	if (rc < 0) {
 		if (why[0] == '\0')
 			snprintf(why, sizeof(why), "%s", strerror(-rc));
 		snprintf(what, sizeof(what), "%s: homed in %.1f s, but a %.0f deg move failed: %s", tt_name(t),
 			 home_s, TEST_MOVE_DEG, why);
-		fail(r, "turntable", what, fix_for("turntable", rc == -EIO ? ETIMEDOUT : -rc, cfg));
+		fail(r, "turntable", what, fix_for_table(why, -rc, cfg));
 		(void)tt_stop(t);
 		tt_destroy(t);
 		return;

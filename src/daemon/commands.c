@@ -197,8 +197,11 @@ static void act(struct daemon_commands *dc, const struct cmd *c, const void *dat
 	case CMD_HOME:
 		if (busy(s))
 			snprintf(why, sizeof(why), "busy: the table is %s; abort first", scan_state_name(s));
-		else if ((rc = tt_home(dc->tt)) < 0)
-			snprintf(why, sizeof(why), "turntable %s: home: %s", tt_name(dc->tt), strerror(-rc));
+		else if ((rc = tt_home(dc->tt)) < 0) {
+			char tw[160];
+			snprintf(why, sizeof(why), "turntable %s: home: %s", tt_name(dc->tt),
+				 tt_error(dc->tt, rc, tw, sizeof(tw)));
+		}
 		break;
 	case CMD_STATUS:
 		break;

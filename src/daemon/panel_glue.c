@@ -62,8 +62,10 @@ static void on_press(struct panel *p, enum panel_press press, void *ud)
 		return;
 	}
 	log_info("panel: long press: homing the table");
-	if ((rc = tt_home(dp->tt)) < 0)
-		log_err("panel: long press: turntable %s: home: %s", tt_name(dp->tt), strerror(-rc));
+	if ((rc = tt_home(dp->tt)) < 0) {
+		char tw[160];
+		log_err("panel: long press: turntable %s: home: %s", tt_name(dp->tt), tt_error(dp->tt, rc, tw, sizeof(tw)));
+	}
 }
 
 static int on_io(sd_event_source *s, int fd, uint32_t revents, void *ud)

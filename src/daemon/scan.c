@@ -296,18 +296,6 @@ static int on_log_failed(sd_event_source *s, void *ud)
 	return 0;
 }
 
-/* Why a turntable command failed: the table's own fault text when it has
- * one (a drive's alarm, exception or silence), else the errno's. */
-static const char *tt_why(struct tt *t, int rc, char *buf, size_t n)
-{
-	struct tt_status st;
-	if (tt_poll(t, &st) == 0 && st.state == TT_FAULT && st.fault[0])
-		snprintf(buf, n, "%s", st.fault);
-	else
-		snprintf(buf, n, "%s", strerror(-rc));
-	return buf;
-}
-
 static void begin_move(struct scan_ctl *c)
 {
 	double target = c->start_deg + c->next * c->step_deg;
@@ -315,7 +303,7 @@ static void begin_move(struct scan_ctl *c)
 	if (rc < 0) {
 		char why[160];
 		fail(c, "turntable %s: move to %.2f°: %s", tt_name(c->p.tt), target,
-		     tt_why(c->p.tt, rc, why, sizeof(why)));
+		     tt_error(c->p.tt, rc, why, sizeof(why)));
 		return;
 	}
 	c->deadline_us = clock_mono_us() + (int64_t)(c->p.cfg->turntable.move_timeout_s * 1e6);
@@ -929,7 +917,7 @@ int scanctl_start(struct scan_ctl *c, const struct scan_request *req, char *why,
 	rc = tt_home(c->p.tt);
 	if (rc < 0) {
 		char tw[160];
-		snprintf(why, whylen, "turntable %s: home: %s", tt_name(c->p.tt), tt_why(c->p.tt, rc, tw, sizeof(tw)));
+		snprintf(why, whylen, "turntable %s: home: %s", tt_name(c->p.tt), tt_error(c->p.tt, rc, tw, sizeof(tw)));
 		scan_writer_free(c->writer);
 		c->writer = NULL;
 		(void)scan_log_close(c->log, false, NULL, 0);

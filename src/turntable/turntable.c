@@ -61,6 +61,16 @@ const char *tt_name(const struct tt *t)
 	return t->ops->name;
 }
 
+const char *tt_error(struct tt *t, int rc, char *buf, size_t n)
+{
+	struct tt_status st;
+	if (t && tt_poll(t, &st) == 0 && st.state == TT_FAULT && st.fault[0])
+		snprintf(buf, n, "%s", st.fault);
+	else
+		snprintf(buf, n, "%s", strerror(rc < 0 ? -rc : rc));
+	return buf;
+}
+
 void tt_destroy(struct tt *t)
 {
 	if (t)

@@ -158,8 +158,36 @@ for _ in $(seq 40); do   # the daemon reads the idle table every 5 s
   [[ $p == *"drive alarm 0x30: overload"* ]] && { seen=$p; break; }
   sleep 0.25
 done
-kill -TERM $dpid; rc=0; wait $dpid || rc=$?
 [ -n "$seen" ] || { cat "$T/daemon-idle.log"; fail "an alarm between scans never showed in the status: $(turntable_part 2>&1)"; }
+# tofmosaic home names the drive's reason, not an errno's
+ctl silent on >/dev/null
+rc=0; "$CLI" home --config "$T/stop-rtu.conf" --timeout 10 >"$T/home.out" 2>&1 || rc=$?
+ctl silent off >/dev/null
+[ $rc = 1 ] && grep -q "turntable modbus: home: read status 0x007E: no answer" "$T/home.out" ||
+  fail "tofmosaic home on a silent drive: exit $rc: $(cat "$T/home.out")"
+ok "tofmosaic home on a silent drive: $(grep -o 'turntable modbus: home:.*' "$T/home.out" | head -1)"
+kill -TERM $dpid; rc=0; wait $dpid || rc=$?
 ! grep -q "Sanitizer\|runtime error" "$T/daemon-idle.log" || { cat "$T/daemon-idle.log"; fail "the daemon's sanitizer report"; }
 [ $rc = 0 ] || fail "the idle daemon exited $rc on SIGTERM"
 ok "an alarm between scans shows in the status: turntable $seen"
+
+# --- selftest says what the drive says ---------------------------------------
+ctl alarm 0x30 now >/dev/null
+rc=0; "$CLI" selftest --config "$T/stop-rtu.conf" --only turntable --no-motion >"$T/st.out" 2>&1 || rc=$?
+[ $rc = 1 ] && grep -q '^FAIL  turntable  *modbus: drive alarm 0x30: overload' "$T/st.out" &&
+  grep -q 'fix: the drive is in alarm' "$T/st.out" || fail "selftest of a drive in alarm: exit $rc: $(cat "$T/st.out")"
+ok "selftest of a drive in alarm: $(grep '^FAIL' "$T/st.out")"
+ctl alarm 0 now >/dev/null
+ctl alarm 0x62 0.05 >/dev/null    # into the homing: the AZ's return-to-home error
+rc=0; "$CLI" selftest --config "$T/stop-rtu.conf" --only turntable >"$T/st.out" 2>&1 || rc=$?
+[ $rc = 1 ] && grep -q '^FAIL  turntable  *modbus: homing failed: drive alarm 0x62: return-to-home operation error' "$T/st.out" &&
+  grep -q 'fix: ZHOME returns to the home preset on the drive: set it once (P-PRESET' "$T/st.out" ||
+  fail "selftest of a failed ZHOME: exit $rc: $(cat "$T/st.out")"
+ok "selftest of a failed ZHOME: $(grep '^FAIL' "$T/st.out")"
+ctl alarm 0 now >/dev/null
+ctl silent on >/dev/null
+rc=0; "$CLI" selftest --config "$T/stop-rtu.conf" --only turntable >"$T/st.out" 2>&1 || rc=$?
+ctl silent off >/dev/null
+[ $rc = 1 ] && grep -q '^FAIL  turntable  *modbus: .*no answer' "$T/st.out" && grep -q 'fix: the drive did not answer' "$T/st.out" &&
+  ! grep -q 'Input/output error\|Protocol error' "$T/st.out" || fail "selftest of a silent drive: exit $rc: $(cat "$T/st.out")"
+ok "selftest of a silent drive: $(grep '^FAIL' "$T/st.out")"

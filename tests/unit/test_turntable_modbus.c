@@ -25,6 +25,7 @@
 #include "tofmosaic/clock.h"
 #include "tofmosaic/config.h"
 #include "tofmosaic/turntable.h"
+#include "turntable/modbus_private.h"
 
 static char python[512];
 
@@ -616,6 +617,26 @@ static void test_bad_config(void **s)
 }
 
 /* the example for an AZ on RS-485 loads and says what its comments say */
+/* Every code of the AZ manual's alarm list has its name: none prints as a
+ * bare number (68h is the AZ's HWTO input, not an emergency stop). */
+static void test_az_alarm_names(void **s)
+{
+	(void)s;
+	const struct mb_profile *az = mb_profile_find("oriental-az");
+	assert_non_null(az);
+	static const uint32_t listed[] = { 0x10, 0x20, 0x21, 0x22, 0x23, 0x25, 0x26, 0x28, 0x2A, 0x30, 0x31,
+					   0x33, 0x34, 0x41, 0x42, 0x43, 0x44, 0x45, 0x4A, 0x51, 0x53, 0x60,
+					   0x61, 0x62, 0x63, 0x64, 0x66, 0x67, 0x68, 0x6A, 0x6D, 0x70, 0x71,
+					   0x72, 0x81, 0x83, 0x84, 0x85, 0x8E, 0xF0 };
+	for (size_t i = 0; i < sizeof(listed) / sizeof(listed[0]); i++) {
+		const char *t = az->alarm_text(listed[i]);
+		if (!t)
+			fail_msg("AZ alarm 0x%02X has no name", listed[i]);
+	}
+	assert_non_null(strstr(az->alarm_text(0x68), "HWTO"));
+	assert_null(az->alarm_text(0x99));
+}
+
 static void test_example_config(void **s)
 {
 	char err[512];
@@ -641,6 +662,7 @@ int main(void)
 	const struct CMUnitTest tests[] = {
 		cmocka_unit_test_teardown(test_bad_config, kill_children),
 		cmocka_unit_test(test_example_config),
+		cmocka_unit_test(test_az_alarm_names),
 		cmocka_unit_test_teardown(test_az_tcp, kill_children),
 		cmocka_unit_test_teardown(test_az_rtu, kill_children),
 		cmocka_unit_test_teardown(test_cia402_tcp, kill_children),
