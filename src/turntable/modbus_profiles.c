@@ -147,8 +147,38 @@ static const char *az_alarm_text(uint32_t code)
 	return NULL;
 }
 
+/* The AZ's direct data ranges (its manual): operating speed up to
+ * 4,000,000 Hz, starting/changing rate and stopping deceleration 1 to
+ * 1,000,000,000 (0.001 kHz/s, i.e. Hz/s). The drive answers a value beyond
+ * them with exception 04 at the first move; the config is refused instead,
+ * naming the keys that make the value. */
+#define AZ_SPEED_MAX_HZ 4000000.0
+#define AZ_RATE_MAX 1000000000.0
+
+static int az_check(const struct tm_config *cfg, char *err, size_t errlen)
+{
+	const double steps_per_deg = cfg->modbus.steps_per_rev * cfg->modbus.gear_ratio / 360.0;
+	const double hz = cfg->turntable.speed_dps * steps_per_deg, rate = cfg->turntable.accel_dps2 * steps_per_deg;
+	if (hz > AZ_SPEED_MAX_HZ) {
+		snprintf(err, errlen,
+			 "turntable modbus: [turntable] speed_dps = %g with [modbus] steps_per_rev = %d and gear_ratio = %g "
+			 "is %.0f Hz, beyond the AZ's %.0f Hz operating speed: lower one of them",
+			 cfg->turntable.speed_dps, cfg->modbus.steps_per_rev, cfg->modbus.gear_ratio, hz, AZ_SPEED_MAX_HZ);
+		return -EINVAL;
+	}
+	if (rate > AZ_RATE_MAX) {
+		snprintf(err, errlen,
+			 "turntable modbus: [turntable] accel_dps2 = %g with [modbus] steps_per_rev = %d and gear_ratio = %g "
+			 "is %.0f Hz/s, beyond the AZ's %.0f Hz/s acceleration rate: lower one of them",
+			 cfg->turntable.accel_dps2, cfg->modbus.steps_per_rev, cfg->modbus.gear_ratio, rate, AZ_RATE_MAX);
+		return -EINVAL;
+	}
+	return 0;
+}
+
 const struct mb_profile mb_profile_oriental_az = {
 	.name = "oriental-az",
+	.check = az_check,
 	.home = az_home,
 	.move = az_move,
 	.stop = az_stop,

@@ -607,6 +607,26 @@ static void test_bad_config(void **s)
 	assert_null(tt_create(&cfg, NULL, err, sizeof(err)));
 	assert_non_null(strstr(err, "9000 ms, more than the 2000 ms"));
 
+	/* the AZ's ranges, named by the keys that set them: 90 deg/s on a
+	 * 10000-step motor geared 50:1 is 125 kHz... and geared 1000:1, 2.5 MHz
+	 * at 90 deg/s is fine but 6 MHz at 216 deg/s is not */
+	cfg.modbus.retries = 2;
+	cfg.modbus.response_timeout_ms = 100;
+	cfg.modbus.steps_per_rev = 10000;
+	cfg.modbus.gear_ratio = 1000;
+	cfg.turntable.speed_dps = 216;
+	assert_null(tt_create(&cfg, NULL, err, sizeof(err)));
+	assert_int_equal(errno, EINVAL);
+	assert_non_null(strstr(err, "[turntable] speed_dps = 216"));
+	assert_non_null(strstr(err, "6000000 Hz"));
+	assert_non_null(strstr(err, "4000000 Hz"));
+	cfg.turntable.speed_dps = 30;
+	cfg.turntable.accel_dps2 = 40000;
+	assert_null(tt_create(&cfg, NULL, err, sizeof(err)));
+	assert_non_null(strstr(err, "[turntable] accel_dps2 = 40000"));
+	cfg.turntable.accel_dps2 = 60;
+	cfg.modbus.gear_ratio = 1;
+
 	/* nothing listens on port 1 of loopback */
 	cfg.modbus.retries = 2;
 	cfg.modbus.response_timeout_ms = 100;
@@ -616,7 +636,6 @@ static void test_bad_config(void **s)
 	assert_non_null(strstr(err, "127.0.0.1:1: Connection refused"));
 }
 
-/* the example for an AZ on RS-485 loads and says what its comments say */
 /* Every code of the AZ manual's alarm list has its name: none prints as a
  * bare number (68h is the AZ's HWTO input, not an emergency stop). */
 static void test_az_alarm_names(void **s)
@@ -637,6 +656,7 @@ static void test_az_alarm_names(void **s)
 	assert_null(az->alarm_text(0x99));
 }
 
+/* the example for an AZ on RS-485 loads and says what its comments say */
 static void test_example_config(void **s)
 {
 	char err[512];
