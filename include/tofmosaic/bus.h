@@ -35,6 +35,7 @@ struct bus_status {
 	int64_t command_seq;
 	const char *command_reply;
 	int scans_completed, scans_failed, frames_published, frames_dropped, commands_refused;
+	int scans_unprocessed;    /* of the completed, those whose registration or mosaic failed */
 	int nparts;
 	struct bus_part parts[BUS_MAX_PARTS];
 };

@@ -79,6 +79,11 @@ struct vis_turntable;
  * "turntable" with the next scan.json (NULL or !valid: none), so that
  * reprocessing the scan needs nothing outside it. */
 void scan_writer_set_turntable(struct scan_writer *w, const struct vis_turntable *t);
+/* What the box did with the frames after taking them, for scan.json:
+ * "processed": true (registered, mosaic written) or false with
+ * "processing_error": why (the frames are whole: tofmosaic process makes
+ * the rest from them). Not called: neither key (nothing was tried). */
+void scan_writer_set_processed(struct scan_writer *w, bool processed, const char *why);
 /* Writes the frame's PNGs, then scan.json listing it. The frame's index
  * names its files (frames/%04u_depth.png ...); a frame whose index was
  * already added replaces that entry in place (a stop grabbed again). The
@@ -172,7 +177,10 @@ struct scan {
 	int nframes;
 	struct scan_frame_entry *frames;
 	int planned;        /* frames the scan meant to take ("planned"; nframes if absent) */
-	bool complete;
+	bool complete;      /* every planned frame was taken */
+	int processed;      /* the box registered it and made its mosaic: 1, 0 (processing_error
+			     * says why), -1 not said (imported, or made by an older box) */
+	char processing_error[256];
 };
 
 /* Parses scan.json text (no file access). Checks format, version, types,

@@ -160,6 +160,7 @@ int bus_publish_status(struct bus *b, const struct bus_status *st)
 		.command_reply = (char *)(st->command_reply ? st->command_reply : ""),
 		.scans_completed = st->scans_completed,
 		.scans_failed = st->scans_failed,
+		.scans_unprocessed = st->scans_unprocessed,
 		.frames_published = st->frames_published,
 		.frames_dropped = st->frames_dropped,
 		.commands_refused = st->commands_refused,

@@ -2,7 +2,7 @@
  *
  * The layout: fingerprint, utime, seq, state, state_name, scan_id,
  * scan_dir, frames_done, frames_planned, angle_deg, last_error,
- * command_seq, command_reply, five int32 counters, nparts, then nparts
+ * command_seq, command_reply, six int32 counters, nparts, then nparts
  * names, nparts health bytes, nparts details; exactly len bytes. */
 #include <errno.h>
 #include <stdint.h>
@@ -37,9 +37,9 @@ static int walk(const uint8_t *b, size_t len, char *why, size_t whylen)
 	pos += 8;
 	if ((rc = wire_string(W, b, len, &pos, "command_reply", why, whylen)) < 0)
 		return rc;
-	if ((rc = wire_need(W, len, pos, 5 * 4 + 2, "nparts", why, whylen)) < 0)
+	if ((rc = wire_need(W, len, pos, 6 * 4 + 2, "nparts", why, whylen)) < 0)
 		return rc;
-	pos += 20;
+	pos += 24;
 	int64_t n = wire_be(b + pos, 2);
 	pos += 2;
 	if (n < 0 || n > STATUS_MAX_PARTS) {

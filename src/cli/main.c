@@ -3,7 +3,8 @@
  *
  * Exit codes: 0 done, 1 the work failed (e.g. a damaged scan) or the daemon
  * refused, 2 usage, 3 no daemon answered within --timeout, 4 the scan the
- * daemon ran failed or was aborted. */
+ * daemon ran failed or was aborted, 5 the scan took every frame but its
+ * registration or mosaic failed. */
 #include <errno.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -41,7 +42,8 @@ static void usage(FILE *out)
 		fprintf(out, "  %-10s %-12s %s\n", commands[i].name, commands[i].args, commands[i].help);
 	fprintf(out, "\n  --help, --version; COMMAND --help: its usage\n"
 		"  scan, abort, home, status, watch: --config FILE, --timeout S, --json; list: --config FILE, --json\n\n"
-		"Exit: 0 done, 1 failed or refused, 2 usage, 3 no daemon answered, 4 the scan failed or was aborted.\n");
+		"Exit: 0 done, 1 failed or refused, 2 usage, 3 no daemon answered, 4 the scan failed or was aborted,\n"
+		"      5 every frame taken but the registration or the mosaic failed.\n");
 }
 
 int main(int argc, char **argv)

@@ -9,6 +9,7 @@
  * Exit codes (README, "The tofmosaic client"):
  *   0 done, 1 refused or failed, 2 usage or a bad config,
  *   3 no daemon answered within --timeout, 4 the scan failed or was aborted,
+ *   5 every frame taken but the registration or the mosaic failed,
  *   130 interrupted (Ctrl-C) while a scan goes on. */
 #include <dirent.h>
 #include <errno.h>
@@ -40,7 +41,7 @@
 #endif
 
 enum { EXIT_DONE = 0, EXIT_FAILED = 1, EXIT_USAGE = 2, EXIT_NO_DAEMON = 3, EXIT_SCAN_FAILED = 4,
-       EXIT_INTERRUPTED = 130 };
+       EXIT_NOT_PROCESSED = 5, EXIT_INTERRUPTED = 130 };
 
 struct client {
 	const char *name;            /* the subcommand, for messages */
@@ -79,7 +80,7 @@ static void usage(FILE *out, const char *name)
 		fprintf(out, "exit: 0 done, 1 failed, 2 usage\n");
 	else
 		fprintf(out, "exit: 0 done, 1 refused or failed, 2 usage, 3 no daemon answered within --timeout (default 5 s),\n"
-			"      4 the scan failed or was aborted\n");
+			"      4 the scan failed or was aborted, 5 every frame taken but not processed\n");
 }
 
 static bool parse_double(const char *s, double *out)
@@ -326,12 +327,13 @@ static json_t *status_json(const tofmosaic_status_t *s)
 	for (int i = 0; i < s->nparts; i++)
 		json_array_append_new(parts, json_pack("{s:s, s:s, s:s}", "name", s->part_name[i], "health",
 						       health_name(s->part_health[i]), "detail", s->part_detail[i]));
-	return json_pack("{s:I, s:I, s:i, s:s, s:s, s:s, s:i, s:i, s:f, s:s, s:I, s:s, s:i, s:i, s:i, s:i, s:i, s:o}",
+	return json_pack("{s:I, s:I, s:i, s:s, s:s, s:s, s:i, s:i, s:f, s:s, s:I, s:s, s:i, s:i, s:i, s:i, s:i, s:i, s:o}",
 			 "utime", (json_int_t)s->utime, "seq", (json_int_t)s->seq, "state", s->state, "state_name",
 			 s->state_name, "scan_id", s->scan_id, "scan_dir", s->scan_dir, "frames_done", s->frames_done,
 			 "frames_planned", s->frames_planned, "angle_deg", s->angle_deg, "last_error", s->last_error,
 			 "command_seq", (json_int_t)s->command_seq, "command_reply", s->command_reply,
-			 "scans_completed", s->scans_completed, "scans_failed", s->scans_failed, "frames_published",
+			 "scans_completed", s->scans_completed, "scans_failed", s->scans_failed, "scans_unprocessed",
+			 s->scans_unprocessed, "frames_published",
 			 s->frames_published, "frames_dropped", s->frames_dropped, "commands_refused",
 			 s->commands_refused, "parts", parts);
 }
@@ -355,8 +357,10 @@ static void print_status(const tofmosaic_status_t *s)
 	printf("turntable   %.2f°\n", s->angle_deg);
 	if (s->last_error[0])
 		printf("last error  %s\n", s->last_error);
-	printf("counters    %d scans completed, %d failed; %d frames published, %d dropped; %d commands refused\n",
-	       s->scans_completed, s->scans_failed, s->frames_published, s->frames_dropped, s->commands_refused);
+	printf("counters    %d scans completed (%d of them not processed), %d failed; %d frames published, %d dropped; "
+	       "%d commands refused\n",
+	       s->scans_completed, s->scans_unprocessed, s->scans_failed, s->frames_published, s->frames_dropped,
+	       s->commands_refused);
 	for (int i = 0; i < s->nparts; i++)
 		printf("%-11s %s%s%s\n", s->part_name[i], health_name(s->part_health[i]), s->part_detail[i][0] ? ": " : "",
 		       s->part_detail[i]);
@@ -420,7 +424,8 @@ static int do_scan(struct client *cl)
 	char id[64], dir[1024];
 	snprintf(id, sizeof(id), "%s", cl->st->scan_id);
 	snprintf(dir, sizeof(dir), "%s", cl->st->scan_dir);
-	int completed0 = cl->st->scans_completed, failed0 = cl->st->scans_failed;
+	int completed0 = cl->st->scans_completed, failed0 = cl->st->scans_failed,
+	    unprocessed0 = cl->st->scans_unprocessed;
 	bool tty = isatty(STDOUT_FILENO);
 	int last_state = -1, last_done = -1;
 	if (!cl->json && !tty)
@@ -452,26 +457,31 @@ static int do_scan(struct client *cl)
 	}
 	const tofmosaic_status_t *s = cl->st;
 	bool complete = s->scans_completed > completed0;
+	/* every frame taken, but the registration or the mosaic failed */
+	bool processed = complete && s->scans_unprocessed == unprocessed0;
 	char preview[1100];
 	snprintf(preview, sizeof(preview), "%s/mosaic/preview.png", dir);
 	bool has_preview = access(preview, R_OK) == 0;
 	if (tty && !cl->json)
 		printf("\n");
 	if (cl->json) {
-		print_json(json_pack("{s:b, s:s, s:s, s:b, s:i, s:i, s:s?, s:s}", "started", 1, "scan_id", id,
-				     "scan_dir", dir, "complete", complete, "frames_done", s->frames_done,
-				     "frames_planned", s->frames_planned, "preview", has_preview ? preview : NULL,
-				     "last_error", s->last_error));
+		print_json(json_pack("{s:b, s:s, s:s, s:b, s:b, s:i, s:i, s:s?, s:s}", "started", 1, "scan_id", id,
+				     "scan_dir", dir, "complete", complete, "processed", processed, "frames_done",
+				     s->frames_done, "frames_planned", s->frames_planned, "preview",
+				     has_preview ? preview : NULL, "last_error", s->last_error));
 	} else {
-		printf("scan %s %s: %d/%d frames\n", id, complete ? "complete" : "FAILED", s->frames_done,
+		printf("scan %s %s: %d/%d frames\n", id,
+		       processed ? "complete" : complete ? "captured, NOT PROCESSED" : "FAILED", s->frames_done,
 		       s->frames_planned);
 		printf("directory %s\n", dir);
 		if (has_preview)
 			printf("preview %s\n", preview);
 		if (s->last_error[0])
-			printf("%s %s\n", complete ? "note:" : "error:", s->last_error);
+			printf("%s %s\n", processed ? "note:" : "error:", s->last_error);
+		if (complete && !processed)
+			printf("the frames are whole: tofmosaic process %s makes the registration and the mosaic\n", dir);
 	}
-	return complete ? EXIT_DONE : EXIT_SCAN_FAILED;
+	return processed ? EXIT_DONE : complete ? EXIT_NOT_PROCESSED : EXIT_SCAN_FAILED;
 }
 
 static int do_simple(struct client *cl, int code)

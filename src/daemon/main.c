@@ -70,7 +70,9 @@ static void usage(FILE *out)
 		"      --print-default-config  print every key at its default, documented\n"
 		"                         (what conf/tofmosaic.conf holds) and exit\n"
 		"      --scan-once        run one scan, print its directory on stdout, exit\n"
-		"                         (0 if the scan is complete, 1 if not)\n"
+		"                         (0 if the scan is complete and processed, 1 if frames\n"
+		"                         are missing, 5 if every frame was taken but the\n"
+		"                         registration or the mosaic failed)\n"
 		"SIGUSR1 starts a scan as configured; SIGHUP reloads the config.\n"
 		"  -h, --help             this text\n"
 		"  -V, --version          the version\n");
@@ -86,18 +88,20 @@ static int apply_set(struct tm_config *cfg, const char *arg)
 	return 0;
 }
 
-static void on_scan_done(struct scan_ctl *ctl, bool complete, const char *dir, void *ud)
+static void on_scan_done(struct scan_ctl *ctl, bool complete, bool processed, const char *dir, void *ud)
 {
 	struct daemon *d = ud;
-	dpanel_scan_done(d->panel, complete);
-	if (complete)
+	dpanel_scan_done(d->panel, complete && processed);
+	if (complete && processed)
 		log_info("scan complete: %s", dir);
+	else if (complete)
+		log_warn("scan complete, not processed (tofmosaic process %s makes the rest): %s", dir, dir);
 	else
 		log_warn("scan incomplete: %s", dir);
 	if (d->scan_once) {
 		printf("%s\n", dir);
 		fflush(stdout);
-		d->exit_code = complete ? 0 : 1;
+		d->exit_code = complete && processed ? 0 : complete ? 5 : 1;
 		(void)sd_event_exit(d->ev, d->exit_code);
 	}
 }

@@ -92,6 +92,8 @@ struct scan_ctl {
 	double published_ms, busy_after_pub_ms, load_ms, build_ms;   /* at the mosaic's publish */
 
 	int scans_completed, scans_failed, frames_published, frames_dropped, commands_refused;
+	int scans_unprocessed;   /* complete scans whose registration or mosaic failed */
+	bool processed;          /* this scan's registration and mosaic were written */
 	scan_state_fn observer;
 	void *observer_ud;
 	scan_changed_fn changed;      /* the daemon's STATUS= to systemd */
@@ -228,6 +230,19 @@ static void close_scan(struct scan_ctl *c, bool complete)
 	char err[400] = "";
 	int lrc = 0;
 	drop_slot(c);
+	if (c->log && c->p.bus) {
+		/* the scan's own log ends with the status it ends in, counters
+		 * and all (as they will be if its last writes succeed), so that
+		 * a replayed bus.lcmlog shows the scan counted */
+		const bool ok = complete && (!c->worker || c->processed);
+		c->scans_completed += complete;
+		c->scans_failed += !complete;
+		c->scans_unprocessed += complete && !ok;
+		scanctl_publish_status(c);
+		c->scans_completed -= complete;
+		c->scans_failed -= !complete;
+		c->scans_unprocessed -= complete && !ok;
+	}
 	close_log(c, err, sizeof(err), &lrc);
 	if (lrc < 0 && c->log_rc == 0) {
 		/* the last write of the scan: the log's fsync or rename */
@@ -237,6 +252,13 @@ static void close_scan(struct scan_ctl *c, bool complete)
 		complete = false;
 		set_state(c, SCAN_ERROR);
 	}
+	/* taking the frames and processing them are two things: a scan whose
+	 * registration or mosaic failed is complete, and says it is not
+	 * processed (tofmosaic process makes the rest from its frames) */
+	const bool tried = complete && c->worker;
+	bool processed = complete && (!c->worker || c->processed);
+	if (c->writer && tried)
+		scan_writer_set_processed(c->writer, c->processed, c->last_error);
 	if (c->writer) {
 		if (scan_writer_finish(c->writer, complete, err, sizeof(err)) < 0) {
 			log_err("scan %s: closing %s: %s", c->id, c->dir, err);
@@ -245,10 +267,14 @@ static void close_scan(struct scan_ctl *c, bool complete)
 		scan_writer_free(c->writer);
 		c->writer = NULL;
 	}
+	if (!complete)
+		processed = false;
 	if (complete)
 		c->scans_completed++;
 	else
 		c->scans_failed++;
+	if (complete && !processed)
+		c->scans_unprocessed++;
 	if (c->id[0] && prune(c, c->id, err, sizeof(err)) == -ENOSPC)
 		log_warn("store: %s, ignoring until the next scan", err);
 	if (c->state == SCAN_ERROR && lrc < 0)
@@ -256,7 +282,7 @@ static void close_scan(struct scan_ctl *c, bool complete)
 	/* the counters changed: a client waiting for the end reads them here */
 	scanctl_publish_status(c);
 	if (c->done)
-		c->done(c, complete, c->dir, c->done_ud);
+		c->done(c, complete, processed, c->dir, c->done_ud);
 }
 
 static void fail(struct scan_ctl *c, const char *fmt, ...) __attribute__((format(printf, 2, 3)));
@@ -591,6 +617,7 @@ static void on_worker_result(const struct worker_result *r, void *ud)
 			snprintf(c->last_error, sizeof(c->last_error), "mosaic: %s", r->err);
 			log_err("scan %s: %s", c->id, c->last_error);
 		} else {
+			c->processed = true;
 			log_info("scan %s: mosaic %dx%d from %d of %d frames in %.1f ms: %s", c->id, r->mres.width,
 				 r->mres.height, r->mres.frames_used, r->mres.frames, r->mres.build_ms, r->mres.preview);
 			/* the figures make bench reports, on the daemon's clock
@@ -658,7 +685,8 @@ static void on_worker_result(const struct worker_result *r, void *ud)
 		scanreg_free(r->reg);
 		if (worker_mosaic(c->worker, c->dir, &mp, c->p.cfg->store.fsync) == 0)
 			return;
-		log_err("scan %s: mosaic: cannot queue it", c->id);
+		snprintf(c->last_error, sizeof(c->last_error), "mosaic: cannot queue it");
+		log_err("scan %s: %s", c->id, c->last_error);
 	} else {
 		scanreg_free(r->reg);
 	}
@@ -878,6 +906,7 @@ int scanctl_start(struct scan_ctl *c, const struct scan_request *req, char *why,
 	c->wait_since_us = c->waited_us = 0;
 	c->t_last_frame_us = 0;
 	c->finish_queued = false;
+	c->processed = false;
 	c->busy_ms = c->busy_after_ms = c->last_pair_ms = c->finish_ms = 0;
 	c->last_error[0] = '\0';
 	int rc = make_scan_dir(c, why, whylen);
@@ -1103,6 +1132,7 @@ static void publish(struct scan_ctl *c, int64_t command_seq, const char *reply)
 		.commands_refused = c->commands_refused,
 		.scans_completed = c->scans_completed,
 		.scans_failed = c->scans_failed,
+		.scans_unprocessed = c->scans_unprocessed,
 		.frames_published = c->frames_published,
 		.frames_dropped = c->frames_dropped,
 		.nparts = 2 + c->nextra,

@@ -59,8 +59,11 @@ struct scan_request {
 	int projection;       /* enum mosaic_projection */
 };
 
-/* Called when a scan ends (finished, failed or aborted), with its directory. */
-typedef void (*scan_done_fn)(struct scan_ctl *ctl, bool complete, const char *dir, void *ud);
+/* Called when a scan ends (finished, failed or aborted), with its directory.
+ * complete: every planned frame was taken. processed: and the box
+ * registered them and wrote the mosaic (true when it does not register;
+ * false on an incomplete scan). */
+typedef void (*scan_done_fn)(struct scan_ctl *ctl, bool complete, bool processed, const char *dir, void *ud);
 
 /* NULL with errno set. The parts must outlive the controller; parts->cam
  * may be NULL (no camera yet: see scanctl_set_camera). */

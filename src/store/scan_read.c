@@ -381,6 +381,15 @@ static int parse_root(const json_t *root, struct scan *out, char *err, size_t er
 	if ((r = member(root, "", "complete", JSON_TRUE, true, &v, err, errlen)) != KEY_OK)
 		return r;
 	out->complete = json_is_true(v);
+	out->processed = -1;
+	if ((r = member(root, "", "processed", JSON_TRUE, false, &v, err, errlen)) == KEY_OK)
+		out->processed = json_is_true(v) ? 1 : 0;
+	else if (r != KEY_ABSENT)
+		return r;
+	if ((r = member(root, "", "processing_error", JSON_STRING, false, &v, err, errlen)) == KEY_OK)
+		snprintf(out->processing_error, sizeof(out->processing_error), "%s", json_string_value(v));
+	else if (r != KEY_ABSENT)
+		return r;
 	return 0;
 }
 

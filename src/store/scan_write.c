@@ -37,6 +37,8 @@ struct scan_writer {
 	struct written_frame *frames;
 	int hold;               /* store_scan_hold: recovery and retention keep off */
 	struct vis_turntable turntable;   /* the priors' calibration, into scan.json (valid false: none) */
+	int processed;                    /* -1 not said, 0 processing failed (processing_error), 1 processed */
+	char processing_error[256];
 };
 
 /* mkdir -p; an existing directory is fine, an existing file is not. */
@@ -116,6 +118,11 @@ static json_t *scan_json(const struct scan_writer *w, bool complete)
 	     put(root, "version", json_integer(SCAN_VERSION)) && put(root, "camera", json_incref(cam)) &&
 	     put(root, "frames", json_incref(frames)) && put(root, "planned", json_integer(w->planned)) &&
 	     put(root, "complete", json_boolean(complete));
+	/* what the box did with the frames, apart from taking them */
+	if (ok && w->processed >= 0)
+		ok = put(root, "processed", json_boolean(w->processed > 0));
+	if (ok && w->processed == 0)
+		ok = put(root, "processing_error", json_string(w->processing_error));
 	if (ok && w->turntable.valid) {
 		json_t *t = json_object();
 		if (!t || !calib_object_fill(t, &w->turntable)) {
@@ -180,6 +187,7 @@ struct scan_writer *scan_writer_create(const char *dir, const struct tm_intrinsi
 		goto fail;
 	}
 	w->hold = -1;
+	w->processed = -1;
 	snprintf(w->dir, sizeof(w->dir), "%s", dir);
 	/* "a/b/" and "a/b" are one scan; keep messages free of "//" */
 	for (size_t n = strlen(w->dir); n > 1 && w->dir[n - 1] == '/'; n--)
@@ -239,6 +247,23 @@ static int write_png(const struct scan_writer *w, const char *rel, const uint16_
 	if (r < 0)
 		store_seterr(err, errlen, "%s: %s", path, strerror(-r));
 	return r;
+}
+
+void scan_writer_set_processed(struct scan_writer *w, bool processed, const char *why)
+{
+	if (!w)
+		return;
+	w->processed = processed ? 1 : 0;
+	snprintf(w->processing_error, sizeof(w->processing_error), "%s", processed || !why ? "" : why);
+	/* a JSON string: valid UTF-8 whatever the cut left (jansson refuses
+	 * anything else) */
+	size_t n = strlen(w->processing_error);
+	json_t *probe;
+	while (n > 0 && !(probe = json_stringn(w->processing_error, n)))
+		n--;
+	if (n > 0)
+		json_decref(probe);
+	w->processing_error[n] = '\0';
 }
 
 void scan_writer_set_turntable(struct scan_writer *w, const struct vis_turntable *t)

@@ -10,6 +10,7 @@
  * checks the order: nothing but the daemon's four channels, events numbered
  * from 0 with non-decreasing times, the frames 0..N-1 in turn and all of
  * this scan, each pose after its frame, the mosaic after the last frame,
+ * the last status counting the scan (completed or failed),
  * the first status homing and the last idle.
  *
  * Exit 0 when everything decoded and matched, 1 otherwise. */
@@ -61,6 +62,7 @@ int main(int argc, char **argv)
 		disk = tm_frame_new(scan->intr.width, scan->intr.height, true);
 	}
 	int frames = 0, poses = 0, mosaics = 0, statuses = 0, bad = 0, last_state = -1;
+	int first_counted = 0, last_counted = 0;   /* scans_completed + scans_failed */
 	char states[512] = "", errors[8][600];
 	int nerrors = 0, first_state = -1, next_frame = 0, mosaic_after = -1;
 	int64_t last_ts = INT64_MIN, next_num = 0;
@@ -157,8 +159,11 @@ int main(int argc, char **argv)
 				bad++;
 			} else {
 				statuses++;
-				if (first_state < 0)
+				if (first_state < 0) {
 					first_state = m.state;
+					first_counted = m.scans_completed + m.scans_failed;
+				}
+				last_counted = m.scans_completed + m.scans_failed;
 				int e = 0;
 				while (e < nerrors && strcmp(errors[e], m.last_error) != 0)
 					e++;
@@ -182,6 +187,12 @@ int main(int argc, char **argv)
 	if (scan_log && (first_state != TOFMOSAIC_STATUS_T_STATE_HOMING || last_state != TOFMOSAIC_STATUS_T_STATE_IDLE ||
 			 (mosaics && mosaic_after != scan->planned))) {
 		fprintf(stderr, "the log does not run from homing to idle (%s) or the mosaic came early\n", states);
+		bad++;
+	}
+	if (scan_log && statuses && last_counted <= first_counted) {
+		/* a replayed log must show its scan ended, counted */
+		fprintf(stderr, "the log's last status does not count the scan (completed + failed %d, as at its start)\n",
+			last_counted);
 		bad++;
 	}
 	lcm_eventlog_destroy(log);

@@ -715,9 +715,24 @@ static void test_json_valid(void **state)
 	assert_string_equal(s.frames[1].confidence, "");
 	assert_string_equal(s.frames[2].depth, "frames/a..b.png");
 	assert_string_equal(s.dir, "/scans/x");
+	assert_int_equal(s.processed, -1);   /* not said: an older box, an import */
 	scan_free_contents(&s);
 	free(text);
 	json_decref(d);
+	/* processed, and not, with why */
+	d = base_doc();
+	json_object_set_new(d, "processed", json_false());
+	json_object_set_new(d, "processing_error", json_string("mosaic: no frame has a surface to show"));
+	text = json_dumps(d, 0);
+	assert_int_equal(scan_parse_json(text, strlen(text), "/scans/x", &s, err, sizeof(err)), 0);
+	assert_int_equal(s.processed, 0);
+	assert_string_equal(s.processing_error, "mosaic: no frame has a surface to show");
+	scan_free_contents(&s);
+	free(text);
+	json_decref(d);
+	d = base_doc();
+	json_object_set_new(d, "processed", json_string("yes"));
+	expect_refused(d, tmpdir_pathf("processed: expected a boolean, got a string"));
 }
 
 static void test_json_missing_keys(void **state)
