@@ -54,6 +54,19 @@ int mosaic_load_geom(const char *dir, struct mosaic_geom *g, char *err, size_t e
  * (g->width * g->height). 0 or -errno with "FILE: why" in err. */
 int mosaic_load_range(const char *dir, const struct mosaic_geom *g, uint16_t *mm, char *err, size_t errlen);
 
+/* What mosaic_check() found. */
+struct mosaic_check {
+	struct mosaic_geom g;
+	size_t valid;             /* pixels of depth.png with a range */
+	size_t points;            /* vertices of cloud.ply (= valid) */
+};
+/* Checks every file DIR/mosaic.json names: mosaic.json itself (as
+ * mosaic_load_geom), depth.png and amplitude.png (16-bit, its size),
+ * preview.png (a PNG whole to its end) and cloud.ply (its header, one
+ * vertex per valid pixel, its length). 0, or -errno with "FILE: what is
+ * wrong" in err at the first defect. */
+int mosaic_check(const char *dir, struct mosaic_check *out, char *err, size_t errlen);
+
 /* What scan_mosaic() did. */
 struct scan_mosaic_result {
 	char preview[1100];       /* path of preview.png */

@@ -15,5 +15,11 @@ int registration_write_json(const char *path, const struct scanreg_result *res, 
 			    bool do_fsync, char *err, size_t errlen);
 int registration_write_poses(const char *path, const struct scanreg_result *res, bool do_fsync,
 			     char *err, size_t errlen);
+/* How DIR/registration.json says the scan was registered, for people: the
+ * pairs and how many are flagged and why (the first few), the loop
+ * closure, the rig fit, the flagged poses and where to look; lines split
+ * by '\n', into buf (n bytes). 0, -ENOENT (no registration.json), or
+ * -errno (-EINVAL: damaged) with "FILE: why" in err. */
+int registration_summary(const char *dir, char *buf, size_t n, char *err, size_t errlen);
 
 #endif

@@ -1,13 +1,88 @@
 /* info.c - tofmosaic info SCAN_DIR: check a scan directory and summarise it. */
+#include <errno.h>
+#include <math.h>
 #include <stdio.h>
+#include <stdlib.h>
 #include <string.h>
+#include <unistd.h>
 
 #include "cli/commands.h"
 #include "tofmosaic/frame.h"
+#include "tofmosaic/mosaic.h"
+#include "tofmosaic/mosaic_io.h"
+#include "tofmosaic/registration.h"
 #include "tofmosaic/store.h"
 
+/* Every file of the results (poses.txt, registration.json, mosaic.json and
+ * the mosaic's four files): each is checked if present, and required when
+ * the box says it processed the scan. Prints what they say; returns the
+ * number of defects. */
+static int check_results(const struct scan *s)
+{
+	char err[1200], path[1100], sum[2048];
+	int bad = 0;
+	const bool required = s->processed == 1;
+	if (s->processed == 0)
+		printf("processed: no: %s (tofmosaic process %s makes the rest)\n", s->processing_error, s->dir);
+	else if (s->processed == 1)
+		printf("processed: yes\n");
+	/* poses.txt: one pose per registered frame, each a frame's time */
+	snprintf(path, sizeof(path), "%s/poses.txt", s->dir);
+	struct tum_entry *te = NULL;
+	int n = 0;
+	if (access(path, F_OK) != 0) {
+		if (required) {
+			fprintf(stderr, "tofmosaic: %s: missing, though scan.json says the scan was processed\n", path);
+			bad++;
+		} else {
+			printf("poses: none (not registered: tofmosaic process %s)\n", s->dir);
+		}
+	} else if (tum_read(path, &te, &n, err, sizeof(err)) < 0) {
+		fprintf(stderr, "tofmosaic: %s\n", err);
+		bad++;
+	} else {
+		int unmatched = 0;
+		for (int i = 0; i < n; i++) {
+			bool found = false;
+			for (int k = 0; k < s->nframes && !found; k++)
+				found = fabs((double)s->frames[k].utime / 1e6 - te[i].timestamp) < 5e-7;
+			unmatched += !found;
+		}
+		if (n > s->nframes || unmatched) {
+			fprintf(stderr, "tofmosaic: %s: %d poses, %d of them at no frame's time (the scan has %d frames)\n",
+				path, n, unmatched, s->nframes);
+			bad++;
+		} else {
+			printf("poses: %d of %d frames registered (poses.txt)\n", n, s->nframes);
+		}
+		free(te);
+	}
+	int r = registration_summary(s->dir, sum, sizeof(sum), err, sizeof(err));
+	if (r == -ENOENT && !required) {
+		;
+	} else if (r < 0) {
+		fprintf(stderr, "tofmosaic: %s\n", err);
+		bad++;
+	} else {
+		printf("%s\n", sum);
+	}
+	snprintf(path, sizeof(path), "%s/mosaic.json", s->dir);
+	struct mosaic_check mc;
+	if (access(path, F_OK) != 0 && !required) {
+		printf("mosaic: none (tofmosaic mosaic %s)\n", s->dir);
+	} else if (mosaic_check(s->dir, &mc, err, sizeof(err)) < 0) {
+		fprintf(stderr, "tofmosaic: %s\n", err);
+		bad++;
+	} else {
+		printf("mosaic: %dx%d %s, %.1f %% of it valid, cloud.ply %zu points, preview %s/mosaic/preview.png\n",
+		       mc.g.width, mc.g.height, mosaic_projection_name(mc.g.projection),
+		       100.0 * (double)mc.valid / ((double)mc.g.width * mc.g.height), mc.points, s->dir);
+	}
+	return bad;
+}
+
 /* Opens the scan and loads every frame, so that a damaged file anywhere is
- * found; prints one summary line per frame. */
+ * found; prints one summary line per frame, then checks the results. */
 int cmd_info(int argc, char **argv)
 {
 	if (argc == 2 && (strcmp(argv[1], "--help") == 0 || strcmp(argv[1], "-h") == 0)) {
@@ -50,6 +125,7 @@ int cmd_info(int argc, char **argv)
 		       100.0 * (double)valid / (double)npx);
 	}
 	tm_frame_free(f);
+	bad += check_results(s);
 	scan_close(s);
 	return bad ? 1 : 0;
 }

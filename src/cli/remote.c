@@ -34,6 +34,7 @@
 #include "tofmosaic/config.h"
 #include "tofmosaic/mosaic.h"
 #include "tofmosaic/store.h"
+#include "tofmosaic/registration.h"
 #include "tofmosaic_status_t.h"
 
 #ifndef TM_DEFAULT_CONFIG
@@ -465,10 +466,13 @@ static int do_scan(struct client *cl)
 	if (tty && !cl->json)
 		printf("\n");
 	if (cl->json) {
-		print_json(json_pack("{s:b, s:s, s:s, s:b, s:b, s:i, s:i, s:s?, s:s}", "started", 1, "scan_id", id,
+		char sum[2048], serr[1200];
+		bool has_sum = registration_summary(dir, sum, sizeof(sum), serr, sizeof(serr)) == 0;
+		print_json(json_pack("{s:b, s:s, s:s, s:b, s:b, s:i, s:i, s:s?, s:s, s:s?}", "started", 1, "scan_id", id,
 				     "scan_dir", dir, "complete", complete, "processed", processed, "frames_done",
 				     s->frames_done, "frames_planned", s->frames_planned, "preview",
-				     has_preview ? preview : NULL, "last_error", s->last_error));
+				     has_preview ? preview : NULL, "last_error", s->last_error, "registration",
+				     has_sum ? sum : NULL));
 	} else {
 		printf("scan %s %s: %d/%d frames\n", id,
 		       processed ? "complete" : complete ? "captured, NOT PROCESSED" : "FAILED", s->frames_done,
@@ -480,6 +484,11 @@ static int do_scan(struct client *cl)
 			printf("%s %s\n", processed ? "note:" : "error:", s->last_error);
 		if (complete && !processed)
 			printf("the frames are whole: tofmosaic process %s makes the registration and the mosaic\n", dir);
+		/* how the frames were registered, when the directory is here to
+		 * read (a client on another machine sees only the bus) */
+		char sum[2048], serr[1200];
+		if (registration_summary(dir, sum, sizeof(sum), serr, sizeof(serr)) == 0)
+			printf("%s\n", sum);
 	}
 	return processed ? EXIT_DONE : complete ? EXIT_NOT_PROCESSED : EXIT_SCAN_FAILED;
 }

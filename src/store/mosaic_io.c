@@ -388,6 +388,106 @@ int mosaic_load_range(const char *dir, const struct mosaic_geom *g, uint16_t *mm
 	return r;
 }
 
+/* --- checking what a scan's mosaic.json names ------------------------------- */
+
+/* A PNG file whole to its end: the signature, an IHDR of this size (w, h
+ * 0: any) and the IEND chunk last. */
+static int check_png_file(const char *path, int w, int h, char *err, size_t errlen)
+{
+	static const unsigned char sig[8] = { 0x89, 'P', 'N', 'G', '\r', '\n', 0x1a, '\n' };
+	static const unsigned char iend[12] = { 0, 0, 0, 0, 'I', 'E', 'N', 'D', 0xae, 0x42, 0x60, 0x82 };
+	char *buf = NULL;
+	size_t len = 0;
+	int r = store_read_file(path, STORE_MAX_FILE, &buf, &len);
+	if (r < 0) {
+		store_seterr(err, errlen, "%s: %s", path, strerror(-r));
+		return r;
+	}
+	const unsigned char *b = (const unsigned char *)buf;
+	r = 0;
+	if (len < 8 + 25 + 12 || memcmp(b, sig, 8) != 0 || memcmp(b + 12, "IHDR", 4) != 0) {
+		store_seterr(err, errlen, "%s: not a PNG", path);
+		r = -EINVAL;
+	} else if (memcmp(b + len - 12, iend, 12) != 0) {
+		store_seterr(err, errlen, "%s: cut short (no IEND at its end)", path);
+		r = -EINVAL;
+	} else {
+		long pw = (long)b[16] << 24 | b[17] << 16 | b[18] << 8 | b[19];
+		long ph = (long)b[20] << 24 | b[21] << 16 | b[22] << 8 | b[23];
+		if ((w && pw != w) || (h && ph != h)) {
+			store_seterr(err, errlen, "%s: %ldx%ld, the mosaic is %dx%d", path, pw, ph, w, h);
+			r = -EINVAL;
+		}
+	}
+	free(buf);
+	return r;
+}
+
+int mosaic_check(const char *dir, struct mosaic_check *out, char *err, size_t errlen)
+{
+	char path[1100];
+	memset(out, 0, sizeof(*out));
+	int r = mosaic_load_geom(dir, &out->g, err, errlen);
+	if (r < 0)
+		return r;
+	const size_t np = (size_t)out->g.width * (size_t)out->g.height;
+	uint16_t *px = malloc(np * sizeof(*px));
+	if (!px) {
+		store_seterr(err, errlen, "%s: out of memory", dir);
+		return -ENOMEM;
+	}
+	if ((r = mosaic_load_range(dir, &out->g, px, err, errlen)) < 0)
+		goto done;
+	for (size_t i = 0; i < np; i++)
+		out->valid += px[i] > 0;
+	/* the amplitude: 16-bit, the mosaic's size */
+	snprintf(path, sizeof(path), "%s/mosaic/amplitude.png", dir);
+	char *buf = NULL;
+	size_t len = 0;
+	if ((r = store_read_file(path, STORE_MAX_FILE, &buf, &len)) < 0) {
+		store_seterr(err, errlen, "%s: %s", path, strerror(-r));
+		goto done;
+	}
+	char why[256] = "";
+	r = png16_decode(buf, len, out->g.width, out->g.height, px, why, sizeof(why));
+	free(buf);
+	if (r < 0) {
+		store_seterr(err, errlen, "%s: %s", path, why);
+		goto done;
+	}
+	snprintf(path, sizeof(path), "%s/mosaic/preview.png", dir);
+	if ((r = check_png_file(path, 0, 0, err, errlen)) < 0)
+		goto done;
+	/* the cloud: one vertex per valid pixel, the header's count, the
+	 * file's length to the byte */
+	snprintf(path, sizeof(path), "%s/mosaic/cloud.ply", dir);
+	if ((r = store_read_file(path, STORE_MAX_FILE, &buf, &len)) < 0) {
+		store_seterr(err, errlen, "%s: %s", path, strerror(-r));
+		goto done;
+	}
+	const char *end = len > 4 ? memmem(buf, len, "end_header\n", 11) : NULL;
+	const char *ve = end ? memmem(buf, (size_t)(end - buf), "element vertex ", 15) : NULL;
+	unsigned long long nv = 0;
+	r = 0;
+	if (len < 4 || memcmp(buf, "ply\n", 4) != 0 || !end || !ve || sscanf(ve + 15, "%llu", &nv) != 1 ||
+	    !memmem(buf, (size_t)(end - buf), "format binary_little_endian 1.0\n", 32)) {
+		store_seterr(err, errlen, "%s: not the PLY the mosaic writes", path);
+		r = -EINVAL;
+	} else if ((size_t)(end + 11 - buf) + nv * PLY_VERTEX != len) {
+		store_seterr(err, errlen, "%s: %zu bytes, its header says %llu vertices (%llu bytes)", path, len, nv,
+			     (unsigned long long)(end + 11 - buf) + nv * PLY_VERTEX);
+		r = -EINVAL;
+	} else if (nv != out->valid) {
+		store_seterr(err, errlen, "%s: %llu points, the depth mosaic has %zu valid pixels", path, nv, out->valid);
+		r = -EINVAL;
+	}
+	free(buf);
+	out->points = (size_t)nv;
+done:
+	free(px);
+	return r;
+}
+
 /* --- the entry point ------------------------------------------------------ */
 
 int scan_mosaic_build(const char *dir, const char *poses_path, const struct mosaic_params *p,

@@ -3,6 +3,7 @@
  * inliers, residual RMS, scale, the method that decided and the time. */
 #include <errno.h>
 #include <jansson.h>
+#include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -148,4 +149,103 @@ int registration_write_poses(const char *path, const struct scanreg_result *res,
 	if (rc < 0)
 		store_seterr(err, errlen, "%s: %s", path, strerror(-rc));
 	return rc;
+}
+
+/* --- reading it back: the summary that info and scan print ------------------ */
+
+/* Appends to buf (size n, used *at) what fits, printf-style. */
+static void add(char *buf, size_t n, size_t *at, const char *fmt, ...) __attribute__((format(printf, 4, 5)));
+static void add(char *buf, size_t n, size_t *at, const char *fmt, ...)
+{
+	if (*at >= n)
+		return;
+	va_list ap;
+	va_start(ap, fmt);
+	int w = vsnprintf(buf + *at, n - *at, fmt, ap);
+	va_end(ap);
+	if (w > 0)
+		*at = *at + (size_t)w < n ? *at + (size_t)w : n;
+}
+
+int registration_summary(const char *dir, char *buf, size_t n, char *err, size_t errlen)
+{
+	char path[1100];
+	if (!dir || strlen(dir) > 1000 || !buf || n == 0) {
+		store_seterr(err, errlen, "registration: bad arguments");
+		return -EINVAL;
+	}
+	buf[0] = '\0';
+	snprintf(path, sizeof(path), "%s/registration.json", dir);
+	char *text = NULL;
+	size_t len = 0;
+	int r = store_read_file(path, STORE_MAX_FILE, &text, &len);
+	if (r < 0) {
+		store_seterr(err, errlen, "%s: %s", path, r == -EFBIG ? "too large, refused as damaged" : strerror(-r));
+		return r;
+	}
+	json_error_t je;
+	json_t *root = json_loadb(text, len, 0, &je);
+	free(text);
+	const char *fmt = root ? json_string_value(json_object_get(root, "format")) : NULL;
+	json_t *pairs = root ? json_object_get(root, "pairs") : NULL;
+	if (!root || !fmt || strcmp(fmt, "tofmosaic-registration") != 0 || !json_is_array(pairs)) {
+		store_seterr(err, errlen, "%s: %s", path,
+			     !root ? je.text : "not a tofmosaic registration (format, pairs)");
+		json_decref(root);
+		return -EINVAL;
+	}
+	size_t at = 0, np = json_array_size(pairs), flagged = 0;
+	for (size_t i = 0; i < np; i++)
+		flagged += json_is_true(json_object_get(json_array_get(pairs, i), "flagged"));
+	add(buf, n, &at, "registration: %zu pairs, %zu flagged", np, flagged);
+	/* the flagged ones, with why: the first few */
+	size_t shown = 0;
+	for (size_t i = 0; i < np && shown < 4; i++) {
+		json_t *p = json_array_get(pairs, i);
+		if (!json_is_true(json_object_get(p, "flagged")))
+			continue;
+		const char *note = json_string_value(json_object_get(p, "note"));
+		add(buf, n, &at, "%s %lld->%lld (%s)", shown ? ";" : ":",
+		    (long long)json_integer_value(json_object_get(p, "from")),
+		    (long long)json_integer_value(json_object_get(p, "to")), note && note[0] ? note : "no note");
+		shown++;
+	}
+	if (flagged > shown)
+		add(buf, n, &at, "; and %zu more", flagged - shown);
+	json_t *loop = json_object_get(root, "loop_closure");
+	if (json_is_true(json_object_get(loop, "closed")))
+		add(buf, n, &at, "\nloop closed: %.3f deg / %.1f mm before, %.3f deg / %.1f mm after",
+		    json_number_value(json_object_get(loop, "before_deg")),
+		    1e3 * json_number_value(json_object_get(loop, "before_m")),
+		    json_number_value(json_object_get(loop, "after_deg")),
+		    1e3 * json_number_value(json_object_get(loop, "after_m")));
+	json_t *rig = json_object_get(root, "rig");
+	if (json_is_true(json_object_get(rig, "adjusted"))) {
+		json_t *t = json_object_get(root, "turntable");
+		const char *src = json_string_value(json_object_get(t, "source"));
+		add(buf, n, &at, "\nrig: axis known to %.2f deg, point to %.1f mm (%s)",
+		    json_number_value(json_object_get(rig, "sd_axis_deg")),
+		    1e3 * json_number_value(json_object_get(rig, "sd_point_m")), src ? src : "?");
+	}
+	json_t *frames = json_object_get(rig, "frames");
+	long long nflag = json_integer_value(json_object_get(root, "flagged_poses"));
+	if (nflag > 0) {
+		add(buf, n, &at, "\n%lld poses flagged", nflag);
+		shown = 0;
+		for (size_t i = 0; i < json_array_size(frames) && shown < 4; i++) {
+			json_t *f = json_array_get(frames, i);
+			if (!json_is_true(json_object_get(f, "flagged")))
+				continue;
+			const char *note = json_string_value(json_object_get(f, "note"));
+			add(buf, n, &at, "%s frame %lld (%s)", shown ? ";" : ":",
+			    (long long)json_integer_value(json_object_get(f, "index")), note && note[0] ? note : "no note");
+			shown++;
+		}
+		if ((size_t)nflag > shown)
+			add(buf, n, &at, "; and %lld more", nflag - (long long)shown);
+	}
+	if (flagged || nflag > 0)
+		add(buf, n, &at, "\n(%s has every pair and pose, and why)", path);
+	json_decref(root);
+	return 0;
 }

@@ -50,6 +50,7 @@ dir=$(sed -n 's/^directory //p' "$T/scan.txt")
 preview=$(sed -n 's/^preview //p' "$T/scan.txt")
 [ "$preview" = "$dir/mosaic/preview.png" ] && [ -s "$preview" ] || fail "no preview path: $(cat "$T/scan.txt")"
 grep -q " 8/8 capturing\| 7/8 moving" "$T/scan.txt" || fail "no progress lines: $(cat "$T/scan.txt")"
+grep -q "^registration: 13 pairs, [0-9]* flagged" "$T/scan.txt" || fail "scan does not say how it registered: $(cat "$T/scan.txt")"
 "$CLI" info "$dir" | grep -q "8 frames, complete" || fail "tofmosaic info disagrees"
 ok "tofmosaic scan: exit 0, $dir complete, preview $preview"
 
@@ -59,6 +60,7 @@ import json, sys
 j = json.loads(sys.argv[1])
 assert j["complete"] and j["frames_done"] == 3 and j["frames_planned"] == 3, j
 assert j["preview"].endswith("/mosaic/preview.png"), j
+assert j["processed"] is True and j["registration"].startswith("registration: "), j
 m = json.load(open(j["scan_dir"] + "/mosaic.json"))
 assert m["projection"] == "planar", m["projection"]
 PY

@@ -57,6 +57,21 @@ cmp -s "$T/live-poses.txt" "$dir/poses.txt" || { diff "$T/live-poses.txt" "$dir/
 cmp -s "$T/live-depth.png" "$dir/mosaic/depth.png" || fail "offline mosaic differs from the daemon's"
 ok "poses, registration and mosaic written live; tofmosaic process makes the same: $(tail -1 "$T/process.txt")"
 
+# tofmosaic info checks every file the scan names, and says how it was registered
+"$CLI" info "$dir" >"$T/info.txt" || { cat "$T/info.txt"; fail "tofmosaic info refused a good scan"; }
+grep -q "^processed: yes" "$T/info.txt" && grep -q "^poses: 8 of 8 frames registered" "$T/info.txt" &&
+  grep -q "^registration: [0-9]* pairs, [0-9]* flagged" "$T/info.txt" && grep -q "^mosaic: .*cloud.ply [0-9]* points" "$T/info.txt" ||
+  fail "tofmosaic info: $(cat "$T/info.txt")"
+for damage in "truncate -s -20 mosaic/cloud.ply" "truncate -s -30 mosaic/preview.png" "truncate -s 100 mosaic/amplitude.png" \
+              "truncate -s -5 registration.json" "rm poses.txt" "rm mosaic/depth.png"; do
+  rm -rf "$T/damaged" && cp -r "$dir" "$T/damaged"
+  (cd "$T/damaged" && $damage)
+  rc=0; "$CLI" info "$T/damaged" >/dev/null 2>"$T/info.err" || rc=$?
+  f=${damage##* }
+  [ $rc = 1 ] && grep -q "$T/damaged/$f" "$T/info.err" || fail "tofmosaic info after '$damage': exit $rc: $(cat "$T/info.err")"
+done
+ok "tofmosaic info checks poses.txt, registration.json and the mosaic's files: $(grep -c . "$T/info.txt") lines, exit 1 on each of six damages"
+
 # the scan's own traffic, written by the daemon as it published it: in
 # order, decoding, frames equal to the PNGs; and lcm-logplayer plays it
 [ -s "$dir/bus.lcmlog" ] || fail "no bus.lcmlog in the scan directory"
