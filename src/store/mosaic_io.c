@@ -314,21 +314,10 @@ int mosaic_load_geom(const char *dir, struct mosaic_geom *g, char *err, size_t e
 		return -EINVAL;
 	}
 	snprintf(path, sizeof(path), "%s/mosaic.json", dir);
-	char *text = NULL;
-	size_t len = 0;
-	int r = store_read_file(path, STORE_MAX_FILE, &text, &len);
-	if (r < 0) {
-		store_seterr(err, errlen, "%s: %s", path, r == -EFBIG ? "too large, refused as damaged" : strerror(-r));
+	json_t *root;
+	int r = store_read_json(path, &root, err, errlen);
+	if (r < 0)
 		return r;
-	}
-	json_error_t jerr;
-	json_t *root = json_loadb(text, len, JSON_REJECT_DUPLICATES, &jerr);
-	free(text);
-	if (!root || !json_is_object(root)) {
-		store_seterr(err, errlen, "%s:%d: %s", path, root ? 1 : jerr.line, root ? "not an object" : jerr.text);
-		json_decref(root);
-		return -EINVAL;
-	}
 	memset(g, 0, sizeof(*g));
 	r = -EINVAL;
 	json_t *fmt = json_object_get(root, "format"), *ver = json_object_get(root, "version");

@@ -176,21 +176,14 @@ int registration_summary(const char *dir, char *buf, size_t n, char *err, size_t
 	}
 	buf[0] = '\0';
 	snprintf(path, sizeof(path), "%s/registration.json", dir);
-	char *text = NULL;
-	size_t len = 0;
-	int r = store_read_file(path, STORE_MAX_FILE, &text, &len);
-	if (r < 0) {
-		store_seterr(err, errlen, "%s: %s", path, r == -EFBIG ? "too large, refused as damaged" : strerror(-r));
+	json_t *root;
+	int r = store_read_json(path, &root, err, errlen);
+	if (r < 0)
 		return r;
-	}
-	json_error_t je;
-	json_t *root = json_loadb(text, len, 0, &je);
-	free(text);
-	const char *fmt = root ? json_string_value(json_object_get(root, "format")) : NULL;
-	json_t *pairs = root ? json_object_get(root, "pairs") : NULL;
-	if (!root || !fmt || strcmp(fmt, "tofmosaic-registration") != 0 || !json_is_array(pairs)) {
-		store_seterr(err, errlen, "%s: %s", path,
-			     !root ? je.text : "not a tofmosaic registration (format, pairs)");
+	const char *fmt = json_string_value(json_object_get(root, "format"));
+	json_t *pairs = json_object_get(root, "pairs");
+	if (!fmt || strcmp(fmt, "tofmosaic-registration") != 0 || !json_is_array(pairs)) {
+		store_seterr(err, errlen, "%s: not a tofmosaic registration (format, pairs)", path);
 		json_decref(root);
 		return -EINVAL;
 	}

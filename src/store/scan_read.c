@@ -25,6 +25,29 @@ void store_seterr(char *err, size_t errlen, const char *fmt, ...)
 	va_end(ap);
 }
 
+int store_read_json(const char *path, json_t **out, char *err, size_t errlen)
+{
+	*out = NULL;
+	char *text = NULL;
+	size_t len = 0;
+	int r = store_read_file(path, STORE_MAX_FILE, &text, &len);
+	if (r < 0) {
+		store_seterr(err, errlen, "%s: %s", path, r == -EFBIG ? "too large, refused as damaged" : strerror(-r));
+		return r;
+	}
+	json_error_t jerr;
+	json_t *root = json_loadb(text, len, JSON_REJECT_DUPLICATES, &jerr);
+	free(text);
+	if (!root || !json_is_object(root)) {
+		store_seterr(err, errlen, "%s:%d: %s", path, root ? 1 : jerr.line, root ? "not an object" : jerr.text);
+		r = root || json_error_code(&jerr) != json_error_out_of_memory ? -EINVAL : -ENOMEM;
+		json_decref(root);
+		return r;
+	}
+	*out = root;
+	return 0;
+}
+
 int scan_check_intrinsics(const struct tm_intrinsics *intr, char *err, size_t errlen)
 {
 	if (intr->width < 1 || intr->width > STORE_MAX_SIDE) {

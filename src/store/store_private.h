@@ -42,6 +42,12 @@ int calib_object_parse(const struct json_t *o, struct vis_turntable *out, char *
 /* Sets the keys into o; false when out of memory. */
 bool calib_object_fill(struct json_t *o, const struct vis_turntable *t);
 
+/* Reads the JSON object in the file at path (at most STORE_MAX_FILE bytes,
+ * duplicate keys refused): 0 with *out the caller's, or -errno (-ENOENT:
+ * no file; -EINVAL: not a JSON object) with "PATH: why" or
+ * "PATH:LINE: why" in err. */
+int store_read_json(const char *path, struct json_t **out, char *err, size_t errlen);
+
 /* Writes root as pretty JSON (2-space indent, reals with the fewest digits
  * that read back to the same values) plus a newline, atomically, to path.
  * 0 or -errno with "PATH: why" in err. root stays the caller's. */
