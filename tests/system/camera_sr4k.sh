@@ -84,7 +84,8 @@ set -e
 grep -q "camera sr4k: grab at stop 3: timed out" "$T/timeout.log" || { cat "$T/timeout.log"; fail "timeout not said"; }
 grep -q '"complete": false' "$dir/scan.json" || fail "timed-out scan not marked incomplete"
 [ "$(ls "$dir/frames" | wc -l)" = 9 ] || fail "expected the 3 frames before the timeout on disk: $(ls "$dir/frames")"
-"$CLI" info "$dir" >"$T/info.txt" 2>&1 || true
+# an incomplete scan is not a damaged one: info passes it, and says what it holds
+"$CLI" info "$dir" >"$T/info.txt" 2>&1 || { cat "$T/info.txt"; fail "info refused the incomplete scan"; }
 grep -q "3 frames" "$T/info.txt" || { cat "$T/info.txt"; fail "info: $(head -1 "$T/info.txt")"; }
 ok "three timeouts at stop 3: scan incomplete with frames 0-2 kept"
 

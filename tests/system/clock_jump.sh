@@ -144,4 +144,6 @@ b=$(wait_complete) || fail "second frozen-clock scan"
 [ "$(ls "$a/frames" | grep -c '_depth.png$')" = 8 ] && [ "$(ls "$b/frames" | grep -c '_depth.png$')" = 8 ] ||
   fail "a frozen-clock scan lost frames"
 ok "two scans in one frozen second: $(basename "$a") and $(basename "$b"), both whole"
-kill -TERM $DPID; wait $DPID || true
+kill -TERM $DPID; rc=0; wait $DPID || rc=$?
+[ $rc = 0 ] || { tail -5 "$T/daemon.log"; fail "the daemon exited $rc on SIGTERM"; }
+! grep -q "Sanitizer\|runtime error" "$T/daemon.log" || { cat "$T/daemon.log"; fail "the daemon's sanitizer report"; }

@@ -53,9 +53,9 @@ if [ ! -f "$g/libgpiod.a" ]; then
   [ -x "$g/venv/bin/pip" ] || python3 -m venv "$g/venv" >"$g/venv.log" 2>&1 ||
     { cat "$g/venv.log"; fail "python3 -m venv failed"; }
   if ! "$g/venv/bin/pip" download --no-binary :all: --no-deps -q -d "$g" "gpiod==$GPIOD_PY_VERSION" >"$g/pip.log" 2>&1; then
-    echo "SKIP: libgpiod 2.x check: pip cannot download gpiod==$GPIOD_PY_VERSION from PyPI:"
     tail -n 3 "$g/pip.log"
-    exit 0
+    echo "SKIP: libgpiod 2.x check: pip cannot download gpiod==$GPIOD_PY_VERSION from PyPI (above)"
+    exit 77
   fi
   rm -rf "$g/src" && mkdir -p "$g/src" "$g/obj"
   tar -xzf "$g/gpiod-$GPIOD_PY_VERSION.tar.gz" -C "$g/src" --strip-components=1

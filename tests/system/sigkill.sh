@@ -55,6 +55,11 @@ for d in "$T"/scans/*/; do
   [ "$(ls "$d/frames" 2>/dev/null | grep -c '_depth.png$')" -ge 2 ] || continue
   "$CLI" process --quiet "$d" >"$T/process.txt" 2>&1 || { cat "$T/process.txt"; fail "process on cut-off $d"; }
   ok "tofmosaic process registers the cut-off scan $(basename "$d")"
+  cutoff_checked=1
   break
 done
-kill -TERM $DPID; wait $DPID || true
+[ -n "${cutoff_checked:-}" ] || fail "no cut-off scan with two frames or more to process: the kills came too early or too late"
+# the daemon's own exit: 0 on SIGTERM, and no sanitizer report at it
+kill -TERM $DPID; rc=0; wait $DPID || rc=$?
+[ $rc = 0 ] || { tail -5 "$T/daemon.log"; fail "the daemon exited $rc on SIGTERM"; }
+! grep -q "Sanitizer\|runtime error" "$T/daemon.log" || { cat "$T/daemon.log"; fail "the daemon's sanitizer report"; }

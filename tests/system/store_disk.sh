@@ -12,7 +12,7 @@ if [ "${TM_IN_MOUNTNS:-}" != 1 ]; then
   if ! unshare -m --propagation private true 2>/dev/null; then
     echo "SKIP: no private mount namespace here (unshare -m failed, needs root or user namespaces);" \
          "the disk-full and retention test did not run"
-    exit 0
+    exit 77
   fi
   rm -rf "$T"; trap - EXIT
   TM_IN_MOUNTNS=1 exec unshare -m --propagation private bash "$0" "$@"

@@ -22,7 +22,8 @@ rc=0; dir=$("$DAEMON" --config "$T/covered.conf" --set lcm.url=memq:// --scan-on
   fail "scan.json: $(cat "$dir/scan.json")"
 json "$dir/scan.json" "['processing_error']" | grep -q "^mosaic: .*usable pose" || fail "no processing_error: $(cat "$dir/scan.json")"
 grep -q "scan complete, not processed" "$T/covered.log" || fail "the log says: $(tail -3 "$T/covered.log")"
-"$CLI" info "$dir" >/dev/null 2>&1 || true
+"$CLI" info "$dir" >"$T/info.txt" 2>&1 || { cat "$T/info.txt"; fail "info refused the unprocessed scan"; }
+grep -q "^processed: no: mosaic: " "$T/info.txt" || fail "info does not say it is unprocessed: $(cat "$T/info.txt")"
 ok "--scan-once of a covered lens: exit 5, $(json "$dir/scan.json" "['processing_error']")"
 
 # the client against the running daemon

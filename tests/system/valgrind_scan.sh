@@ -6,9 +6,10 @@
 # write, no use of uninitialised memory, no definite leak: valgrind's exit
 # code says so. (The ASan tree is checked by ASan itself: valgrind cannot
 # run ASan binaries.)
+# tests/run: plain tree only (valgrind cannot run ASan binaries)
 . "$(dirname "$0")/lib.bash"; netns_reexec "$@"
 
-case $BUILD in *san*) ok "not under ASan: the plain tree's run is the valgrind one"; exit 0 ;; esac
+case $BUILD in *san*) echo "SKIP: valgrind cannot run ASan binaries: the plain tree's run is the valgrind one"; exit 77 ;; esac
 command -v valgrind >/dev/null || fail "valgrind is missing (tools/install-deps installs it)"
 make_config "$T/v.conf" sim_turntable.time_scale=100 store.fsync=false
 valgrind --suppressions=tests/system/valgrind.supp --error-exitcode=99 --leak-check=full --errors-for-leak-kinds=definite --show-leak-kinds=definite \

@@ -622,8 +622,8 @@ static void test_real_recordings(void **state)
 	const char *dir = *state;
 	struct stat st;
 	if (stat(REAL_DATA, &st) < 0 || !S_ISDIR(st.st_mode)) {
-		printf("skipped: %s absent\n", REAL_DATA);
-		return;
+		print_message("skipped: %s absent (the real SR4000 recordings are not here)\n", REAL_DATA);
+		skip();
 	}
 	/* ualr_pair: two bdat frames; the README's fit */
 	const char *p0 = REAL_DATA "/ualr_pair/d1_0724.bdat", *p1 = REAL_DATA "/ualr_pair/d1_0726.bdat";

@@ -91,7 +91,7 @@ static void fit(struct rec *r, struct tm_intrinsics *in)
 static void test_same_position_is_identity(void **state)
 {
 	if (!have_data())
-		return;
+		skip();
 	const char *pos[] = { "Y1", "Y2" };
 	for (int p = 0; p < 2; p++) {
 		struct rec r[4];
@@ -118,7 +118,7 @@ static void test_same_position_is_identity(void **state)
 static void test_translation_has_no_rotation(void **state)
 {
 	if (!have_data())
-		return;
+		skip();
 	struct rec a, b;
 	load(DATA "/ualr_translation/Y1/frm_0001.dat", &a);
 	load(DATA "/ualr_translation/Y2/frm_0001.dat", &b);

@@ -259,8 +259,17 @@ static void test_slow_worker(void **state)
 {
 	const int stops = 5;
 	char fast[1100], slow[1100], err[512];
+	/* a worker at its own speed: how often the scan waited for it is a
+	 * timing (a loaded 2-core box makes it wait now and then), not a
+	 * property; that every frame is kept is */
 	int waits = one_scan(tmpdir_pathf("%s/fast", (const char *)*state), stops, fast, sizeof(fast));
-	assert_int_equal(waits, 0);
+	print_message("a worker at its own speed: the scan waited %d times for a slot\n", waits);
+	struct scan *sf = scan_open(fast, err, sizeof(err));
+	if (!sf)
+		fail_msg("%s", err);
+	assert_true(sf->complete);
+	assert_int_equal(sf->nframes, stops);
+	scan_close(sf);
 	/* 0.8 s a frame: the three slots are full long before the first is
 	 * free again, whatever the machine's speed */
 	setenv("TOFMOSAIC_TEST_WORKER_DELAY_MS", "800", 1);
