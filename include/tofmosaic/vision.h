@@ -78,7 +78,7 @@ struct vis_quality {
 	double prior_dev_deg;     /* rotation between the result and the prior */
 	double prior_dev_m;       /* translation between them */
 	double ms;                /* wall time of the registration */
-	char note[128];           /* why a fallback fired, "" otherwise */
+	char note[128];           /* why a fallback fired or why flagged, or a remark; "" when plain */
 	/* The MAP view of the pair (vis_register_map). info: the data's own
 	 * information about the result (surfaces and tiepoints, no prior), a
 	 * 6 x 6 row-major matrix in the left tangent of the result (rotation

@@ -504,7 +504,8 @@ static void stop_done(struct scan_ctl *c)
 			c->frames_published++;
 		}
 	}
-	log_info("scan %s: frame %d/%d at %.2f°", c->id, c->next + 1, c->planned, f->angle_deg);
+	/* frames count from 0 everywhere (files, poses, registration) */
+	log_info("scan %s: frame %d (%d of %d) at %.2f°", c->id, c->next, c->next + 1, c->planned, f->angle_deg);
 	c->next++;
 	if (c->next < c->planned)
 		begin_move(c);

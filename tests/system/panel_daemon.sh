@@ -40,7 +40,7 @@ ok "a press started a complete scan $dir; the LED went scanning, processing, don
 # keeps each stop longer than a long press, so the scan is still capturing)
 printf 'drive GPIO5 0\nsleep 100\ndrive GPIO5 1\n' >&3
 wait_log "panel: button: starting a scan" 5 2
-wait_log "frame 1/8" 30 2
+wait_log "frame 0 (1 of 8)" 30 2
 printf 'drive GPIO5 0\nsleep 1000\nsleep 700\ndrive GPIO5 1\n' >&3
 wait_log "panel: long press: aborting the scan" 10
 wait_log "aborted: long press on the button" 5
