@@ -30,6 +30,7 @@
 #include "tofmosaic/rig_state.h"
 #include "tofmosaic/sim_rig.h"
 #include "tofmosaic/turntable.h"
+#include "tofmosaic/vision.h"
 
 #ifndef TM_DEFAULT_CONFIG
 #define TM_DEFAULT_CONFIG "/etc/tofmosaic/tofmosaic.conf"
@@ -152,10 +153,29 @@ static void check_camera(struct report *r, const struct tm_config *cfg, struct s
 		size_t n = (size_t)f->width * f->height, valid = 0;
 		for (size_t i = 0; i < n; i++)
 			valid += f->depth[i] != 0;
-		pass(r, "camera", "%s %s serial %s on %s: %dx%d frame, %.1f %% valid depth%s", ci->backend,
-		     ci->model, ci->serial[0] ? ci->serial : "?", ci->device, f->width, f->height,
-		     100.0 * (double)valid / (double)n,
-		     valid == 0 ? " (nothing in range? lens covered?)" : "");
+		/* what the registration can use of it: valid, confident, not
+		 * saturated, off depth edges (a covered lens reads noise) */
+		struct vis_params vp;
+		vis_params_default(&vp);
+		char verr[256];
+		struct vis_view *v = vis_view_new(&ci->intr, f, &vp, verr, sizeof(verr));
+		int usable = v ? vis_view_points(v) : 0;
+		vis_view_free(v);
+		if (usable == 0) {
+			/* a frame with nothing in it cannot be registered nor mosaicked */
+			snprintf(what, sizeof(what),
+				 "%s %s serial %s on %s: a %dx%d frame with no usable depth (%.1f %% of pixels with "
+				 "a reading, none of them confident)",
+				 ci->backend, ci->model, ci->serial[0] ? ci->serial : "?", ci->device, f->width,
+				 f->height, 100.0 * (double)valid / (double)n);
+			fail(r, "camera", what,
+			     "take the cap off the lens and point the camera at a scene 0.3-5 m away; check "
+			     "[camera] integration_time and modulation_mhz");
+		} else {
+			pass(r, "camera", "%s %s serial %s on %s: %dx%d frame, %.1f %% valid depth, %.1f %% usable",
+			     ci->backend, ci->model, ci->serial[0] ? ci->serial : "?", ci->device, f->width, f->height,
+			     100.0 * (double)valid / (double)n, 100.0 * (double)usable / (double)n);
+		}
 	}
 	tm_frame_free(f);
 	cam_destroy(c);

@@ -25,6 +25,12 @@ grep -q '^FAIL  turntable ' "$T/out" && grep -q '^ *fix: ' "$T/out" || fail "no 
 grep -q '^PASS  camera ' "$T/out" || fail "the camera was not checked after the turntable failed"
 ok "failing part named with a fix: $(grep -A1 '^FAIL' "$T/out" | tr -s ' ' | tr '\n' ' ')"
 
+# a camera that answers with nothing in range (a covered lens) fails: its frames cannot make a scan
+rc=0; "$CLI" selftest --config "$T/box.conf" --only camera --set sim.amplitude_gain=1 >"$T/out" 2>&1 || rc=$?
+[ $rc = 1 ] && grep -q '^FAIL  camera .*no usable depth' "$T/out" && grep -q 'fix: take the cap off the lens' "$T/out" ||
+  fail "a camera with no valid depth: exit $rc: $(cat "$T/out")"
+ok "a camera with no valid depth fails: $(grep '^FAIL' "$T/out" | tr -s ' ')"
+
 # the panel on the fake chip: the button reads, the LED toggles and reads back
 "$CLI" selftest --config "$T/box.conf" --only panel --set panel.chip=fake:box --set panel.button_line=3 \
   --set panel.led_line=4 >"$T/out" || fail "panel: $(cat "$T/out")"
