@@ -226,10 +226,12 @@ demo-run: all
 check: deps
 	$(Q)$(MAKE) --no-print-directory check-run
 
+# the two trees: O, and the sanitizer's inside it (O=DIR puts both under
+# DIR, and the tests run on those two, never on a stale build/)
 check-run:
 	$(Q)$(MAKE) --no-print-directory -j$(JOBS) tests
-	$(Q)$(MAKE) --no-print-directory -j$(JOBS) SANITIZE=1 tests
-	$(Q)tests/run build build/san
+	$(Q)$(MAKE) --no-print-directory -j$(JOBS) SANITIZE=1 O=$(O)/san tests
+	$(Q)tests/run $(O) $(O)/san
 
 bench:
 	$(Q)tools/install-deps --bench

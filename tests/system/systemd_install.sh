@@ -12,7 +12,7 @@ command -v systemd-analyze >/dev/null || fail "no systemd-analyze (tools/install
 
 R=$T/root
 mk() { # make in this tree for BUILD's binaries; never rebuilds what is there
-  local san=; [ "$BUILD" = build/san ] && san=SANITIZE=1
+  local san=; case $BUILD in *san) san=SANITIZE=1 ;; esac
   env -u MAKEFLAGS -u MFLAGS -u MAKELEVEL make --no-print-directory -s O="$BUILD" $san PREFIX=/usr DESTDIR="$R" "$@"
 }
 mk install >"$T/install.log" 2>&1 || { cat "$T/install.log"; fail "make install"; }
