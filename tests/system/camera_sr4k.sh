@@ -9,8 +9,8 @@
 # scan is complete.
 . "$(dirname "$0")/lib.bash"; netns_reexec "$@"
 
-STANDIN=$PWD/$BUILD/tests/libmesasr.so
-NOCOORD=$PWD/$BUILD/tests/libmesasr_nocoord.so
+STANDIN=$BUILD_ABS/tests/libmesasr.so
+NOCOORD=$BUILD_ABS/tests/libmesasr_nocoord.so
 [ -f "$STANDIN" ] && [ -f "$NOCOORD" ] || fail "no stand-in libmesasr in $BUILD/tests (make tests builds it)"
 mkdir -p "$T/bdat"
 "$TOOLS/sim_bdat" "$T/bdat" 8 10 || fail "sim_bdat"

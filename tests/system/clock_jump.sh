@@ -19,7 +19,7 @@
 #    second get two directories, neither overwriting the other.
 . "$(dirname "$0")/lib.bash"; netns_reexec "$@"
 
-SHIFT=$PWD/$BUILD/tests/wallclock_shift.so
+SHIFT=$BUILD_ABS/tests/wallclock_shift.so
 [ -f "$SHIFT" ] || fail "$SHIFT not built (make tests)"
 echo "+0" >"$T/clock"
 export WALLCLOCK_SHIFT_FILE=$T/clock

@@ -46,7 +46,7 @@ for dev in /dev/gpiochip*; do
   ok "$dev opens by label $label"
 done
 
-g=$PWD/$BUILD/gpiod2
+g=$BUILD_ABS/gpiod2
 mkdir -p "$g"
 if [ ! -f "$g/libgpiod.a" ]; then
   # pip from a venv of its own: a fresh Debian 12 has python3-venv (install-deps) but no pip

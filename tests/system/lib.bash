@@ -8,9 +8,10 @@
 set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")/../.."
 BUILD=${BUILD:-build}
-DAEMON=$PWD/$BUILD/tofmosaicd
-CLI=$PWD/$BUILD/tofmosaic
-TOOLS=$PWD/$BUILD/testtools
+case $BUILD in /*) BUILD_ABS=$BUILD ;; *) BUILD_ABS=$PWD/$BUILD ;; esac
+DAEMON=$BUILD_ABS/tofmosaicd
+CLI=$BUILD_ABS/tofmosaic
+TOOLS=$BUILD_ABS/testtools
 T=$(mktemp -d -t tofmosaic-test.XXXXXX)
 LCM_URL="udpm://239.255.76.67:7667?ttl=0"
 cleanup_hooks=()

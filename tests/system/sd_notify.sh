@@ -8,7 +8,7 @@
 # nothing here goes on a network.
 . "$(dirname "$0")/lib.bash"
 
-STANDIN=$PWD/$BUILD/tests/libmesasr.so
+STANDIN=$BUILD_ABS/tests/libmesasr.so
 [ -f "$STANDIN" ] || fail "no stand-in libmesasr in $BUILD/tests (make tests builds it)"
 mkdir -p "$T/bdat"
 "$TOOLS/sim_bdat" "$T/bdat" 8 10 || fail "sim_bdat"

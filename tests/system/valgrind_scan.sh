@@ -11,7 +11,8 @@
 
 case $BUILD in *san*) echo "SKIP: valgrind cannot run ASan binaries: the plain tree's run is the valgrind one"; exit 77 ;; esac
 command -v valgrind >/dev/null || fail "valgrind is missing (tools/install-deps installs it)"
-make_config "$T/v.conf" sim_turntable.time_scale=100 store.fsync=false
+# generous timeouts: valgrind is 20-50x slower, and the other tree's tests run beside it
+make_config "$T/v.conf" sim_turntable.time_scale=100 store.fsync=false turntable.home_timeout_s=600 turntable.move_timeout_s=600
 valgrind --suppressions=tests/system/valgrind.supp --error-exitcode=99 --leak-check=full --errors-for-leak-kinds=definite --show-leak-kinds=definite \
   --log-file="$T/valgrind.log" "$DAEMON" --config "$T/v.conf" 2>"$T/daemon.log" &
 VPID=$!
