@@ -12,6 +12,10 @@
 # Python's standard library - still not our writer's code - and says so.
 VENV=$PWD/build/venv-ply
 PY=$VENV/bin/python
+# one maker at a time: the plain and the sanitizer trees run side by side
+mkdir -p build
+exec 8>build/.venv-ply.lock
+flock 8
 if [ ! -x "$VENV/bin/python" ] || ! cmp -s tests/system/requirements-ply.txt "$VENV/requirements-ply.txt"; then
   rm -rf "$VENV"
   python3 -m venv "$VENV" || fail "python3 -m venv (Debian: python3-venv)"
@@ -23,6 +27,7 @@ if [ ! -x "$VENV/bin/python" ] || ! cmp -s tests/system/requirements-ply.txt "$V
     PY=python3
   fi
 fi
+exec 8>&-   # the venv is made: the other tree may use it
 
 make_config "$T/demo.conf" lcm.url=memq:// sim_turntable.time_scale=1000 store.fsync=false
 dir=$("$DAEMON" --config "$T/demo.conf" --scan-once 2>"$T/daemon.log") || { cat "$T/daemon.log"; fail "scan failed"; }
