@@ -107,7 +107,8 @@ static void test_same_position_is_identity(void **state)
 			struct tm_pose pose;
 			motion(&in, &r[0], &r[i], &deg, &mm, &pose);
 			print_message("%s frame 1 -> %d: %.4f° / %.2f mm (must be the identity)\n", pos[p], i + 1, deg, mm);
-			assert_true(deg < 0.1);
+			/* measured (2026-12-21): 0.051° / 2.91 mm at worst */
+			assert_true(deg < 0.07);
 			assert_true(mm < 3.0);
 		}
 		for (int i = 0; i < 4; i++)

@@ -130,9 +130,9 @@ static void test_partial_scan_does_not_close(void **state)
 	double deg = TM_RAD2DEG(geom_rotation_angle_between(&res.poses[7], &truth));
 	print_message("8 x 10°: last frame %.4f° from the truth; axis %s\n", deg,
 		      res.calib.valid ? "estimated from the scan" : "not estimated");
-	/* 7 pairs at the 0.05° target would chain to under 0.15°; the pairs
-	 * reach ~0.09° median today (0.36° here): this guards against worse */
-	assert_true(deg < 0.6);
+	/* 7 pairs at the 0.05° target would chain to under 0.15°; 0.22° is
+	 * measured here (2026-12-21): this guards against worse */
+	assert_true(deg < 0.35);
 	assert_near(res.poses[0].q[3], 1.0, 0);
 	fixture_free(x);
 }
