@@ -19,6 +19,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <unistd.h>
 
 #include <modbus.h>
 
@@ -166,7 +167,13 @@ static int xfer(struct mb_drive *d, xfer_fn op, const char *verb, int addr, int 
 			link_close(d);
 		} else {
 			/* a late or damaged answer must not be taken for the next
-			 * one; on TCP the stream itself may be out of step */
+			 * one; on TCP the stream itself may be out of step. On a
+			 * serial line a reply can still be on its way after its
+			 * timeout, and would answer the next request of the same
+			 * shape: wait one more timeout for the line to go quiet,
+			 * then drop what came (the worst case of a poll counts it) */
+			if (d->ctx && e == ETIMEDOUT && strcmp(d->cfg->modbus.transport, "rtu") == 0)
+				usleep((useconds_t)d->cfg->modbus.response_timeout_ms * 1000u);
 			if (d->ctx)
 				(void)modbus_flush(d->ctx);
 			if (strcmp(d->cfg->modbus.transport, "tcp") == 0 && e != ETIMEDOUT)
@@ -237,11 +244,14 @@ static struct tt *create(const struct tm_config *cfg, struct sim_rig *rig, const
 		e = EINVAL;
 		goto fail;
 	}
-	long worst = (long)(cfg->modbus.retries + 1) * 3 * cfg->modbus.response_timeout_ms;
+	/* on RTU every timeout is followed by as long a wait for a quiet line */
+	const int rtu_wait = strcmp(cfg->modbus.transport, "rtu") == 0 ? 2 : 1;
+	long worst = (long)(cfg->modbus.retries + 1) * 3 * rtu_wait * cfg->modbus.response_timeout_ms;
 	if (worst > MAX_BLOCKING_MS) {
 		snprintf(err, errlen,
-			 "turntable modbus: (retries + 1) x 3 x response_timeout_ms = %ld ms, more than the %d ms a poll may block",
-			 worst, MAX_BLOCKING_MS);
+			 "turntable modbus: (retries + 1) x 3 x response_timeout_ms%s = %ld ms, more than the %d ms a poll "
+			 "may block",
+			 rtu_wait > 1 ? " x 2 (RTU: a quiet line after a timeout)" : "", worst, MAX_BLOCKING_MS);
 		e = EINVAL;
 		goto fail;
 	}

@@ -25,6 +25,8 @@ answers one line:
                             "exception off" stops
     corrupt N|on|off        corrupt the next N answers (bad CRC on RTU, a foreign
                             protocol id and garbled PDU on TCP)
+    delay MS                answer every request MS ms late (0: on time); the
+                            server does nothing else meanwhile, as a slow drive
     quit                    stop the server
 
 The answers are manipulated after the request was carried out, as when a
@@ -470,10 +472,13 @@ class Faults:
         self.exception = 0
         self.exception_left = -1   # -1: until told otherwise
         self.corrupt_left = 0
+        self.delay_s = 0.0
         self.answered = self.dropped = self.excepted = self.corrupted = 0
         self.framer = ModbusRtuFramer(ServerDecoder()) if rtu else ModbusSocketFramer(ServerDecoder())
 
     def manipulate(self, response):
+        if self.delay_s > 0:
+            time.sleep(self.delay_s)
         if self.silent:
             self.dropped += 1
             response.should_respond = False   # (an empty write upsets serial_asyncio)
@@ -556,6 +561,9 @@ async def control_channel(path, motor, regs, faults, stop):
             return "ok"
         if w[0] == "corrupt":
             faults.corrupt_left = {"on": -1, "off": 0}.get(w[1]) if w[1] in ("on", "off") else int(w[1])
+            return "ok"
+        if w[0] == "delay":
+            faults.delay_s = max(0.0, float(w[1]) / 1000.0)
             return "ok"
         if w[0] == "quit":
             return "ok"

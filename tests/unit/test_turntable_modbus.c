@@ -5,6 +5,7 @@
  * their reset by homing; a silent drive, exception answers, corrupt frames,
  * a dropped link. The emulator's control channel injects the faults. */
 #include <fcntl.h>
+#include <math.h>
 #include <setjmp.h>
 #include <signal.h>
 #include <stdarg.h>
@@ -479,6 +480,46 @@ static void run_silent(bool rtu)
 	stop_peer(&p);
 }
 
+/* A drive that answers late on a serial line: each reply comes after its
+ * request timed out, and must not be taken for the answer to a later
+ * request of the same shape. While the delay lasts the poll faults with
+ * "no answer"; once it is lifted, the very next commands and polls are
+ * answered by their own replies (no stale one in the line). */
+static void test_late_replies_rtu(void **s)
+{
+	struct peer p;
+	char ans[64];
+	start_peer(&p, "oriental-az", true, "");
+	config_for(&p);
+	cfg.modbus.response_timeout_ms = 60;
+	struct tt *t = open_tt();
+	home_ok(t);
+	move_ok(t, &p, 5);
+	ctl(&p, ans, sizeof(ans), "delay 90");
+	struct tt_status st;
+	assert_int_equal(tt_poll(t, &st), 0);
+	assert_int_equal(st.state, TT_FAULT);
+	if (!strstr(st.fault, "no answer"))
+		fail_msg("fault: %s", st.fault);
+	/* the drive's state changes while late replies of the old state are
+	 * still on the line: an alarm raised, then the delay lifted */
+	ctl(&p, ans, sizeof(ans), "alarm 0x30 now");
+	ctl(&p, ans, sizeof(ans), "delay 0");
+	/* the first commands after the delay: each answered by its own reply.
+	 * A stale status (no alarm) taken for the fresh one would skip the
+	 * reset and send ZHOME to a drive in alarm */
+	home_ok(t);
+	for (int k = 1; k <= 3; k++) {
+		move_ok(t, &p, 10.0 * k);
+		assert_int_equal(tt_poll(t, &st), 0);
+		if (st.state != TT_IN_POSITION || fabs(st.position_deg - 10.0 * k) > 0.5)
+			fail_msg("after the late replies, move %d: state %s at %.3f deg (%s)", k, tt_state_name(st.state),
+				 st.position_deg, st.fault);
+	}
+	tt_destroy(t);
+	stop_peer(&p);
+}
+
 static void test_silent_tcp(void **s) { run_silent(false); }
 static void test_silent_rtu(void **s) { run_silent(true); }
 
@@ -605,11 +646,12 @@ static void test_bad_config(void **s)
 	cfg.modbus.retries = 5;
 	cfg.modbus.response_timeout_ms = 500;
 	assert_null(tt_create(&cfg, NULL, err, sizeof(err)));
-	assert_non_null(strstr(err, "9000 ms, more than the 2000 ms"));
+	/* RTU: each timeout followed by as long a wait for a quiet line */
+	assert_non_null(strstr(err, "x 2 (RTU: a quiet line after a timeout) = 18000 ms, more than the 2000 ms"));
 
-	/* the AZ's ranges, named by the keys that set them: 90 deg/s on a
-	 * 10000-step motor geared 50:1 is 125 kHz... and geared 1000:1, 2.5 MHz
-	 * at 90 deg/s is fine but 6 MHz at 216 deg/s is not */
+	/* the AZ's ranges, named by the keys that set them: a 10000-step motor
+	 * geared 1000:1 is 27778 steps a degree, so 216 deg/s is 6 MHz, past
+	 * the drive's 4 MHz */
 	cfg.modbus.retries = 2;
 	cfg.modbus.response_timeout_ms = 100;
 	cfg.modbus.steps_per_rev = 10000;
@@ -683,6 +725,7 @@ int main(void)
 		cmocka_unit_test_teardown(test_bad_config, kill_children),
 		cmocka_unit_test(test_example_config),
 		cmocka_unit_test(test_az_alarm_names),
+		cmocka_unit_test_teardown(test_late_replies_rtu, kill_children),
 		cmocka_unit_test_teardown(test_az_tcp, kill_children),
 		cmocka_unit_test_teardown(test_az_rtu, kill_children),
 		cmocka_unit_test_teardown(test_cia402_tcp, kill_children),
