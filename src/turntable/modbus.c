@@ -4,9 +4,11 @@
  * Timing. Every transaction waits at most [modbus] response_timeout_ms for
  * its answer and is tried retries + 1 times; a poll is one status read, one
  * position read and, when the drive reports an alarm, one read of its code,
- * so no poll blocks longer than (retries + 1) x 3 x the timeout, which
- * create holds within 2 s (far below half of any sensible watchdog period). A command (home, move, stop) is a
- * few writes and returns without waiting for the motion.
+ * so no poll blocks longer than (retries + 1) x 3 x the timeout (x 2 on
+ * RTU, where each timeout is followed by as long a wait for a quiet line),
+ * which create holds within 2 s (far below half of any sensible watchdog
+ * period). A command (home, move, stop) is a few writes and returns
+ * without waiting for the motion.
  *
  * Faults. A transaction that fails every try, an exception answer (not
  * retried: the drive has decided), or an alarm that the drive reports puts
