@@ -19,6 +19,10 @@ struct tm_config;
 #define CMD_HMAC_LEN 32
 #define CMD_SENDER_MAX 64        /* with the NUL */
 #define CMD_SECRET_MIN 16        /* bytes: shorter keys are refused */
+/* A key whose bytes are too few kinds or carry too few bits by their
+ * counts (sixteen 'a's, "abab...") is not random: refused. */
+#define CMD_SECRET_MIN_DISTINCT 8
+#define CMD_SECRET_MIN_BITS 64
 #define CMD_SECRET_MAX 1024
 #define CMD_MAX_BYTES 4096       /* a command_t is ~100 bytes; more is not one */
 
@@ -77,9 +81,11 @@ int cmd_auth(const struct cmd *c, const void *buf, size_t len, const uint8_t *ke
  * are then ignored). 0 or -errno. */
 int cmd_encode(const struct cmd *c, const uint8_t *key, size_t keylen, void **out, size_t *len);
 
-/* Reads the secret from path into key (trailing newline stripped). With
- * strict, the file must be a regular file owned by root or by owner, and
- * neither group- nor other-accessible. 0, or -errno with the reason in why. */
+/* Reads the secret from path into key (trailing newline stripped). The
+ * file must be a regular file (a FIFO is refused, never waited on) and the
+ * key random-looking (CMD_SECRET_MIN_*). With strict, it must be owned by
+ * root or by owner, and neither group- nor other-accessible. 0, or -errno
+ * with the reason in why. */
 int cmd_secret_load(const char *path, bool strict, uid_t owner, uint8_t *key, size_t *keylen, char *why,
 		    size_t whylen);
 

@@ -264,10 +264,31 @@ int cmd_encode(const struct cmd *c, const uint8_t *key, size_t keylen, void **ou
 	return 0;
 }
 
+/* The bits the key's own byte counts carry (n x the Shannon entropy of its
+ * byte distribution): a crude bound, but a key of 16 'a's has 0 and any
+ * random key of 16 bytes or more well over kSecretMinBits. */
+static double secret_bits(const uint8_t *b, size_t n, int *distinct)
+{
+	unsigned count[256] = { 0 };
+	for (size_t i = 0; i < n; i++)
+		count[b[i]]++;
+	double bits = 0;
+	*distinct = 0;
+	for (int v = 0; v < 256; v++)
+		if (count[v]) {
+			const double p = (double)count[v] / (double)n;
+			bits -= (double)count[v] * log2(p);
+			(*distinct)++;
+		}
+	return bits;
+}
+
 int cmd_secret_load(const char *path, bool strict, uid_t owner, uint8_t *key, size_t *keylen, char *why,
 		    size_t whylen)
 {
-	int fd = open(path, O_RDONLY | O_CLOEXEC | O_NOFOLLOW | O_NOCTTY);
+	/* O_NONBLOCK: a FIFO (or a device) in its place must not hang the
+	 * daemon in open(); it is refused below as not a regular file */
+	int fd = open(path, O_RDONLY | O_CLOEXEC | O_NOFOLLOW | O_NOCTTY | O_NONBLOCK);
 	if (fd < 0) {
 		int e = errno;
 		snprintf(why, whylen, "%s: %s", path, e == ELOOP ? "a symbolic link (refused)" : strerror(e));
@@ -304,6 +325,16 @@ int cmd_secret_load(const char *path, bool strict, uid_t owner, uint8_t *key, si
 	if (n < CMD_SECRET_MIN || n > CMD_SECRET_MAX) {
 		snprintf(why, whylen, "%s: the secret must be %d to %d bytes (e.g. head -c 32 /dev/urandom | base64)",
 			 path, CMD_SECRET_MIN, CMD_SECRET_MAX);
+		OPENSSL_cleanse(buf, sizeof(buf));
+		return -EINVAL;
+	}
+	int distinct = 0;
+	const double bits = secret_bits(buf, (size_t)n, &distinct);
+	if (distinct < CMD_SECRET_MIN_DISTINCT || bits < CMD_SECRET_MIN_BITS) {
+		snprintf(why, whylen,
+			 "%s: the secret has too little entropy to be random (%d distinct bytes, about %.0f bits by "
+			 "their counts; at least %d and %d): make one with head -c 32 /dev/urandom | base64",
+			 path, distinct, bits, CMD_SECRET_MIN_DISTINCT, CMD_SECRET_MIN_BITS);
 		OPENSSL_cleanse(buf, sizeof(buf));
 		return -EINVAL;
 	}

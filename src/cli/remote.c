@@ -252,9 +252,16 @@ static int send_command(struct client *cl, int code)
 	char why[512];
 	if (cl->cfg.commands.secret_file[0]) {
 		int rc = cmd_secret_load(cl->cfg.commands.secret_file, false, 0, cl->key, &cl->keylen, why, sizeof(why));
+		struct stat st;
 		if (rc < 0) {
 			cl->keylen = 0;
 			fprintf(stderr, "tofmosaic %s: the secret: %s; sending the command unsigned\n", cl->name, why);
+		} else if (stat(cl->cfg.commands.secret_file, &st) == 0 && (st.st_mode & S_IROTH)) {
+			/* signed, but anyone on this host could sign as well */
+			fprintf(stderr,
+				"tofmosaic %s: warning: the secret %s is readable by every user of this host (mode %04o): "
+				"any of them can command the box; chmod o-r it (operators read it through their group)\n",
+				cl->name, cl->cfg.commands.secret_file, (unsigned)(st.st_mode & 07777));
 		}
 	}
 	struct cmd c = cl->cmd;

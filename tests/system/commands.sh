@@ -196,4 +196,11 @@ rc=0; "$CLI" scan --config "$C" --stops 3 >"$T/scan-net.txt" 2>&1 || rc=$?
 [ $rc = 0 ] || { cat "$T/scan-net.txt"; fail "signed tofmosaic scan over the network URL: exit $rc"; }
 grep -q "command start (seq [0-9]*) from tofmosaic scan" "$T/daemon-net.log" || fail "no accepted start in the log"
 ok "tofmosaic scan signed with the secret: $(grep '^scan .* complete' "$T/scan-net.txt")"
+# a client that signs with a key every user can read says so
+chmod 644 "$T/secret"
+"$CLI" status --config "$C" >/dev/null 2>"$T/warn.txt" || fail "status with a world-readable key: $(cat "$T/warn.txt")"
+chmod 600 "$T/secret"
+grep -q "warning: the secret $T/secret is readable by every user of this host (mode 0644)" "$T/warn.txt" ||
+  fail "no word of a world-readable key: $(cat "$T/warn.txt")"
+ok "the client warns of a world-readable key"
 stop_daemon

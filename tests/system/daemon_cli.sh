@@ -25,6 +25,19 @@ rc=0; "$DAEMON" --config "$T/bad3.conf" 2>"$T/err" || rc=$?
 [ $rc != 0 ] && grep -q "bad3.conf:2" "$T/err" || fail "out of range: $(cat "$T/err")"
 ok "out of range: $(cat "$T/err")"
 
+# a FIFO where the secret should be: a clear error at once, no hang in open()
+mkfifo "$T/fifo"
+make_config "$T/fifo.conf" lcm.url=memq:// commands.network=true "commands.secret_file=$T/fifo"
+rc=0; timeout 20 "$DAEMON" --config "$T/fifo.conf" --scan-once >/dev/null 2>"$T/err" || rc=$?
+[ $rc = 1 ] && grep -q "secret_file $T/fifo: not a regular file" "$T/err" || fail "a FIFO secret: exit $rc: $(cat "$T/err")"
+ok "a FIFO secret: $(grep -o 'commands:.*' "$T/err")"
+# a key too regular to be random is refused, naming why
+printf 'aaaaaaaaaaaaaaaa\n' >"$T/weak" && chmod 600 "$T/weak"
+make_config "$T/weak.conf" lcm.url=memq:// commands.network=true "commands.secret_file=$T/weak"
+rc=0; timeout 20 "$DAEMON" --config "$T/weak.conf" --scan-once >/dev/null 2>"$T/err" || rc=$?
+[ $rc = 1 ] && grep -q "too little entropy to be random" "$T/err" || fail "a weak secret: exit $rc: $(cat "$T/err")"
+ok "a weak secret: $(grep -o 'the secret has.*bits' "$T/err")"
+
 rc=0; "$DAEMON" --config "$T/missing.conf" 2>"$T/err" || rc=$?
 [ $rc != 0 ] && grep -q "missing.conf" "$T/err" || fail "missing file: $(cat "$T/err")"
 

@@ -12,6 +12,7 @@
 #include <string.h>
 #include <sys/stat.h>
 #include <unistd.h>
+#include <time.h>
 #include <cmocka.h>
 
 #include "tm_test.h"
@@ -294,6 +295,24 @@ static void test_secret_file(void **state)
 	char *s = tmpdir_pathf("%s/short", dir);
 	write_secret(s, "short\n", 0600);
 	assert_int_equal(cmd_secret_load(s, true, geteuid(), key, &len, why, sizeof(why)), -EINVAL);
+	/* not random: sixteen 'a's, a two-letter pattern; a random key passes */
+	char *w = tmpdir_pathf("%s/weak", dir);
+	write_secret(w, "aaaaaaaaaaaaaaaa\n", 0600);
+	assert_int_equal(cmd_secret_load(w, true, geteuid(), key, &len, why, sizeof(why)), -EINVAL);
+	assert_non_null(strstr(why, "too little entropy to be random (1 distinct bytes"));
+	write_secret(w, "abababababababababababab\n", 0600);
+	assert_int_equal(cmd_secret_load(w, true, geteuid(), key, &len, why, sizeof(why)), -EINVAL);
+	write_secret(w, "Xq3vJ9kL0pZr7TbN2mW5sYc8\n", 0600);
+	assert_int_equal(cmd_secret_load(w, true, geteuid(), key, &len, why, sizeof(why)), 0);
+	/* a FIFO in the secret's place: refused at once, never waited on */
+	char *f = tmpdir_pathf("%s/fifo", dir);
+	assert_int_equal(mkfifo(f, 0600), 0);
+	struct timespec t0, t1;
+	clock_gettime(CLOCK_MONOTONIC, &t0);
+	assert_int_equal(cmd_secret_load(f, true, geteuid(), key, &len, why, sizeof(why)), -EINVAL);
+	clock_gettime(CLOCK_MONOTONIC, &t1);
+	assert_non_null(strstr(why, "not a regular file"));
+	assert_true((t1.tv_sec - t0.tv_sec) * 1000 + (t1.tv_nsec - t0.tv_nsec) / 1000000 < 1000);
 	/* a symlink, a directory, nothing */
 	char *l = tmpdir_pathf("%s/link", dir);
 	assert_int_equal(symlink(p, l), 0);
