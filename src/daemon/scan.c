@@ -69,6 +69,7 @@ struct scan_ctl {
 	int grab_tries;          /* timed-out grabs retried at this stop */
 	char tt_fault[128];      /* the table's last fault, "" while it answers and has none */
 	int64_t idle_poll_us;    /* when the table was last read between scans */
+	bool unlogged;           /* what is being published now stays out of the scan's log */
 	struct {                 /* parts the daemon adds: the panel, the config, ... */
 		char name[16];
 		enum bus_health health;
@@ -190,7 +191,7 @@ static int prune(struct scan_ctl *c, const char *protect, char *why, size_t whyl
 static void on_publish(const char *channel, int64_t utime, const void *data, size_t len, void *ud)
 {
 	struct scan_ctl *c = ud;
-	if (!c->log || c->log_rc < 0)
+	if (!c->log || c->log_rc < 0 || c->unlogged)
 		return;
 	int rc = scan_log_write(c->log, channel, utime, data, len, c->log_err, sizeof(c->log_err));
 	if (rc < 0) {
@@ -1108,7 +1109,12 @@ void scanctl_publish_reply(struct scan_ctl *c, int64_t seq, const char *reply, b
 {
 	if (refused)
 		c->commands_refused++;
+	/* a refusal answers whoever sent it, live; the scan's own log is the
+	 * scan's, and a flood of refusals (counted in commands_refused) would
+	 * swell it tenfold */
+	c->unlogged = refused;
 	publish(c, seq, reply);
+	c->unlogged = false;
 }
 
 static void publish(struct scan_ctl *c, int64_t command_seq, const char *reply)

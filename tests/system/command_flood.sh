@@ -60,6 +60,24 @@ lines=$(grep -c "refused" "$T/daemon.log" || true)
 grep -q "more refused in the last .* not logged" "$T/daemon.log" || fail "no flood summary in the log"
 [ "$lines" -lt 200 ] || fail "$lines log lines for the flood"
 ok "$refused refusals counted (of $sent sent: the socket drops what the daemon cannot read in time), $lines log lines"
+# the scan's own log holds the scan, not the flood's refusals
+scanlog=$(/usr/bin/python3 - "$d/bus.lcmlog" <<'PY'
+import struct, sys
+data = open(sys.argv[1], 'rb').read()
+i = n = replies = 0
+while i + 28 <= len(data):
+    magic, num, ts, clen, dlen = struct.unpack('>IqqII', data[i:i + 28])
+    ch = data[i + 28:i + 28 + clen].decode()
+    body = data[i + 28 + clen:i + 28 + clen + dlen]
+    n += 1
+    replies += ch.endswith('_STATUS') and b'refused' in body
+    i += 28 + clen + dlen
+print(n, replies)
+PY
+)
+read -r nlog nref <<<"$scanlog"
+[ "$nref" = 0 ] && [ "$nlog" -lt 300 ] || fail "the scan's bus.lcmlog holds $nlog messages, $nref of them refusals"
+ok "the scan's bus.lcmlog: $nlog messages, no refusal among them"
 
 # periodic status: no silence longer than 2.5 periods of 1 s while it
 # lasted; and no storm either: the refusals, copies of a refused start
