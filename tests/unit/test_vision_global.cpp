@@ -212,10 +212,11 @@ static void test_loop_closure_spreads_drift(void **state)
 	assert_true(rep.before_m > 0.005);
 	/* after: spread over the chain; what is left on the worst edge is about
 	 * one edge's drift, which the k->k+2 edges do not share */
-	assert_true(rep.after_deg < rep.before_deg / 8);
+	/* measured (deterministic): 2.069 -> 0.127 deg, the worst pose 2.089 -> 0.123 */
+	assert_true(rep.after_deg < rep.before_deg / 12);
 	assert_true(rep.after_m < rep.before_m / 2);
 	/* and every pose nearer the truth */
-	assert_true(rot1 < rot0 / 8);
+	assert_true(rot1 < rot0 / 12);
 	assert_true(trans1 < trans0 / 3);
 	assert_true(rep.iterations >= 1 && rep.iterations < 100);
 	/* the reference stays */
