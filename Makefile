@@ -70,7 +70,7 @@ EIGEN_CFLAGS  = $(shell $(PKG_CONFIG) --cflags eigen3 2>/dev/null || echo -I/usr
 
 WARN      := -Wall -Wextra -Wshadow -Wpointer-arith -Wcast-align -Wwrite-strings \
              -Wformat=2 -Wundef -Wvla -Wno-unused-parameter
-CWARN     := $(WARN) -Wstrict-prototypes -Wmissing-prototypes -Wold-style-definition
+CWARN     := $(WARN) -Wstrict-prototypes -Wmissing-prototypes -Wold-style-definition -Werror=incompatible-pointer-types
 OPT       ?= -O2 -g
 CPPFLAGS  += -Iinclude -Isrc -I$(O)/gen -D_GNU_SOURCE -DTM_VERSION='"$(VERSION)"' -MMD -MP \
              $(if $(GPIOD_API),-DTM_LIBGPIOD_API=$(GPIOD_API))

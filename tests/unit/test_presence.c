@@ -137,7 +137,7 @@ struct rig {
 	char dir[1024];
 };
 
-static void on_done(struct scan_ctl *ctl, bool complete, const char *dir, void *ud)
+static void on_done(struct scan_ctl *ctl, bool complete, bool processed, const char *dir, void *ud)
 {
 	struct rig *r = ud;
 	r->done++;
