@@ -91,11 +91,14 @@ echo "+0" >"$T/clock"
 
 start_logger "$T/bus.lcmlog"
 
-wait_complete() { # the newest scan directory complete
-  local d
-  for _ in $(seq 300); do
-    d=$(ls -td "$T"/scans/*/ 2>/dev/null | head -1)
-    [ -n "$d" ] && grep -q '"complete": true' "$d/scan.json" 2>/dev/null && { echo "$d"; return 0; }
+nscans() { ls -d "$T"/scans/*/ 2>/dev/null | wc -l; }
+wait_complete() { # [N]: the newest scan directory complete, once there are more than N (a new one)
+  local d n0=${1:--1}
+  for _ in $(seq 600); do
+    if [ "$(nscans)" -gt "$n0" ]; then
+      d=$(ls -td "$T"/scans/*/ 2>/dev/null | head -1)
+      [ -n "$d" ] && grep -q '"complete": true' "$d/scan.json" 2>/dev/null && { echo "$d"; return 0; }
+    fi
     sleep 0.1
   done
   return 1
@@ -134,11 +137,12 @@ PY
 # the clock standing still: two scans in one wall-clock second
 echo "=1893456000" >"$T/clock"   # 2030-01-01 00:00:00 UTC
 sleep 0.1   # the shim reads the file again only after 20 ms
-kill -USR1 $DPID
-a=$(wait_complete) || fail "first frozen-clock scan"
-kill -USR1 $DPID
-sleep 0.5
-b=$(wait_complete) || fail "second frozen-clock scan"
+# (each wait for a new directory: under load the daemon may not have made
+# it yet when the wait starts, and the last complete scan is an older one)
+n0=$(nscans); kill -USR1 $DPID
+a=$(wait_complete "$n0") || fail "first frozen-clock scan"
+n0=$(nscans); kill -USR1 $DPID
+b=$(wait_complete "$n0") || fail "second frozen-clock scan"
 [ "$(basename "$a")" = 20300101-000000 ] && [ "$(basename "$b")" = 20300101-000000-2 ] ||
   fail "frozen clock: scans $(basename "$a") and $(basename "$b")"
 [ "$(ls "$a/frames" | grep -c '_depth.png$')" = 8 ] && [ "$(ls "$b/frames" | grep -c '_depth.png$')" = 8 ] ||

@@ -465,14 +465,16 @@ static void run_silent(bool rtu)
 	assert_int_equal(st.state, TT_FAULT);
 	if (!strstr(st.fault, "no answer (3 tries)"))
 		fail_msg("fault: %s", st.fault);
-	/* three tries of 50 ms, within the bound of a poll */
+	/* three tries of 50 ms (on RTU each followed by 50 ms for a quiet
+	 * line), within the bound of a poll */
+	const int per_try_ms = rtu ? 2 * 50 : 50;
 	assert_true(took_ms >= 3 * 50 - 5);
-	assert_true(took_ms <= 3 * 3 * 50 + 100);
+	assert_true(took_ms <= 3 * 3 * per_try_ms + 100);
 	print_message("silent drive: fault after %.0f ms: %s\n", took_ms, st.fault);
 	/* a command to a silent drive fails as boundedly */
 	t0 = clock_mono_us();
 	assert_true(tt_home(t) < 0);
-	assert_true(clock_mono_us() - t0 < 3 * 50 * 1000 + 100000);
+	assert_true(clock_mono_us() - t0 < 3 * per_try_ms * 1000 + 100000);
 	ctl(&p, ans, sizeof(ans), "silent off");
 	home_ok(t);
 	move_ok(t, &p, 10);
