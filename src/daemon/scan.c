@@ -226,6 +226,30 @@ static void drop_slot(struct scan_ctl *c)
 	c->slot = NULL;
 }
 
+/* Reads the table into *st and keeps what the status says of it: its
+ * position, and its fault ("" while it answers and has none). 0, or the
+ * poll's -errno. */
+static int read_table(struct scan_ctl *c, struct tt_status *st)
+{
+	int rc = tt_poll(c->p.tt, st);
+	if (rc < 0) {
+		snprintf(c->tt_fault, sizeof(c->tt_fault), "poll: %s", strerror(-rc));
+		return rc;
+	}
+	c->angle_deg = st->position_deg;
+	snprintf(c->tt_fault, sizeof(c->tt_fault), "%s",
+		 st->state == TT_FAULT ? (st->fault[0] ? st->fault : "fault") : "");
+	return 0;
+}
+
+/* The end of a scan in the counters (sign -1 takes it back). */
+static void count_scan(struct scan_ctl *c, bool complete, bool processed, int sign)
+{
+	c->scans_completed += sign * complete;
+	c->scans_failed += sign * !complete;
+	c->scans_unprocessed += sign * (complete && !processed);
+}
+
 static void close_scan(struct scan_ctl *c, bool complete)
 {
 	char err[400] = "";
@@ -236,13 +260,9 @@ static void close_scan(struct scan_ctl *c, bool complete)
 		 * and all (as they will be if its last writes succeed), so that
 		 * a replayed bus.lcmlog shows the scan counted */
 		const bool ok = complete && (!c->worker || c->processed);
-		c->scans_completed += complete;
-		c->scans_failed += !complete;
-		c->scans_unprocessed += complete && !ok;
+		count_scan(c, complete, ok, +1);
 		scanctl_publish_status(c);
-		c->scans_completed -= complete;
-		c->scans_failed -= !complete;
-		c->scans_unprocessed -= complete && !ok;
+		count_scan(c, complete, ok, -1);
 	}
 	close_log(c, err, sizeof(err), &lrc);
 	if (lrc < 0 && c->log_rc == 0) {
@@ -270,12 +290,7 @@ static void close_scan(struct scan_ctl *c, bool complete)
 	}
 	if (!complete)
 		processed = false;
-	if (complete)
-		c->scans_completed++;
-	else
-		c->scans_failed++;
-	if (complete && !processed)
-		c->scans_unprocessed++;
+	count_scan(c, complete, processed, +1);
 	if (c->id[0] && prune(c, c->id, err, sizeof(err)) == -ENOSPC)
 		log_warn("store: %s, ignoring until the next scan", err);
 	if (c->state == SCAN_ERROR && lrc < 0)
@@ -424,19 +439,16 @@ static void finish_scan(struct scan_ctl *c)
 static bool table_still_ok(struct scan_ctl *c, const char *when)
 {
 	struct tt_status st;
-	int rc = tt_poll(c->p.tt, &st);
+	int rc = read_table(c, &st);
 	if (rc < 0) {
-		snprintf(c->tt_fault, sizeof(c->tt_fault), "poll: %s", strerror(-rc));
 		fail(c, "turntable %s: %s stop %d: poll: %s", tt_name(c->p.tt), when, c->next, strerror(-rc));
 		return false;
 	}
 	if (st.state == TT_FAULT) {
-		snprintf(c->tt_fault, sizeof(c->tt_fault), "%s", st.fault[0] ? st.fault : "fault");
 		fail(c, "turntable %s: %s stop %d: %s; the stop's frame is not kept", tt_name(c->p.tt), when,
-		     c->next, st.fault[0] ? st.fault : "fault");
+		     c->next, c->tt_fault);
 		return false;
 	}
-	c->angle_deg = st.position_deg;
 	return true;
 }
 
@@ -711,16 +723,13 @@ static int on_tick(sd_event_source *s, uint64_t usec, void *ud)
 		capture(c);
 		return 0;
 	}
-	int rc = tt_poll(c->p.tt, &st);
+	int rc = read_table(c, &st);
 	if (rc < 0) {
-		snprintf(c->tt_fault, sizeof(c->tt_fault), "poll: %s", strerror(-rc));
 		fail(c, "turntable %s: poll: %s", tt_name(c->p.tt), strerror(-rc));
 		return 0;
 	}
-	c->angle_deg = st.position_deg;
-	snprintf(c->tt_fault, sizeof(c->tt_fault), "%s", st.state == TT_FAULT ? (st.fault[0] ? st.fault : "fault") : "");
 	if (st.state == TT_FAULT) {
-		fail(c, "turntable %s: %s", tt_name(c->p.tt), st.fault[0] ? st.fault : "fault");
+		fail(c, "turntable %s: %s", tt_name(c->p.tt), c->tt_fault);
 		return 0;
 	}
 	if (st.state == TT_IN_POSITION && (c->state == SCAN_MOVING || st.homed)) {
@@ -1086,13 +1095,7 @@ void scanctl_check_idle_table(struct scan_ctl *c)
 		return;
 	c->idle_poll_us = now;
 	struct tt_status st;
-	int rc = tt_poll(c->p.tt, &st);
-	if (rc < 0) {
-		snprintf(c->tt_fault, sizeof(c->tt_fault), "poll: %s", strerror(-rc));
-		return;
-	}
-	c->angle_deg = st.position_deg;
-	snprintf(c->tt_fault, sizeof(c->tt_fault), "%s", st.state == TT_FAULT ? (st.fault[0] ? st.fault : "fault") : "");
+	(void)read_table(c, &st);
 }
 
 void scanctl_publish_status(struct scan_ctl *c)

@@ -155,25 +155,28 @@ static const char *az_alarm_text(uint32_t code)
 #define AZ_SPEED_MAX_HZ 4000000.0
 #define AZ_RATE_MAX 1000000000.0
 
+/* One [turntable] key's value in the drive's steps against the drive's
+ * limit: 0, or -EINVAL naming the keys that make it. */
+static int az_limit(const struct tm_config *cfg, const char *key, double per_deg, const char *unit, double max,
+		    const char *what, char *err, size_t errlen)
+{
+	const double v = per_deg * cfg->modbus.steps_per_rev * cfg->modbus.gear_ratio / 360.0;
+	if (v <= max)
+		return 0;
+	snprintf(err, errlen,
+		 "turntable modbus: [turntable] %s = %g with [modbus] steps_per_rev = %d and gear_ratio = %g is %.0f %s, "
+		 "beyond the AZ's %.0f %s %s: lower one of them",
+		 key, per_deg, cfg->modbus.steps_per_rev, cfg->modbus.gear_ratio, v, unit, max, unit, what);
+	return -EINVAL;
+}
+
 static int az_check(const struct tm_config *cfg, char *err, size_t errlen)
 {
-	const double steps_per_deg = cfg->modbus.steps_per_rev * cfg->modbus.gear_ratio / 360.0;
-	const double hz = cfg->turntable.speed_dps * steps_per_deg, rate = cfg->turntable.accel_dps2 * steps_per_deg;
-	if (hz > AZ_SPEED_MAX_HZ) {
-		snprintf(err, errlen,
-			 "turntable modbus: [turntable] speed_dps = %g with [modbus] steps_per_rev = %d and gear_ratio = %g "
-			 "is %.0f Hz, beyond the AZ's %.0f Hz operating speed: lower one of them",
-			 cfg->turntable.speed_dps, cfg->modbus.steps_per_rev, cfg->modbus.gear_ratio, hz, AZ_SPEED_MAX_HZ);
+	if (az_limit(cfg, "speed_dps", cfg->turntable.speed_dps, "Hz", AZ_SPEED_MAX_HZ, "operating speed", err,
+		     errlen) < 0)
 		return -EINVAL;
-	}
-	if (rate > AZ_RATE_MAX) {
-		snprintf(err, errlen,
-			 "turntable modbus: [turntable] accel_dps2 = %g with [modbus] steps_per_rev = %d and gear_ratio = %g "
-			 "is %.0f Hz/s, beyond the AZ's %.0f Hz/s acceleration rate: lower one of them",
-			 cfg->turntable.accel_dps2, cfg->modbus.steps_per_rev, cfg->modbus.gear_ratio, rate, AZ_RATE_MAX);
-		return -EINVAL;
-	}
-	return 0;
+	return az_limit(cfg, "accel_dps2", cfg->turntable.accel_dps2, "Hz/s", AZ_RATE_MAX, "acceleration rate", err,
+			errlen);
 }
 
 const struct mb_profile mb_profile_oriental_az = {
