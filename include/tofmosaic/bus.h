@@ -71,6 +71,10 @@ void bus_channel(const struct bus *b, const char *suffix, char *out, size_t len)
  * It must not publish. */
 typedef void (*bus_recorder_fn)(const char *channel, int64_t utime, const void *data, size_t len, void *ud);
 void bus_set_recorder(struct bus *b, bus_recorder_fn fn, void *ud);
+/* While on, what is published goes to the recorder only, not on the bus:
+ * for what a scan's log ends with before the scan is closed, which a
+ * client on the bus must not take for the end. */
+void bus_set_record_only(struct bus *b, bool on);
 
 /* Each returns 0 or -errno. */
 int bus_publish_frame(struct bus *b, const char *scan_id, int planned, const struct tm_frame *f,

@@ -22,6 +22,7 @@ struct bus {
 	int64_t status_seq;
 	bus_recorder_fn recorder;
 	void *recorder_ud;
+	bool record_only;
 };
 
 /* Publishes encoded bytes on PREFIX_SUFFIX, the recorder getting the very
@@ -33,7 +34,7 @@ static int send(struct bus *b, const char *suffix, void *buf, int len)
 	bus_channel(b, suffix, ch, sizeof(ch));
 	if (b->recorder)
 		b->recorder(ch, clock_utime(), buf, (size_t)len, b->recorder_ud);
-	int rc = lcm_publish(b->lcm, ch, buf, (unsigned)len) < 0 ? -EIO : 0;
+	int rc = b->record_only || lcm_publish(b->lcm, ch, buf, (unsigned)len) == 0 ? 0 : -EIO;
 	free(buf);
 	return rc;
 }
@@ -56,6 +57,11 @@ void bus_set_recorder(struct bus *b, bus_recorder_fn fn, void *ud)
 {
 	b->recorder = fn;
 	b->recorder_ud = ud;
+}
+
+void bus_set_record_only(struct bus *b, bool on)
+{
+	b->record_only = on;
 }
 
 struct bus *bus_open(const char *url, const char *prefix, char *err, size_t errlen)

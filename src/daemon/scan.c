@@ -258,10 +258,14 @@ static void close_scan(struct scan_ctl *c, bool complete)
 	if (c->log && c->p.bus) {
 		/* the scan's own log ends with the status it ends in, counters
 		 * and all (as they will be if its last writes succeed), so that
-		 * a replayed bus.lcmlog shows the scan counted */
+		 * a replayed bus.lcmlog shows the scan counted; into the log
+		 * only: a client on the bus that saw it would take the scan
+		 * for ended before its scan.json and ground_truth.txt are */
 		const bool ok = complete && (!c->worker || c->processed);
 		count_scan(c, complete, ok, +1);
+		bus_set_record_only(c->p.bus, true);
 		scanctl_publish_status(c);
+		bus_set_record_only(c->p.bus, false);
 		count_scan(c, complete, ok, -1);
 	}
 	close_log(c, err, sizeof(err), &lrc);
