@@ -60,21 +60,27 @@ int cmd_limits_from_config(const struct tm_config *cfg, struct cmd_limits *out);
 int cmd_parse(const void *buf, size_t len, const struct cmd_limits *lim, struct cmd *out, char *why,
 	      size_t whylen);
 
-/* The replay cache: the nonces of accepted signed commands, each kept
- * until its utime leaves the freshness window. Bounded: when every slot
- * holds a nonce still inside the window, the command is refused. */
+/* The replay cache: the nonces of accepted signed commands. A nonce is
+ * forgotten only when its command could pass the age test neither now
+ * (utime against the wall clock) nor after any later step of the wall
+ * clock within 2 x max_age of it being taken (on the monotonic clock): a
+ * wall clock stepped back must not bring a replay back into the window.
+ * Bounded: when every slot holds a nonce still remembered, the command
+ * is refused. */
 #define CMD_REPLAY_SLOTS 1024
 struct cmd_replay {
-	struct { int64_t nonce, utime; } slot[CMD_REPLAY_SLOTS];
+	struct { int64_t nonce, utime, mono; } slot[CMD_REPLAY_SLOTS];
 	int n;
 };
 
 /* Authenticates c (parsed from buf, len): the HMAC under key, |now - utime|
- * within max_age_us, and a nonce not in the cache (which then records it).
- * 0, or -EPERM / -ETIME / -EALREADY / -ENOSPC with the reason in why. The
- * cache is only written when everything else passed. */
+ * within max_age_us, and a nonce not in the cache (which then records it
+ * with mono_us, the monotonic clock's now). 0, or -EPERM / -ETIME /
+ * -EALREADY / -ENOSPC with the reason in why. The cache is only written
+ * when everything else passed. */
 int cmd_auth(const struct cmd *c, const void *buf, size_t len, const uint8_t *key, size_t keylen,
-	     int64_t now_us, int64_t max_age_us, struct cmd_replay *cache, char *why, size_t whylen);
+	     int64_t now_us, int64_t mono_us, int64_t max_age_us, struct cmd_replay *cache, char *why,
+	     size_t whylen);
 
 /* Encodes c (its projection_name, not projection) into a malloc'd buffer
  * (*out, *len), signed with key when keylen > 0 (c->has_hmac and c->hmac
@@ -84,7 +90,8 @@ int cmd_encode(const struct cmd *c, const uint8_t *key, size_t keylen, void **ou
 /* Reads the secret from path into key (trailing newline stripped). The
  * file must be a regular file (a FIFO is refused, never waited on) and the
  * key random-looking (CMD_SECRET_MIN_*). With strict, it must be owned by
- * root or by owner, and neither group- nor other-accessible. 0, or -errno
+ * root or by owner, nothing for others, and at most readable by its group
+ * when that group is one of this process's (the operators'). 0, or -errno
  * with the reason in why. */
 int cmd_secret_load(const char *path, bool strict, uid_t owner, uint8_t *key, size_t *keylen, char *why,
 		    size_t whylen);

@@ -174,7 +174,8 @@ static int mac_of(const struct cmd *c, const char *projection, const uint8_t *ke
 }
 
 int cmd_auth(const struct cmd *c, const void *buf, size_t len, const uint8_t *key, size_t keylen,
-	     int64_t now_us, int64_t max_age_us, struct cmd_replay *cache, char *why, size_t whylen)
+	     int64_t now_us, int64_t mono_us, int64_t max_age_us, struct cmd_replay *cache, char *why,
+	     size_t whylen)
 {
 	if (!c->has_hmac) {
 		snprintf(why, whylen, "unsigned: this daemon takes only commands with an HMAC");
@@ -209,11 +210,15 @@ int cmd_auth(const struct cmd *c, const void *buf, size_t len, const uint8_t *ke
 			 age > 0 ? "ago" : "ahead", (double)max_age_us / 1e6);
 		return -ETIME;
 	}
-	/* forget the nonces whose command could no longer pass the age test */
+	/* forget the nonces whose command can no longer pass the age test:
+	 * outside the window by the wall clock, and taken longer ago than the
+	 * window is wide by the monotonic one (the wall clock may step back) */
 	int k = 0;
 	for (int i = 0; i < cache->n; i++) {
 		int64_t u = cache->slot[i].utime;
-		if (u >= now_us - max_age_us && u <= now_us + max_age_us)
+		bool in_window = u >= now_us - max_age_us && u <= now_us + max_age_us;
+		bool recent = mono_us - cache->slot[i].mono <= 2 * max_age_us;
+		if (in_window || recent)
 			cache->slot[k++] = cache->slot[i];
 	}
 	cache->n = k;
@@ -230,6 +235,7 @@ int cmd_auth(const struct cmd *c, const void *buf, size_t len, const uint8_t *ke
 	}
 	cache->slot[cache->n].nonce = c->nonce;
 	cache->slot[cache->n].utime = c->utime;
+	cache->slot[cache->n].mono = mono_us;
 	cache->n++;
 	return 0;
 }
@@ -283,6 +289,19 @@ static double secret_bits(const uint8_t *b, size_t n, int *distinct)
 	return bits;
 }
 
+/* Whether gid is this process's group or one of its supplementary ones. */
+static bool in_my_groups(gid_t gid)
+{
+	if (gid == getegid())
+		return true;
+	gid_t groups[256];
+	int n = getgroups(256, groups);
+	for (int i = 0; i < n; i++)
+		if (groups[i] == gid)
+			return true;
+	return false;
+}
+
 int cmd_secret_load(const char *path, bool strict, uid_t owner, uint8_t *key, size_t *keylen, char *why,
 		    size_t whylen)
 {
@@ -306,10 +325,16 @@ int cmd_secret_load(const char *path, bool strict, uid_t owner, uint8_t *key, si
 		rc = -EPERM;
 		snprintf(why, whylen, "%s: owned by uid %u; must be root's or the daemon's (uid %u)", path,
 			 (unsigned)st.st_uid, (unsigned)owner);
-	} else if (strict && (st.st_mode & 077)) {
+	} else if (strict && ((st.st_mode & 037) || ((st.st_mode & 040) && !in_my_groups(st.st_gid)))) {
+		/* group-readable is the operators' way to sign: only for a
+		 * group the daemon is in itself (tofmosaic keygen makes it
+		 * root:tofmosaic 0640), and never writable */
 		rc = -EPERM;
-		snprintf(why, whylen, "%s: mode %04o lets group or others read it; chmod 600 %s", path,
-			 (unsigned)(st.st_mode & 07777), path);
+		snprintf(why, whylen, "%s: mode %04o lets %s; chmod 640 %s (group: the daemon's) or 600", path,
+			 (unsigned)(st.st_mode & 07777),
+			 st.st_mode & 007 ? "others read it" : st.st_mode & 037 ? "its group write it"
+									 : "a group the daemon is not in read it",
+			 path);
 	}
 	ssize_t n = 0;
 	uint8_t buf[CMD_SECRET_MAX + 2];

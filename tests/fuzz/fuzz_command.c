@@ -34,7 +34,7 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
 		return 0;
 	char awhy[256];
 	/* the daemon's clock is sane; the sender's utime is whatever came */
-	(void)cmd_auth(&c, data, size, key, sizeof(key) - 1, 1765600000000000LL, 30000000, &cache, awhy, sizeof(awhy));
+	(void)cmd_auth(&c, data, size, key, sizeof(key) - 1, 1765600000000000LL, 1000000000LL, 30000000, &cache, awhy, sizeof(awhy));
 	if (rc != 0)
 		return 0;
 	if (c.code < CMD_START || c.code > CMD_STATUS || c.stops < 0 || c.stops > lim.max_stops ||

@@ -26,6 +26,7 @@ static const uint8_t KEY[] = "0123456789abcdef0123456789abcdef";
 #define KEYLEN 32
 #define NOW 1765600000000000LL
 #define AGE 30000000LL
+#define MONO 5000000000LL   /* the monotonic clock's now, beside NOW */
 
 static struct cmd_limits limits(void)
 {
@@ -193,9 +194,9 @@ static void test_hmac(void **state)
 	size_t n;
 	assert_int_equal(round_trip(&c, KEY, KEYLEN, &out, why, &b, &n), 0);
 	assert_true(out.has_hmac);
-	assert_int_equal(cmd_auth(&out, b, n, KEY, KEYLEN, NOW, AGE, cache, why, sizeof(why)), 0);
+	assert_int_equal(cmd_auth(&out, b, n, KEY, KEYLEN, NOW, MONO, AGE, cache, why, sizeof(why)), 0);
 	/* the same bytes again: a replay */
-	assert_int_equal(cmd_auth(&out, b, n, KEY, KEYLEN, NOW + 1000000, AGE, cache, why, sizeof(why)), -EALREADY);
+	assert_int_equal(cmd_auth(&out, b, n, KEY, KEYLEN, NOW + 1000000, MONO + 1000000, AGE, cache, why, sizeof(why)), -EALREADY);
 	assert_non_null(strstr(why, "replayed"));
 	/* another key */
 	struct cmd o2;
@@ -203,7 +204,7 @@ static void test_hmac(void **state)
 	free(b);
 	assert_int_equal(round_trip(&c, KEY, KEYLEN, &o2, why, &b, &n), 0);
 	static const uint8_t other[] = "fedcba9876543210fedcba9876543210";
-	assert_int_equal(cmd_auth(&o2, b, n, other, KEYLEN, NOW, AGE, cache, why, sizeof(why)), -EPERM);
+	assert_int_equal(cmd_auth(&o2, b, n, other, KEYLEN, NOW, MONO, AGE, cache, why, sizeof(why)), -EPERM);
 	/* one bit of the signed part changed (stops 12 -> 13): the HMAC no longer fits */
 	uint8_t *m = malloc(n);
 	memcpy(m, b, n);
@@ -212,14 +213,14 @@ static void test_hmac(void **state)
 	m[stops_at + 3] = 13;
 	assert_int_equal(cmd_parse(m, n, &(struct cmd_limits){ 72, 1, 90, ~0u }, &o2, why, sizeof(why)), 0);
 	assert_int_equal(o2.stops, 13);
-	assert_int_equal(cmd_auth(&o2, m, n, KEY, KEYLEN, NOW, AGE, cache, why, sizeof(why)), -EPERM);
+	assert_int_equal(cmd_auth(&o2, m, n, KEY, KEYLEN, NOW, MONO, AGE, cache, why, sizeof(why)), -EPERM);
 	assert_non_null(strstr(why, "bad HMAC"));
 	free(m);
 	free(b);
 	/* unsigned */
 	c.nonce = 44;
 	assert_int_equal(round_trip(&c, NULL, 0, &o2, why, &b, &n), 0);
-	assert_int_equal(cmd_auth(&o2, b, n, KEY, KEYLEN, NOW, AGE, cache, why, sizeof(why)), -EPERM);
+	assert_int_equal(cmd_auth(&o2, b, n, KEY, KEYLEN, NOW, MONO, AGE, cache, why, sizeof(why)), -EPERM);
 	assert_non_null(strstr(why, "unsigned"));
 	free(b);
 	free(cache);
@@ -238,7 +239,7 @@ static void test_freshness_and_cache(void **state)
 		c.utime = NOW - (int64_t)(ages[k] * 1e6);
 		c.nonce = 100 + k;
 		assert_int_equal(round_trip(&c, KEY, KEYLEN, &out, why, &b, &n), 0);
-		int rc = cmd_auth(&out, b, n, KEY, KEYLEN, NOW, AGE, cache, why, sizeof(why));
+		int rc = cmd_auth(&out, b, n, KEY, KEYLEN, NOW, MONO, AGE, cache, why, sizeof(why));
 		assert_int_equal(rc, k < 2 ? -ETIME : 0);
 		if (k < 2)
 			assert_non_null(strstr(why, "stale"));
@@ -249,18 +250,51 @@ static void test_freshness_and_cache(void **state)
 	c.utime = INT64_MIN;
 	c.nonce = 99;
 	assert_int_equal(round_trip(&c, KEY, KEYLEN, &out, why, &b, &n), 0);
-	assert_int_equal(cmd_auth(&out, b, n, KEY, KEYLEN, NOW, AGE, cache, why, sizeof(why)), -ETIME);
+	assert_int_equal(cmd_auth(&out, b, n, KEY, KEYLEN, NOW, MONO, AGE, cache, why, sizeof(why)), -ETIME);
 	free(b);
 	/* the cache forgets what has left the window, and is bounded */
 	for (int i = 0; i < CMD_REPLAY_SLOTS + 1; i++) {
-		c.utime = NOW + 60000000;
+		c.utime = NOW + 61000000;
 		c.nonce = 1000 + i;
 		assert_int_equal(round_trip(&c, KEY, KEYLEN, &out, why, &b, &n), 0);
-		int rc = cmd_auth(&out, b, n, KEY, KEYLEN, NOW + 60000000, AGE, cache, why, sizeof(why));
+		int rc = cmd_auth(&out, b, n, KEY, KEYLEN, NOW + 61000000, MONO + 61000000, AGE, cache, why, sizeof(why));
 		assert_int_equal(rc, i < CMD_REPLAY_SLOTS ? 0 : -ENOSPC);
 		free(b);
 	}
 	assert_int_equal(cache->n, CMD_REPLAY_SLOTS);
+	free(cache);
+}
+
+/* The wall clock stepped back (issue 14): a command taken 40 s ago, out of
+ * the window by then and so prunable by its utime, comes back into the
+ * window when the clock steps back 25 s; its nonce is still remembered on
+ * the monotonic clock, and the replay refused. After 2 x the window on the
+ * monotonic clock it is forgotten. */
+static void test_replay_after_clock_step(void **state)
+{
+	struct cmd_replay *cache = calloc(1, sizeof(*cache));
+	char why[256];
+	struct cmd c = start(), out;
+	void *b;
+	size_t n;
+	assert_int_equal(round_trip(&c, KEY, KEYLEN, &out, why, &b, &n), 0);
+	assert_int_equal(cmd_auth(&out, b, n, KEY, KEYLEN, NOW, MONO, AGE, cache, why, sizeof(why)), 0);
+	/* 40 s later another command prunes the cache */
+	struct cmd c2 = start(), out2;
+	c2.nonce = 7;
+	c2.utime = NOW + 40000000;
+	void *b2;
+	size_t n2;
+	assert_int_equal(round_trip(&c2, KEY, KEYLEN, &out2, why, &b2, &n2), 0);
+	assert_int_equal(cmd_auth(&out2, b2, n2, KEY, KEYLEN, NOW + 40000000, MONO + 40000000, AGE, cache, why,
+				  sizeof(why)), 0);
+	assert_int_equal(cache->n, 2);
+	/* the wall clock steps back 25 s: the first command is fresh again */
+	assert_int_equal(cmd_auth(&out, b, n, KEY, KEYLEN, NOW + 15000000, MONO + 40000000, AGE, cache, why,
+				  sizeof(why)), -EALREADY);
+	assert_non_null(strstr(why, "replayed"));
+	free(b2);
+	free(b);
 	free(cache);
 }
 
@@ -284,9 +318,21 @@ static void test_secret_file(void **state)
 	assert_int_equal(cmd_secret_load(p, true, geteuid(), key, &len, why, sizeof(why)), 0);
 	assert_int_equal(len, 23);
 	assert_memory_equal(key, "a-secret-of-24-bytes-ok", 23);
+	/* readable by its group, the daemon's own (the operators sign with
+	 * it): taken; writable by the group: refused */
 	chmod(p, 0640);
+	assert_int_equal(cmd_secret_load(p, true, geteuid(), key, &len, why, sizeof(why)), 0);
+	chmod(p, 0660);
 	assert_int_equal(cmd_secret_load(p, true, geteuid(), key, &len, why, sizeof(why)), -EPERM);
-	assert_non_null(strstr(why, "chmod 600"));
+	assert_non_null(strstr(why, "its group write it"));
+	/* readable by a group the daemon is not in (root can make one so) */
+	if (geteuid() == 0 && getegid() != 65534) {
+		assert_int_equal(chown(p, 0, 65534), 0);
+		chmod(p, 0640);
+		assert_int_equal(cmd_secret_load(p, true, geteuid(), key, &len, why, sizeof(why)), -EPERM);
+		assert_non_null(strstr(why, "a group the daemon is not in"));
+		assert_int_equal(chown(p, 0, getegid()), 0);
+	}
 	chmod(p, 0604);
 	assert_int_equal(cmd_secret_load(p, true, geteuid(), key, &len, why, sizeof(why)), -EPERM);
 	/* the client only needs to read it */
@@ -353,6 +399,7 @@ int main(void)
 		cmocka_unit_test(test_hostile_bytes),
 		cmocka_unit_test(test_hmac),
 		cmocka_unit_test(test_freshness_and_cache),
+		cmocka_unit_test(test_replay_after_clock_step),
 		cmocka_unit_test_setup_teardown(test_secret_file, tmpdir_setup, tmpdir_teardown),
 		cmocka_unit_test(test_local_urls),
 	};
