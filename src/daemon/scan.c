@@ -1152,9 +1152,10 @@ static void publish(struct scan_ctl *c, int64_t command_seq, const char *reply)
 		.nparts = 2 + c->nextra,
 	};
 	st.parts[0] = (struct bus_part){ .name = "camera", .health = ci ? BUS_HEALTH_OK : BUS_HEALTH_ABSENT };
+	/* what an operator needs; the serial is the journal's and selftest's
+	 * (the bus may reach the LAN, and nobody there needs it) */
 	if (ci)
-		snprintf(st.parts[0].detail, sizeof(st.parts[0].detail), "%.31s %.31s on %.60s", ci->model, ci->serial,
-			 ci->device);
+		snprintf(st.parts[0].detail, sizeof(st.parts[0].detail), "%.31s on %.60s", ci->model, ci->device);
 	else
 		snprintf(st.parts[0].detail, sizeof(st.parts[0].detail), "no camera: %.110s", c->no_camera);
 	st.parts[1] = (struct bus_part){ .name = "turntable",

@@ -147,7 +147,10 @@ static int xfer(struct mb_drive *d, xfer_fn op, const char *verb, int addr, int 
 	int tries = d->cfg->modbus.retries + 1, e = 0, i;
 	for (i = 0; i < tries; i++) {
 		if ((e = -link_open(d)) != 0) {
-			snprintf(d->why, sizeof(d->why), "cannot open %s: %s", d->where, modbus_strerror(e));
+			/* no address: this goes into the status on the bus; the
+			 * start's log and selftest name it */
+			snprintf(d->why, sizeof(d->why), "cannot reach the drive (slave %d over %s): %s",
+				 d->cfg->modbus.slave, d->cfg->modbus.transport, modbus_strerror(e));
 			continue;
 		}
 		if (d->fake) {
