@@ -151,7 +151,8 @@ struct tm_config {
 	struct {                      /* PREFIX_COMMAND (src/daemon/commands.c) */
 		bool network;             /* accept commands when the LCM URL reaches other hosts */
 		bool require_hmac;        /* every command signed, even on a local URL */
-		char secret_file[CFG_STR_MAX]; /* the HMAC key; root-only */
+		char secret_file[CFG_STR_MAX]; /* the HMAC key; root and the daemon's group */
+		char seen_file[CFG_STR_MAX];   /* the newest start or home taken, across restarts */
 		double max_age_s;         /* a signed command's utime within this of now */
 		int max_stops;            /* START overrides: limits */
 		double min_step_deg, max_step_deg;

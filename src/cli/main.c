@@ -33,6 +33,7 @@ static const struct command {
 	{ "pixel", "SCAN_DIR U V", "the 3D point of mosaic pixel (U, V)", cmd_pixel },
 	{ "selftest", "", "check every configured part of the box and say how to fix a failure",
 	  cmd_selftest },
+	{ "keygen", "", "make the box's command key ([commands] secret_file) if there is none", cmd_keygen },
 };
 
 static void usage(FILE *out)

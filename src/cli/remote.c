@@ -249,21 +249,38 @@ static int64_t random64(void)
  * its answer. 0 accepted, or an exit code with the reason printed. */
 static int send_command(struct client *cl, int code)
 {
-	char why[512];
+	char why[512] = "";
+	/* what the daemon with this config asks for: every command but a
+	 * status request signed (src/daemon/commands.c) */
+	const bool must_sign = code != CMD_STATUS &&
+			       (cl->cfg.commands.require_hmac || !cmd_url_is_local(cl->cfg.lcm.url));
+	cl->keylen = 0;
+	int krc = -ENOENT;
 	if (cl->cfg.commands.secret_file[0]) {
-		int rc = cmd_secret_load(cl->cfg.commands.secret_file, false, 0, cl->key, &cl->keylen, why, sizeof(why));
+		krc = cmd_secret_load(cl->cfg.commands.secret_file, false, 0, cl->key, &cl->keylen, why, sizeof(why));
 		struct stat st;
-		if (rc < 0) {
+		if (krc < 0)
 			cl->keylen = 0;
-			fprintf(stderr, "tofmosaic %s: the secret: %s; sending the command unsigned\n", cl->name, why);
-		} else if (stat(cl->cfg.commands.secret_file, &st) == 0 && (st.st_mode & S_IROTH)) {
+		else if (stat(cl->cfg.commands.secret_file, &st) == 0 && (st.st_mode & S_IROTH))
 			/* signed, but anyone on this host could sign as well */
 			fprintf(stderr,
 				"tofmosaic %s: warning: the secret %s is readable by every user of this host (mode %04o): "
 				"any of them can command the box; chmod o-r it (operators read it through their group)\n",
 				cl->name, cl->cfg.commands.secret_file, (unsigned)(st.st_mode & 07777));
-		}
+	} else {
+		snprintf(why, sizeof(why), "[commands] secret_file is empty");
 	}
+	if (krc < 0 && must_sign) {
+		fprintf(stderr,
+			"tofmosaic %s: cannot sign the command, and the box takes only signed ones: %s\n"
+			"  Root and the key's group (tofmosaic) may command the box: sudo usermod -aG tofmosaic $USER, "
+			"then log in again%s\n",
+			cl->name, why, krc == -ENOENT ? "; a box without a key: sudo tofmosaic keygen" : "");
+		return EXIT_FAILED;
+	}
+	if (krc < 0 && code != CMD_STATUS)
+		fprintf(stderr, "tofmosaic %s: the secret: %s; sending the command unsigned (require_hmac = false)\n",
+			cl->name, why);
 	struct cmd c = cl->cmd;
 	c.code = code;
 	c.utime = clock_utime();

@@ -404,12 +404,18 @@ const struct cfg_key cfg_keys[] = {
 	       "Start again after the last frame (false: the camera is gone after it)"),
 
 	/* [commands]: command_t on PREFIX_COMMAND (README, "Commands") */
-	K_BOOL(commands, network, "false", RESTART,
-	       "Accept commands when [lcm] url reaches other hosts (udpm ttl>0, tcpq); they must then carry an HMAC"),
-	K_BOOL(commands, require_hmac, "false", RESTART,
-	       "Every command must carry an HMAC, even when [lcm] url stays on this host (udpm ttl=0, memq)"),
-	K_STR(commands, secret_file, "", RESTART,
-	      "The HMAC-SHA256 key: a regular file owned by root or the daemon's user, mode 600 or stricter (empty: none)",
+	K_BOOL(commands, network, "true", RESTART,
+	       "Take (signed) commands when [lcm] url reaches other hosts (udpm ttl>0, tcpq); false: such a bus is "
+	       "for watching only"),
+	K_BOOL(commands, require_hmac, "true", RESTART,
+	       "Commands but status requests must be signed with the box's key; false (lab bench, this-host URL "
+	       "only): any local user or host reaching the group can move the table"),
+	K_STR(commands, secret_file, "/etc/tofmosaic/command.key", RESTART,
+	      "The HMAC-SHA256 key (tofmosaic keygen makes it): owned by root or the daemon's user, readable by "
+	      "its group (the operators) at most",
+	      NULL),
+	K_STR(commands, seen_file, "/var/lib/tofmosaic/commands.seen", RESTART,
+	      "Keeps the newest start or home taken, so a replay after a restart is refused (empty: not kept)",
 	      NULL),
 	K_DBL(commands, max_age_s, "30", 1, 3600, RELOAD,
 	      "A signed command's utime must be within this of the box's clock; its nonce is remembered as long [s]"),

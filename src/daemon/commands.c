@@ -1,12 +1,20 @@
 /* commands.c - commands from LCM: who may send them, and what they do.
  *
- * LCM cannot tell where a packet came from, so the URL decides
- * (cmd_url_is_local): on udpm with ttl=0 or memq the daemon's own traffic
- * stays on the box and commands are taken as local; on anything else they
- * are refused unless [commands] network = true, and then each must carry a
- * valid HMAC, a fresh utime and an unseen nonce. [commands] require_hmac
- * asks for the same locally (ttl=0 does not stop another host on the LAN
- * from sending to the group: README, "Commands").
+ * LCM cannot tell where a packet came from, so only the box's key can say
+ * who sent one: by default every command must carry a valid HMAC-SHA256
+ * under [commands] secret_file (made at install by `tofmosaic keygen`,
+ * readable by root and the operators' group), a fresh utime and an unseen
+ * nonce. The one exception is a status request, which changes nothing and
+ * is answered with what the bus shows anyway. [commands] require_hmac =
+ * false is a lab bench's opt-out, taken only on a URL that stays on this
+ * host (udpm ttl=0, memq), and said loudly at every start: ttl=0 limits
+ * what the daemon sends, not what it receives (README, "Commands").
+ *
+ * Replays: a signed command's nonce is remembered while it could pass the
+ * age test (src/bus/command.c); a start, home or abort sent before this
+ * daemon started is refused; and a start or home must be newer than the
+ * last one accepted, a mark kept in [commands] seen_file across restarts
+ * (a box without a real-time clock may boot with its clock behind).
  *
  * Every command gets one answer: a status_t with its seq and "accepted" or
  * the reason it was refused; under a flood, as many as the limits below
@@ -28,6 +36,7 @@
 #include "tofmosaic/command.h"
 #include "tofmosaic/config.h"
 #include "tofmosaic/log.h"
+#include "tofmosaic/store.h"
 #include "tofmosaic/turntable.h"
 
 #define RECENT 16	/* decided commands kept, per ring, to answer their copies */
@@ -42,7 +51,12 @@ struct daemon_commands {
 	bool need_auth;
 	uint8_t key[CMD_SECRET_MAX];
 	size_t keylen;
+	char no_key[400];       /* why there is no key when one is needed ("": there is one) */
 	struct cmd_replay replay;
+	int64_t started_mono_us;
+	/* the newest signed start or home accepted, this run or an earlier
+	 * one (seen_file): a replay of one is never newer */
+	int64_t newest_motion_us;
 	/* commands in the current second: a flood (hostile or a runaway
 	 * script) must not fill the journal or turn every packet into a
 	 * status on the network; what is not said is counted and summed up */
@@ -174,11 +188,95 @@ static void accepted(struct daemon_commands *dc, const struct cmd *c, const char
 		scanctl_publish_reply(dc->scan, c->seq, reply, false);
 }
 
+/* The wall-clock time of this daemon's start as the wall clock now
+ * reads it: a step of the clock since then moves it along. */
+static int64_t started_us(const struct daemon_commands *dc)
+{
+	return clock_utime() - (clock_mono_us() - dc->started_mono_us);
+}
+
+static bool is_motion(int code)
+{
+	return code == CMD_START || code == CMD_HOME || code == CMD_ABORT;
+}
+
+/* A signed command that moves the table or stops it must have been sent
+ * after this daemon started, and a start or home after the newest one
+ * taken (by this daemon or, through seen_file, an earlier one). */
+static bool new_enough(const struct daemon_commands *dc, const struct cmd *c, char *why, size_t whylen)
+{
+	if (!is_motion(c->code))
+		return true;
+	int64_t start = started_us(dc);
+	if (c->utime < start) {
+		snprintf(why, whylen, "sent %.1f s before this daemon started: a replay, or sent while it restarted "
+			 "(send it again)", (double)(start - c->utime) / 1e6);
+		return false;
+	}
+	if ((c->code == CMD_START || c->code == CMD_HOME) && c->utime <= dc->newest_motion_us) {
+		snprintf(why, whylen, "not newer than the last start or home this box took (%.3f s before it): a "
+			 "replay, or this client's clock behind the one that sent that", 
+			 (double)(dc->newest_motion_us - c->utime) / 1e6);
+		return false;
+	}
+	return true;
+}
+
+/* Records a start or home's time, here and in seen_file, before it is
+ * acted on. A file that cannot be written costs only the mark's survival
+ * across a restart (the command is still taken: it may be the one that
+ * frees the disk); the warning says so. */
+static void keep_newest(struct daemon_commands *dc, int64_t utime)
+{
+	if (utime > dc->newest_motion_us)
+		dc->newest_motion_us = utime;
+	const char *file = dc->cfg->commands.seen_file;
+	if (!file[0])
+		return;
+	char text[32];
+	int n = snprintf(text, sizeof(text), "%lld\n", (long long)dc->newest_motion_us);
+	int rc = store_write_atomic(file, text, (size_t)n, dc->cfg->store.fsync);
+	if (rc < 0)
+		log_warn("commands: [commands] seen_file %s: %s; a restart will not know this command was taken",
+			 file, strerror(-rc));
+}
+
+/* The mark an earlier run left: 0 when there is none; a file that is not
+ * one number is said and ignored (the age test and the nonces still
+ * hold). */
+static void load_newest(struct daemon_commands *dc)
+{
+	const char *file = dc->cfg->commands.seen_file;
+	char *text = NULL;
+	size_t len = 0;
+	if (!file[0])
+		return;
+	int rc = store_read_file(file, 64, &text, &len);
+	if (rc == -ENOENT)
+		return;
+	char *end = NULL;
+	long long v = rc == 0 ? strtoll(text, &end, 10) : 0;
+	if (rc < 0 || end == text || (*end && *end != '\n') || v < 0)
+		log_warn("commands: [commands] seen_file %s: %s; ignored", file,
+			 rc < 0 ? strerror(-rc) : "not a time in microseconds");
+	else {
+		dc->newest_motion_us = v;
+		double ahead = ((double)v - (double)clock_utime()) / 1e6;
+		if (ahead > 0)
+			log_warn("commands: the last start or home taken was sent %.0f s ahead of this clock: until the "
+				 "clock passes it, starts and homes are refused (remove %s if that clock was wrong)",
+				 ahead, file);
+	}
+	free(text);
+}
+
 static void act(struct daemon_commands *dc, const struct cmd *c, const void *data, size_t len)
 {
 	char why[512] = "";
 	int rc;
 	enum scan_state s = scanctl_state(dc->scan);
+	if (c->has_hmac && (c->code == CMD_START || c->code == CMD_HOME))
+		keep_newest(dc, c->utime);
 	switch (c->code) {
 	case CMD_START: {
 		struct scan_request req = { .stops = c->stops, .step_deg = c->step_deg, .projection = c->projection };
@@ -190,9 +288,9 @@ static void act(struct daemon_commands *dc, const struct cmd *c, const void *dat
 			snprintf(why, sizeof(why), "nothing to abort: no scan is running");
 			break;
 		}
-		char reason[96];
-		snprintf(reason, sizeof(reason), "abort command from %.63s", c->sender);
-		scanctl_abort(dc->scan, reason);
+		/* who sent it is the journal's (the accepted line), not the
+		 * status's: the bus may reach the LAN */
+		scanctl_abort(dc->scan, "abort command");
 		break;
 	case CMD_HOME:
 		if (busy(s))
@@ -254,10 +352,17 @@ static void on_command(const lcm_recv_buf_t *rbuf, const char *channel, void *ud
 		refuse(dc, &c, "commands from the network are disabled ([commands] network = false)");
 		return;
 	}
-	if (dc->need_auth || (c.has_hmac && dc->keylen)) {
+	/* a status request changes nothing: it may come unsigned */
+	bool open_request = c.code == CMD_STATUS && !c.has_hmac;
+	if (!open_request && (dc->need_auth || c.has_hmac)) {
+		if (!dc->keylen) {
+			refuse(dc, &c, dc->no_key[0] ? dc->no_key : "no key: [commands] secret_file is not set");
+			return;
+		}
 		char awhy[256];
-		if (cmd_auth(&c, rbuf->data, rbuf->data_size, dc->key, dc->keylen, clock_utime(),
-			     (int64_t)(dc->cfg->commands.max_age_s * 1e6), &dc->replay, awhy, sizeof(awhy)) < 0) {
+		if (cmd_auth(&c, rbuf->data, rbuf->data_size, dc->key, dc->keylen, clock_utime(), clock_mono_us(),
+			     (int64_t)(dc->cfg->commands.max_age_s * 1e6), &dc->replay, awhy, sizeof(awhy)) < 0 ||
+		    !new_enough(dc, &c, awhy, sizeof(awhy))) {
 			refuse(dc, &c, awhy);
 			return;
 		}
@@ -282,22 +387,20 @@ struct daemon_commands *dcmd_new(const struct tm_config *cfg, struct bus *bus, s
 	dc->bus = bus;
 	dc->scan = scan;
 	dc->tt = tt;
+	dc->started_mono_us = clock_mono_us();
 	bool local = cmd_url_is_local(cfg->lcm.url);
 	dc->accept = local || cfg->commands.network;
 	dc->need_auth = cfg->commands.require_hmac || !local;
 	const char *file = cfg->commands.secret_file;
-	if (dc->accept && dc->need_auth && !file[0]) {
-		snprintf(err, errlen, "commands: %s needs [commands] secret_file (the HMAC key)",
-			 cfg->commands.require_hmac ? "[commands] require_hmac = true" : "[commands] network = true");
-		goto inval;
-	}
+	if (dc->accept && dc->need_auth && !file[0])
+		snprintf(dc->no_key, sizeof(dc->no_key), "no key: [commands] secret_file is empty; every command "
+			 "must be signed (tofmosaic keygen makes the key)");
 	if (file[0]) {
 		char why[512], cred[PATH_MAX];
-		/* Under systemd the daemon runs as its own user and cannot read a
-		 * root-only key; a drop-in's LoadCredential=NAME:PATH hands it
-		 * over as $CREDENTIALS_DIRECTORY/NAME (the daemon's, mode 0400).
-		 * A credential named as the file is taken in its place; the
-		 * client, run by root, still reads the file itself. */
+		/* A root-only key (mode 0600) is handed over by a drop-in's
+		 * LoadCredential=NAME:PATH as $CREDENTIALS_DIRECTORY/NAME (the
+		 * daemon's, mode 0400). A credential named as the file is
+		 * taken in its place. */
 		const char *cdir = getenv("CREDENTIALS_DIRECTORY");
 		const char *base = strrchr(file, '/') ? strrchr(file, '/') + 1 : file;
 		if (cdir && cdir[0] && base[0] && (size_t)snprintf(cred, sizeof(cred), "%s/%s", cdir, base) < sizeof(cred) &&
@@ -306,13 +409,22 @@ struct daemon_commands *dcmd_new(const struct tm_config *cfg, struct bus *bus, s
 			file = cred;
 		}
 		int rc = cmd_secret_load(file, true, geteuid(), dc->key, &dc->keylen, why, sizeof(why));
-		if (rc < 0) {
+		if (rc == -ENOENT && dc->need_auth) {
+			/* no key yet: the daemon runs (the button is not on the
+			 * bus), and every command says what is missing */
+			snprintf(dc->no_key, sizeof(dc->no_key),
+				 "no key: [commands] secret_file %.300s; `tofmosaic keygen` makes it", why);
+			if (strncmp(cfg->lcm.url, "memq://", 7) != 0) /* memq: nobody else can send */
+				log_warn("commands: %s: every command on the bus is refused until it exists (then "
+					 "restart)", dc->no_key);
+		} else if (rc < 0 && rc != -ENOENT) {
 			snprintf(err, errlen, "commands: [commands] secret_file %s", why);
 			dcmd_free(dc);
 			errno = -rc;
 			return NULL;
 		}
 	}
+	load_newest(dc);
 	char ch[96];
 	bus_channel(bus, "COMMAND", ch, sizeof(ch));
 	if (!(dc->sub = lcm_subscribe(bus_lcm(bus), ch, on_command, dc))) {
@@ -324,14 +436,13 @@ struct daemon_commands *dcmd_new(const struct tm_config *cfg, struct bus *bus, s
 	if (!dc->accept)
 		log_info("commands: %s refuses them: [lcm] url %s reaches other hosts and [commands] network = false",
 			 ch, cfg->lcm.url);
+	else if (dc->need_auth)
+		log_info("commands: on %s, each signed (HMAC-SHA256) with the box's key, fresh and unreplayed", ch);
 	else
-		log_info("commands: on %s, %s", ch, dc->need_auth ? "each signed (HMAC-SHA256), fresh and unreplayed"
-							    : "local, no signature needed");
+		log_warn("commands: on %s UNSIGNED commands are taken ([commands] require_hmac = false): any user of "
+			 "this host, and any host whose packets reach %s, can start, abort and home the table", ch,
+			 cfg->lcm.url);
 	return dc;
-inval:
-	dcmd_free(dc);
-	errno = EINVAL;
-	return NULL;
 }
 
 void dcmd_free(struct daemon_commands *dc)

@@ -1,11 +1,14 @@
 #!/bin/bash
-# Commands over LCM and the tofmosaic client. On the local URL (ttl=0):
-# `tofmosaic scan` end to end, overrides, start while busy, abort mid-scan,
+# Commands over LCM and the tofmosaic client, signed with the test's key as
+# a box's are. On the local URL (ttl=0): `tofmosaic scan` end to end,
+# overrides, an unsigned start refused, start while busy, abort mid-scan,
 # malformed bytes and out-of-range fields refused with the reason on status
 # and nothing changed, list/status/watch, exit 3 without a daemon. On a
-# network URL (ttl=1): refused unless [commands] network = true; then
+# network URL (ttl=1): refused with [commands] network = false; a daemon
+# without its key runs and refuses every command but a status request;
 # unsigned, wrongly signed, stale and replayed commands are refused and a
 # signed one runs; a secret file others can read stops the daemon.
+# (Other users and hosts, replays across restarts: forged_commands.sh.)
 . "$(dirname "$0")/lib.bash"; netns_reexec "$@"
 
 SEND=$TOOLS/command_send
@@ -75,11 +78,13 @@ rc=0; "$CLI" scan --config "$C" 2>"$T/busy.txt" || rc=$?
 [ $rc = 1 ] && grep -q "refused: busy: scan .* is " "$T/busy.txt" || fail "start while busy: exit $rc: $(cat "$T/busy.txt")"
 [ "$(nscans)" = "$n" ] || fail "a refused start made a scan directory"
 ok "start while busy: exit 1, $(cat "$T/busy.txt")"
-expect_reply "home while busy" "busy: the table is" --code 3 --seq 11
+expect_reply "unsigned start from this host" "unsigned: this daemon takes only commands with an HMAC" --code 1 --seq 10
+[ "$(nscans)" = "$n" ] || fail "an unsigned start made a scan directory"
+expect_reply "home while busy" "busy: the table is" --code 3 --seq 11 --key "$T/command.key"
 "$CLI" abort --config "$C" >"$T/abort.txt" || fail "abort: exit $?"
 rc=0; wait $bg || rc=$?
 [ $rc = 4 ] || { cat "$T/bg.txt"; fail "the aborted scan's client: exit $rc, expected 4"; }
-grep -q "FAILED" "$T/bg.txt" && grep -q "error: aborted: abort command from tofmosaic abort" "$T/bg.txt" ||
+grep -q "FAILED" "$T/bg.txt" && grep -q "error: aborted: abort command" "$T/bg.txt" && ! grep -q "pid" "$T/bg.txt" ||
   fail "aborted scan: $(cat "$T/bg.txt")"
 adir=$(sed -n 's/^directory //p' "$T/bg.txt")
 grep -q '"complete": false' "$adir/scan.json" || fail "aborted scan not marked incomplete"
@@ -102,12 +107,12 @@ b = bytearray(open(sys.argv[1], 'rb').read()); b[32:36] = b'\xff\xff\xff\xfe'
 open(sys.argv[2], 'wb').write(b)
 PY
 expect_reply "negative string length" "sender length -2" --raw "$T/neglen.bin"
-expect_reply "too many stops" "stops 1000: outside 1..72" --code 1 --stops 1000 --seq 21
-expect_reply "step too small" "step_deg 0.01: outside" --code 1 --step 0.01 --seq 22
-expect_reply "unknown projection" "projection 'fisheye'" --code 1 --projection fisheye --seq 23
-expect_reply "unknown command" "command 9: unknown" --code 9 --seq 24
-expect_reply "empty sender" "sender:" --code 4 --sender "" --seq 25
-expect_reply "overrides on abort" "for start only" --code 2 --stops 3 --seq 26
+expect_reply "too many stops" "stops 1000: outside 1..72" --code 1 --stops 1000 --seq 21 --key "$T/command.key"
+expect_reply "step too small" "step_deg 0.01: outside" --code 1 --step 0.01 --seq 22 --key "$T/command.key"
+expect_reply "unknown projection" "projection 'fisheye'" --code 1 --projection fisheye --seq 23 --key "$T/command.key"
+expect_reply "unknown command" "command 9: unknown" --code 9 --seq 24 --key "$T/command.key"
+expect_reply "empty sender" "sender:" --code 4 --sender "" --seq 25 --key "$T/command.key"
+expect_reply "overrides on abort" "for start only" --code 2 --stops 3 --seq 26 --key "$T/command.key"
 [ "$(nscans)" = "$n" ] && [ "$(state state_name)" = idle ] || fail "a refused command changed something"
 r1=$(state commands_refused)
 [ $((r1 - r0)) = 9 ] || fail "commands_refused went from $r0 to $r1, expected +9"
@@ -140,7 +145,7 @@ ok "no daemon: exit 3; bad option: exit 2"
 # --- network URL -----------------------------------------------------------
 NET="lcm.url=udpm://239.255.76.67:7667?ttl=1"
 C=$T/net-off.conf
-make_config "$C" store.fsync=false "$NET"
+make_config "$C" store.fsync=false "$NET" commands.network=false
 DLOG=$T/daemon-off.log
 "$DAEMON" --config "$C" 2>"$DLOG" &
 pid=$!
@@ -154,7 +159,7 @@ printf 'tofmosaic-test-secret-0123456789\n' >"$T/secret"
 chmod 644 "$T/secret"
 make_config "$C" store.fsync=false "$NET" commands.network=true "commands.secret_file=$T/secret"
 rc=0; timeout 10 "$DAEMON" --config "$C" 2>"$T/err.txt" || rc=$?
-[ $rc = 1 ] && grep -q "secret_file $T/secret: mode 0644 lets group or others read it" "$T/err.txt" ||
+[ $rc = 1 ] && grep -q "secret_file $T/secret: mode 0644 lets others read it" "$T/err.txt" ||
   fail "world-readable secret: exit $rc: $(cat "$T/err.txt")"
 ok "world-readable secret refused at start: $(grep secret "$T/err.txt")"
 # under systemd a drop-in's LoadCredential=secret:PATH hands the key over as
@@ -168,15 +173,23 @@ kill -0 $cpid 2>/dev/null && grep -q "the secret from the credential $T/creds/se
   fail "the credential was not taken: $(cat "$T/err.txt")"
 kill -TERM $cpid; wait $cpid || true
 ok "the key as a systemd credential is taken in the file's place"
-make_config "$T/nokey.conf" "$NET" commands.network=true
-rc=0; timeout 10 "$DAEMON" --config "$T/nokey.conf" 2>"$T/err.txt" || rc=$?
-[ $rc = 1 ] && grep -q "needs \[commands\] secret_file" "$T/err.txt" || fail "network without a secret: exit $rc"
+# no key yet (keygen not run): the daemon runs, and refuses every command
+# that must be signed, saying what is missing; a status request is answered
+make_config "$T/nokey.conf" "$NET" "commands.secret_file=$T/none.key"
+start_daemon "$T/nokey.conf" "$T/daemon-nokey.log"
+grep -q "warning: commands: no key: .*$T/none.key.*tofmosaic keygen. makes it" "$T/daemon-nokey.log" ||
+  fail "no word of the missing key: $(cat "$T/daemon-nokey.log")"
+expect_reply "no key on the box" "no key: [commands] secret_file" --url "udpm://239.255.76.67:7667?ttl=1" --code 1 \
+  --key "$T/command.key" --seq 30
+"$CLI" status --config "$T/nokey.conf" >/dev/null || fail "status without a key on the box"
+stop_daemon
 
 chmod 600 "$T/secret"
 printf 'some-other-secret-of-the-wrong-box\n' >"$T/wrong"
 start_daemon "$C" "$T/daemon-net.log"
 U=(--url "udpm://239.255.76.67:7667?ttl=1")
-expect_reply "unsigned" "unsigned" "${U[@]}" --code 4 --seq 31
+expect_reply "unsigned home" "unsigned" "${U[@]}" --code 3 --seq 31
+expect_reply "unsigned status request (changes nothing)" "accepted" "${U[@]}" --code 4 --seq 39
 expect_reply "signed with another key" "bad HMAC" "${U[@]}" --code 4 --seq 32 --key "$T/wrong"
 expect_reply "HMAC bit flipped" "bad HMAC" "${U[@]}" --code 4 --seq 33 --key "$T/secret" --bad-hmac
 expect_reply "stale" "stale: sent 100.0 s ago" "${U[@]}" --code 4 --seq 34 --key "$T/secret" --age 100

@@ -30,11 +30,14 @@ netns_reexec() {
   fi
 }
 
-# A copy of the demo config writing under $T, with extra "section.key=value"
-# lines as arguments.
+# A copy of the demo config writing under $T (scans, the command key made
+# here, the replay mark), with extra "section.key=value" lines as arguments.
 make_config() {
   local out=$1; shift
-  sed "s|^root *=.*|root = $T/scans|" conf/demo.conf >"$out"
+  sed -e "s|^root *=.*|root = $T/scans|" -e "s|^secret_file *=.*|secret_file = $T/command.key|" \
+    -e "s|^seen_file *=.*|seen_file = $T/commands.seen|" conf/demo.conf >"$out"
+  # the test's own key, as a box has one: commands are signed
+  [ -e "$T/command.key" ] || "$CLI" keygen --out "$T/command.key" --group "$(id -gn)" >/dev/null
   local kv sec key val
   for kv in "$@"; do
     sec=${kv%%.*}; key=${kv#*.}; key=${key%%=*}; val=${kv#*=}

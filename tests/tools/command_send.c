@@ -9,7 +9,8 @@
  *     --key FILE                 sign with the secret in FILE
  *     --bad-hmac                 sign, then flip a bit of the HMAC
  *     --fake-hmac                32 zero bytes as the HMAC, unsigned
- *     --raw FILE                 send FILE's bytes instead of a command
+ *     --raw FILE                 send FILE's bytes instead of a command (the answer
+ *                                awaited: --seq's, or -1's, an undecodable one's)
  *     --repeat N                 send the same bytes N times (a replay)
  *     --write FILE               write the bytes to FILE and send nothing
  *     --timeout S                wait this long for each answer (default 3)
@@ -73,7 +74,7 @@ int main(int argc, char **argv)
 	const char *url = "udpm://239.255.76.67:7667?ttl=0", *prefix = "TOFMOSAIC", *keyfile = NULL;
 	const char *raw = NULL, *out = NULL;
 	double age = 0, timeout = 3;
-	bool bad = false, fake = false;
+	bool bad = false, fake = false, seq_given = false;
 	int repeat = 1, opt;
 	struct cmd c = { .code = 4, .seq = 1 };
 	snprintf(c.sender, sizeof(c.sender), "command_send");
@@ -88,7 +89,7 @@ int main(int argc, char **argv)
 		case 's': c.step_deg = strtod(optarg, NULL); break;
 		case 'p': snprintf(c.projection_name, sizeof(c.projection_name), "%s", optarg); break;
 		case 'S': snprintf(c.sender, sizeof(c.sender), "%s", optarg); break;
-		case 'q': c.seq = strtoll(optarg, NULL, 10); break;
+		case 'q': c.seq = strtoll(optarg, NULL, 10); seq_given = true; break;
 		case 'N': c.nonce = strtoll(optarg, NULL, 10); break;
 		case 'a': age = strtod(optarg, NULL); break;
 		case 'k': keyfile = optarg; break;
@@ -117,7 +118,8 @@ int main(int argc, char **argv)
 			fprintf(stderr, "command_send: %s: %s\n", raw, strerror(errno));
 			return 1;
 		}
-		x.want_seq = -1;
+		if (!seq_given)
+			x.want_seq = -1;
 	} else {
 		c.has_hmac = fake;
 		if (cmd_encode(&c, key, keylen, &buf, &len) < 0)

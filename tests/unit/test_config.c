@@ -246,7 +246,7 @@ static void test_table_is_consistent(void **state)
 			fail_msg("[%s] %s: default '%s' is not printed as written", k->section, k->name, k->def);
 		free(text);
 	}
-	assert_int_equal(n, 154);   /* 56 + [gpio_stepper] 23 + [panel] 9 + [modbus] 35 + [sr4k] [usb] [replay] 23 + [commands] 8 */
+	assert_int_equal(n, 155);   /* 56 + [gpio_stepper] 23 + [panel] 9 + [modbus] 35 + [sr4k] [usb] [replay] 23 + [commands] 9 */
 
 	/* every field of struct tm_config has a row: sorted by offset, the rows
 	 * neither overlap nor leave a gap a field could hide in */
