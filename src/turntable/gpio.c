@@ -564,7 +564,9 @@ static struct tt *gpio_create(const struct tm_config *cfg, struct sim_rig *rig, 
 		struct sched_param sp = { .sched_priority = c->realtime_priority };
 		if ((rc = pthread_setschedparam(g->thread, SCHED_FIFO, &sp)) != 0) {
 			snprintf(err, errlen,
-				 "turntable gpio: realtime_priority %d: %s (needs CAP_SYS_NICE or LimitRTPRIO; 0 turns it off)",
+				 "turntable gpio: realtime_priority %d: %s (needs LimitRTPRIO or CAP_SYS_NICE and, under "
+				 "tofmosaicd.service, a drop-in with RestrictRealtime=no and SystemCallFilter=@resources: "
+				 "the unit's header; 0 turns it off)",
 				 c->realtime_priority, strerror(rc));
 			goto fail;
 		}

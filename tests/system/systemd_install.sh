@@ -3,7 +3,10 @@
 # the file list and modes; the installed binary and config work together;
 # `systemd-analyze verify` passes on the installed unit in that root (and
 # fails when its ExecStart is missing, so it really looks); the security
-# score is the one the unit's comment states, at most 3.0; systemd-sysusers
+# score is the one the unit's comment states, at most 1.2; the sandbox's
+# runtime premises hold (a scan under /proc with pids only, ProcSubset=pid;
+# a group-only device node opened inside a user namespace, PrivateUsers=);
+# systemd-sysusers
 # makes the user in the device groups; the udev rule names the camera the
 # config does; `make uninstall` keeps the operator's config. No running
 # systemd is needed: everything is offline, against the root.
@@ -66,9 +69,23 @@ grep '✗' "$T/security.txt" | sed 's/  */ /g; s/^/  /'
 score=$(sed -n 's/.*Overall exposure level for tofmosaicd.service: \([0-9.]*\).*/\1/p' "$T/security.txt")
 [ -n "$score" ] || { cat "$T/security.txt"; fail "no score"; }
 echo "systemd-analyze security --offline=yes: $score ($(systemd-analyze --version | head -1))"
-awk -v s="$score" 'BEGIN { exit !(s <= 3.0) }' || fail "exposure $score is above 3.0"
+awk -v s="$score" 'BEGIN { exit !(s <= 1.2) }' || fail "exposure $score is above 1.2"
 grep -q "Debian 12): $score OK" "$unit" || fail "the unit's comment does not state the score $score: $(grep -m1 'Debian 12)' "$unit")"
 ok "security: exposure $score, as the unit says"
+
+# --- what ProcSubset= and PrivateUsers= take away, the daemon does without ---
+grep -qx 'ProcSubset=pid' "$unit" && grep -qx 'PrivateUsers=yes' "$unit" || fail "ProcSubset=pid or PrivateUsers=yes gone"
+make_config "$T/proc.conf"
+unshare -m -p -f --mount-proc sh -c 'umount /proc && mount -t proc -o subset=pid proc /proc &&
+  [ ! -e /proc/cpuinfo ] && exec "$1" --config "$2" --scan-once' sh "$DAEMON" "$T/proc.conf" >"$T/proc.out" 2>"$T/proc.log" \
+  || { cat "$T/proc.log"; fail "a scan with /proc holding pids only (ProcSubset=pid)"; }
+"$CLI" info "$(cat "$T/proc.out")" >/dev/null || fail "the ProcSubset=pid scan is not whole"
+dev=$(mktemp /tmp/tofmosaic-node.XXXXXX); cleanup_hooks+=("rm -f '$dev'")  # $T is 0700
+chgrp dialout "$dev"; chmod 0660 "$dev"
+setpriv --reuid=65534 --regid=65534 --groups="$(getent group dialout | cut -d: -f3)" \
+  unshare -U --map-user=65534 --map-group=65534 sh -c 'echo x >>"$1"' sh "$dev" 2>"$T/userns.log" \
+  || { cat "$T/userns.log"; fail "a supplementary group's file cannot be written inside a user namespace"; }
+ok "a scan under /proc with pids only; a dialout-only node written from a user namespace"
 
 # --- the user and its groups -------------------------------------------------
 systemd-sysusers --root="$S" "$S/usr/lib/sysusers.d/tofmosaic.conf" >"$T/sysusers.log" 2>&1 \
