@@ -14,9 +14,12 @@
 #ifndef TOFMOSAIC_STORE_H
 #define TOFMOSAIC_STORE_H
 
+#include <limits.h>
 #include <stdbool.h>
 #include <stddef.h>
 #include <stdint.h>
+#include <sys/stat.h>
+#include <time.h>
 
 #include "tofmosaic/frame.h"
 
@@ -49,6 +52,39 @@ int store_clean_temporaries(const char *dir);
  * Returns the descriptor to release, or -errno. */
 int store_scan_hold(const char *dir);
 void store_scan_release(int fd);
+
+/* --- a new scan directory ------------------------------------------------ */
+
+/* A scan directory this process made and holds open (src/store/scan_claim.c):
+ * its files are reached through fd, never again through ROOT/ID, so a
+ * symlink swapped in for ROOT/ID redirects nothing. at names the directory
+ * through the descriptor (/proc/self/fd/N) for the functions that take a
+ * path; path (ROOT/ID) is for people. */
+struct scan_dir {
+	int fd, root_fd;
+	struct stat st;         /* the directory as made, to know it again */
+	char id[64];
+	char path[PATH_MAX];
+	char at[PATH_MAX];       /* /proc/self/fd/N, or path itself without /proc */
+};
+
+/* Creates ROOT (parents as needed) and claims in it the next free name for
+ * a scan started at `when`: UTC YYYYmmdd-HHMMSS, then -2, -3, ...: mkdir()
+ * itself decides (EEXIST: the next name). 0, or -errno with why in err. */
+int store_scan_claim(const char *root, time_t when, struct scan_dir *sd, char *err, size_t errlen);
+/* Undoes a claim whose scan never took a frame (scan.json, frames/,
+ * temporaries, and ROOT/ID if it is still this directory), and closes it. */
+void store_scan_unclaim(struct scan_dir *sd);
+void store_scan_dir_close(struct scan_dir *sd);
+/* /proc/self/fd/N for fd into out: 0, or -ENOENT without /proc. */
+int store_fd_path(int fd, char *out, size_t outlen);
+/* Opens the directory DIR names now (the caller's own, symlinks followed
+ * once) and its store_fd_path name into at (DIR itself without /proc):
+ * the descriptor to close, or -errno. What is written through at lands in
+ * that directory whatever DIR's name points to later. */
+int store_dir_open(const char *dir, char *at, size_t atlen);
+/* Replaces `at` (a store_fd_path name) by `path` in text, for messages. */
+void store_path_humanize(char *text, size_t len, const char *at, const char *path);
 
 /* --- 16-bit PNG (through libpng) --------------------------------------- */
 

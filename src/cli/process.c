@@ -7,6 +7,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <unistd.h>
 
 #include "cli/commands.h"
 #include "tofmosaic/calib.h"
@@ -72,7 +73,7 @@ int cmd_process(int argc, char **argv)
 		return 2;
 	}
 	const char *dir = argv[optind];
-	char err[1024], path[PATH_MAX];
+	char err[1024], path[PATH_MAX + 32];
 	int status = 1;
 	struct tm_frame *f = NULL;
 	struct scanreg *reg = NULL;
@@ -127,11 +128,23 @@ int cmd_process(int argc, char **argv)
 		snprintf(err, sizeof(err), "%.900s: cannot lock: %s", s->dir, strerror(-hold));
 		goto fail;
 	}
-	snprintf(path, sizeof(path), "%s/poses.txt", s->dir);
-	int wr = registration_write_poses(path, &res, true, err, sizeof(err));
-	snprintf(path, sizeof(path), "%s/registration.json", s->dir);
+	/* written through the directory held, not its name: a symlink swapped
+	 * in for it since redirects nothing */
+	char at[PATH_MAX];
+	int dfd = store_dir_open(s->dir, at, sizeof(at));
+	int wr = dfd < 0 ? dfd : 0;
+	if (dfd < 0)
+		snprintf(err, sizeof(err), "%.900s: %s", s->dir, strerror(-dfd));
+	snprintf(path, sizeof(path), "%s/poses.txt", at);
+	if (wr == 0)
+		wr = registration_write_poses(path, &res, true, err, sizeof(err));
+	snprintf(path, sizeof(path), "%s/registration.json", at);
 	if (wr == 0)
 		wr = registration_write_json(path, &res, &params, true, err, sizeof(err));
+	if (dfd >= 0) {
+		store_path_humanize(err, sizeof(err), at, s->dir);
+		close(dfd);
+	}
 	store_scan_release(hold);
 	if (wr < 0)
 		goto fail;

@@ -51,7 +51,8 @@ struct scan_ctl {
 
 	/* the scan under way (or the last one) */
 	char id[64];
-	char dir[PATH_MAX];
+	char dir[PATH_MAX];           /* ROOT/ID, for messages; files go through sd */
+	struct scan_dir sd;           /* the directory claimed for it, held open */
 	int planned, next;
 	double start_deg, step_deg;
 	int projection;               /* of the mosaic, 0 = its default */
@@ -106,6 +107,14 @@ const char *scan_state_name(enum scan_state s)
 	static const char *const names[] = { "idle", "homing", "moving", "settling",
 					     "capturing", "finishing", "error", "starting", "no camera" };
 	return (unsigned)s < sizeof(names) / sizeof(names[0]) ? names[s] : "?";
+}
+
+/* A store message names the scan's directory by ROOT/ID, not by the
+ * descriptor it was reached through. */
+static void humanize(const struct scan_ctl *c, char *msg, size_t len)
+{
+	if (c->sd.fd >= 0)
+		store_path_humanize(msg, len, c->sd.at, c->dir);
 }
 
 static void set_state(struct scan_ctl *c, enum scan_state s)
@@ -286,6 +295,7 @@ static void close_scan(struct scan_ctl *c, bool complete)
 		scan_writer_set_processed(c->writer, c->processed, c->last_error);
 	if (c->writer) {
 		if (scan_writer_finish(c->writer, complete, err, sizeof(err)) < 0) {
+			humanize(c, err, sizeof(err));
 			log_err("scan %s: closing %s: %s", c->id, c->dir, err);
 			complete = false;
 		}
@@ -328,8 +338,10 @@ static void fail(struct scan_ctl *c, const char *fmt, ...)
  * ready for the next scan once there is room. */
 static void store_failed(struct scan_ctl *c, const char *what)
 {
-	char fs[PATH_MAX + 64];
-	fail(c, "store: %s (%s)", what, free_space(c, fs, sizeof(fs)));
+	char fs[PATH_MAX + 64], msg[1024];
+	snprintf(msg, sizeof(msg), "%s", what);
+	humanize(c, msg, sizeof(msg));
+	fail(c, "store: %s (%s)", msg, free_space(c, fs, sizeof(fs)));
 	if (c->state == SCAN_ERROR)
 		set_state(c, SCAN_IDLE);
 }
@@ -507,6 +519,7 @@ static void stop_done(struct scan_ctl *c)
 		c->finish_queued = worker_finish(c->worker) == 0;
 	int rc = scan_writer_add_frame(c->writer, f, err, sizeof(err));
 	if (rc < 0) {
+		humanize(c, err, sizeof(err));
 		store_failed(c, err);
 		return;
 	}
@@ -663,11 +676,12 @@ static void on_worker_result(const struct worker_result *r, void *ud)
 		log_err("scan %s: %s", c->id, c->last_error);
 	} else {
 		char path[PATH_MAX + 32];
-		snprintf(path, sizeof(path), "%s/poses.txt", c->dir);
+		snprintf(path, sizeof(path), "%s/poses.txt", c->sd.at);
 		int rc = registration_write_poses(path, &r->res, c->p.cfg->store.fsync, err, sizeof(err));
-		snprintf(path, sizeof(path), "%s/registration.json", c->dir);
+		snprintf(path, sizeof(path), "%s/registration.json", c->sd.at);
 		if (rc == 0)
 			rc = registration_write_json(path, &r->res, &c->vis, c->p.cfg->store.fsync, err, sizeof(err));
+		humanize(c, err, sizeof(err));
 		if (rc < 0 && disk_error(rc)) {
 			scanreg_free(r->reg);
 			store_failed(c, err);
@@ -701,7 +715,7 @@ static void on_worker_result(const struct worker_result *r, void *ud)
 			mp.turntable_from_scan = r->res.calib_from_scan;
 		}
 		scanreg_free(r->reg);
-		if (worker_mosaic(c->worker, c->dir, &mp, c->p.cfg->store.fsync) == 0)
+		if (worker_mosaic(c->worker, c->sd.fd, c->dir, &mp, c->p.cfg->store.fsync) == 0)
 			return;
 		snprintf(c->last_error, sizeof(c->last_error), "mosaic: cannot queue it");
 		log_err("scan %s: %s", c->id, c->last_error);
@@ -764,6 +778,7 @@ struct scan_ctl *scanctl_new(sd_event *ev, const struct scan_parts *parts, scan_
 	if (!c)
 		goto nomem;
 	c->ev = sd_event_ref(ev);
+	c->sd.fd = c->sd.root_fd = -1;
 	c->p = *parts;
 	c->done = done;
 	c->done_ud = ud;
@@ -823,6 +838,7 @@ void scanctl_free(struct scan_ctl *c)
 		bus_set_recorder(c->p.bus, NULL, NULL);
 	(void)scan_log_close(c->log, false, NULL, 0);
 	worker_free(c->worker);
+	store_scan_dir_close(&c->sd);
 	sd_event_source_unref(c->tick);
 	sd_event_source_unref(c->log_failed);
 	sd_event_unref(c->ev);
@@ -834,54 +850,20 @@ void scanctl_free(struct scan_ctl *c)
 	free(c);
 }
 
-static int mkdir_p(const char *path)
-{
-	char tmp[PATH_MAX];
-	if (snprintf(tmp, sizeof(tmp), "%s", path) >= (int)sizeof(tmp))
-		return -ENAMETOOLONG;
-	for (char *p = tmp + 1; *p; p++) {
-		if (*p != '/')
-			continue;
-		*p = '\0';
-		if (mkdir(tmp, 0755) < 0 && errno != EEXIST)
-			return -errno;
-		*p = '/';
-	}
-	if (mkdir(tmp, 0755) < 0 && errno != EEXIST)
-		return -errno;
-	return 0;
-}
-
 /* Scan ids sort by time: UTC YYYYmmdd-HHMMSS, with -2, -3... when two scans
- * start within one second. */
+ * start within one second (src/store/scan_claim.c claims the name). */
 static int make_scan_dir(struct scan_ctl *c, char *why, size_t whylen)
 {
-	const char *root = c->p.cfg->store.root;
-	int rc = mkdir_p(root);
+	store_scan_dir_close(&c->sd);   /* the last scan's */
+	char err[PATH_MAX + 128];
+	int rc = store_scan_claim(c->p.cfg->store.root, time(NULL), &c->sd, err, sizeof(err));
 	if (rc < 0) {
-		snprintf(why, whylen, "store: cannot create %s: %s", root, strerror(-rc));
+		snprintf(why, whylen, "store: %s", err);
 		return rc;
 	}
-	time_t now = time(NULL);
-	struct tm tm;
-	gmtime_r(&now, &tm);
-	char stamp[32];
-	strftime(stamp, sizeof(stamp), "%Y%m%d-%H%M%S", &tm);
-	for (int n = 1; n < 100; n++) {
-		if (n == 1)
-			snprintf(c->id, sizeof(c->id), "%s", stamp);
-		else
-			snprintf(c->id, sizeof(c->id), "%s-%d", stamp, n);
-		if (snprintf(c->dir, sizeof(c->dir), "%s/%s", root, c->id) >= (int)sizeof(c->dir)) {
-			snprintf(why, whylen, "store: path too long under %s", root);
-			return -ENAMETOOLONG;
-		}
-		struct stat sb;
-		if (stat(c->dir, &sb) < 0 && errno == ENOENT)
-			return 0;
-	}
-	snprintf(why, whylen, "store: too many scans started in one second");
-	return -EEXIST;
+	snprintf(c->id, sizeof(c->id), "%s", c->sd.id);
+	snprintf(c->dir, sizeof(c->dir), "%s", c->sd.path);
+	return 0;
 }
 
 /* Undoes a start that failed before its first frame: the directory holds
@@ -889,13 +871,7 @@ static int make_scan_dir(struct scan_ctl *c, char *why, size_t whylen)
  * left behind it would only take a place among keep_scans. */
 static void drop_scan_dir(struct scan_ctl *c)
 {
-	char p[PATH_MAX + 16];
-	(void)store_clean_temporaries(c->dir);
-	snprintf(p, sizeof(p), "%s/scan.json", c->dir);
-	(void)unlink(p);
-	snprintf(p, sizeof(p), "%s/frames", c->dir);
-	(void)rmdir(p);
-	(void)rmdir(c->dir);
+	store_scan_unclaim(&c->sd);
 }
 
 int scanctl_start(struct scan_ctl *c, const struct scan_request *req, char *why, size_t whylen)
@@ -927,19 +903,21 @@ int scanctl_start(struct scan_ctl *c, const struct scan_request *req, char *why,
 	int rc = make_scan_dir(c, why, whylen);
 	if (rc < 0)
 		return rc;
-	if ((rc = prune(c, NULL, err, sizeof(err))) < 0) {
+	if ((rc = prune(c, c->id, err, sizeof(err))) < 0) {
 		/* the box cannot scan until there is room: say so on status */
 		snprintf(why, whylen, "store: %s", err);
 		snprintf(c->last_error, sizeof(c->last_error), "scan refused: %s", why);
 		log_err("%s", c->last_error);
+		drop_scan_dir(c);
 		c->id[0] = c->dir[0] = '\0';
 		scanctl_publish_status(c);
 		return rc;
 	}
-	c->writer = scan_writer_create(c->dir, &cam_get_info(c->p.cam)->intr, c->planned,
+	c->writer = scan_writer_create(c->sd.at, &cam_get_info(c->p.cam)->intr, c->planned,
 				       cfg->store.fsync, err, sizeof(err));
 	if (!c->writer) {
 		rc = -errno;
+		humanize(c, err, sizeof(err));
 		char fs[PATH_MAX + 64];
 		snprintf(why, whylen, "store: %s (%s)", err, free_space(c, fs, sizeof(fs)));
 		drop_scan_dir(c);
@@ -949,8 +927,9 @@ int scanctl_start(struct scan_ctl *c, const struct scan_request *req, char *why,
 	 * registers it as the box did */
 	scan_writer_set_turntable(c->writer, c->p.calib);
 	c->log_rc = 0;
-	if (c->p.bus && !(c->log = scan_log_open(c->dir, cfg->store.fsync, err, sizeof(err)))) {
+	if (c->p.bus && !(c->log = scan_log_open(c->sd.at, cfg->store.fsync, err, sizeof(err)))) {
 		rc = -errno;
+		humanize(c, err, sizeof(err));
 		char fs[PATH_MAX + 64];
 		snprintf(why, whylen, "store: %s (%s)", err, free_space(c, fs, sizeof(fs)));
 		scan_writer_free(c->writer);

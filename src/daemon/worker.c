@@ -20,6 +20,7 @@
  *  - One mutex guards the queues, the slot flags and the heartbeat; the
  *    vision work runs outside it. */
 #include <errno.h>
+#include <fcntl.h>
 #include <pthread.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -30,6 +31,7 @@
 
 #include "daemon/worker.h"
 #include "tofmosaic/clock.h"
+#include "tofmosaic/store.h"
 
 enum job_kind { JOB_BEGIN, JOB_FRAME, JOB_FINISH, JOB_MOSAIC, JOB_QUIT };
 
@@ -43,8 +45,21 @@ struct job {
 	bool has_calib;
 	struct mosaic_params mosaic;
 	bool do_fsync;
+	/* JOB_MOSAIC: the scan directory through a descriptor of the job's
+	 * own (dirfd, named `at`): the scan's may be closed, and its number
+	 * reused by the next scan's, before the job ends; dir, for messages */
+	int dirfd;
+	char at[1024];
 	char dir[1024];
 };
+
+/* What a job holds beyond itself, given back once it has run or is dropped. */
+static void job_release(struct job *j)
+{
+	if (j->kind == JOB_MOSAIC && j->dirfd >= 0)
+		close(j->dirfd);
+	j->dirfd = -1;
+}
 
 #define QUEUE_EXTRA 4   /* control jobs / results beyond one per slot */
 
@@ -150,15 +165,17 @@ static void run_job(struct worker *w, struct job *j)
 		/* the one place the worker touches files: the frames are read back
 		 * from the scan directory rather than kept, so a long scan costs no
 		 * memory, and the main thread never waits on the disk for it */
-		r.rc = scan_mosaic_build(j->dir, NULL, &j->mosaic, &r.mosaic, &r.mres, r.err, sizeof(r.err));
+		r.rc = scan_mosaic_build(j->at, NULL, &j->mosaic, &r.mosaic, &r.mres, r.err, sizeof(r.err));
 		if (r.rc == 0) {
 			/* lent to the main thread to publish while the files are
 			 * written: both only read it until WORKER_MOSAIC */
 			r.kind = WORKER_MOSAIC_BUILT;
 			push_result(w, &r, -1);
 			r.busy_from_us = clock_mono_us();
-			r.rc = scan_mosaic_save(j->dir, NULL, r.mosaic, j->do_fsync, &r.mres, r.err, sizeof(r.err));
+			r.rc = scan_mosaic_save(j->at, NULL, r.mosaic, j->do_fsync, &r.mres, r.err, sizeof(r.err));
 		}
+		store_path_humanize(r.err, sizeof(r.err), j->at, j->dir);
+		store_path_humanize(r.mres.preview, sizeof(r.mres.preview), j->at, j->dir);
 		r.kind = WORKER_MOSAIC;
 		push_result(w, &r, -1);
 		break;
@@ -228,6 +245,7 @@ static void *worker_main(void *arg)
 			break;
 		if (!stale)
 			run_job(w, &j);
+		job_release(&j);
 	}
 	scanreg_free(w->reg);
 	w->reg = NULL;
@@ -341,6 +359,8 @@ void worker_free(struct worker *w)
 	if (w->started) {
 		pthread_mutex_lock(&w->lock);
 		w->seq++;   /* everything queued is stale now */
+		for (int i = 0; i < w->job_len; i++)
+			job_release(&w->jobs[(w->job_head + i) % w->job_cap]);
 		w->job_head = w->job_len = 0;
 		pthread_mutex_unlock(&w->lock);
 		struct job q = { .kind = JOB_QUIT };
@@ -436,15 +456,24 @@ int worker_finish(struct worker *w)
 	return push_job(w, &j);
 }
 
-int worker_mosaic(struct worker *w, const char *dir, const struct mosaic_params *p, bool do_fsync)
+int worker_mosaic(struct worker *w, int dirfd, const char *dir, const struct mosaic_params *p, bool do_fsync)
 {
 	pthread_mutex_lock(&w->lock);
 	uint64_t seq = w->seq;
 	pthread_mutex_unlock(&w->lock);
-	struct job j = { .kind = JOB_MOSAIC, .seq = seq, .mosaic = *p, .do_fsync = do_fsync };
+	struct job j = { .kind = JOB_MOSAIC, .seq = seq, .mosaic = *p, .do_fsync = do_fsync, .dirfd = -1 };
 	if (snprintf(j.dir, sizeof(j.dir), "%s", dir) >= (int)sizeof(j.dir))
 		return -ENAMETOOLONG;
-	return push_job(w, &j);
+	if (dirfd < 0)
+		snprintf(j.at, sizeof(j.at), "%s", j.dir);
+	else if ((j.dirfd = fcntl(dirfd, F_DUPFD_CLOEXEC, 0)) < 0)
+		return -errno;
+	else if (store_fd_path(j.dirfd, j.at, sizeof(j.at)) < 0)
+		snprintf(j.at, sizeof(j.at), "%s", j.dir);
+	int rc = push_job(w, &j);
+	if (rc < 0)
+		job_release(&j);
+	return rc;
 }
 
 void worker_cancel(struct worker *w)
@@ -461,7 +490,8 @@ void worker_cancel(struct worker *w)
 		} else if (j->kind == JOB_FRAME) {
 			w->slot_busy[j->slot] = false;
 			w->backlog--;
-		}
+		} else
+			job_release(j);
 	}
 	w->job_len = kept;
 	pthread_mutex_unlock(&w->lock);

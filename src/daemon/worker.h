@@ -64,10 +64,12 @@ void worker_release(struct worker *w, struct tm_frame *slot);
 int worker_submit(struct worker *w, struct tm_frame *slot);
 /* After the last frame: close the loop and report WORKER_DONE. */
 int worker_finish(struct worker *w);
-/* After WORKER_DONE and poses.txt on disk: ray-cast DIR's mosaic, report
+/* After WORKER_DONE and poses.txt on disk: ray-cast the mosaic of the scan
+ * directory open as dirfd (-1: reached by its path, dir), report
  * WORKER_MOSAIC_BUILT (it can be published before its files are written),
- * write its files and report WORKER_MOSAIC. 0 or -ENOBUFS / -ENAMETOOLONG. */
-int worker_mosaic(struct worker *w, const char *dir, const struct mosaic_params *p, bool do_fsync);
+ * write its files and report WORKER_MOSAIC; messages name dir. 0 or
+ * -ENOBUFS / -ENAMETOOLONG / -errno. */
+int worker_mosaic(struct worker *w, int dirfd, const char *dir, const struct mosaic_params *p, bool do_fsync);
 /* Drops the scan under way: its queued jobs go (their slots back to the
  * pool) and its results are not reported. */
 void worker_cancel(struct worker *w);

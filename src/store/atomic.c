@@ -4,7 +4,9 @@
  * atomic only within one file system), fsynced, renamed over PATH, and the
  * directory fsynced so the rename itself survives a power cut. Whatever
  * fails, the temporary file is unlinked, so a writer that returns leaves
- * either the old file or the new one, never half of one. */
+ * either the old file or the new one, never half of one. New files are
+ * 0666 less the umask (the unit's 0027: the operators' group reads the
+ * scans, nobody else), never a fixed mode. */
 #include <dirent.h>
 #include <errno.h>
 #include <fcntl.h>
@@ -12,6 +14,7 @@
 #include <stdlib.h>
 #include <string.h>
 #include <sys/file.h>
+#include <sys/random.h>
 #include <sys/stat.h>
 #include <unistd.h>
 
@@ -66,27 +69,42 @@ int store_sync_parent(const char *path)
 	return r;
 }
 
+int store_open_temporary(const char *path, char *tmp, size_t tmplen)
+{
+	static const char alnum[] = "abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789";
+	size_t plen = strlen(path);
+	if (plen + sizeof(TMP_SUFFIX) > tmplen)
+		return -ENAMETOOLONG;
+	for (int tries = 0; tries < 100; tries++) {
+		unsigned char rnd[6];
+		if (getrandom(rnd, sizeof(rnd), 0) != (ssize_t)sizeof(rnd))
+			return -EIO;
+		memcpy(tmp, path, plen);
+		memcpy(tmp + plen, TMP_SUFFIX, sizeof(TMP_SUFFIX));
+		for (int i = 0; i < 6; i++)
+			tmp[plen + sizeof(TMP_SUFFIX) - 7 + i] = alnum[rnd[i] % (sizeof(alnum) - 1)];
+		/* O_EXCL|O_NOFOLLOW: never a file or link someone put there */
+		int fd = open(tmp, O_WRONLY | O_CREAT | O_EXCL | O_NOFOLLOW | O_CLOEXEC, 0666);
+		if (fd >= 0 || errno != EEXIST)
+			return fd >= 0 ? fd : -errno;
+	}
+	return -EEXIST;
+}
+
 int store_write_atomic(const char *path, const void *data, size_t len, bool do_fsync)
 {
 	if (!path || !*path || (!data && len > 0))
 		return -EINVAL;
-	size_t plen = strlen(path);
-	char *tmp = malloc(plen + sizeof(TMP_SUFFIX));
+	size_t tmplen = strlen(path) + sizeof(TMP_SUFFIX);
+	char *tmp = malloc(tmplen);
 	if (!tmp)
 		return -ENOMEM;
-	memcpy(tmp, path, plen);
-	memcpy(tmp + plen, TMP_SUFFIX, sizeof(TMP_SUFFIX));
 
 	int r;
-	int fd = mkostemp(tmp, O_CLOEXEC);
+	int fd = store_open_temporary(path, tmp, tmplen);
 	if (fd < 0) {
-		r = -errno;
+		r = fd;
 		goto out_free;
-	}
-	/* mkstemp makes 0600; scans are meant to be read by whoever copies them */
-	if (fchmod(fd, 0644) < 0) {
-		r = -errno;
-		goto out_close;
 	}
 	r = write_all(fd, data, len);
 	if (r < 0)
@@ -208,11 +226,19 @@ static bool is_temporary(const char *name)
 	return true;
 }
 
+/* O_NOFOLLOW for a directory named by path; none for one named through a
+ * descriptor of ours (store_fd_path: /proc/self/fd/N is a link by nature,
+ * to the very directory that descriptor holds). */
+static int nofollow(const char *dir)
+{
+	return strncmp(dir, "/proc/self/fd/", 14) == 0 ? 0 : O_NOFOLLOW;
+}
+
 /* Removes NAME.tmp-XXXXXX regular files (and stray symlinks) in one
  * directory, never through a symlink to it. Returns how many, or -errno. */
 static int clean_one(const char *dir)
 {
-	int fd = open(dir, O_RDONLY | O_DIRECTORY | O_NOFOLLOW | O_CLOEXEC);
+	int fd = open(dir, O_RDONLY | O_DIRECTORY | nofollow(dir) | O_CLOEXEC);
 	if (fd < 0)
 		return errno == ELOOP ? -ENOTDIR : -errno;
 	DIR *d = fdopendir(fd);
@@ -306,5 +332,5 @@ void store_scan_release(int fd)
 
 int store_scan_try_exclusive(const char *dir)
 {
-	return lock_dir(dir, O_NOFOLLOW, LOCK_EX | LOCK_NB);
+	return lock_dir(dir, nofollow(dir), LOCK_EX | LOCK_NB);
 }

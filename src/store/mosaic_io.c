@@ -1,13 +1,16 @@
 /* mosaic_io.c - the mosaic's files in the scan directory (mosaic_io.h) and
  * the one entry point that loads a scan, builds its mosaic and writes it. */
 #include <errno.h>
+#include <fcntl.h>
 #include <jansson.h>
+#include <limits.h>
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 #include <sys/stat.h>
 #include <time.h>
+#include <unistd.h>
 
 #include "store/mosaic_private.h"
 #include "store/store_private.h"
@@ -85,7 +88,8 @@ static void put_u16(unsigned char *p, unsigned v)
 
 #define PLY_VERTEX 20   /* 4 floats + 2 ushorts */
 
-static int write_ply(const char *dir, const struct mosaic *m, bool do_fsync, char *err, size_t errlen)
+/* mdir: the mosaic's directory (DIR/mosaic) */
+static int write_ply(const char *mdir, const struct mosaic *m, bool do_fsync, char *err, size_t errlen)
 {
 	const struct mosaic_geom *g = &m->g;
 	size_t np = (size_t)g->width * (size_t)g->height, n = 0;
@@ -102,7 +106,7 @@ static int write_ply(const char *dir, const struct mosaic *m, bool do_fsync, cha
 	size_t len = (size_t)hl + n * PLY_VERTEX;
 	unsigned char *buf = malloc(len);
 	if (!buf) {
-		store_seterr(err, errlen, "%s/mosaic/cloud.ply: out of memory", dir);
+		store_seterr(err, errlen, "%s/cloud.ply: out of memory", mdir);
 		return -ENOMEM;
 	}
 	memcpy(buf, head, (size_t)hl);
@@ -115,7 +119,7 @@ static int write_ply(const char *dir, const struct mosaic *m, bool do_fsync, cha
 			double q[3];
 			if (mosaic_pixel_point(g, u, v, m->range[i], q) < 0) {
 				free(buf);
-				store_seterr(err, errlen, "%s/mosaic/cloud.ply: the mosaic's geometry is broken", dir);
+				store_seterr(err, errlen, "%s/cloud.ply: the mosaic's geometry is broken", mdir);
 				return -EINVAL;
 			}
 			put_f32(p, (float)q[0]);
@@ -126,7 +130,7 @@ static int write_ply(const char *dir, const struct mosaic *m, bool do_fsync, cha
 			put_u16(p + 18, (unsigned)v);
 			p += PLY_VERTEX;
 		}
-	int r = write_file(dir, "mosaic/cloud.ply", buf, len, do_fsync, err, errlen);
+	int r = write_file(mdir, "cloud.ply", buf, len, do_fsync, err, errlen);
 	free(buf);
 	return r;
 }
@@ -225,28 +229,44 @@ int mosaic_save(const char *dir, const struct mosaic *m, const struct mosaic_sav
 	bool do_fsync = info ? info->do_fsync : true;
 	char sub[1100];
 	snprintf(sub, sizeof(sub), "%s/mosaic", dir);
-	if (mkdir(sub, 0755) < 0 && errno != EEXIST) {
+	if (mkdir(sub, 0777) < 0 && errno != EEXIST) {
 		int e = errno;
 		store_seterr(err, errlen, "%s: %s", sub, strerror(e));
 		return -e;
 	}
-	store_clean_temporaries(sub);
+	/* the files go into the directory made (or found) here, never through
+	 * a symlink someone put in its place */
+	int subfd = open(sub, O_RDONLY | O_DIRECTORY | O_NOFOLLOW | O_CLOEXEC);
+	if (subfd < 0) {
+		int e = errno;
+		struct stat st;
+		bool link = (e == ELOOP || e == ENOTDIR) && lstat(sub, &st) == 0 && S_ISLNK(st.st_mode);
+		store_seterr(err, errlen, "%s: %s", sub,
+			     link ? "a symlink, not the scan's own directory: refused (remove it)" : strerror(e));
+		return -e;
+	}
+	char mdir[sizeof(sub)];
+	if (store_fd_path(subfd, mdir, sizeof(mdir)) < 0)
+		snprintf(mdir, sizeof(mdir), "%s", sub);   /* no /proc: the path is all there is */
+	int r = 0;
+	(void)store_clean_temporaries(mdir);   /* a stale temporary costs room, not the mosaic */
 	const struct mosaic_geom *g = &m->g;
 	size_t np = (size_t)g->width * (size_t)g->height;
-	uint16_t *px = malloc(np * sizeof(uint16_t));
-	if (!px) {
+	uint16_t *px = r == 0 ? malloc(np * sizeof(uint16_t)) : NULL;
+	if (r == 0 && !px) {
 		store_seterr(err, errlen, "%s: out of memory", sub);
-		return -ENOMEM;
+		r = -ENOMEM;
 	}
-	for (size_t i = 0; i < np; i++) {
+	for (size_t i = 0; px && i < np; i++) {
 		uint16_t mm = to_u16(m->range[i] * 1000.0);
 		px[i] = m->range[i] > 0 && mm == 0 ? 1 : mm;   /* a range under 0.5 mm is still a range */
 	}
-	int r = write_png16(dir, "mosaic/depth.png", px, g->width, g->height, do_fsync, err, errlen);
+	if (r == 0)
+		r = write_png16(mdir, "depth.png", px, g->width, g->height, do_fsync, err, errlen);
 	for (size_t i = 0; r == 0 && i < np; i++)
 		px[i] = m->range[i] > 0 ? to_u16(m->amplitude[i]) : 0;
 	if (r == 0)
-		r = write_png16(dir, "mosaic/amplitude.png", px, g->width, g->height, do_fsync, err, errlen);
+		r = write_png16(mdir, "amplitude.png", px, g->width, g->height, do_fsync, err, errlen);
 	free(px);
 	if (r == 0) {
 		void *png = NULL;
@@ -260,13 +280,17 @@ int mosaic_save(const char *dir, const struct mosaic *m, const struct mosaic_sav
 		if (r < 0)
 			store_seterr(err, errlen, "%s/preview.png: cannot render: %s", sub, strerror(-r));
 		else
-			r = write_file(dir, "mosaic/preview.png", png, len, do_fsync, err, errlen);
+			r = write_file(mdir, "preview.png", png, len, do_fsync, err, errlen);
 		free(png);
 	}
 	if (r == 0)
-		r = write_ply(dir, m, do_fsync, err, errlen);
-	if (r < 0)
+		r = write_ply(mdir, m, do_fsync, err, errlen);
+	close(subfd);
+	if (r < 0) {
+		if (err)
+			store_path_humanize(err, errlen, mdir, sub);
 		return r;
+	}
 	json_t *root = mosaic_json(dir, m, info);
 	char path[1400];
 	snprintf(path, sizeof(path), "%s/mosaic.json", dir);
@@ -586,8 +610,15 @@ int scan_mosaic_save(const char *dir, const char *poses_path, const struct mosai
 		     struct scan_mosaic_result *res, char *err, size_t errlen)
 {
 	double t0 = ms_now();
-	const char *base = strrchr(dir, '/');
-	base = base && base[1] ? base + 1 : dir;
+	/* the scan's id is its directory's name; a directory reached through
+	 * a descriptor (store_fd_path) has it from the kernel */
+	char real[PATH_MAX];
+	ssize_t rl = strncmp(dir, "/proc/self/fd/", 14) == 0 ? readlink(dir, real, sizeof(real) - 1) : -1;
+	if (rl > 0)
+		real[rl] = '\0';
+	const char *named = rl > 0 ? real : dir;
+	const char *base = strrchr(named, '/');
+	base = base && base[1] ? base + 1 : named;
 	const char *pname = poses_path ? poses_path : "poses.txt";
 	struct mosaic_save_info info = { .scan_id = base, .poses = pname, .do_fsync = do_fsync };
 	int hold = store_scan_hold(dir);
@@ -613,9 +644,21 @@ int scan_mosaic(const char *dir, const char *poses_path, const struct mosaic_par
 		*keep = NULL;
 	if (!res)
 		res = &dummy;
-	int r = scan_mosaic_build(dir, poses_path, p, &m, res, err, errlen);
+	/* the directory named once, then reached through its descriptor: a
+	 * rename or a symlink swapped in meanwhile redirects nothing */
+	char at[PATH_MAX];
+	int fd = store_dir_open(dir, at, sizeof(at));
+	if (fd < 0) {
+		store_seterr(err, errlen, "%s: %s", dir, strerror(-fd));
+		return fd;
+	}
+	int r = scan_mosaic_build(at, poses_path, p, &m, res, err, errlen);
 	if (r == 0)
-		r = scan_mosaic_save(dir, poses_path, m, do_fsync, res, err, errlen);
+		r = scan_mosaic_save(at, poses_path, m, do_fsync, res, err, errlen);
+	close(fd);
+	if (err)
+		store_path_humanize(err, errlen, at, dir);
+	store_path_humanize(res->preview, sizeof(res->preview), at, dir);
 	if (r == 0 && keep)
 		*keep = m;
 	else

@@ -58,12 +58,12 @@ struct scan_log *scan_log_open(const char *dir, bool do_fsync, char *err, size_t
 		goto fail;
 	}
 	l->do_fsync = do_fsync;
-	/* mkstemp picks a name no one else has; liblcm then opens it by name
-	 * (its API takes a path), truncating the empty file it finds */
-	fd = mkostemp(l->tmp, O_CLOEXEC);
-	if (fd < 0 || fchmod(fd, 0644) < 0) {
-		r = -errno;
-		store_seterr(err, errlen, "%s: %s", l->tmp, strerror(errno));
+	/* a name no one else has; liblcm then opens it by name (its API takes
+	 * a path), truncating the empty file it finds */
+	fd = store_open_temporary(l->path, l->tmp, sizeof(l->tmp));
+	if (fd < 0) {
+		r = fd;
+		store_seterr(err, errlen, "%s: %s", l->path, strerror(-r));
 		goto fail;
 	}
 	l->el = lcm_eventlog_create(l->tmp, "w");

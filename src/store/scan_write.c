@@ -41,31 +41,6 @@ struct scan_writer {
 	char processing_error[256];
 };
 
-/* mkdir -p; an existing directory is fine, an existing file is not. */
-static int mkdir_p(const char *dir)
-{
-	char p[sizeof(((struct scan_writer *)0)->dir)];
-	snprintf(p, sizeof(p), "%s", dir);
-	for (char *s = p + 1; *s; s++) {
-		if (*s != '/')
-			continue;
-		*s = '\0';
-		if (mkdir(p, 0755) < 0 && errno != EEXIST)
-			return -errno;
-		*s = '/';
-	}
-	if (mkdir(p, 0755) < 0) {
-		if (errno != EEXIST)
-			return -errno;
-		struct stat st;
-		if (stat(p, &st) < 0)
-			return -errno;
-		if (!S_ISDIR(st.st_mode))
-			return -ENOTDIR;
-	}
-	return 0;
-}
-
 /* fsync of a directory, so that entries made in it survive a power cut. */
 static int sync_dir(const char *dir)
 {
@@ -197,7 +172,7 @@ struct scan_writer *scan_writer_create(const char *dir, const struct tm_intrinsi
 	w->do_fsync = do_fsync;
 
 	snprintf(frames, sizeof(frames), "%s/frames", w->dir);
-	if ((r = mkdir_p(w->dir)) < 0) {
+	if ((r = store_mkdir_p(w->dir)) < 0) {
 		store_seterr(err, errlen, "%s: cannot create: %s", w->dir, strerror(-r));
 		goto fail;
 	}
@@ -206,7 +181,7 @@ struct scan_writer *scan_writer_create(const char *dir, const struct tm_intrinsi
 		store_seterr(err, errlen, "%s: cannot lock: %s", w->dir, strerror(-r));
 		goto fail;
 	}
-	if ((r = mkdir_p(frames)) < 0) {
+	if ((r = store_mkdir_p(frames)) < 0) {
 		store_seterr(err, errlen, "%s: cannot create: %s", frames, strerror(-r));
 		goto fail;
 	}

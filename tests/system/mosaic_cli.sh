@@ -128,3 +128,14 @@ ok "frames without a pose are left out and listed"
 "$CLI" mosaic "$dir" --no-fsync >/dev/null 2>"$T/mosaic.log" && fail "a mosaic without poses"
 grep -q "usable pose" "$T/mosaic.log" || fail "unclear error: $(cat "$T/mosaic.log")"
 ok "no poses: $(cat "$T/mosaic.log")"
+
+# DIR/mosaic a symlink out of the scan (issue 14): refused, nothing written
+# where it points
+grep -v '^#' "$dir/ground_truth.txt" >"$dir/poses.txt"
+mkdir "$T/elsewhere"
+rm -rf "$dir/mosaic"; ln -s "$T/elsewhere" "$dir/mosaic"
+rc=0; "$CLI" mosaic "$dir" --no-fsync >/dev/null 2>"$T/mosaic.log" || rc=$?
+[ $rc != 0 ] && grep -q "mosaic: a symlink, not the scan's own directory: refused" "$T/mosaic.log" ||
+  fail "a symlinked mosaic/: exit $rc: $(cat "$T/mosaic.log")"
+[ -z "$(ls -A "$T/elsewhere")" ] || fail "written through the symlink: $(ls "$T/elsewhere")"
+ok "a symlinked mosaic/ refused: $(grep -o 'mosaic: a symlink.*' "$T/mosaic.log")"

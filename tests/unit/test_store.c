@@ -999,7 +999,13 @@ static void test_atomic_write(void **state)
 	free(t);
 	struct stat st;
 	assert_int_equal(stat(p, &st), 0);
-	assert_int_equal(st.st_mode & 0777, 0644);
+	assert_int_equal(st.st_mode & 0777, 0666 & ~0022);
+	/* 0666 less the umask, as the unit's UMask=0027 means it */
+	mode_t old = umask(0027);
+	assert_int_equal(store_write_atomic(p, "hello", 5, false), 0);
+	umask(old);
+	assert_int_equal(stat(p, &st), 0);
+	assert_int_equal(st.st_mode & 0777, 0640);
 	/* replaces, and an empty file is a file */
 	assert_int_equal(store_write_atomic(p, NULL, 0, false), 0);
 	t = slurp(p, &len);
@@ -1014,6 +1020,59 @@ static void test_atomic_write(void **state)
 	write_file(tmpdir_pathf("%s/sub/keep", dir), "k", 1);
 	assert_true(store_write_atomic(tmpdir_pathf("%s/sub", dir), "x", 1, false) < 0);
 	assert_int_equal(count_tmp_in(dir), 0);
+}
+
+/* Issue 14's symlink swap: after the claim, ROOT/ID replaced by a symlink
+ * to a directory outside the root. The writer and the undo of a failed
+ * start reach the directory claimed; the outside one is never touched. */
+static void test_claim_survives_swap(void **state)
+{
+	const char *dir = *state;
+	char root[1024], outside[1024], moved[1100], p[1200], err[512] = "";
+	snprintf(root, sizeof(root), "%s/root/scans", dir);
+	snprintf(outside, sizeof(outside), "%s/outside", dir);
+	assert_int_equal(mkdir(outside, 0755), 0);
+	write_file(tmpdir_pathf("%s/scan.json", outside), "precious", 8);
+
+	struct scan_dir sd, sd2;
+	const time_t when = 1766620800;   /* 2025-12-25 00:00:00 UTC */
+	if (store_scan_claim(root, when, &sd, err, sizeof(err)) < 0)
+		fail_msg("%s", err);
+	assert_string_equal(sd.id, "20251225-000000");
+	assert_string_equal(sd.path, tmpdir_pathf("%s/20251225-000000", root));
+	/* the same second again: mkdir itself refuses the name, the next is taken */
+	assert_int_equal(store_scan_claim(root, when, &sd2, err, sizeof(err)), 0);
+	assert_string_equal(sd2.id, "20251225-000000-2");
+	store_scan_unclaim(&sd2);
+	assert_false(file_exists(sd2.path));
+
+	snprintf(moved, sizeof(moved), "%s/moved", root);
+	assert_int_equal(rename(sd.path, moved), 0);
+	assert_int_equal(symlink(outside, sd.path), 0);
+	struct tm_intrinsics intr;
+	tm_intrinsics_sr4000(&intr);
+	struct scan_writer *w = scan_writer_create(sd.at, &intr, 1, false, err, sizeof(err));
+	if (!w)
+		fail_msg("%s", err);
+	scan_writer_free(w);
+	snprintf(p, sizeof(p), "%s/scan.json", moved);
+	assert_true(file_exists(p));
+	snprintf(p, sizeof(p), "%s/frames", moved);
+	assert_true(file_exists(p));
+	store_scan_unclaim(&sd);
+	size_t len = 0;
+	char *t = slurp(tmpdir_pathf("%s/scan.json", outside), &len);
+	assert_int_equal(len, 8);
+	assert_memory_equal(t, "precious", 8);
+	free(t);
+	assert_false(file_exists(tmpdir_pathf("%s/frames", outside)));
+	/* the claimed directory emptied; the symlink, not ours, left alone */
+	snprintf(p, sizeof(p), "%s/scan.json", moved);
+	assert_false(file_exists(p));
+	struct stat st;
+	assert_int_equal(lstat(sd.path, &st), 0);
+	assert_true(S_ISLNK(st.st_mode));
+	assert_int_equal(sd.fd, -1);
 }
 
 static void test_atomic_write_full(void **state)
@@ -1473,6 +1532,7 @@ int main(void)
 		cmocka_unit_test(test_json_huge_frame_count),
 		cmocka_unit_test_setup_teardown(test_scan_open_errors, tmpdir_setup, tmpdir_teardown),
 		cmocka_unit_test_setup_teardown(test_atomic_write, tmpdir_setup, tmpdir_teardown),
+		cmocka_unit_test_setup_teardown(test_claim_survives_swap, tmpdir_setup, tmpdir_teardown),
 		cmocka_unit_test_setup_teardown(test_atomic_write_full, tmpdir_setup, tmpdir_teardown),
 		cmocka_unit_test_setup_teardown(test_read_file, tmpdir_setup, tmpdir_teardown),
 		cmocka_unit_test_setup_teardown(test_clean_temporaries, tmpdir_setup, tmpdir_teardown),
