@@ -28,7 +28,8 @@ struct written_frame {
 };
 
 struct scan_writer {
-	char dir[1024];
+	char dir[1024];         /* as given, for messages */
+	char at[PATH_MAX];      /* the directory through the hold's descriptor: every file goes there */
 	struct tm_intrinsics intr;
 	int planned;
 	bool do_fsync;
@@ -119,11 +120,13 @@ static json_t *scan_json(const struct scan_writer *w, bool complete)
 
 static int write_scan_json(const struct scan_writer *w, bool complete, char *err, size_t errlen)
 {
-	char path[sizeof(w->dir) + sizeof("/scan.json")];
-	snprintf(path, sizeof(path), "%s/scan.json", w->dir);
+	char path[sizeof(w->at) + sizeof("/scan.json")];
+	snprintf(path, sizeof(path), "%s/scan.json", w->at);
 	json_t *root = scan_json(w, complete);
 	int r = store_write_json(path, root, w->do_fsync, err, errlen);
 	json_decref(root);
+	if (r < 0 && err)
+		store_path_humanize(err, errlen, w->at, w->dir);
 	return r;
 }
 
@@ -131,7 +134,7 @@ struct scan_writer *scan_writer_create(const char *dir, const struct tm_intrinsi
 				       bool do_fsync, char *err, size_t errlen)
 {
 	struct scan_writer *w = NULL;
-	char frames[sizeof(w->dir) + sizeof("/frames")];
+	char frames[sizeof(w->at) + sizeof("/frames")];
 	int r;
 	if (!dir || !*dir || !intr) {
 		store_seterr(err, errlen, "scan writer: no directory or camera model");
@@ -171,7 +174,6 @@ struct scan_writer *scan_writer_create(const char *dir, const struct tm_intrinsi
 	w->planned = planned;
 	w->do_fsync = do_fsync;
 
-	snprintf(frames, sizeof(frames), "%s/frames", w->dir);
 	if ((r = store_mkdir_p(w->dir)) < 0) {
 		store_seterr(err, errlen, "%s: cannot create: %s", w->dir, strerror(-r));
 		goto fail;
@@ -181,19 +183,24 @@ struct scan_writer *scan_writer_create(const char *dir, const struct tm_intrinsi
 		store_seterr(err, errlen, "%s: cannot lock: %s", w->dir, strerror(-r));
 		goto fail;
 	}
+	/* from here on the directory held, not its name: a rename or a
+	 * symlink swapped in for it redirects nothing (store_fd_path) */
+	if (store_fd_path(w->hold, w->at, sizeof(w->at)) < 0)
+		snprintf(w->at, sizeof(w->at), "%s", w->dir);
+	snprintf(frames, sizeof(frames), "%s/frames", w->at);
 	if ((r = store_mkdir_p(frames)) < 0) {
-		store_seterr(err, errlen, "%s: cannot create: %s", frames, strerror(-r));
+		store_seterr(err, errlen, "%s/frames: cannot create: %s", w->dir, strerror(-r));
 		goto fail;
 	}
-	r = store_clean_temporaries(w->dir);
+	r = store_clean_temporaries(w->at);
 	if (r < 0) {
 		store_seterr(err, errlen, "%s: removing stale temporary files: %s", w->dir, strerror(-r));
 		goto fail;
 	}
 	if (do_fsync) {
 		/* the new directory's own entry in its parent */
-		char parent[sizeof(w->dir) + 4];
-		snprintf(parent, sizeof(parent), "%s/..", w->dir);
+		char parent[sizeof(w->at) + 4];
+		snprintf(parent, sizeof(parent), "%s/..", w->at);
 		(void)sync_dir(parent);
 	}
 	if ((r = write_scan_json(w, false, err, errlen)) < 0)
@@ -208,19 +215,19 @@ fail:
 static int write_png(const struct scan_writer *w, const char *rel, const uint16_t *px, char *err,
 		     size_t errlen)
 {
-	char path[sizeof(w->dir) + sizeof(((struct scan_frame_entry *)0)->depth) + 1];
-	snprintf(path, sizeof(path), "%s/%s", w->dir, rel);
+	char path[sizeof(w->at) + sizeof(((struct scan_frame_entry *)0)->depth) + 1];
+	snprintf(path, sizeof(path), "%s/%s", w->at, rel);
 	void *png = NULL;
 	size_t len = 0;
 	int r = png16_encode(px, w->intr.width, w->intr.height, &png, &len);
 	if (r < 0) {
-		store_seterr(err, errlen, "%s: PNG encoding failed: %s", path, strerror(-r));
+		store_seterr(err, errlen, "%s/%s: PNG encoding failed: %s", w->dir, rel, strerror(-r));
 		return r;
 	}
 	r = store_write_atomic(path, png, len, w->do_fsync);
 	free(png);
 	if (r < 0)
-		store_seterr(err, errlen, "%s: %s", path, strerror(-r));
+		store_seterr(err, errlen, "%s/%s: %s", w->dir, rel, strerror(-r));
 	return r;
 }
 
@@ -354,12 +361,12 @@ int scan_writer_finish(struct scan_writer *w, bool complete, char *err, size_t e
 			te[i].timestamp = (double)w->frames[i].e.utime / 1e6;
 			geom_pose_compose(&inv0, &w->frames[i].truth, &te[i].pose);
 		}
-		char path[sizeof(w->dir) + sizeof("/ground_truth.txt")];
-		snprintf(path, sizeof(path), "%s/ground_truth.txt", w->dir);
+		char path[sizeof(w->at) + sizeof("/ground_truth.txt")];
+		snprintf(path, sizeof(path), "%s/ground_truth.txt", w->at);
 		int r = tum_write(path, te, w->nframes, w->do_fsync);
 		free(te);
 		if (r < 0) {
-			store_seterr(err, errlen, "%s: %s", path, strerror(-r));
+			store_seterr(err, errlen, "%s/ground_truth.txt: %s", w->dir, strerror(-r));
 			return r;
 		}
 	}

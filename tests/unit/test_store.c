@@ -1073,6 +1073,24 @@ static void test_claim_survives_swap(void **state)
 	assert_int_equal(lstat(sd.path, &st), 0);
 	assert_true(S_ISLNK(st.st_mode));
 	assert_int_equal(sd.fd, -1);
+
+	/* a writer on a path (tofmosaic import's): the swap after it was made
+	 * redirects nothing either */
+	char plain[1100], moved2[1100];
+	snprintf(plain, sizeof(plain), "%s/plain", root);
+	snprintf(moved2, sizeof(moved2), "%s/moved2", root);
+	w = scan_writer_create(plain, &intr, 1, false, err, sizeof(err));
+	if (!w)
+		fail_msg("%s", err);
+	assert_int_equal(rename(plain, moved2), 0);
+	assert_int_equal(symlink(outside, plain), 0);
+	assert_int_equal(scan_writer_finish(w, false, err, sizeof(err)), 0);
+	scan_writer_free(w);
+	snprintf(p, sizeof(p), "%s/scan.json", moved2);
+	assert_true(file_exists(p));
+	t = slurp(tmpdir_pathf("%s/scan.json", outside), &len);
+	assert_memory_equal(t, "precious", 8);
+	free(t);
 }
 
 static void test_atomic_write_full(void **state)
