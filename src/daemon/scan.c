@@ -874,6 +874,33 @@ static void drop_scan_dir(struct scan_ctl *c)
 	store_scan_unclaim(&c->sd);
 }
 
+/* "no camera: WHY" into out, the cause whole: when it does not fit, each
+ * absolute path in it gives way to its last part ("…/libmesasr.so"),
+ * which is what names the cause; only a cause still too long is cut. */
+static void say_no_camera(const struct scan_ctl *c, char *out, size_t len)
+{
+	if ((size_t)snprintf(out, len, "no camera: %s", c->no_camera) < len)
+		return;
+	char short_why[sizeof(c->no_camera)];
+	size_t o = 0;
+	for (const char *p = c->no_camera; *p && o + 1 < sizeof(short_why);) {
+		bool starts = *p == '/' && (p == c->no_camera || p[-1] == ' ' || p[-1] == '(' || p[-1] == '\'');
+		const char *end = starts ? p + strcspn(p, " :,;)'") : NULL;
+		const char *last = NULL;
+		for (const char *q = p; end && q < end; q++)
+			if (*q == '/')
+				last = q;
+		if (starts && last && last > p) {
+			o += (size_t)snprintf(short_why + o, sizeof(short_why) - o, "\u2026%.*s", (int)(end - last), last);
+			o = o < sizeof(short_why) ? o : sizeof(short_why) - 1;
+			p = end;
+		} else
+			short_why[o++] = *p++;
+	}
+	short_why[o] = '\0';
+	snprintf(out, len, "no camera: %s", short_why);
+}
+
 int scanctl_start(struct scan_ctl *c, const struct scan_request *req, char *why, size_t whylen)
 {
 	char err[512];
@@ -882,7 +909,7 @@ int scanctl_start(struct scan_ctl *c, const struct scan_request *req, char *why,
 		return -EBUSY;
 	}
 	if (!c->p.cam) {
-		snprintf(why, whylen, "no camera: %.110s", c->no_camera);
+		say_no_camera(c, why, whylen);
 		return -ENODEV;
 	}
 	const struct tm_config *cfg = c->p.cfg;
@@ -1136,7 +1163,7 @@ static void publish(struct scan_ctl *c, int64_t command_seq, const char *reply)
 	if (ci)
 		snprintf(st.parts[0].detail, sizeof(st.parts[0].detail), "%.31s on %.60s", ci->model, ci->device);
 	else
-		snprintf(st.parts[0].detail, sizeof(st.parts[0].detail), "no camera: %.110s", c->no_camera);
+		say_no_camera(c, st.parts[0].detail, sizeof(st.parts[0].detail));
 	st.parts[1] = (struct bus_part){ .name = "turntable",
 					 .health = c->tt_fault[0] ? BUS_HEALTH_FAILED : BUS_HEALTH_OK };
 	snprintf(st.parts[1].detail, sizeof(st.parts[1].detail), "%.20s%s%.100s", tt_name(c->p.tt),

@@ -130,6 +130,22 @@ static void test_busy_refused(void **state)
 	assert_string_equal(r->scan->id, id);
 	run_until(r, scan_done, 1);
 	assert_int_equal(r->complete, 1);
+
+	/* no camera: the refusal and the status give the cause whole, a long
+	 * library path shortened to its last part to make room (issue 13) */
+	struct cam *cam = r->scan->p.cam;
+	char why[300], path[200];
+	snprintf(path, sizeof(path), "/opt/%0150d/mesa/lib/libmesasr.so.1.0.14", 0);
+	snprintf(why, sizeof(why), "sr4k: cannot load %s: undefined symbol SR_OpenETH, "
+		 "an older libmesasr than 1.0.14 (install MESA's)", path);
+	scanctl_set_camera(r->scan, NULL, why);
+	assert_int_equal(scanctl_start(r->scan, NULL, err, sizeof(err)), -ENODEV);
+	assert_string_equal(err, tmpdir_pathf("no camera: %s", why));
+	char detail[256];
+	say_no_camera(r->scan, detail, sizeof(detail));
+	assert_string_equal(detail, "no camera: sr4k: cannot load \u2026/libmesasr.so.1.0.14: undefined symbol "
+				    "SR_OpenETH, an older libmesasr than 1.0.14 (install MESA's)");
+	scanctl_set_camera(r->scan, cam, NULL);
 	rig_free(r);
 }
 
