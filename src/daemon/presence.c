@@ -81,7 +81,14 @@ static int try_open(struct presence *p, char *err, size_t errlen)
 	if (!c) {
 		snprintf(p->why, sizeof(p->why), "%s", err);
 		if (strcmp(p->logged, err) != 0) {
-			log_warn("%s; trying again every %g s", err, p->cfg->sr4k.reopen_s);
+			/* what it does next: with the USB watch and the camera not on
+			 * the bus, it waits for the bus to show it, and only then tries */
+			if (p->usb && !usbp_present(p->usb))
+				log_warn("%s; waiting for %04x:%04x to appear on the USB bus (%s)", err,
+					 (unsigned)cfg_number(p->cfg->usb.vendor), (unsigned)cfg_number(p->cfg->usb.product),
+					 usbp_uses_hotplug(p->usb) ? "hot-plug" : "polled");
+			else
+				log_warn("%s; trying again every %g s", err, p->cfg->sr4k.reopen_s);
 			snprintf(p->logged, sizeof(p->logged), "%s", err);
 		}
 		if (p->scan)

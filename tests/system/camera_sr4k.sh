@@ -131,6 +131,15 @@ dir=$("$DAEMON" --config "$T/usb.conf" --scan-once 2>"$T/usb.log") || { cat "$T/
 grep -Eq "usb: watching for 1ad2:0075 by (hot-plug|polling): absent" "$T/usb.log" || { cat "$T/usb.log"; fail "the USB watch did not start"; }
 grep -q '"complete": true' "$dir/scan.json" || fail "scan with the USB watch on not complete"
 ok "USB watch: $(grep -m1 'usb: watching' "$T/usb.log" | sed 's/^tofmosaicd: //'), the scan completes"
+# with the watch on and no camera on the bus, it says it waits for the bus,
+# not that it tries every reopen_s
+MESASR_STANDIN_OPEN_FAIL=1 "$DAEMON" --config "$T/usb.conf" 2>"$T/usbwait.log" &
+pid=$!
+cleanup_hooks+=("kill $pid 2>/dev/null")
+wait_log "waiting for 1ad2:0075 to appear on the USB bus (" 10 "$T/usbwait.log"
+kill -TERM $pid; wait $pid || fail "the daemon waiting for the USB bus did not stop cleanly"
+! grep -q "trying again every" "$T/usbwait.log" || fail "said it tries again while it waits for the bus"
+ok "USB watch, no camera: $(grep -o 'waiting for 1ad2:0075 .*' "$T/usbwait.log" | head -1)"
 
 # --- tofmosaic selftest on the same camera ---------------------------------
 "$CLI" selftest --config "$T/sr4k.conf" --only camera >"$T/self.txt" 2>&1 || { cat "$T/self.txt"; fail "selftest of the stand-in camera"; }
