@@ -872,6 +872,8 @@ static int make_scan_dir(struct scan_ctl *c, char *why, size_t whylen)
 static void drop_scan_dir(struct scan_ctl *c)
 {
 	store_scan_unclaim(&c->sd);
+	/* nor does status name a scan that never was */
+	c->id[0] = c->dir[0] = '\0';
 }
 
 /* "no camera: WHY" into out, the cause whole: when it does not fit, each
@@ -936,7 +938,6 @@ int scanctl_start(struct scan_ctl *c, const struct scan_request *req, char *why,
 		snprintf(c->last_error, sizeof(c->last_error), "scan refused: %s", why);
 		log_err("%s", c->last_error);
 		drop_scan_dir(c);
-		c->id[0] = c->dir[0] = '\0';
 		scanctl_publish_status(c);
 		return rc;
 	}

@@ -12,6 +12,7 @@
 /* before cmocka.h, whose fail() macro would rename scan.c's fail() */
 #include "daemon/scan.c"
 
+#include <dirent.h>
 #include <setjmp.h>
 #include <stdarg.h>
 #include <stddef.h>
@@ -25,6 +26,7 @@
 
 #include "helpers/tmpdir.h"
 #include "tofmosaic/sim_rig.h"
+#include "turntable/turntable_private.h"
 
 struct rig {
 	sd_event *ev;
@@ -112,6 +114,24 @@ static bool scan_done(struct rig *r, int n)
 	return r->done >= n;
 }
 
+static int failing_home(struct tt *t)
+{
+	(void)t;
+	return -EIO;
+}
+
+/* directories right under dir, hidden ones aside */
+static int count_dirs(const char *dir)
+{
+	DIR *d = opendir(dir);
+	int n = 0;
+	for (struct dirent *e; d && (e = readdir(d));)
+		n += e->d_name[0] != '.' && e->d_type == DT_DIR;
+	if (d)
+		closedir(d);
+	return n;
+}
+
 static void test_busy_refused(void **state)
 {
 	char err[512];
@@ -146,6 +166,20 @@ static void test_busy_refused(void **state)
 	assert_string_equal(detail, "no camera: sr4k: cannot load \u2026/libmesasr.so.1.0.14: undefined symbol "
 				    "SR_OpenETH, an older libmesasr than 1.0.14 (install MESA's)");
 	scanctl_set_camera(r->scan, cam, NULL);
+
+	/* a start refused after its directory was claimed (the table cannot
+	 * home) leaves no directory, and no id for status to name */
+	struct tt_ops broken = *r->tt->ops;
+	const struct tt_ops *ops = r->tt->ops;
+	broken.home = failing_home;
+	r->tt->ops = &broken;
+	int before = count_dirs(tmpdir_pathf("%s/scans", (const char *)*state));
+	assert_true(scanctl_start(r->scan, NULL, err, sizeof(err)) < 0);
+	assert_non_null(strstr(err, "home"));
+	assert_string_equal(r->scan->id, "");
+	assert_string_equal(r->scan->dir, "");
+	assert_int_equal(count_dirs(tmpdir_pathf("%s/scans", (const char *)*state)), before);
+	r->tt->ops = ops;
 	rig_free(r);
 }
 
