@@ -27,8 +27,9 @@ start_daemon() { # CONFIG LOG
 }
 # a sanitizer's report in the daemon's log fails the test (build/san)
 stop_daemon() {
-  kill -TERM $pid; wait $pid || true
+  local rc=0; kill -TERM $pid; wait $pid || rc=$?
   ! grep -q "Sanitizer\|runtime error" "$DLOG" || { cat "$DLOG"; fail "the daemon's sanitizer report"; }
+  [ $rc = 0 ] || { tail -n 20 "$DLOG"; fail "the daemon exited $rc on SIGTERM"; }
 }
 state() { "$CLI" status --config "$C" --json | python3 -c "import json,sys; print(json.load(sys.stdin)['$1'])"; }
 expect_reply() { # WHAT PATTERN COMMAND_SEND_ARGS...
@@ -171,7 +172,8 @@ for _ in $(seq 50); do grep -q "from the credential" "$T/err.txt" && break; slee
 sleep 0.5
 kill -0 $cpid 2>/dev/null && grep -q "the secret from the credential $T/creds/secret" "$T/err.txt" ||
   fail "the credential was not taken: $(cat "$T/err.txt")"
-kill -TERM $cpid; wait $cpid || true
+rc=0; kill -TERM $cpid; wait $cpid || rc=$?
+[ $rc = 0 ] && ! grep -q "Sanitizer\|runtime error" "$T/err.txt" || { cat "$T/err.txt"; fail "the daemon with the credential exited $rc"; }
 ok "the key as a systemd credential is taken in the file's place"
 # no key yet (keygen not run): the daemon runs, and refuses every command
 # that must be signed, saying what is missing; a status request is answered

@@ -58,8 +58,9 @@ start_daemon() { # [SHIFT]: the daemon, its wall clock shifted by SHIFT seconds
   cat "$DLOG"; fail "the daemon did not subscribe to commands"
 }
 stop_daemon() {
-  kill -TERM $pid; wait $pid || true
+  local rc=0; kill -TERM $pid; wait $pid || rc=$?
   ! grep -q "Sanitizer\|runtime error" "$DLOG" || { cat "$DLOG"; fail "the daemon's sanitizer report"; }
+  [ $rc = 0 ] || { tail -n 20 "$DLOG"; fail "the daemon exited $rc on SIGTERM"; }
 }
 starts=1; : >"$DLOG"
 start_daemon
