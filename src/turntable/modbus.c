@@ -352,6 +352,17 @@ static int mb_home(struct tt *t)
 	if ((rc = d->prof->read_status(d, &st)) < 0)
 		return command_failed(d, rc);
 	if (st.alarm || d->state == TT_FAULT) {
+		/* said before it is gone: the journal is where the alarm is kept */
+		if (st.alarm) {
+			uint32_t code = st.alarm_code;
+			if (!st.have_code)
+				(void)d->prof->read_alarm(d, &code);
+			const char *text = d->prof->alarm_text(code);
+			log_warn("tt modbus: %s: drive alarm 0x%02X%s%s reset by homing", d->where, code,
+				 text ? ": " : "", text ? text : "");
+		} else {
+			log_info("tt modbus: %s: the fault (%s) cleared by homing", d->where, d->fault);
+		}
 		if ((rc = d->prof->reset_alarm(d)) < 0)
 			return command_failed(d, rc);
 		if ((rc = d->prof->read_status(d, &st)) < 0)

@@ -432,7 +432,23 @@ static void run_alarm(const char *profile, bool rtu, const char *code, const cha
 	assert_int_equal(tt_poll(t, &st), 0);
 	assert_int_equal(st.state, TT_FAULT);
 	assert_true(emu_status(&p, "alarm") != 0);
+	/* the reset is said, with the alarm it clears (the journal keeps it) */
+	fflush(stderr);
+	char logf[] = "/tmp/tofmosaic-log.XXXXXX";
+	int lfd = mkstemp(logf), saved = dup(2);
+	assert_true(lfd >= 0 && saved >= 0);
+	dup2(lfd, 2);
 	home_ok(t);
+	fflush(stderr);
+	dup2(saved, 2);
+	close(saved);
+	char said[1024] = "";
+	ssize_t n = pread(lfd, said, sizeof(said) - 1, 0);
+	said[n > 0 ? n : 0] = '\0';
+	close(lfd);
+	unlink(logf);
+	if (!strstr(said, "reset by homing") || !strstr(said, expect + (strncmp(expect, "drive alarm ", 12) ? 0 : 12)))
+		fail_msg("homing did not say which alarm it reset: '%s'", said);
 	assert_int_equal(emu_status(&p, "alarm"), 0);
 	assert_true(emu_status(&p, "resets") >= 1);
 	assert_int_equal(tt_poll(t, &st), 0);
