@@ -39,7 +39,8 @@ static void keygen_usage(FILE *out)
 		     "  base64. As root: root:NAME (default tofmosaic, the daemon's and the operators'\n"
 		     "  group) mode 0640; else the caller's, 0600. A key already there is kept (exit 0,\n"
 		     "  it says so); --force replaces it, and every client then needs the new one.\n"
-		     "  Exit: 0 made or kept, 1 failed, 2 usage or a bad config.\n");
+		     "  Its directory is made if missing. An empty secret_file (a lab bench's) makes nothing.\n"
+		     "  Exit: 0 made, kept or nothing to make, 1 failed, 2 usage or a bad config.\n");
 }
 
 /* Writes the key text to a temporary file beside path with mode and
@@ -54,6 +55,17 @@ static int put_key(const char *path, const char *text, size_t len, mode_t mode, 
 	if ((size_t)snprintf(tmp, sizeof(tmp), "%s.tmp-%08x", path, r) >= sizeof(tmp)) {
 		snprintf(why, whylen, "%s: path too long", path);
 		return -ENAMETOOLONG;
+	}
+	/* its directory too (/etc/tofmosaic on a box installed with another
+	 * SYSCONFDIR), readable by all: the key's own mode guards it */
+	for (char *p = tmp + 1; (p = strchr(p, '/')); p++) {
+		*p = '\0';
+		int e = mkdir(tmp, 0755) < 0 && errno != EEXIST ? errno : 0;
+		*p = '/';
+		if (e) {
+			snprintf(why, whylen, "%s: cannot create its directory: %s", path, strerror(e));
+			return -e;
+		}
 	}
 	int fd = open(tmp, O_WRONLY | O_CREAT | O_EXCL | O_NOFOLLOW | O_CLOEXEC, 0600);
 	if (fd < 0) {
@@ -115,9 +127,11 @@ int cmd_keygen(int argc, char **argv)
 	}
 	const char *path = out ? out : cfg.commands.secret_file;
 	if (!path[0]) {
-		fprintf(stderr, "tofmosaic keygen: [commands] secret_file is empty in %s; say where with --out FILE\n",
-			config ? config : "the defaults");
-		return 2;
+		/* a lab bench's config (require_hmac = false, no key): nothing to
+		 * make, and the unit's ExecStartPre= must not stop the start */
+		printf("tofmosaic keygen: [commands] secret_file is empty in %s: no key to make (--out FILE makes one "
+		       "elsewhere)\n", config ? config : "the defaults");
+		return 0;
 	}
 	struct stat st;
 	if (!force && lstat(path, &st) == 0) {

@@ -149,3 +149,14 @@ rc=0; timeout 10 "$DAEMON" --config "$T/fifo.conf" 2>"$T/fifo.log" || rc=$?
 [ $rc = 1 ] && grep -q "secret_file $T/fifo.key: not a regular file" "$T/fifo.log" ||
   fail "a FIFO as the key: exit $rc (124: it hung): $(tail -1 "$T/fifo.log")"
 ok "a FIFO as the key: $(grep -o 'secret_file .*' "$T/fifo.log")"
+
+# --- tofmosaic keygen ------------------------------------------------------------
+"$CLI" keygen --out "$T/new/dir/command.key" --group "$(id -gn)" >"$T/keygen.txt" || fail "keygen into a new directory"
+[ "$(stat -c '%a %U' "$T/new/dir/command.key")" = "640 root" ] || fail "keygen: $(stat -c '%a %U:%G' "$T/new/dir/command.key")"
+[ "$(base64 -d "$T/new/dir/command.key" | wc -c)" = 32 ] || fail "the key is not 32 bytes in base64"
+cp "$T/new/dir/command.key" "$T/first.key"
+"$CLI" keygen --out "$T/new/dir/command.key" --group "$(id -gn)" | grep -q "there already: kept" || fail "keygen replaced a key"
+cmp -s "$T/first.key" "$T/new/dir/command.key" || fail "the kept key changed"
+make_config "$T/bench.conf" commands.require_hmac=false "commands.secret_file="
+"$CLI" keygen --config "$T/bench.conf" | grep -q "no key to make" || fail "keygen with an empty secret_file"
+ok "keygen: its directory made, root:group 0640, 32 random bytes; a key there kept; nothing to make on a lab bench"
