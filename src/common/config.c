@@ -415,7 +415,7 @@ const struct cfg_key cfg_keys[] = {
 	      "its group (the operators) at most",
 	      NULL),
 	K_STR(commands, seen_file, "/var/lib/tofmosaic/commands.seen", RESTART,
-	      "Keeps the newest start or home taken, so a replay after a restart is refused (empty: not kept)",
+	      "Keeps the newest start, home or abort taken, so a replay after a restart is refused (empty: not kept)",
 	      NULL),
 	K_DBL(commands, max_age_s, "30", 1, 3600, RELOAD,
 	      "A signed command's utime must be within this of the box's clock; its nonce is remembered as long [s]"),

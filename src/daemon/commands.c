@@ -12,8 +12,8 @@
  *
  * Replays: a signed command's nonce is remembered while it could pass the
  * age test (src/bus/command.c); a start, home or abort sent before this
- * daemon started is refused; and a start or home must be newer than the
- * last one accepted, a mark kept in [commands] seen_file across restarts
+ * daemon started is refused; and each must be newer than the last one
+ * accepted, a mark kept in [commands] seen_file across restarts
  * (a box without a real-time clock may boot with its clock behind).
  *
  * Every command gets one answer: a status_t with its seq and "accepted" or
@@ -54,7 +54,7 @@ struct daemon_commands {
 	char no_key[400];       /* why there is no key when one is needed ("": there is one) */
 	struct cmd_replay replay;
 	int64_t started_mono_us;
-	/* the newest signed start or home accepted, this run or an earlier
+	/* the newest signed start, home or abort accepted, this run or an earlier
 	 * one (seen_file): a replay of one is never newer */
 	int64_t newest_motion_us;
 	/* commands in the current second: a flood (hostile or a runaway
@@ -201,8 +201,9 @@ static bool is_motion(int code)
 }
 
 /* A signed command that moves the table or stops it must have been sent
- * after this daemon started, and a start or home after the newest one
- * taken (by this daemon or, through seen_file, an earlier one). */
+ * after this daemon started, and after the newest one taken (by this
+ * daemon or, through seen_file, an earlier one): an abort replayed would
+ * stop the operator's next scan. */
 static bool new_enough(const struct daemon_commands *dc, const struct cmd *c, char *why, size_t whylen)
 {
 	if (!is_motion(c->code))
@@ -213,16 +214,25 @@ static bool new_enough(const struct daemon_commands *dc, const struct cmd *c, ch
 			 "(send it again)", (double)(start - c->utime) / 1e6);
 		return false;
 	}
-	if ((c->code == CMD_START || c->code == CMD_HOME) && c->utime <= dc->newest_motion_us) {
-		snprintf(why, whylen, "not newer than the last start or home this box took (%.3f s before it): a "
-			 "replay, or this client's clock behind the one that sent that", 
-			 (double)(dc->newest_motion_us - c->utime) / 1e6);
+	if (c->utime <= dc->newest_motion_us) {
+		double ahead = ((double)dc->newest_motion_us - (double)clock_utime()) / 1e6;
+		if (ahead > dc->cfg->commands.max_age_s)
+			/* the mark itself is wrong (kept while the clock ran ahead):
+			 * say where it is, or nothing would move until the clock
+			 * catches up */
+			snprintf(why, whylen, "not newer than the last start, home or abort this box took, which was sent "
+				 "%.0f s ahead of this clock: if the clock was wrong then, remove %.200s", ahead,
+				 dc->cfg->commands.seen_file);
+		else
+			snprintf(why, whylen, "not newer than the last start, home or abort this box took (%.3f s before "
+				 "it): a replay, or this client's clock behind the one that sent that",
+				 (double)(dc->newest_motion_us - c->utime) / 1e6);
 		return false;
 	}
 	return true;
 }
 
-/* Records a start or home's time, here and in seen_file, before it is
+/* Records a start, home or abort's time, here and in seen_file, before it is
  * acted on. A file that cannot be written costs only the mark's survival
  * across a restart (the command is still taken: it may be the one that
  * frees the disk); the warning says so. */
@@ -263,8 +273,8 @@ static void load_newest(struct daemon_commands *dc)
 		dc->newest_motion_us = v;
 		double ahead = ((double)v - (double)clock_utime()) / 1e6;
 		if (ahead > 0)
-			log_warn("commands: the last start or home taken was sent %.0f s ahead of this clock: until the "
-				 "clock passes it, starts and homes are refused (remove %s if that clock was wrong)",
+			log_warn("commands: the last start, home or abort taken was sent %.0f s ahead of this clock: until "
+				 "the clock passes it, those are refused (remove %s if that clock was wrong)",
 				 ahead, file);
 	}
 	free(text);
@@ -275,7 +285,7 @@ static void act(struct daemon_commands *dc, const struct cmd *c, const void *dat
 	char why[512] = "";
 	int rc;
 	enum scan_state s = scanctl_state(dc->scan);
-	if (c->has_hmac && (c->code == CMD_START || c->code == CMD_HOME))
+	if (c->has_hmac && is_motion(c->code))
 		keep_newest(dc, c->utime);
 	switch (c->code) {
 	case CMD_START: {
@@ -359,7 +369,7 @@ static void on_command(const lcm_recv_buf_t *rbuf, const char *channel, void *ud
 			refuse(dc, &c, dc->no_key[0] ? dc->no_key : "no key: [commands] secret_file is not set");
 			return;
 		}
-		char awhy[256];
+		char awhy[400];
 		if (cmd_auth(&c, rbuf->data, rbuf->data_size, dc->key, dc->keylen, clock_utime(), clock_mono_us(),
 			     (int64_t)(dc->cfg->commands.max_age_s * 1e6), &dc->replay, awhy, sizeof(awhy)) < 0 ||
 		    !new_enough(dc, &c, awhy, sizeof(awhy))) {

@@ -116,15 +116,20 @@ expect_reply "the same home after a restart" "before this daemon started" "${U[@
 "$SEND" "${U[@]}" --code 3 --seq 32 --key "$T/command.key" --write "$T/home2.bin"
 expect_reply "another signed home" "accepted" "${U[@]}" --seq 32 --raw "$T/home2.bin"
 idle
+# an abort too: replayed, it would stop the operator's next scan
+"$SEND" "${U[@]}" --code 2 --seq 33 --key "$T/command.key" --write "$T/abort2.bin"
+expect_reply "a signed abort" "nothing to abort" "${U[@]}" --seq 33 --raw "$T/abort2.bin"
 [ "$(cat "$T/commands.seen")" -gt 0 ] || fail "no mark in seen_file: $(cat "$T/commands.seen")"
 stop_daemon; starts=3; start_daemon -20
-expect_reply "that home after a restart 20 s behind" "not newer than the last start or home this box took" \
+expect_reply "that home after a restart 20 s behind" "not newer than the last start, home or abort this box took" \
   "${U[@]}" --seq 32 --raw "$T/home2.bin"
+expect_reply "that abort after a restart 20 s behind" "not newer than the last start, home or abort this box took" \
+  "${U[@]}" --seq 33 --raw "$T/abort2.bin"
 [ "$(homes)" = 2 ] || fail "the replayed home ran: $(homes) homes"
 ok "replays after a restart refused: sent before it started; behind the mark kept in $(basename "$T/commands.seen")"
 # the window made short, to outwait it
 stop_daemon; rm -f "$T/commands.seen"
-make_config "$C" store.fsync=false sim_turntable.time_scale=4 "lcm.url=$URL" commands.max_age_s=3
+make_config "$C" store.fsync=false sim_turntable.time_scale=4 "lcm.url=$URL" commands.max_age_s=5
 starts=4; start_daemon
 
 # --- replay after the wall clock stepped back ----------------------------------
@@ -134,10 +139,14 @@ idle
 # 16 other decisions push it out of the retransmission ring, whose answer
 # would otherwise be the first one's (and nothing done)
 for i in $(seq 16); do "$SEND" "${U[@]}" --code 2 --seq $((100 + i)) --key "$T/command.key" >/dev/null; done
-sleep 3.5   # past max_age_s = 3 by the wall clock: the command itself is stale now
+sleep 5.5   # past max_age_s = 5 by the wall clock: the command itself is stale now
 expect_reply "the same home, stale" "stale" "${U[@]}" --seq 41 --raw "$T/home3.bin"
-echo "-3" >"$T/clock"; sleep 0.2
-expect_reply "the same home, the clock 3 s back: its nonce kept on the monotonic clock" "replayed: nonce" "${U[@]}" --seq 41 --raw "$T/home3.bin"
+# a fresh signed command makes the daemon forget the nonces it may: by the
+# wall clock alone the home's would go now, and the step back below would
+# let it in again
+expect_reply "a fresh signed abort" "nothing to abort" "${U[@]}" --code 2 --seq 42 --key "$T/command.key"
+echo "-5" >"$T/clock"; sleep 0.2
+expect_reply "the same home, the clock 5 s back: its nonce kept on the monotonic clock" "replayed: nonce" "${U[@]}" --seq 41 --raw "$T/home3.bin"
 [ "$(homes)" = 3 ] || fail "the replayed home ran: $(homes) homes"
 ok "a home replayed after the clock stepped back into its window: refused, ran once"
 stop_daemon
