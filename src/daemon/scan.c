@@ -278,6 +278,7 @@ static void close_scan(struct scan_ctl *c, bool complete)
 		count_scan(c, complete, ok, -1);
 	}
 	close_log(c, err, sizeof(err), &lrc);
+	humanize(c, err, sizeof(err));
 	if (lrc < 0 && c->log_rc == 0) {
 		/* the last write of the scan: the log's fsync or rename */
 		char fs[PATH_MAX + 64];
