@@ -231,7 +231,13 @@ static bool is_temporary(const char *name)
  * to the very directory that descriptor holds). */
 static int nofollow(const char *dir)
 {
-	return strncmp(dir, "/proc/self/fd/", 14) == 0 ? 0 : O_NOFOLLOW;
+	if (strncmp(dir, "/proc/self/fd/", 14) != 0 || !dir[14])
+		return O_NOFOLLOW;
+	/* only the descriptor itself: /proc/self/fd/N/sub goes on by path */
+	for (const char *p = dir + 14; *p; p++)
+		if (*p < '0' || *p > '9')
+			return O_NOFOLLOW;
+	return 0;
 }
 
 /* Removes NAME.tmp-XXXXXX regular files (and stray symlinks) in one
