@@ -292,6 +292,10 @@ static double secret_bits(const uint8_t *b, size_t n, int *distinct)
 /* Whether gid is this process's group or one of its supplementary ones. */
 static bool in_my_groups(gid_t gid)
 {
+	/* the overflow group (a file whose owner has no mapping in this user
+	 * namespace, PrivateUsers=): anyone's, never ours */
+	if (gid == 65534)
+		return false;
 	if (gid == getegid())
 		return true;
 	gid_t groups[256];
