@@ -130,7 +130,7 @@ int cmd_process(int argc, char **argv)
 	}
 	/* written through the directory held, not its name: a symlink swapped
 	 * in for it since redirects nothing */
-	char at[PATH_MAX];
+	char at[PATH_MAX] = "";
 	int dfd = store_dir_open(s->dir, at, sizeof(at));
 	int wr = dfd < 0 ? dfd : 0;
 	if (dfd < 0)
