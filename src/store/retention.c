@@ -14,7 +14,6 @@
 #include <dirent.h>
 #include <errno.h>
 #include <fcntl.h>
-#include <ftw.h>
 #include <limits.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -43,22 +42,48 @@ int store_free_bytes(const char *path, uint64_t *out)
 	return 0;
 }
 
-static int rm_one(const char *path, const struct stat *st, int flag, struct FTW *ftw)
-{
-	(void)st;
-	(void)ftw;
-	(void)flag;
-	return remove(path) < 0 && errno != ENOENT ? errno : 0;
-}
-
-/* Deletes a tree without following symlinks or crossing into another mount.
+/* Deletes NAME in DFD and all under it, by descriptor: each directory is
+ * opened relative to its parent with O_NOFOLLOW and checked to be the one
+ * just looked at, so a directory swapped for a symlink while the walk runs
+ * (an rm -rf race) takes it nowhere outside; symlinks themselves are
+ * unlinked, never followed; another mount (st_dev not dev) is not entered.
  * 0 or -errno (the first failure; what could be removed is gone). */
-static int rm_tree(const char *path)
+static int rm_tree_at(int dfd, const char *name, dev_t dev, int depth)
 {
-	int r = nftw(path, rm_one, 16, FTW_DEPTH | FTW_PHYS | FTW_MOUNT);
-	if (r < 0)
+	struct stat st, held;
+	if (fstatat(dfd, name, &st, AT_SYMLINK_NOFOLLOW) < 0)
 		return errno == ENOENT ? 0 : -errno;
-	return -r;
+	if (!S_ISDIR(st.st_mode))
+		return unlinkat(dfd, name, 0) < 0 && errno != ENOENT ? -errno : 0;
+	if (st.st_dev != dev)
+		return -EXDEV;
+	if (depth > 64)
+		return -ELOOP;   /* deeper than any scan: not one of ours */
+	int fd = openat(dfd, name, O_RDONLY | O_DIRECTORY | O_NOFOLLOW | O_CLOEXEC);
+	if (fd < 0)
+		return -errno;
+	if (fstat(fd, &held) < 0 || held.st_dev != st.st_dev || held.st_ino != st.st_ino) {
+		close(fd);
+		return -ESTALE;
+	}
+	DIR *d = fdopendir(fd);
+	if (!d) {
+		int e = errno;
+		close(fd);
+		return -e;
+	}
+	int first = 0;
+	for (struct dirent *de; (de = readdir(d));) {
+		if (strcmp(de->d_name, ".") == 0 || strcmp(de->d_name, "..") == 0)
+			continue;
+		int r = rm_tree_at(dirfd(d), de->d_name, dev, depth + 1);
+		if (r < 0 && !first)
+			first = r;
+	}
+	closedir(d);
+	if (unlinkat(dfd, name, AT_REMOVEDIR) < 0 && errno != ENOENT && !first)
+		first = -errno;
+	return first;
 }
 
 static int cmp_found(const void *a, const void *b)
@@ -93,7 +118,9 @@ static int list_scans(const char *root, const char *protect, struct found **out,
 		if (snprintf(path, sizeof(path), "%s/%s", root, de->d_name) >= (int)sizeof(path))
 			continue;
 		if (strncmp(de->d_name, REMOVING_PREFIX, strlen(REMOVING_PREFIX)) == 0) {
-			(void)rm_tree(path);
+			struct stat rs;
+			if (fstat(dfd, &rs) == 0)
+				(void)rm_tree_at(dfd, de->d_name, rs.st_dev, 0);
 			continue;
 		}
 		if (de->d_name[0] == '.' || (protect && strcmp(de->d_name, protect) == 0))
@@ -139,17 +166,35 @@ static int list_scans(const char *root, const char *protect, struct found **out,
 
 static int remove_scan(const char *root, const struct found *f)
 {
-	char from[PATH_MAX], to[PATH_MAX];
+	char from[PATH_MAX], to[NAME_MAX + sizeof(REMOVING_PREFIX)];
 	if (snprintf(from, sizeof(from), "%s/%s", root, f->name) >= (int)sizeof(from) ||
-	    snprintf(to, sizeof(to), "%s/" REMOVING_PREFIX "%s", root, f->name) >= (int)sizeof(to))
+	    snprintf(to, sizeof(to), REMOVING_PREFIX "%s", f->name) >= (int)sizeof(to))
 		return -ENAMETOOLONG;
+	int rfd = open(root, O_RDONLY | O_DIRECTORY | O_CLOEXEC);
+	if (rfd < 0)
+		return -errno;
 	/* a scan someone is writing (an offline command, another daemon)
 	 * stays; the lock goes with the directory through the rename */
 	int lk = store_scan_try_exclusive(from);
-	if (lk < 0)
+	if (lk < 0) {
+		close(rfd);
 		return lk;
-	int r = rename(from, to) < 0 ? -errno : rm_tree(to);
+	}
+	/* what is renamed and deleted must be the directory locked: a name
+	 * swapped since (for a symlink, another directory) is left alone */
+	struct stat held, st;
+	int r = fstat(lk, &held) < 0 ? -errno : 0;
+	if (r == 0 && renameat(rfd, f->name, rfd, to) < 0)
+		r = -errno;
+	if (r == 0 && (fstatat(rfd, to, &st, AT_SYMLINK_NOFOLLOW) < 0 || st.st_dev != held.st_dev ||
+		       st.st_ino != held.st_ino)) {
+		(void)renameat(rfd, to, rfd, f->name);
+		r = -ESTALE;
+	}
+	if (r == 0)
+		r = rm_tree_at(rfd, to, held.st_dev, 0);
 	close(lk);
+	close(rfd);
 	return r;
 }
 

@@ -1456,6 +1456,11 @@ static void test_prune_count(void **state)
 	/* a removal a power cut interrupted is finished */
 	assert_int_equal(mkdir(tmpdir_pathf("%s/.tofmosaic-removing-x", root), 0755), 0);
 	write_file(tmpdir_pathf("%s/.tofmosaic-removing-x/f", root), "x", 1);
+	/* symlinks inside a scan being removed are unlinked, never followed
+	 * (the walk goes by descriptor: check_not_scans finds notes/ whole) */
+	assert_int_equal(mkdir(tmpdir_pathf("%s/.tofmosaic-removing-x/sub", root), 0755), 0);
+	assert_int_equal(symlink(tmpdir_pathf("%s/notes", root), tmpdir_pathf("%s/.tofmosaic-removing-x/sub/n", root)), 0);
+	assert_int_equal(symlink(tmpdir_pathf("%s/notes", root), tmpdir_pathf("%s/c/frames-link", root)), 0);
 
 	struct pruned p = { 0 };
 	char err[512] = "";
