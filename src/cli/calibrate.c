@@ -8,10 +8,12 @@
  * the calibration to SCAN_DIR/turntable.json (or FILE), and with --in-scan
  * also as scan.json's "turntable" object. */
 #include <errno.h>
+#include <limits.h>
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <unistd.h>
 
 #include "cli/commands.h"
 #include "tofmosaic/calib.h"
@@ -160,21 +162,47 @@ int cmd_calibrate(int argc, char **argv)
 	printf("known to: axis %.3f deg, point %.2f mm; a stop's angle %.3f deg, its wobble %.3f deg / %.2f mm\n",
 	       tt.sd_axis_deg, tt.sd_point_m * 1e3, tt.sd_angle_deg, tt.sd_wobble_deg, tt.sd_wobble_m * 1e3);
 
-	if (out)
+	if (out) {
 		snprintf(outpath, sizeof(outpath), "%s", out);
-	else
-		snprintf(outpath, sizeof(outpath), "%s/turntable.json", s->dir);
-	if (calib_save(outpath, &tt, true, err, sizeof(err)) < 0) {
-		fprintf(stderr, "tofmosaic calibrate: %s\n", err);
-		goto done;
-	}
-	printf("calibration: %s\n", outpath);
-	if (in_scan) {
-		if (calib_save_scan(s->dir, &tt, true, err, sizeof(err)) < 0) {
+		if (calib_save(outpath, &tt, true, err, sizeof(err)) < 0) {
 			fprintf(stderr, "tofmosaic calibrate: %s\n", err);
 			goto done;
 		}
-		printf("calibration: %s/scan.json (\"turntable\")\n", s->dir);
+		printf("calibration: %s\n", outpath);
+	}
+	if (!out || in_scan) {
+		/* into the scan: held while written (a daemon starting on this
+		 * store leaves the temporaries alone), and through the directory
+		 * held, not its name, so a symlink swapped in redirects nothing */
+		int hold = store_scan_hold(s->dir);
+		if (hold < 0) {
+			fprintf(stderr, "tofmosaic calibrate: %s: cannot lock: %s\n", s->dir, strerror(-hold));
+			goto done;
+		}
+		char at[PATH_MAX] = "";
+		int dfd = store_dir_open(s->dir, at, sizeof(at));
+		int wr = dfd;
+		if (dfd < 0) {
+			snprintf(err, sizeof(err), "%.900s: %s", s->dir, strerror(-dfd));
+		} else {
+			wr = 0;
+			snprintf(outpath, sizeof(outpath), "%s/turntable.json", at);
+			if (!out)
+				wr = calib_save(outpath, &tt, true, err, sizeof(err));
+			if (wr == 0 && in_scan)
+				wr = calib_save_scan(at, &tt, true, err, sizeof(err));
+			store_path_humanize(err, sizeof(err), at, s->dir);
+			close(dfd);
+		}
+		store_scan_release(hold);
+		if (wr < 0) {
+			fprintf(stderr, "tofmosaic calibrate: %s\n", err);
+			goto done;
+		}
+		if (!out)
+			printf("calibration: %s/turntable.json\n", s->dir);
+		if (in_scan)
+			printf("calibration: %s/scan.json (\"turntable\")\n", s->dir);
 	}
 	ret = 0;
 done:
