@@ -68,7 +68,7 @@ struct scan_ctl {
 	char last_error[600];
 	char no_camera[300];     /* why there is no camera (p.cam NULL) */
 	int grab_tries;          /* timed-out grabs retried at this stop */
-	char tt_fault[128];      /* the table's last fault, "" while it answers and has none */
+	char tt_fault[256];      /* the table's last fault, "" while it answers and has none */
 	int64_t idle_poll_us;    /* when the table was last read between scans */
 	bool unlogged;           /* what is being published now stays out of the scan's log */
 	struct {                 /* parts the daemon adds: the panel, the config, ... */
@@ -326,6 +326,11 @@ static void fail(struct scan_ctl *c, const char *fmt, ...)
 	log_err("scan %s: %s", c->id, c->last_error);
 	/* the table stops before anything else happens */
 	(void)tt_stop(c->p.tt);
+	/* and the status says what the table is now: a failed command (not
+	 * only a poll) may have left it faulted, and "turntable ok" beside
+	 * this error would be a lie until the next poll */
+	struct tt_status ts;
+	(void)read_table(c, &ts);
 	if (c->worker)
 		worker_cancel(c->worker);
 	drop_slot(c);

@@ -120,6 +120,28 @@ static int failing_home(struct tt *t)
 	return -EIO;
 }
 
+/* A drive whose move command is not answered: the command fails, and the
+ * table is faulted from then on, as the Modbus backend's is. */
+static bool move_broke;
+static int (*real_poll)(struct tt *t, struct tt_status *out);
+static int failing_move(struct tt *t, double deg)
+{
+	(void)t;
+	(void)deg;
+	move_broke = true;
+	return -EIO;
+}
+
+static int poll_after_move(struct tt *t, struct tt_status *out)
+{
+	int rc = real_poll(t, out);
+	if (rc == 0 && move_broke) {
+		out->state = TT_FAULT;
+		snprintf(out->fault, sizeof(out->fault), "write 0x0058: no answer");
+	}
+	return rc;
+}
+
 /* directories right under dir, hidden ones aside */
 static int count_dirs(const char *dir)
 {
@@ -179,6 +201,19 @@ static void test_busy_refused(void **state)
 	assert_string_equal(r->scan->id, "");
 	assert_string_equal(r->scan->dir, "");
 	assert_int_equal(count_dirs(tmpdir_pathf("%s/scans", (const char *)*state)), before);
+
+	/* a scan that fails on a command the drive did not answer: the status
+	 * the scan ends with names the table's fault, not "ok" (issue 13) */
+	broken = *ops;
+	broken.move_to = failing_move;
+	real_poll = ops->poll;
+	broken.poll = poll_after_move;
+	move_broke = false;
+	int done = r->done;
+	assert_int_equal(scanctl_start(r->scan, NULL, err, sizeof(err)), 0);
+	run_until(r, scan_done, done + 1);
+	assert_non_null(strstr(r->scan->last_error, "move to"));
+	assert_string_equal(r->scan->tt_fault, "write 0x0058: no answer");
 	r->tt->ops = ops;
 	rig_free(r);
 }
