@@ -27,7 +27,7 @@ struct tt_status {
 	bool homed;
 	double commanded_deg;   /* where the last move was sent */
 	double position_deg;    /* what the drive reports (its own estimate) */
-	char fault[128];
+	char fault[256];
 };
 
 /* NULL with errno set and a sentence in err. cfg must outlive the table. */

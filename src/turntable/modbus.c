@@ -51,7 +51,7 @@ struct mb_drive {
 	bool seen_motion;          /* the drive said MOVE since the last command */
 	int32_t target_steps;
 	double commanded_deg, position_deg;
-	char fault[128];
+	char fault[256];
 };
 
 const struct tm_config *mb_config(const struct mb_drive *d)
@@ -229,13 +229,24 @@ static void set_fault(struct mb_drive *d, const char *fmt, ...)
 	d->state = TT_FAULT;
 }
 
+/* What a homing that failed on this drive needs, after "; " (or ""). */
+static const char *home_hint(const struct mb_drive *d, const char **sep)
+{
+	*sep = d->prof->home_hint ? "; " : "";
+	return d->prof->home_hint ? d->prof->home_hint : "";
+}
+
 static void alarm_fault(struct mb_drive *d, uint32_t code)
 {
-	const char *text = d->prof->alarm_text(code);
+	const char *text = d->prof->alarm_text(code), *sep = "", *hint = "";
+	/* an alarm while homing (or one that says the home is missing): the
+	 * drive's own setup is what is wrong, and the only place to fix it */
+	if (d->state == TT_HOMING)
+		hint = home_hint(d, &sep);
 	if (text)
-		set_fault(d, "drive alarm 0x%02X: %s", code, text);
+		set_fault(d, "drive alarm 0x%02X: %s%s%s", code, text, sep, hint);
 	else
-		set_fault(d, "drive alarm 0x%02X", code);
+		set_fault(d, "drive alarm 0x%02X%s%s", code, sep, hint);
 }
 
 static struct tt *create(const struct tm_config *cfg, struct sim_rig *rig, const struct mb_fake_bus *fake,
@@ -474,7 +485,8 @@ static int mb_poll(struct tt *t, struct tt_status *out)
 			d->homed = true;
 			d->state = TT_IN_POSITION;
 		} else if (d->seen_motion) {
-			set_fault(d, "homing ended at %.2f° without HOME-END", d->position_deg);
+			const char *sep, *hint = home_hint(d, &sep);
+			set_fault(d, "homing ended at %.2f° without HOME-END%s%s", d->position_deg, sep, hint);
 		}
 	} else if (d->state == TT_MOVING && !st.moving) {
 		long off = labs((long)pos - d->target_steps);

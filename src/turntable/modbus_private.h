@@ -39,6 +39,8 @@ struct mb_profile {
 	int (*read_position)(struct mb_drive *d, int32_t *steps);
 	/* the drive's name for an alarm code, or NULL */
 	const char *(*alarm_text)(uint32_t code);
+	/* what a failed homing needs on this drive (set up once on it), or NULL */
+	const char *home_hint;
 };
 
 extern const struct mb_profile mb_profile_oriental_az;

@@ -128,7 +128,7 @@ static const char *az_alarm_text(uint32_t code)
 		{ 0x33, "absolute position error" }, { 0x34, "command pulse error" },
 		{ 0x41, "EEPROM error" }, { 0x42, "sensor error at power on" },
 		{ 0x43, "rotation error at power on" }, { 0x44, "encoder EEPROM error" },
-		{ 0x45, "motor combination error" }, { 0x4A, "return-to-home incomplete" },
+		{ 0x45, "motor combination error" }, { 0x4A, "return-to-home incomplete (the drive has no home yet: P-PRESET sets it)" },
 		{ 0x51, "regeneration unit overheat" }, { 0x53, "HWTO input circuit error" },
 		{ 0x60, "+LS and -LS both active" }, { 0x61, "reverse LS connection" },
 		{ 0x62, "return-to-home operation error" }, { 0x63, "no HOMES" },
@@ -190,6 +190,10 @@ const struct mb_profile mb_profile_oriental_az = {
 	.read_alarm = az_read_alarm,
 	.read_position = az_read_position,
 	.alarm_text = az_alarm_text,
+	/* ZHOME goes to the position preset on the drive, which a new drive
+	 * does not have (alarm 4Ah at the first absolute move, 62h homing) */
+	.home_hint = "ZHOME returns to the home set on the drive: set it once with P-PRESET (MEXE02, or the "
+		     "P-PRESET input) at the table's zero",
 };
 
 /* --- CiA-402 over Modbus ---------------------------------------------------- */

@@ -180,7 +180,7 @@ ok "selftest of a drive in alarm: $(grep '^FAIL' "$T/st.out")"
 ctl alarm 0 now >/dev/null
 ctl alarm 0x62 0.05 >/dev/null    # into the homing: the AZ's return-to-home error
 rc=0; "$CLI" selftest --config "$T/stop-rtu.conf" --only turntable >"$T/st.out" 2>&1 || rc=$?
-[ $rc = 1 ] && grep -q '^FAIL  turntable  *modbus: homing failed: drive alarm 0x62: return-to-home operation error' "$T/st.out" &&
+[ $rc = 1 ] && grep -q '^FAIL  turntable  *modbus: homing failed: drive alarm 0x62: return-to-home operation error; ZHOME returns to the home set on the drive: set it once with P-PRESET' "$T/st.out" &&
   grep -q 'fix: ZHOME returns to the home preset on the drive: set it once (P-PRESET' "$T/st.out" ||
   fail "selftest of a failed ZHOME: exit $rc: $(cat "$T/st.out")"
 ok "selftest of a failed ZHOME: $(grep '^FAIL' "$T/st.out")"
