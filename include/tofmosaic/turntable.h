@@ -36,6 +36,10 @@ struct tt *tt_create(const struct tm_config *cfg, struct sim_rig *rig, char *err
 int tt_home(struct tt *t);
 /* Start a move to an absolute angle [deg]; needs a homed table (-EPERM). */
 int tt_move_to(struct tt *t, double deg);
+/* Whether the table can be sent to every angle from..to [deg]: 0, or
+ * -ERANGE with a sentence in why naming the limit (a drive's target
+ * register) and the keys that make it. Checked before a scan starts. */
+int tt_reaches(struct tt *t, double from_deg, double to_deg, char *why, size_t n);
 /* Stop now (decelerating if the backend can). 0 or -errno. */
 int tt_stop(struct tt *t);
 /* Update and read the state. 0 or -errno (the bus failed). */

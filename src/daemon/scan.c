@@ -365,7 +365,7 @@ static void begin_move(struct scan_ctl *c)
 	double target = c->start_deg + c->next * c->step_deg;
 	int rc = tt_move_to(c->p.tt, target);
 	if (rc < 0) {
-		char why[160];
+		char why[256];
 		fail(c, "turntable %s: move to %.2f°: %s", tt_name(c->p.tt), target,
 		     tt_error(c->p.tt, rc, why, sizeof(why)));
 		return;
@@ -925,6 +925,13 @@ int scanctl_start(struct scan_ctl *c, const struct scan_request *req, char *why,
 	c->step_deg = req && req->step_deg > 0 ? req->step_deg : cfg->scan.step_deg;
 	c->start_deg = cfg->scan.start_deg;
 	c->projection = req ? req->projection : 0;
+	/* a scan the table cannot go to all of is refused before it moves */
+	const double last_deg = c->start_deg + (c->planned - 1) * c->step_deg;
+	if (c->p.tt && tt_reaches(c->p.tt, c->start_deg, last_deg, err, sizeof(err)) < 0) {
+		snprintf(why, whylen, "%d stops of %g° from %g° end at %.2f°: %s", c->planned, c->step_deg,
+			 c->start_deg, last_deg, err);
+		return -ERANGE;
+	}
 	c->next = 0;
 	c->grab_tries = 0;
 	c->poses_done = 0;

@@ -42,7 +42,7 @@ struct mb_drive {
 	const struct mb_fake_bus *fake; /* in place of ctx, for the fuzzer */
 	bool connected;
 	char where[96];            /* "slave 1 on /dev/ttyUSB0" */
-	char why[128];             /* the last transaction's failure */
+	char why[256];             /* the last transaction's failure */
 	int scratch[4];
 
 	double steps_per_deg;
@@ -249,6 +249,25 @@ static void alarm_fault(struct mb_drive *d, uint32_t code)
 		set_fault(d, "drive alarm 0x%02X%s%s", code, sep, hint);
 }
 
+/* Whether every angle from..to [deg] is a target the drive takes: 0, or
+ * -ERANGE with a sentence in why (after "turntable modbus: "). */
+static int reach(const struct mb_profile *prof, const struct tm_config *cfg, double from, double to, char *why,
+		 size_t n)
+{
+	const char *what = "32-bit target register";
+	const double max = prof->target_max ? prof->target_max(cfg, &what) : 2147483647.0;
+	const double steps_per_deg = cfg->modbus.steps_per_rev * cfg->modbus.gear_ratio / 360.0;
+	const double deg = fabs(from) > fabs(to) ? from : to;
+	if (fabs(deg) * steps_per_deg <= max)
+		return 0;
+	snprintf(why, n,
+		 "%.2f° is %.0f steps with [modbus] steps_per_rev = %d and gear_ratio = %g, beyond the drive's %s "
+		 "(±%.0f steps, ±%.2f°)",
+		 deg, deg * steps_per_deg, cfg->modbus.steps_per_rev, cfg->modbus.gear_ratio, what, max,
+		 max / steps_per_deg);
+	return -ERANGE;
+}
+
 static struct tt *create(const struct tm_config *cfg, struct sim_rig *rig, const struct mb_fake_bus *fake,
 			 char *err, size_t errlen)
 {
@@ -272,6 +291,16 @@ static struct tt *create(const struct tm_config *cfg, struct sim_rig *rig, const
 		goto fail;
 	}
 	if (prof->check && prof->check(cfg, err, errlen) < 0) {
+		e = EINVAL;
+		goto fail;
+	}
+	/* the configured scan, at load; a commanded one is checked at its start */
+	char why[240];
+	const double last = cfg->scan.start_deg + (cfg->scan.stops - 1) * cfg->scan.step_deg;
+	if (reach(prof, cfg, cfg->scan.start_deg, last, why, sizeof(why)) < 0) {
+		snprintf(err, errlen,
+			 "turntable modbus: the scan of [scan] start_deg = %g, stops = %d, step_deg = %g goes to %.2f°: %s",
+			 cfg->scan.start_deg, cfg->scan.stops, cfg->scan.step_deg, last, why);
 		e = EINVAL;
 		goto fail;
 	}
@@ -408,9 +437,12 @@ static int mb_move_to(struct tt *t, double deg)
 		return -EPERM;
 	if (d->state == TT_HOMING || d->state == TT_MOVING)
 		return -EBUSY;
+	char why[240];
+	if (reach(d->prof, d->cfg, deg, deg, why, sizeof(why)) < 0) {
+		mb_why(d, "%s", why);
+		return -ERANGE; /* not the drive's fault: the table is as it was */
+	}
 	double steps = deg * d->steps_per_deg;
-	if (fabs(steps) > 2147483647.0)
-		return -ERANGE;
 	double speed = d->cfg->turntable.speed_dps * d->steps_per_deg;
 	double accel = d->cfg->turntable.accel_dps2 * d->steps_per_deg;
 	speed = speed < 1 ? 1 : speed > 4e9 ? 4e9 : speed;
@@ -510,11 +542,22 @@ static void mb_destroy(struct tt *t)
 	free(d);
 }
 
+static int mb_reaches(struct tt *t, double from_deg, double to_deg, char *why, size_t n)
+{
+	struct mb_drive *d = container_of(t, struct mb_drive, base);
+	char w[240];
+	int rc = reach(d->prof, d->cfg, from_deg, to_deg, w, sizeof(w));
+	if (rc < 0)
+		snprintf(why, n, "turntable modbus: %s", w);
+	return rc;
+}
+
 const struct tt_ops tt_modbus_ops = {
 	.name = "modbus",
 	.create = mb_create,
 	.home = mb_home,
 	.move_to = mb_move_to,
+	.reaches = mb_reaches,
 	.stop = mb_stop,
 	.poll = mb_poll,
 	.destroy = mb_destroy,

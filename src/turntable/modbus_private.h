@@ -41,6 +41,9 @@ struct mb_profile {
 	const char *(*alarm_text)(uint32_t code);
 	/* what a failed homing needs on this drive (set up once on it), or NULL */
 	const char *home_hint;
+	/* optional: the largest |target| [steps] the drive takes, and the
+	 * register's name for a message; NULL is a signed 32-bit register */
+	double (*target_max)(const struct tm_config *cfg, const char **what);
 };
 
 extern const struct mb_profile mb_profile_oriental_az;

@@ -366,6 +366,31 @@ const struct mb_profile mb_profile_cia402 = {
 
 #define G (&mb_config(d)->modbus)
 
+/* A value the config makes for a 16-bit register (generic_wide = false):
+ * the move would be refused with ERANGE at the first stop; the config is
+ * refused instead, naming the keys that make it. */
+static int gen_fits(const struct tm_config *cfg, const char *key, double per_deg, const char *what, char *err,
+		    size_t errlen)
+{
+	const double steps_per_deg = cfg->modbus.steps_per_rev * cfg->modbus.gear_ratio / 360.0;
+	const double v = per_deg * steps_per_deg * cfg->modbus.generic_speed_scale;
+	const double max = cfg->modbus.generic_wide ? 4294967295.0 : 65535.0;
+	if (v + 0.5 <= max)
+		return 0;
+	snprintf(err, errlen,
+		 "turntable modbus: [turntable] %s = %g with [modbus] steps_per_rev = %d, gear_ratio = %g and "
+		 "generic_speed_scale = %g is %.0f, beyond the %s register's %.0f%s",
+		 key, per_deg, cfg->modbus.steps_per_rev, cfg->modbus.gear_ratio, cfg->modbus.generic_speed_scale, v,
+		 what, max, cfg->modbus.generic_wide ? "" : " (16 bits: generic_wide = false)");
+	return -EINVAL;
+}
+
+static double gen_target_max(const struct tm_config *cfg, const char **what)
+{
+	*what = cfg->modbus.generic_wide ? "32-bit target register" : "16-bit target register (generic_wide = false)";
+	return cfg->modbus.generic_wide ? 2147483647.0 : 32767.0;
+}
+
 static int gen_check(const struct tm_config *cfg, char *err, size_t errlen)
 {
 	const struct { const char *name; int v; } need[] = {
@@ -386,6 +411,11 @@ static int gen_check(const struct tm_config *cfg, char *err, size_t errlen)
 			return -EINVAL;
 		}
 	}
+	if (gen_fits(cfg, "speed_dps", cfg->turntable.speed_dps, "speed", err, errlen) < 0)
+		return -EINVAL;
+	if (cfg->modbus.generic_accel_reg >= 0 &&
+	    gen_fits(cfg, "accel_dps2", cfg->turntable.accel_dps2, "acceleration", err, errlen) < 0)
+		return -EINVAL;
 	return 0;
 }
 
@@ -497,6 +527,7 @@ const struct mb_profile mb_profile_generic = {
 	.read_alarm = gen_read_alarm,
 	.read_position = gen_read_position,
 	.alarm_text = gen_alarm_text,
+	.target_max = gen_target_max,
 };
 
 const struct mb_profile *mb_profile_find(const char *name)

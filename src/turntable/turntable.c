@@ -56,6 +56,11 @@ int tt_poll(struct tt *t, struct tt_status *out)
 	return t->ops->poll(t, out);
 }
 
+int tt_reaches(struct tt *t, double from_deg, double to_deg, char *why, size_t n)
+{
+	return t->ops->reaches ? t->ops->reaches(t, from_deg, to_deg, why, n) : 0;
+}
+
 const char *tt_name(const struct tt *t)
 {
 	return t->ops->name;

@@ -17,6 +17,8 @@ struct tt_ops {
 	struct tt *(*create)(const struct tm_config *cfg, struct sim_rig *rig, char *err, size_t errlen);
 	int (*home)(struct tt *t);
 	int (*move_to)(struct tt *t, double deg);
+	/* optional: see tt_reaches; NULL reaches everywhere */
+	int (*reaches)(struct tt *t, double from_deg, double to_deg, char *why, size_t n);
 	int (*stop)(struct tt *t);
 	int (*poll)(struct tt *t, struct tt_status *out);
 	void (*destroy)(struct tt *t);

@@ -142,6 +142,16 @@ static int poll_after_move(struct tt *t, struct tt_status *out)
 	return rc;
 }
 
+/* A drive whose target register reaches ±100°. */
+static int reaches_100(struct tt *t, double from, double to, char *why, size_t n)
+{
+	(void)t;
+	if (fabs(from) <= 100 && fabs(to) <= 100)
+		return 0;
+	snprintf(why, n, "turntable test: beyond ±100°");
+	return -ERANGE;
+}
+
 /* directories right under dir, hidden ones aside */
 static int count_dirs(const char *dir)
 {
@@ -214,6 +224,20 @@ static void test_busy_refused(void **state)
 	run_until(r, scan_done, done + 1);
 	assert_non_null(strstr(r->scan->last_error, "move to"));
 	assert_string_equal(r->scan->tt_fault, "write 0x0058: no answer");
+
+	/* a commanded scan the drive cannot go all the way through is refused
+	 * before anything moves or a directory is made */
+	broken = *ops;
+	broken.reaches = reaches_100;
+	before = count_dirs(tmpdir_pathf("%s/scans", (const char *)*state));
+	struct scan_request far = { .stops = 12, .step_deg = 10 };
+	assert_int_equal(scanctl_start(r->scan, &far, err, sizeof(err)), -ERANGE);
+	assert_string_equal(err, "12 stops of 10° from 0° end at 110.00°: turntable test: beyond ±100°");
+	assert_int_equal(count_dirs(tmpdir_pathf("%s/scans", (const char *)*state)), before);
+	far.stops = 11;
+	done = r->done;
+	assert_int_equal(scanctl_start(r->scan, &far, err, sizeof(err)), 0);
+	run_until(r, scan_done, done + 1);
 	r->tt->ops = ops;
 	rig_free(r);
 }

@@ -349,6 +349,15 @@ static void run_motion(const char *profile, bool rtu)
 	assert_int_equal(tt_move_to(t, 10), -EPERM);
 	home_ok(t);
 	assert_int_equal(emu_status(&p, "homed"), 1);
+	/* 27.8 steps a degree: a 32-bit target reaches ±77 million degrees */
+	char why[300];
+	assert_int_equal(tt_reaches(t, 0, 350, why, sizeof(why)), 0);
+	assert_int_equal(tt_reaches(t, 0, 1e8, why, sizeof(why)), -ERANGE);
+	assert_non_null(strstr(why, "beyond the drive's 32-bit target register"));
+	assert_int_equal(tt_move_to(t, -1e8), -ERANGE);
+	struct tt_status before;
+	assert_int_equal(tt_poll(t, &before), 0);
+	assert_int_not_equal(before.state, TT_FAULT); /* a refused angle is no fault */
 	const double seq[] = { 10, 20, 35.5, -15, 0 };
 	for (size_t i = 0; i < sizeof(seq) / sizeof(seq[0]); i++)
 		move_ok(t, &p, seq[i]);
@@ -648,7 +657,7 @@ static void test_reconnect(void **s)
 
 static void test_bad_config(void **s)
 {
-	char err[256];
+	char err[512];
 	cfg_defaults(&cfg);
 	strcpy(cfg.turntable.backend, "modbus");
 	strcpy(cfg.modbus.device, "/nonexistent/ttyUSB9");
@@ -685,7 +694,49 @@ static void test_bad_config(void **s)
 	assert_null(tt_create(&cfg, NULL, err, sizeof(err)));
 	assert_non_null(strstr(err, "[turntable] accel_dps2 = 40000"));
 	cfg.turntable.accel_dps2 = 60;
+
+	/* a 32-bit target at 27.8 million steps a degree (CiA-402 has no
+	 * speed limit of its own) reaches 77.3°: a scan of 9 x 10° does not */
+	strcpy(cfg.modbus.profile, "cia402");
+	cfg.modbus.steps_per_rev = 10000000;
+	cfg.scan.stops = 9;
+	assert_null(tt_create(&cfg, NULL, err, sizeof(err)));
+	assert_int_equal(errno, EINVAL);
+	assert_non_null(strstr(err, "[scan] start_deg = 0, stops = 9, step_deg = 10 goes to 80.00°"));
+	assert_non_null(strstr(err, "32-bit target register (±2147483647 steps, ±77.31°)"));
+	cfg.scan.stops = 8;
+	cfg.modbus.steps_per_rev = 10000;
 	cfg.modbus.gear_ratio = 1;
+
+	/* a generic drive with 16-bit registers: 27.8 steps a degree reaches
+	 * 1179.6°, and 30°/s is 833 Hz, ×100 past 65535 */
+	strcpy(cfg.modbus.profile, "generic");
+	cfg.modbus.generic_status_reg = 0x100;
+	cfg.modbus.generic_moving_bit = 1;
+	cfg.modbus.generic_in_position_bit = 2;
+	cfg.modbus.generic_position_reg = 0x102;
+	cfg.modbus.generic_target_reg = 0x110;
+	cfg.modbus.generic_speed_reg = 0x112;
+	cfg.modbus.generic_command_reg = 0x120;
+	cfg.modbus.generic_start_bit = 0;
+	cfg.modbus.generic_home_bit = 1;
+	cfg.modbus.generic_stop_bit = 2;
+	cfg.modbus.generic_wide = false;
+	cfg.modbus.generic_speed_scale = 100;
+	assert_null(tt_create(&cfg, NULL, err, sizeof(err)));
+	assert_int_equal(errno, EINVAL);
+	assert_non_null(strstr(err, "[turntable] speed_dps = 30"));
+	assert_non_null(strstr(err, "generic_speed_scale = 100 is 83333, beyond the speed register's 65535 (16 bits"));
+	cfg.modbus.generic_speed_scale = 1;
+	cfg.scan.start_deg = -360;
+	cfg.scan.stops = 200;
+	assert_null(tt_create(&cfg, NULL, err, sizeof(err)));
+	assert_non_null(strstr(err, "goes to 1630.00°"));
+	assert_non_null(strstr(err, "16-bit target register (generic_wide = false) (±32767 steps, ±1179.61°)"));
+	cfg.scan.start_deg = 0;
+	cfg.scan.stops = 8;
+	cfg.modbus.generic_wide = true;
+	strcpy(cfg.modbus.profile, "oriental-az");
 
 	/* nothing listens on port 1 of loopback */
 	cfg.modbus.retries = 2;
