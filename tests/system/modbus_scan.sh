@@ -39,6 +39,7 @@ make_config "$T/az.conf" turntable.backend=modbus turntable.speed_dps=90 turntab
   modbus.profile=oriental-az modbus.transport=tcp modbus.host=127.0.0.1 modbus.port="$port"
 dir=$("$DAEMON" --config "$T/az.conf" --scan-once 2>"$T/daemon-az.log") || { cat "$T/daemon-az.log"; fail "AZ scan failed"; }
 check_scan "$dir"
+az_dir=$dir
 # the drive homed, made the moves and ended at the last stop: 70° = 1944 steps
 [ "$(emu_field homed)" = True ] || fail "the drive was never homed"
 [ "$(emu_field position)" = 1944 ] || fail "the drive ended at $(emu_field position) steps, not 1944"
@@ -91,17 +92,17 @@ ok "drive alarm mid-scan: '$(grep -o 'drive alarm 0x30: overload' "$T/daemon-ala
 # scan polls the drive only while it moves, so this is what it must read
 # again): the stop's frame is not kept and the scan is not complete, at the
 # first, a middle and the last stop, over TCP and over RTU.
-alarm_at_stop() { # CONF STOP LABEL
-  local conf=$1 k=$2 label=$3 dir
+alarm_at_stop() { # CONF STOP LABEL [WHEN DELAY_S]: WHEN settling (default) or capturing
+  local conf=$1 k=$2 label=$3 when=${4:-settling} delay=${5:-0} dir
   ctl alarm 0 now >/dev/null
   # homing is motion 1, the move to stop 0 motion 2 (the emulator counts
   # from its start): stop k is reached when motion k + 2 of this scan has
-  # ended, and the settle (0.8 s) follows
+  # ended, and the settle (0.8 s) or the grab follows
   local base; base=$(emu_field moves)
   ( for _ in $(seq 1000); do
       st=$(ctl status 2>/dev/null) || { sleep 0.02; continue; }
       if python3 -c "import json,sys; s=json.loads(sys.argv[1]); sys.exit(0 if s['moves'] >= $base + $k + 2 and not s['moving'] and not s['homing'] else 1)" "$st"; then
-        ctl alarm 0x30 now >/dev/null; exit 0
+        sleep "$delay"; ctl alarm 0x30 now >/dev/null; exit 0
       fi
       sleep 0.02
     done; exit 1 ) &
@@ -110,8 +111,8 @@ alarm_at_stop() { # CONF STOP LABEL
     cat "$T/daemon-stop$k.log"; fail "$label: the scan ended complete through an alarm at stop $k"
   fi
   wait "$watcher" || fail "$label: the alarm was never raised at stop $k"
-  grep -q "turntable modbus: settling at stop $k: drive alarm 0x30: overload; the stop's frame is not kept" "$T/daemon-stop$k.log" ||
-    { cat "$T/daemon-stop$k.log" >&2; fail "$label: the alarm at stop $k is not named in the log"; }
+  grep -q "turntable modbus: $when at stop $k: drive alarm 0x30: overload; the stop's frame is not kept" "$T/daemon-stop$k.log" ||
+    { cat "$T/daemon-stop$k.log" >&2; fail "$label: the alarm $when at stop $k is not named in the log"; }
   grep -q '"complete": false' "$dir/scan.json" || fail "$label: an alarm at stop $k left scan.json complete"
   [ "$(ls "$dir/frames" | grep -c '_depth.png$')" = "$k" ] ||
     fail "$label: alarm at stop $k: $(ls "$dir/frames" | grep -c '_depth.png$') frames kept, not $k"
@@ -120,6 +121,15 @@ make_config "$T/stop.conf" turntable.backend=modbus turntable.speed_dps=90 turnt
   scan.settle_ms=800 modbus.profile=oriental-az modbus.transport=tcp modbus.host=127.0.0.1 modbus.port="$port"
 for k in 0 4 7; do alarm_at_stop "$T/stop.conf" $k "oriental-az over TCP"; done
 ok "oriental-az over TCP: an alarm while settling at the first, a middle and the last stop fails the scan, that stop's frame not kept"
+# an alarm in the grab itself: a replayed camera at 0.5 frames/s takes
+# its frame about 1.7 s after the table arrives (the frame is due 2 s after
+# the last one) and no settle comes first, so an alarm 0.5 s after arrival
+# strikes while the camera grabs; only the read after the grab can see it
+make_config "$T/grab.conf" turntable.backend=modbus turntable.speed_dps=90 turntable.accel_dps2=360 \
+  scan.settle_ms=0 camera.backend=replay replay.scan_dir="$az_dir" replay.rate_hz=0.5 \
+  modbus.profile=oriental-az modbus.transport=tcp modbus.host=127.0.0.1 modbus.port="$port"
+alarm_at_stop "$T/grab.conf" 2 "oriental-az over TCP" capturing 0.5
+ok "oriental-az over TCP: an alarm while the camera grabs at a stop fails the scan, that stop's frame not kept"
 
 # --- a drive that answers nothing -----------------------------------------
 ctl alarm 0 now >/dev/null   # (a reset drive for the next scan)
@@ -133,14 +143,14 @@ grep -q "turntable modbus: home: read status 0x007E: no answer (3 tries)" "$T/da
   { cat "$T/daemon-silent.log"; fail "the silent drive is not named in the log"; }
 ok "silent drive: '$(grep -o 'home: read status.*' "$T/daemon-silent.log" | head -1)' (daemon exited after $took_ms ms)"
 
-# --- the alarm at the last stop over RTU (an AZ on the pty pair) ------------
+# --- an alarm at a stop over RTU (an AZ on the pty pair) ---------------------
 stop_emulator
 start_emulator --profile oriental-az --rtu "$T/drive" --slave 1
 make_config "$T/stop-rtu.conf" turntable.backend=modbus turntable.speed_dps=90 turntable.accel_dps2=360 \
   scan.settle_ms=800 modbus.profile=oriental-az modbus.transport=rtu modbus.device="$T/client" \
   modbus.parity=none modbus.baud=115200 modbus.slave=1
-alarm_at_stop "$T/stop-rtu.conf" 7 "oriental-az over RTU"
-ok "oriental-az over RTU: an alarm while settling at the last stop fails the scan, that stop's frame not kept"
+for k in 0 4 7; do alarm_at_stop "$T/stop-rtu.conf" $k "oriental-az over RTU"; done
+ok "oriental-az over RTU: an alarm while settling at the first, a middle and the last stop fails the scan, that stop's frame not kept"
 
 # --- an alarm between scans shows in the status ------------------------------
 ctl alarm 0 now >/dev/null
