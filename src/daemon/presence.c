@@ -19,6 +19,7 @@
  * the table stops first and the scan directory is closed incomplete. */
 #include <errno.h>
 #include <poll.h>
+#include <stdint.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -27,6 +28,7 @@
 #include "daemon/presence.h"
 #include "daemon/scan.h"
 #include "tofmosaic/camera.h"
+#include "tofmosaic/clock.h"
 #include "tofmosaic/config.h"
 #include "tofmosaic/log.h"
 #include "tofmosaic/usb_presence.h"
@@ -49,6 +51,11 @@ struct presence {
 	} fds[MAX_USB_FDS];
 	char why[300];               /* why there is no camera */
 	char logged[300];            /* the last open failure logged (each is logged once) */
+	struct {                     /* what the camera's own library printed at an open */
+		char text[1024];     /* the last shown */
+		int64_t shown_us;    /* when (monotonic) */
+		int again;           /* times said again since */
+	} lib;
 };
 
 enum presence_action presence_decide(bool have_cam, bool usb_watch, bool usb_present, enum presence_event ev)
@@ -73,9 +80,47 @@ static void arm_retry(struct presence *p)
 	(void)sd_event_source_set_enabled(p->retry, SD_EVENT_ONESHOT);
 }
 
+/* The camera library's own lines, caught at an open: each new text once,
+ * as a warning a line; the same text again only once an hour, with how
+ * often it came in between (MESA's library says the same two lines at
+ * every failed open: at a reopen every 2 s, 86 000 journal lines a day). */
+#define LIB_REPEAT_US (3600LL * 1000000)
+static void lib_said(struct presence *p, const char *text)
+{
+	if (!*text)
+		return;
+	const int64_t now = clock_mono_us();
+	const bool same = strcmp(text, p->lib.text) == 0;
+	if (same && now - p->lib.shown_us < LIB_REPEAT_US) {
+		if (p->lib.again++ == 0)
+			log_info("camera %s: its library says the same at each open: shown again in an hour, with a count",
+				 p->cfg->camera.backend);
+		return;
+	}
+	if (same)
+		log_info("camera %s: its library said this %d more times in the last hour:", p->cfg->camera.backend,
+			 p->lib.again);
+	for (const char *l = text; *l;) {
+		size_t len = strcspn(l, "\n");
+		if (len)
+			log_warn("camera %s: its library says: %.*s", p->cfg->camera.backend, (int)len, l);
+		l += len + (l[len] == '\n');
+	}
+	snprintf(p->lib.text, sizeof(p->lib.text), "%s", text);
+	p->lib.shown_us = now;
+	p->lib.again = 0;
+}
+
 static int try_open(struct presence *p, char *err, size_t errlen)
 {
+	struct log_catch lc;
+	char said[1024];
+	(void)log_catch_begin(&lc);   /* nothing caught: the library's lines go to the journal as they are */
 	struct cam *c = cam_create(p->cfg, p->rig, err, errlen);
+	int e = errno;
+	log_catch_end(&lc, said, sizeof(said));
+	lib_said(p, said);
+	errno = e;
 	if (!c && !p->wait)
 		return -errno;   /* the caller reports it */
 	if (!c) {

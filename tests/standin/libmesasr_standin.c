@@ -163,8 +163,12 @@ static int add_source(struct sr_device *d, const char *src)
 static int open_common(SRCAM *cam)
 {
 	*cam = NULL;
-	if (env_long("MESASR_STANDIN_OPEN_FAIL", 0) || !plugged())
+	if (env_long("MESASR_STANDIN_OPEN_FAIL", 0) || !plugged()) {
+		/* as MESA's library does at every open that finds nothing */
+		fprintf(stderr, "libmesasr stand-in: usb_open: no SwissRanger on the bus\n");
+		fprintf(stderr, "libmesasr stand-in: SR_Open failed\n");
 		return -1;
+	}
 	const char *data = getenv("MESASR_STANDIN_DATA");
 	if (!data || !*data) {
 		fprintf(stderr, "libmesasr stand-in: MESASR_STANDIN_DATA names no recording\n");

@@ -60,6 +60,12 @@ kill -0 $pid || fail "the daemon died without a camera"
 kill -TERM $pid; wait $pid || fail "the daemon without a camera did not stop cleanly"
 stop_logger
 [ "$(grep -c "no camera at usb:first" "$T/nocam.log")" = 2 ] || { cat "$T/nocam.log"; fail "the open failure should be logged once (and once in the refusal)"; }
+# the library's own two lines at each of the ~5 opens: shown once, then a
+# note that they repeat (an hour later once more, with a count)
+[ "$(grep -c "camera sr4k: its library says: libmesasr stand-in: usb_open: no SwissRanger on the bus" "$T/nocam.log")" = 1 ] &&
+  [ "$(grep -c "camera sr4k: its library says: libmesasr stand-in: SR_Open failed" "$T/nocam.log")" = 1 ] &&
+  [ "$(grep -c "its library says the same at each open: shown again in an hour" "$T/nocam.log")" = 1 ] &&
+  [ "$(grep -c "stand-in" "$T/nocam.log")" = 2 ] || { cat "$T/nocam.log"; fail "the library's lines at each reopen are not shown once"; }
 summary=$("$TOOLS/lcm_log_check" "$T/nocam.lcmlog") || fail "bus check: $summary"
 [[ $summary == *"states no camera"* ]] || fail "status did not say 'no camera': $summary"
 ok "no camera: the daemon waits, refuses a scan, says so in status ($summary)"

@@ -12,6 +12,8 @@
  *    and refuses a scan, a retry while the bus is not watched reopens the
  *    camera, and the next scan is complete. */
 #include <dirent.h>
+#include <fcntl.h>
+#include <pthread.h>
 #include <poll.h>
 #include <setjmp.h>
 #include <stdarg.h>
@@ -28,11 +30,46 @@
 #include "daemon/scan.h"
 #include "helpers/tmpdir.h"
 #include "tofmosaic/camera.h"
+#include "tofmosaic/log.h"
 #include "tofmosaic/config.h"
 #include "tofmosaic/sim_rig.h"
 #include "tofmosaic/store.h"
 #include "tofmosaic/turntable.h"
 #include "tofmosaic/usb_presence.h"
+
+/* What another library writes to stderr inside a catch comes back to the
+ * caller and not to stderr; a log line of another thread waits for the
+ * catch to end rather than landing in it. */
+static void *log_from_thread(void *ud)
+{
+	(void)ud;
+	log_info("test_presence: a line from another thread");
+	return NULL;
+}
+
+static void test_log_catch(void **state)
+{
+	(void)state;
+	struct log_catch lc;
+	char buf[256];
+	assert_int_equal(log_catch_begin(&lc), 0);
+	pthread_t th;
+	assert_int_equal(pthread_create(&th, NULL, log_from_thread, NULL), 0);
+	usleep(50000);   /* the thread is now waiting for the catch */
+	fprintf(stderr, "vendor: line one\n");
+	assert_int_equal(write(STDERR_FILENO, "vendor: line two\n", 17), 17);
+	size_t n = log_catch_end(&lc, buf, sizeof(buf));
+	pthread_join(th, NULL);
+	assert_string_equal(buf, "vendor: line one\nvendor: line two\n");
+	assert_int_equal(n, strlen(buf));
+	/* a small buffer: cut, terminated */
+	assert_int_equal(log_catch_begin(&lc), 0);
+	fprintf(stderr, "0123456789");
+	assert_int_equal(log_catch_end(&lc, buf, 5), 4);
+	assert_string_equal(buf, "0123");
+	/* stderr is itself again */
+	assert_int_equal(fcntl(STDERR_FILENO, F_GETFD), 0);
+}
 
 static void test_decide(void **state)
 {
@@ -290,6 +327,7 @@ static void test_keeper(void **state)
 int main(void)
 {
 	const struct CMUnitTest tests[] = {
+		cmocka_unit_test(test_log_catch),
 		cmocka_unit_test(test_decide),
 		cmocka_unit_test(test_usb_watch),
 		cmocka_unit_test_setup_teardown(test_keeper, tmpdir_setup, tmpdir_teardown),
