@@ -687,7 +687,8 @@ static void on_worker_result(const struct worker_result *r, void *ud)
 		snprintf(path, sizeof(path), "%s/registration.json", c->sd.at);
 		if (rc == 0)
 			rc = registration_write_json(path, &r->res, &c->vis, c->p.cfg->store.fsync, err, sizeof(err));
-		humanize(c, err, sizeof(err));
+		if (rc < 0)   /* err is written only on a failure */
+			humanize(c, err, sizeof(err));
 		if (rc < 0 && disk_error(rc)) {
 			scanreg_free(r->reg);
 			store_failed(c, err);
