@@ -20,6 +20,10 @@ answers one line:
     status                  JSON: position, target, moving, homed, alarm, requests, ...
     alarm CODE [DELAY]      raise alarm CODE DELAY s (default 0.1) into the move
                             under way, or into the next one; "now" raises it at once
+    arrival CODE MOVE DELAY raise alarm CODE DELAY s after move MOVE (as status
+                            counts moves) has ended: at a stop, without a
+                            watcher's race against the settle
+    inmove CODE MOVE DELAY  raise alarm CODE DELAY s into move MOVE
     silent on|off           read requests and answer nothing
     exception CODE [N]      answer the next N requests (default: all) with exception CODE;
                             "exception off" stops
@@ -77,6 +81,8 @@ class Motor:
         self.moves = 0
         self.stops = 0
         self.resets = 0
+        self.arrival = None             # [code, move, delay, time the move ended]
+        self.move_alarm = None          # (code, move, delay): an alarm into that move
 
     def update(self):
         now = time.monotonic()
@@ -87,6 +93,13 @@ class Motor:
             return
         if self.moving:
             self.advance(dt)
+        if self.arrival and self.moves >= self.arrival[1] and not self.moving:
+            if self.arrival[3] is None:
+                self.arrival[3] = now
+            if now - self.arrival[3] >= self.arrival[2]:
+                code = self.arrival[0]
+                self.arrival = None
+                self.raise_alarm(code)
 
     def advance(self, dt):
         step = self.speed * max(dt, 0.0)
@@ -115,6 +128,9 @@ class Motor:
             if not self.moving:
                 self.homed = True
         self.moves += 1
+        if self.move_alarm and self.moves == self.move_alarm[1]:
+            self.armed_alarm = (self.move_alarm[0], self.move_alarm[2])
+            self.move_alarm = None
         if self.armed_alarm and self.alarm_at is None:
             self.alarm_at = time.monotonic() + self.armed_alarm[1]
         log.info("%s to %d at %d steps/s", "home" if homing else "move", target, speed)
@@ -548,6 +564,13 @@ async def control_channel(path, motor, regs, faults, stop):
                 motor.raise_alarm(code)
             else:
                 motor.arm_alarm(code, float(w[2]) if len(w) > 2 else 0.1)
+            return "ok"
+        if w[0] == "arrival" and len(w) == 4:
+            motor.update()
+            motor.arrival = [int(w[1], 0), int(w[2]), float(w[3]), None]
+            return "ok"
+        if w[0] == "inmove" and len(w) == 4:
+            motor.move_alarm = (int(w[1], 0), int(w[2]), float(w[3]))
             return "ok"
         if w[0] == "silent":
             faults.silent = onoff(w[1])

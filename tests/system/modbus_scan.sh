@@ -71,16 +71,12 @@ port=$(cat "$T/ready")
 make_config "$T/alarm.conf" turntable.backend=modbus turntable.speed_dps=20 turntable.accel_dps2=360 \
   modbus.profile=oriental-az modbus.transport=tcp modbus.host=127.0.0.1 modbus.port="$port"
 # homing is the first motion, the move to stop 0 (0°) the second: the third
-# (to 10°, half a second at 20°/s) is where the alarm strikes
-( for _ in $(seq 200); do
-    [ "$(emu_field moves 2>/dev/null)" -ge 3 ] 2>/dev/null && { ctl alarm 0x30 now >/dev/null; exit 0; }
-    sleep 0.02
-  done ) &
-watcher=$!
+# (to 10°, half a second at 20°/s) is where the drive raises the alarm,
+# 0.2 s into it
+ctl inmove 0x30 $(( $(emu_field moves) + 3 )) 0.2 >/dev/null
 if dir=$("$DAEMON" --config "$T/alarm.conf" --scan-once 2>"$T/daemon-alarm.log"); then
   fail "the scan went on through a drive alarm"
 fi
-wait "$watcher" || true
 grep -q "turntable modbus: drive alarm 0x30: overload" "$T/daemon-alarm.log" || { cat "$T/daemon-alarm.log"; fail "the alarm is not named in the log"; }
 [ -d "$dir" ] || fail "no scan directory for the failed scan"
 grep -q '"complete": false' "$dir/scan.json" || fail "the failed scan is not marked incomplete"
@@ -93,24 +89,18 @@ ok "drive alarm mid-scan: '$(grep -o 'drive alarm 0x30: overload' "$T/daemon-ala
 # again): the stop's frame is not kept and the scan is not complete, at the
 # first, a middle and the last stop, over TCP and over RTU.
 alarm_at_stop() { # CONF STOP LABEL [WHEN DELAY_S]: WHEN settling (default) or capturing
-  local conf=$1 k=$2 label=$3 when=${4:-settling} delay=${5:-0} dir
+  local conf=$1 k=$2 label=$3 when=${4:-settling} delay=${5:-0.3} dir
   ctl alarm 0 now >/dev/null
-  # homing is motion 1, the move to stop 0 motion 2 (the emulator counts
-  # from its start): stop k is reached when motion k + 2 of this scan has
-  # ended, and the settle (0.8 s) or the grab follows
+  # homing is motion 1 of the scan, the move to stop 0 motion 2: the drive
+  # raises the alarm DELAY s after motion k + 2 has ended, in the settle
+  # (0.8 s) or the grab that follows it; the drive itself keeps the time,
+  # so no watcher races the settle on a loaded machine
   local base; base=$(emu_field moves)
-  ( for _ in $(seq 1000); do
-      st=$(ctl status 2>/dev/null) || { sleep 0.02; continue; }
-      if python3 -c "import json,sys; s=json.loads(sys.argv[1]); sys.exit(0 if s['moves'] >= $base + $k + 2 and not s['moving'] and not s['homing'] else 1)" "$st"; then
-        sleep "$delay"; ctl alarm 0x30 now >/dev/null; exit 0
-      fi
-      sleep 0.02
-    done; exit 1 ) &
-  local watcher=$!
+  ctl arrival 0x30 $((base + k + 2)) "$delay" >/dev/null
   if dir=$("$DAEMON" --config "$conf" --scan-once 2>"$T/daemon-stop$k.log"); then
     cat "$T/daemon-stop$k.log"; fail "$label: the scan ended complete through an alarm at stop $k"
   fi
-  wait "$watcher" || fail "$label: the alarm was never raised at stop $k"
+  [ "$(emu_field alarm)" = 48 ] || fail "$label: the alarm was never raised at stop $k"
   grep -q "turntable modbus: $when at stop $k: drive alarm 0x30: overload; the stop's frame is not kept" "$T/daemon-stop$k.log" ||
     { cat "$T/daemon-stop$k.log" >&2; fail "$label: the alarm $when at stop $k is not named in the log"; }
   grep -q '"complete": false' "$dir/scan.json" || fail "$label: an alarm at stop $k left scan.json complete"
@@ -123,7 +113,7 @@ for k in 0 4 7; do alarm_at_stop "$T/stop.conf" $k "oriental-az over TCP"; done
 ok "oriental-az over TCP: an alarm while settling at the first, a middle and the last stop fails the scan, that stop's frame not kept"
 # an alarm in the grab itself: a replayed camera at 0.5 frames/s takes
 # its frame about 1.7 s after the table arrives (the frame is due 2 s after
-# the last one) and no settle comes first, so an alarm 0.5 s after arrival
+# the last one) and no settle comes first, so an alarm the drive raises 0.5 s after arrival
 # strikes while the camera grabs; only the read after the grab can see it
 make_config "$T/grab.conf" turntable.backend=modbus turntable.speed_dps=90 turntable.accel_dps2=360 \
   scan.settle_ms=0 camera.backend=replay replay.scan_dir="$az_dir" replay.rate_hz=0.5 \
