@@ -35,6 +35,9 @@ SAN_FLAGS    := -fsanitize=fuzzer-no-link,address,undefined -fno-omit-frame-poin
 else ifeq ($(SANITIZE),1)
 O            ?= build/san
 SAN_FLAGS    := -fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined
+# line tables only: a report's stack still names file and line, and the
+# instrumented C++ (Eigen, OpenCV) compiles a third faster than with -g
+OPT          ?= -O2 -g1
 else
 O            ?= build
 SAN_FLAGS    :=
