@@ -79,8 +79,10 @@ read -r nlog nref <<<"$scanlog"
 [ "$nref" = 0 ] && [ "$nlog" -lt 300 ] || fail "the scan's bus.lcmlog holds $nlog messages, $nref of them refusals"
 ok "the scan's bus.lcmlog: $nlog messages, no refusal among them"
 
-# periodic status: no silence longer than 2.5 periods of 1 s while it
-# lasted; and no storm either: the refusals, copies of a refused start
+# periodic status: no silence longer than 4 periods of 1 s while it
+# lasted (the times are the logger's receipts: on a loaded 2-core box, four
+# test lanes beside it, 2.54 s was seen; a loop the flood starved stays
+# silent for the flood's whole length); and no storm either: the refusals, copies of a refused start
 # among them, are answered at most 50 a second (a wall-clock second may
 # hold the tail of the daemon's previous one-second window: 120)
 read -r gap busiest < <(/usr/bin/python3 - "$T/bus.lcmlog" <<'PY'
@@ -95,7 +97,7 @@ per_s = collections.Counter(t // 1000000 for t in ts)
 print(gap, max(per_s.values()) if per_s else 0)
 PY
 )
-/usr/bin/python3 -c "import sys; sys.exit(0 if $gap <= 2.5 else 1)" || fail "status went silent for $gap s"
+/usr/bin/python3 -c "import sys; sys.exit(0 if $gap <= 4.0 else 1)" || fail "status went silent for $gap s"
 [ "$busiest" -le 120 ] || fail "$busiest status messages in one second of the flood (answers unlimited?)"
 ok "status kept coming: longest gap $gap s; at most $busiest status messages in a second"
 
