@@ -243,6 +243,29 @@ static long emu_status(struct peer *p, const char *key)
 
 static struct tm_config cfg;
 
+/* The emulated generic drive's map, as its description lists it, with
+ * 32-bit values low word first. */
+static void generic_map(struct tm_config *c)
+{
+	c->modbus.generic_status_reg = 0x100;
+	c->modbus.generic_ready_bit = 0;
+	c->modbus.generic_moving_bit = 1;
+	c->modbus.generic_in_position_bit = 2;
+	c->modbus.generic_alarm_bit = 3;
+	c->modbus.generic_home_end_bit = 4;
+	c->modbus.generic_alarm_reg = 0x101;
+	c->modbus.generic_position_reg = 0x102;
+	c->modbus.generic_target_reg = 0x110;
+	c->modbus.generic_speed_reg = 0x112;
+	c->modbus.generic_accel_reg = 0x114;
+	c->modbus.generic_command_reg = 0x120;
+	c->modbus.generic_start_bit = 0;
+	c->modbus.generic_home_bit = 1;
+	c->modbus.generic_stop_bit = 2;
+	c->modbus.generic_reset_bit = 3;
+	strcpy(c->modbus.word_order, "low-first");
+}
+
 static void config_for(const struct peer *p)
 {
 	cfg_defaults(&cfg);
@@ -262,27 +285,8 @@ static void config_for(const struct peer *p)
 		strcpy(cfg.modbus.host, "127.0.0.1");
 		cfg.modbus.port = p->port;
 	}
-	if (strcmp(p->profile, "generic") == 0) {
-		/* the emulated generic drive's map, as its description lists it,
-		 * with 32-bit values low word first */
-		cfg.modbus.generic_status_reg = 0x100;
-		cfg.modbus.generic_ready_bit = 0;
-		cfg.modbus.generic_moving_bit = 1;
-		cfg.modbus.generic_in_position_bit = 2;
-		cfg.modbus.generic_alarm_bit = 3;
-		cfg.modbus.generic_home_end_bit = 4;
-		cfg.modbus.generic_alarm_reg = 0x101;
-		cfg.modbus.generic_position_reg = 0x102;
-		cfg.modbus.generic_target_reg = 0x110;
-		cfg.modbus.generic_speed_reg = 0x112;
-		cfg.modbus.generic_accel_reg = 0x114;
-		cfg.modbus.generic_command_reg = 0x120;
-		cfg.modbus.generic_start_bit = 0;
-		cfg.modbus.generic_home_bit = 1;
-		cfg.modbus.generic_stop_bit = 2;
-		cfg.modbus.generic_reset_bit = 3;
-		strcpy(cfg.modbus.word_order, "low-first");
-	}
+	if (strcmp(p->profile, "generic") == 0)
+		generic_map(&cfg);
 	if (strcmp(p->profile, "cia402") == 0)
 		strcpy(cfg.modbus.word_order, "low-first");
 }
@@ -711,16 +715,7 @@ static void test_bad_config(void **s)
 	/* a generic drive with 16-bit registers: 27.8 steps a degree reaches
 	 * 1179.6°, and 30°/s is 833 Hz, ×100 past 65535 */
 	strcpy(cfg.modbus.profile, "generic");
-	cfg.modbus.generic_status_reg = 0x100;
-	cfg.modbus.generic_moving_bit = 1;
-	cfg.modbus.generic_in_position_bit = 2;
-	cfg.modbus.generic_position_reg = 0x102;
-	cfg.modbus.generic_target_reg = 0x110;
-	cfg.modbus.generic_speed_reg = 0x112;
-	cfg.modbus.generic_command_reg = 0x120;
-	cfg.modbus.generic_start_bit = 0;
-	cfg.modbus.generic_home_bit = 1;
-	cfg.modbus.generic_stop_bit = 2;
+	generic_map(&cfg);
 	cfg.modbus.generic_wide = false;
 	cfg.modbus.generic_speed_scale = 100;
 	assert_null(tt_create(&cfg, NULL, err, sizeof(err)));
