@@ -54,6 +54,11 @@ struct mb_drive {
 	char fault[256];
 };
 
+double mb_steps_per_deg(const struct tm_config *cfg)
+{
+	return cfg->modbus.steps_per_rev * cfg->modbus.gear_ratio / 360.0;
+}
+
 const struct tm_config *mb_config(const struct mb_drive *d)
 {
 	return d->cfg;
@@ -256,7 +261,7 @@ static int reach(const struct mb_profile *prof, const struct tm_config *cfg, dou
 {
 	const char *what = "32-bit target register";
 	const double max = prof->target_max ? prof->target_max(cfg, &what) : 2147483647.0;
-	const double steps_per_deg = cfg->modbus.steps_per_rev * cfg->modbus.gear_ratio / 360.0;
+	const double steps_per_deg = mb_steps_per_deg(cfg);
 	const double deg = fabs(from) > fabs(to) ? from : to;
 	if (fabs(deg) * steps_per_deg <= max)
 		return 0;
@@ -313,7 +318,7 @@ static struct tt *create(const struct tm_config *cfg, struct sim_rig *rig, const
 	d->prof = prof;
 	d->rig = rig;
 	d->state = TT_IDLE;
-	d->steps_per_deg = cfg->modbus.steps_per_rev * cfg->modbus.gear_ratio / 360.0;
+	d->steps_per_deg = mb_steps_per_deg(cfg);
 	if (fake) {
 		d->fake = fake;
 		snprintf(d->where, sizeof(d->where), "slave %d on a stand-in bus", cfg->modbus.slave);

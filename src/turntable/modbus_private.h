@@ -11,6 +11,9 @@
 struct tm_config;
 struct mb_drive;
 
+/* The drive's steps per table degree ([modbus] steps_per_rev and gear_ratio). */
+double mb_steps_per_deg(const struct tm_config *cfg);
+
 /* What one status read tells. */
 struct mb_status {
 	bool ready;           /* powered and able to take a command */

@@ -160,7 +160,7 @@ static const char *az_alarm_text(uint32_t code)
 static int az_limit(const struct tm_config *cfg, const char *key, double per_deg, const char *unit, double max,
 		    const char *what, char *err, size_t errlen)
 {
-	const double v = per_deg * cfg->modbus.steps_per_rev * cfg->modbus.gear_ratio / 360.0;
+	const double v = per_deg * mb_steps_per_deg(cfg);
 	if (v <= max)
 		return 0;
 	snprintf(err, errlen,
@@ -366,14 +366,13 @@ const struct mb_profile mb_profile_cia402 = {
 
 #define G (&mb_config(d)->modbus)
 
-/* A value the config makes for a 16-bit register (generic_wide = false):
- * the move would be refused with ERANGE at the first stop; the config is
- * refused instead, naming the keys that make it. */
+/* A speed or acceleration the config makes for the drive's register (16
+ * bits with generic_wide = false): the write would be refused with ERANGE
+ * at the first stop; the config is refused instead, naming its keys. */
 static int gen_fits(const struct tm_config *cfg, const char *key, double per_deg, const char *what, char *err,
 		    size_t errlen)
 {
-	const double steps_per_deg = cfg->modbus.steps_per_rev * cfg->modbus.gear_ratio / 360.0;
-	const double v = per_deg * steps_per_deg * cfg->modbus.generic_speed_scale;
+	const double v = per_deg * mb_steps_per_deg(cfg) * cfg->modbus.generic_speed_scale;
 	const double max = cfg->modbus.generic_wide ? 4294967295.0 : 65535.0;
 	if (v + 0.5 <= max)
 		return 0;
