@@ -1,13 +1,14 @@
 #!/bin/bash
 # The GPIO seam over each libgpiod API, as far as a machine without GPIO
 # chips allows: the build's own implementation (libgpiod 1.6 on Debian 12)
-# and, compiled here, the libgpiod 2.x one against libgpiod's C sources
-# that the PyPI sdist of `gpiod` bundles (built statically into
-# BUILD/gpiod2). Missing chips and lines give errors that name them. When
-# pip cannot reach PyPI only the 2.x part is skipped, and it says so.
+# and, compiled here, the libgpiod 2.x one against libgpiod's C sources as
+# Debian 13 ships them (built statically into BUILD/gpiod2). Missing chips
+# and lines give errors that name them. When Debian's archive cannot be
+# reached only the 2.x part is skipped, and it says so.
 . "$(dirname "$0")/lib.bash"
 
-GPIOD_PY_VERSION=2.2.0   # bundles libgpiod 2.1.2
+GPIOD2_ARCHIVE=http://deb.debian.org/debian
+GPIOD2_SUITE=trixie     # Debian 13: libgpiod 2.2
 probe=$TOOLS/gpio_probe
 
 check_errors() { # PROBE IMPLEMENTATION-WORDS
@@ -49,23 +50,46 @@ done
 g=$BUILD_ABS/gpiod2
 mkdir -p "$g"
 if [ ! -f "$g/libgpiod.a" ]; then
-  # pip from a venv of its own: a fresh Debian 12 has python3-venv (install-deps) but no pip
-  [ -x "$g/venv/bin/pip" ] || python3 -m venv "$g/venv" >"$g/venv.log" 2>&1 ||
-    { cat "$g/venv.log"; fail "python3 -m venv failed"; }
-  if ! "$g/venv/bin/pip" download --no-binary :all: --no-deps -q -d "$g" "gpiod==$GPIOD_PY_VERSION" >"$g/pip.log" 2>&1; then
-    tail -n 3 "$g/pip.log"
-    echo "SKIP: libgpiod 2.x check: pip cannot download gpiod==$GPIOD_PY_VERSION from PyPI (above)"
+  # Debian 13 (trixie) ships libgpiod 2: apt reads the signed source index
+  # into a state directory of its own (the system's sources and lists are
+  # untouched) and names the upstream tarball and its SHA256; the tarball is
+  # kept only if it has that hash. Debian's archive is what every Debian 12
+  # box reaches; PyPI over TLS may not be (a fresh root lacks the CA that a
+  # proxy between it and PyPI signs with).
+  a=$g/apt
+  rm -rf "$a" && mkdir -p "$a/lists/partial" "$a/cache/archives/partial"
+  echo "deb-src $GPIOD2_ARCHIVE $GPIOD2_SUITE main" >"$a/sources.list"
+  apt_opts=(-o Dir::Etc::SourceList="$a/sources.list" -o Dir::Etc::SourceParts=/nonexistent
+            -o Dir::State::Lists="$a/lists" -o Dir::Cache="$a/cache"
+            -o APT::Sandbox::User=root -o Debug::NoLocking=1)
+  if ! apt-get -q "${apt_opts[@]}" update >"$a/update.log" 2>&1; then
+    tail -n 3 "$a/update.log"
+    echo "SKIP: libgpiod 2.x check: apt cannot read $GPIOD2_SUITE's source index from $GPIOD2_ARCHIVE (above)"
     exit 77
   fi
+  uri=$(cd "$a" && apt-get "${apt_opts[@]}" --print-uris source libgpiod 2>/dev/null | grep '\.orig\.tar\.')
+  read -r url name _ sum <<<"$uri"
+  url=${url//\'/}; sum=${sum#SHA256:}
+  [[ $name == libgpiod_2.*.orig.tar.* && ${#sum} == 64 ]] ||
+    fail "$GPIOD2_SUITE's index names no libgpiod 2 tarball with a SHA256: '$uri'"
+  python3 -c '
+import hashlib, sys, urllib.request
+url, path, want = sys.argv[1:]
+data = urllib.request.urlopen(url, timeout=120).read()
+got = hashlib.sha256(data).hexdigest()
+if got != want:
+    sys.exit(f"{url}: SHA256 {got}, the signed index says {want}")
+open(path, "wb").write(data)' "$url" "$g/$name" "$sum" || fail "libgpiod 2 source from $url"
+  libver=${name#libgpiod_}; libver=${libver%.orig.tar.*}
   rm -rf "$g/src" && mkdir -p "$g/src" "$g/obj"
-  tar -xzf "$g/gpiod-$GPIOD_PY_VERSION.tar.gz" -C "$g/src" --strip-components=1
-  libver=$(cat "$g/src/libgpiod-version.txt")
+  tar -xf "$g/$name" -C "$g/src" --strip-components=1 || fail "cannot unpack $name"
+  echo "$libver" >"$g/src/libgpiod-version.txt"
   for f in "$g"/src/lib/*.c; do
     gcc -O2 -D_GNU_SOURCE -DGPIOD_VERSION_STR="\"$libver\"" -I"$g/src/include" -I"$g/src/lib" \
         -c "$f" -o "$g/obj/$(basename "${f%.c}").o" || fail "libgpiod $libver: $f does not compile"
   done
   ar rcs "$g/libgpiod.a.tmp" "$g"/obj/*.o && mv "$g/libgpiod.a.tmp" "$g/libgpiod.a"
-  echo "built libgpiod $libver from the gpiod $GPIOD_PY_VERSION sdist"
+  echo "built libgpiod $libver from Debian $GPIOD2_SUITE's source ($name, its SHA256 as the index signs it)"
 fi
 # our seam with TM_LIBGPIOD_API=2, warnings as errors, linked statically
 gcc -std=c11 -O2 -Wall -Wextra -Wshadow -Wstrict-prototypes -Wmissing-prototypes -Wno-unused-parameter -Werror \

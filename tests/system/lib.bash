@@ -30,6 +30,24 @@ netns_reexec() {
   fi
 }
 
+# How unshare can give this script a mount namespace whose mounts stay in it:
+# "private" where every mount can be made private (a machine), "unchanged"
+# where / is no mount point and cannot be (a chroot, such as the fresh-root
+# check) but a tmpfs mounted in a new namespace is seen not to reach this
+# one; empty when neither holds (no CAP_SYS_ADMIN, or mounts that propagate).
+mountns_propagation() {
+  if unshare -m --propagation private true 2>/dev/null; then echo private; return; fi
+  local probe
+  probe=$(mktemp -d /tmp/tofmosaic-mountns.XXXXXX) || return 0
+  if unshare -m --propagation unchanged sh -c 'mount -t tmpfs tofmosaic-probe "$1" && touch "$1/inside"' \
+       sh "$probe" 2>/dev/null; then
+    # the namespace is gone: a mount still seen here came back through a peer
+    if mountpoint -q "$probe"; then umount -l "$probe" 2>/dev/null || true
+    else echo unchanged; fi
+  fi
+  rmdir "$probe" 2>/dev/null || true
+}
+
 # A copy of the demo config writing under $T (scans, the command key made
 # here, the replay mark), with extra "section.key=value" lines as arguments.
 make_config() {

@@ -9,13 +9,14 @@
 . "$(dirname "$0")/lib.bash"; netns_reexec "$@"
 
 if [ "${TM_IN_MOUNTNS:-}" != 1 ]; then
-  if ! unshare -m --propagation private true 2>/dev/null; then
-    echo "SKIP: no private mount namespace here (unshare -m failed, needs root or user namespaces);" \
-         "the disk-full and retention test did not run"
+  prop=$(mountns_propagation)
+  if [ -z "$prop" ]; then
+    echo "SKIP: no mount namespace of its own here (unshare -m failed: needs CAP_SYS_ADMIN;" \
+         "or its mounts would reach this namespace); the disk-full and retention test did not run"
     exit 77
   fi
   rm -rf "$T"; trap - EXIT
-  TM_IN_MOUNTNS=1 exec unshare -m --propagation private bash "$0" "$@"
+  TM_IN_MOUNTNS=1 exec unshare -m --propagation "$prop" bash "$0" "$@"
 fi
 
 S=$T/scans

@@ -75,25 +75,34 @@ ok "security: exposure $score, as the unit says"
 
 # --- what ProcSubset= and PrivateUsers= take away, the daemon does without ---
 grep -qx 'ProcSubset=pid' "$unit" && grep -qx 'PrivateUsers=yes' "$unit" || fail "ProcSubset=pid or PrivateUsers=yes gone"
-# both need namespaces of their own (a mount and pid one, a user one); in a
-# chroot, whose / is no mount point, unshare cannot make the mount one: the
-# rest runs, and the script ends skipped, saying what did not run
+# both need namespaces of their own (a mount and pid one, a user one)
 premise_skip=
-if ! unshare -m -p -f --mount-proc true 2>/dev/null; then
-  premise_skip="no private mount and pid namespace here (unshare -m -p failed: a chroot, or no CAP_SYS_ADMIN); the ProcSubset=pid and PrivateUsers= premises did not run, every other check passed"
+prop=$(mountns_propagation)
+if [ -z "$prop" ]; then
+  premise_skip="no mount namespace of its own here (unshare -m failed: needs CAP_SYS_ADMIN; or its mounts would reach this namespace); the ProcSubset=pid premise did not run"
   echo "not run: $premise_skip"
 else
   make_config "$T/proc.conf"
-  unshare -m -p -f --mount-proc sh -c 'umount /proc && mount -t proc -o subset=pid proc /proc &&
+  unshare -m -p -f --propagation "$prop" sh -c 'mount -t proc -o subset=pid proc /proc &&
     [ ! -e /proc/cpuinfo ] && exec "$1" --config "$2" --scan-once' sh "$DAEMON" "$T/proc.conf" >"$T/proc.out" 2>"$T/proc.log" \
     || { cat "$T/proc.log"; fail "a scan with /proc holding pids only (ProcSubset=pid)"; }
   "$CLI" info "$(cat "$T/proc.out")" >/dev/null || fail "the ProcSubset=pid scan is not whole"
+  ok "a scan under /proc with pids only (ProcSubset=pid)"
+fi
+# The kernel gives no user namespace to a chrooted caller (unshare(2): EPERM
+# where the root directory is not its mount namespace's), so in a chroot
+# (the fresh-root check) this premise cannot run, and says so.
+if ! unshare -U true 2>/dev/null; then
+  premise_skip="${premise_skip:+$premise_skip; }no user namespace here (unshare -U failed: a chroot, whose caller the kernel refuses one, or user namespaces disabled); the PrivateUsers= premise did not run"
+  echo "not run: $premise_skip"
+else
   dev=$(mktemp /tmp/tofmosaic-node.XXXXXX); cleanup_hooks+=("rm -f '$dev'")  # $T is 0700
   chgrp dialout "$dev"; chmod 0660 "$dev"
   setpriv --reuid=65534 --regid=65534 --groups="$(getent group dialout | cut -d: -f3)" \
     unshare -U --map-user=65534 --map-group=65534 sh -c 'echo x >>"$1"' sh "$dev" 2>"$T/userns.log" \
     || { cat "$T/userns.log"; fail "a supplementary group's file cannot be written inside a user namespace"; }
-  ok "a scan under /proc with pids only; a dialout-only node written from a user namespace"
+  [ "$(cat "$dev")" = x ] || fail "the write from a user namespace did not reach $dev"
+  ok "a dialout-only node written from a user namespace (PrivateUsers=yes keeps supplementary groups)"
 fi
 
 # --- the user and its groups -------------------------------------------------
@@ -130,4 +139,4 @@ left=$(cd "$R" && find . ! -type d -printf '/%P\n' | sort | tr '\n' ' ')
 [ "$left" = "/etc/tofmosaic/demo.conf /etc/tofmosaic/tofmosaic.conf /etc/tofmosaic/tofmosaic.conf.new " ] \
   || fail "after uninstall: $left"
 ok "reinstall keeps the edited config (new one as .new); uninstall leaves only $left"
-if [ -n "$premise_skip" ]; then echo "SKIP: $premise_skip"; exit 77; fi
+if [ -n "$premise_skip" ]; then echo "SKIP: $premise_skip; every other check passed"; exit 77; fi
