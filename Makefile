@@ -3,7 +3,7 @@
 #   make                 build tofmosaicd, tofmosaic and the module library
 #   make demo            install what is missing, build, run one simulated scan
 #   make check           install what is missing, build, run every test (plain and ASan/UBSan)
-#   make bench           the figures DESIGN.md names
+#   make bench           the figures of ARCHITECTURE.md's targets
 #   make SANITIZE=1      build with ASan and UBSan (into build/san)
 #   make fuzz            libFuzzer targets with clang, each for FUZZ_SECONDS
 #   make soak            SOAK_SCANS (1000) scans through the running daemon: RSS, fds, threads

@@ -84,7 +84,7 @@ int bus_publish_pose(struct bus *b, const struct bus_pose *p);
 /* mosaic_t on PREFIX_MOSAIC: the range [mm] and the amplitude as zlib'd
  * GRAY16 with the projection (mosaic.h). *bytes (if not NULL) gets the size
  * of the encoded message: about 0.6 MB for a full turn at the camera's
- * pixel, under udpm's practical limit (fragmented; see DESIGN.md on rmem). */
+ * pixel, under udpm's practical limit (fragmented; ARCHITECTURE.md, "Facts", on rmem). */
 int bus_publish_mosaic(struct bus *b, const char *scan_id, const struct mosaic *m, size_t *bytes);
 
 #endif

@@ -1,6 +1,6 @@
 /* calib.h - the turntable calibration on disk: a file of its own (what
  * `tofmosaic calibrate` writes and [turntable] calibration names) or the
- * "turntable" object of a scan's scan.json (DESIGN.md: optional).
+ * "turntable" object of a scan's scan.json (optional; ARCHITECTURE.md, "The scan directory").
  *
  *   {
  *     "format": "tofmosaic-turntable", "version": 1,   (the file only)

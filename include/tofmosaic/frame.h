@@ -55,7 +55,7 @@ void tm_frame_free(struct tm_frame *f);
  * Returns 0 or -EINVAL. */
 int tm_frame_copy(struct tm_frame *dst, const struct tm_frame *src);
 
-/* The published SR4000 calibration (DESIGN.md): f = 250 px, strong barrel. */
+/* The published SR4000 calibration (ARCHITECTURE.md, "Facts"): f = 250 px, strong barrel. */
 void tm_intrinsics_sr4000(struct tm_intrinsics *out);
 
 #endif

@@ -1,4 +1,4 @@
-/* mosaic_io.h - the mosaic in the scan directory (DESIGN.md), the store's
+/* mosaic_io.h - the mosaic in the scan directory (ARCHITECTURE.md), the store's
  * half of the mosaic (the computation is mosaic.h's):
  *
  *   DIR/mosaic/depth.png      16-bit grey, range [mm] from the mosaic centre

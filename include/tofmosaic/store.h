@@ -1,4 +1,4 @@
-/* store.h - scan directories on disk, exactly as DESIGN.md defines them.
+/* store.h - scan directories on disk, exactly as ARCHITECTURE.md ("The scan directory") defines them.
  *
  *   DIR/scan.json                     format, camera model, frame list, "complete"
  *   DIR/frames/NNNN_depth.png         16-bit grey, z-depth [mm], 0 = no data

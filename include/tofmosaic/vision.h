@@ -31,8 +31,8 @@ struct vis_params {
 				     commanded angle): nothing is held to it */
 };
 
-/* The defaults: gates wide enough for an uncalibrated turntable (DESIGN.md:
- * a bare-rotation prior is off by 1-2° and 1-4 cm). */
+/* The defaults: gates wide enough for an uncalibrated turntable (ARCHITECTURE.md,
+ * "Facts": a bare-rotation prior is off by 1-2° and 1-4 cm). */
 void vis_params_default(struct vis_params *p);
 
 /* --- one frame, prepared --------------------------------------------------- */
@@ -143,7 +143,7 @@ struct vis_turntable {
 };
 
 /* How far an uncalibrated rig may plausibly be from a bare rotation about
- * the camera's y axis (DESIGN.md: a camera pitched a few degrees on an axis
+ * the camera's y axis (ARCHITECTURE.md, "Facts": a camera pitched a few degrees on an axis
  * tilted a degree, a lens centre a few centimetres off the axis), and what
  * one stop of any table does about its commanded angle. */
 #define VIS_RIG_TILT_DEG 6.0        /* the axis from the camera's y axis */
@@ -160,7 +160,7 @@ struct vis_turntable {
 
 /* The prior for a move from from_deg to to_deg: the pose of the camera at
  * to_deg in the camera at from_deg. calib NULL or !valid: a bare rotation
- * about the camera's +y axis (DESIGN.md's uncalibrated case). */
+ * about the camera's +y axis (the uncalibrated case). */
 void vis_turntable_prior(const struct vis_turntable *calib, double from_deg, double to_deg, struct tm_pose *out);
 
 /* The prior's uncertainty for the same move: a 6 x 6 row-major covariance

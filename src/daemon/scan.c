@@ -658,7 +658,7 @@ static void on_worker_result(const struct worker_result *r, void *ud)
 			log_info("scan %s: mosaic %dx%d from %d of %d frames in %.1f ms: %s", c->id, r->mres.width,
 				 r->mres.height, r->mres.frames_used, r->mres.frames, r->mres.build_ms, r->mres.preview);
 			/* the figures make bench reports, on the daemon's clock
-			 * (DESIGN.md: <= 100 ms of compute after the last frame) */
+			 * (ARCHITECTURE.md, "The targets": the last frame to the mosaic published) */
 			double closed_ms = (double)(clock_mono_us() - c->t_last_frame_us) / 1000.0;
 			log_info("scan %s: pipeline: last frame to mosaic published %.1f ms, to its files written %.1f ms; "
 				 "compute after the last frame %.1f ms to the publish (last pair %.1f, loop closure %.1f, "

@@ -1,5 +1,5 @@
 /* registration.c - DIR/registration.json: how every pose of a scan was
- * decided (DESIGN.md): per pair and per loop closure the tiepoints,
+ * decided (ARCHITECTURE.md, "The scan directory"): per pair and per loop closure the tiepoints,
  * inliers, residual RMS, scale, the method that decided and the time. */
 #include <errno.h>
 #include <jansson.h>

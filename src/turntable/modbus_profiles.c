@@ -2,7 +2,7 @@
  * speaks to. Each profile says which registers start, stop and home a move
  * and where the drive tells its state; modbus.c does the rest.
  *
- *  oriental-az  Oriental Motor AZ series, direct data operation (DESIGN.md):
+ *  oriental-az  Oriental Motor AZ series, direct data operation (ARCHITECTURE.md, "Facts"):
  *               holding registers, 32-bit values upper word first.
  *  cia402       CiA-402 drive profile over Modbus, objects at their index
  *               (integrated steppers such as JMC's): control word state

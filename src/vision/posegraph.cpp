@@ -18,7 +18,7 @@
  *     d e_trans / d phi_i = Rz^T [t_A]x
  * Levenberg-Marquardt (diagonal damping) on the sum of weighted squares;
  * a chain with one loop spreads the loop's misfit over every edge in
- * proportion to their weights, which is what DESIGN.md asks of a full turn. */
+ * proportion to their weights, which is what a full turn's loop closure asks. */
 #include <algorithm>
 #include <cerrno>
 #include <cmath>

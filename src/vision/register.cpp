@@ -142,7 +142,7 @@ constexpr double kInfoScale = 0.25;
  * beyond its 0.999 quantile. */
 constexpr double kChi2Flag = 22.46;
 /* A pair known worse than this (its largest standard deviation, data and
- * prior together) is flagged: the targets' worst pair (DESIGN.md). */
+ * prior together) is flagged: the targets' worst pair (ARCHITECTURE.md). */
 constexpr double kPostSdFlagDeg = 0.3, kPostSdFlagM = 0.010;
 
 /* The prior of a MAP estimate, as the ICP weighs it. */

@@ -26,7 +26,7 @@
 #define INCREMENTAL_EVERY 4
 
 /* A pose known worse than this after the adjustment is flagged (the
- * targets' worst pair, DESIGN.md). */
+ * targets' worst pair, ARCHITECTURE.md). */
 #define FLAG_SD_DEG 0.3
 #define FLAG_SD_M 0.010
 

@@ -12,7 +12,7 @@
  *
  * The fit: six unknowns (a: 2 on the sphere, p: 2 in the plane normal to a,
  * s, c), residuals Log(R_model^T R_i) and t_i - t_model scaled by what a
- * pairwise registration achieves (DESIGN.md: 0.05 deg, 2 mm), Levenberg-
+ * pairwise registration achieves (ARCHITECTURE.md, "The targets": 0.05 deg, 2 mm), Levenberg-
  * Marquardt from a closed-form start: a from the scatter of the poses'
  * rotation vectors, s and c from a line through the unwrapped angles, p
  * from the stacked linear equations (I - R_i) p = t_i, a . p = 0. */
@@ -37,7 +37,7 @@ using tm_lie::Pose;
 const double kDeg = M_PI / 180.0;
 const double kSigmaRot = 0.05 * kDeg; /* [rad] */
 const double kSigmaTrans = 0.002;      /* [m] */
-/* DESIGN.md's fit needs: at least 3 poses spanning 20 degrees. */
+/* The fit needs at least 3 poses spanning 20 degrees (the README's calibration section). */
 const int kMinPoses = 3;
 const double kMinSpanDeg = 20.0;
 /* A table whose true angles are not within a factor of 2 of the commanded

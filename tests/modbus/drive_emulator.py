@@ -1,6 +1,6 @@
 #!/usr/bin/env python3
 """drive_emulator.py - a Modbus stepper drive for the tests, written from the
-drives' register maps (DESIGN.md, "Facts about the other parts"), not from
+drives' register maps (ARCHITECTURE.md, "Facts the code relies on"), not from
 tofmosaic's client. Built on pymodbus 3.0.0 (the version Debian 12 ships and
 requirements.txt pins).
 

@@ -1,5 +1,5 @@
-/* bench_mosaic - the mosaic's figures on simulated scans (DESIGN.md's
- * Targets: speed on one thread, point-to-surface RMS below one frame's).
+/* bench_mosaic - the mosaic's figures on simulated scans (ARCHITECTURE.md's
+ * targets: speed on one thread, point-to-surface RMS below one frame's).
  *
  *   bench_mosaic [--stops N] [--step DEG] [--projection P] [--repeat K]
  *                [--exposure-jitter J] [--no-exposure]

@@ -1,4 +1,4 @@
-/* bench_scan - the registration figures DESIGN.md names, on one scan
+/* bench_scan - the registration figures of ARCHITECTURE.md's targets, on one scan
  * directory with a ground truth (simulated) or without (real frames):
  *
  *   bench_scan [--json OUT] [--rigid] SCAN_DIR

@@ -4,7 +4,7 @@
  *   eval_pairs [--rigid] [--repeat N] [--quiet] SCAN_DIR
  *
  * The prior of pair (k-1, k) is a rotation about the camera's +y axis by
- * angle_k - angle_(k-1) degrees, no translation (DESIGN.md's uncalibrated
+ * angle_k - angle_(k-1) degrees, no translation (the uncalibrated
  * turntable). The truth is SCAN_DIR/ground_truth.txt (TUM, pose of frame i
  * in frame 0): pair = gt[k-1]^-1 gt[k]. One line per pair, then a summary:
  * median and max of the time per pair (vis_view_new of the new frame, and

@@ -34,7 +34,7 @@ static void test_axis_angle_and_quaternions(void **state)
 
 static void test_pan_right_is_positive_about_y(void **state)
 {
-	/* DESIGN.md: the angle grows as the camera pans right, a positive
+	/* The scan directory's contract: the angle grows as the camera pans right, a positive
 	 * rotation about +y (down): the optical axis turns towards +x */
 	double r[9], z[3] = { 0, 0, 1 }, out[3];
 	geom_axis_angle((double[]){ 0, 1, 0 }, TM_DEG2RAD(10), r);

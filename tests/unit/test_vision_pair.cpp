@@ -1,6 +1,6 @@
 /* test_vision_pair.cpp - the pairwise registration: Umeyama, RANSAC, ICP,
  * whole pairs from the simulated SR4000, the fallbacks on a plain wall, and
- * bad input. Accuracy bounds here are looser than DESIGN.md's targets (so a
+ * bad input. Accuracy bounds here are looser than the targets (ARCHITECTURE.md) (so a
  * test does not flake); the real figures are printed, and eval_pairs
  * measures them on whole scans. No timing is asserted. */
 #include <cerrno>

@@ -4,7 +4,7 @@
     tools/heldout/make_scans.py [--only NAME[,NAME..]] [--force] [--list] OUTDIR
 
 Writes OUTDIR/NAME/ for every scenario below, each a complete scan directory
-(DESIGN.md "Scan directory"): scan.json, frames/NNNN_{depth,amplitude,
+(ARCHITECTURE.md, "The scan directory"): scan.json, frames/NNNN_{depth,amplitude,
 confidence}.png, ground_truth.txt (TUM, pose of frame i in frame 0's camera),
 scene.json (the analytic scene in world coordinates and the camera poses in
 the world) and heldout-scenario.txt (what made it; a scan whose

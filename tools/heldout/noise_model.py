@@ -363,7 +363,7 @@ def main():
                                      'amplitude (other_camera_check_ualr_pair); the generator\'s scale K '
                                      '(make_scans.py SENSOR) puts its grey amplitude at 1-3 m near that camera\'s '
                                      'median (~1400), so that its noise at 1.3 m on a white wall is ~5 mm, as MESA '
-                                     'states for the SR4000 (DESIGN.md), instead of the noisier Y camera\'s ~13 mm')},
+                                     'states for the SR4000 (ARCHITECTURE.md), instead of the noisier Y camera\'s ~13 mm')},
         'real_frame_stats': real_stats,
         'other_camera_check_ualr_pair': pair,
         'selection': 'z > 0.3 m in every frame, r < 4.85 m, mean A >= 30, no A = 0, 3x3 z span < 0.15 m; '

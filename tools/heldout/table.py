@@ -1,6 +1,6 @@
 #!/usr/bin/python3
 """table.py - the bench-heldout table from evaluate.py's JSON files, with
-DESIGN.md's targets ("Targets": accuracy on simulated data no parameter was
+ARCHITECTURE.md's targets ("The targets": accuracy on simulated data no parameter was
 tuned on) checked per scan and run.
 
     tools/heldout/table.py [--title T] [--json OUT] RESULT.json...
