@@ -17,7 +17,8 @@
 VERSION      := 0.1.0
 PREFIX       ?= /usr/local
 BINDIR       ?= $(PREFIX)/bin
-SYSCONFDIR   ?= $(if $(filter /usr,$(PREFIX)),/etc,$(PREFIX)/etc)
+# /etc whatever PREFIX: the programs read their config there (include/tofmosaic/config.h)
+SYSCONFDIR   ?= /etc
 DESTDIR      ?=
 CROSS_COMPILE ?=
 CC           := $(CROSS_COMPILE)gcc
@@ -51,25 +52,30 @@ Q := @
 quiet = @printf '  %-6s %s\n'
 endif
 
-# Libraries. Deferred (=) so that a Makefile parsed before tools/install-deps
-# ran does not freeze empty flags; the recursive $(MAKE) after it sees them.
+# Libraries. Each query runs once, at its first use, and is kept: not at
+# parse time, so that a Makefile parsed before tools/install-deps ran (make
+# demo, make check) does not freeze empty flags, and not once per compile.
+# A package pkg-config cannot find stops the build, naming it.
+once = $(eval $(1) := $(2))$($(1))
 PKGS          = lcm inih jansson libsystemd zlib libpng libmodbus libusb-1.0 libcrypto $(GPIOD_PKG)
 # libgpiod: the v1 API (1.6, Debian 12) or the request API (2.x, Debian 13),
 # told apart here; src/common/gpio_gpiod1.c or gpio_gpiod2.c compiles. Without
 # it the GPIO seam has only its fake chip.
-GPIOD_API     = $(shell $(PKG_CONFIG) --atleast-version=2 libgpiod 2>/dev/null && echo 2 || \
-                  { $(PKG_CONFIG) --exists libgpiod 2>/dev/null && echo 1; })
+GPIOD_API     = $(call once,GPIOD_API,$(shell $(PKG_CONFIG) --atleast-version=2 libgpiod 2>/dev/null && echo 2 || \
+                  { $(PKG_CONFIG) --exists libgpiod 2>/dev/null && echo 1; }))
 GPIOD_PKG     = $(if $(GPIOD_API),libgpiod)
-PKG_CFLAGS    = $(shell $(PKG_CONFIG) --cflags $(PKGS) 2>/dev/null)
-PKG_LIBS      = $(shell $(PKG_CONFIG) --libs $(PKGS) 2>/dev/null)
+PKG_MISSING   = $(call once,PKG_MISSING,$(strip $(foreach p,$(PKGS),$(if $(shell $(PKG_CONFIG) --exists $(p) 2>/dev/null && echo y),,$(p)))))
+pkg_checked   = $(if $(PKG_MISSING),$(error pkg-config finds no $(PKG_MISSING): run `make deps` (tools/install-deps) or set PKG_CONFIG_PATH))
+PKG_CFLAGS    = $(call once,PKG_CFLAGS,$(pkg_checked)$(shell $(PKG_CONFIG) --cflags $(PKGS)))
+PKG_LIBS      = $(call once,PKG_LIBS,$(pkg_checked)$(shell $(PKG_CONFIG) --libs $(PKGS)))
 # Debian's split OpenCV -dev packages (what a capture box can afford) ship no
 # opencv4.pc; only the whole libopencv-dev does. Use it when it is there.
 # No imgcodecs: it links ~140 shared libraries (GDAL, GDCM, codecs), over a
 # third of the daemon's RSS; PNG goes through libpng (src/store/png16.c).
 OPENCV_MODULES = features2d imgproc core
-OPENCV_CFLAGS = $(shell $(PKG_CONFIG) --cflags opencv4 2>/dev/null || echo -I/usr/include/opencv4)
+OPENCV_CFLAGS = $(call once,OPENCV_CFLAGS,$(shell $(PKG_CONFIG) --cflags opencv4 2>/dev/null || echo -I/usr/include/opencv4))
 OPENCV_LIBS   = $(addprefix -lopencv_,$(OPENCV_MODULES))
-EIGEN_CFLAGS  = $(shell $(PKG_CONFIG) --cflags eigen3 2>/dev/null || echo -I/usr/include/eigen3)
+EIGEN_CFLAGS  = $(call once,EIGEN_CFLAGS,$(shell $(PKG_CONFIG) --cflags eigen3 2>/dev/null || echo -I/usr/include/eigen3))
 
 WARN      := -Wall -Wextra -Wshadow -Wpointer-arith -Wcast-align -Wwrite-strings \
              -Wformat=2 -Wundef -Wvla -Wno-unused-parameter
@@ -117,7 +123,7 @@ FUZZ_SECONDS ?= 60
 ALL_OBJS   := $(LIB_OBJS) $(MAIN_SRCS:%.c=$(O)/%.o) $(addsuffix .o,$(basename $(UNIT_SRCS:%=$(O)/%))) $(TEST_HELPER_OBJS) \
               $(addsuffix .o,$(basename $(TOOL_SRCS:%=$(O)/%))) $(FUZZ_SRCS:%.c=$(O)/%.o) $(O)/tests/fuzz/replay_main.o
 
-.PHONY: all deps demo demo-run check check-run tests bench bench-run install uninstall clean \
+.PHONY: FORCE all deps demo demo-run check check-run tests bench bench-run install uninstall clean \
         lcmtypes-python lcmtypes-java fuzz fuzz-build fuzz-run replay-build soak soak-run
 .DEFAULT_GOAL := all
 
@@ -151,6 +157,18 @@ $(O)/%.o: %.cpp
 	$(quiet) CXX $<
 	$(Q)mkdir -p $(@D)
 	$(Q)$(CXX) $(CPPFLAGS) $(ALL_CXXFLAGS) -c $< -o $@
+
+# The programs read SYSCONFDIR/tofmosaic/tofmosaic.conf when no --config
+# names a file (include/tofmosaic/config.h): the place make install puts it.
+# A stamp holds the value, so that the files using it rebuild when it changes.
+SYSCONF_STAMP := $(O)/gen/sysconfdir
+SYSCONF_USERS := $(O)/src/daemon/main.o $(O)/src/cli/selftest.o $(O)/src/cli/keygen.o $(O)/src/cli/remote.o
+$(SYSCONF_STAMP): FORCE
+	$(Q)mkdir -p $(@D)
+	$(Q)echo '$(SYSCONFDIR)' | cmp -s - $@ || echo '$(SYSCONFDIR)' >$@
+$(SYSCONF_USERS): $(SYSCONF_STAMP)
+$(SYSCONF_USERS): CPPFLAGS += -DTM_SYSCONFDIR='"$(SYSCONFDIR)"'
+FORCE:
 
 # The mosaic's rasteriser and fusion loops are a fifth faster at -O3 (inlined
 # and unswitched per projection; no -ffast-math, so the same bits as -O2);

@@ -5,6 +5,7 @@
 #ifndef TOFMOSAIC_CAMERA_H
 #define TOFMOSAIC_CAMERA_H
 
+#include <stdbool.h>
 #include <stddef.h>
 
 #include "tofmosaic/frame.h"
@@ -38,6 +39,21 @@ int cam_grab(struct cam *c, struct tm_frame *out);
 const struct cam_info *cam_get_info(const struct cam *c);
 
 void cam_destroy(struct cam *c);
+
+/* What a backend can do: callers ask this, never the backend's name. */
+enum cam_cap {
+	CAM_CAP_USES_RIG  = 1u << 0, /* renders from the simulated rig's true angle */
+	CAM_CAP_MAY_LEAVE = 1u << 1, /* hardware: may be absent at start, leave and come back (the
+				      * daemon waits for it and reopens it) */
+	CAM_CAP_RECORDED  = 1u << 2, /* serves recorded frames, already one a stop: never averaged */
+};
+/* The capabilities of the backend cfg->camera.backend names (0: unknown). */
+unsigned cam_caps(const struct tm_config *cfg);
+/* Whether the configured camera is on USB, where its presence is watched. */
+bool cam_on_usb(const struct tm_config *cfg);
+/* What a person does about err (an errno) from the configured camera, or
+ * NULL when its backend has nothing more to say than the general advice. */
+const char *cam_fix(const struct tm_config *cfg, int err);
 
 /* Names of the backends this build knows, NULL-terminated. */
 const char *const *cam_backend_names(void);

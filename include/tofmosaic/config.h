@@ -11,6 +11,14 @@
 
 #define CFG_STR_MAX 256
 
+/* The file the programs read when no --config names one:
+ * SYSCONFDIR/tofmosaic/tofmosaic.conf, where `make install` puts it (the
+ * Makefile passes its SYSCONFDIR, /etc unless told otherwise). */
+#ifndef TM_SYSCONFDIR
+#define TM_SYSCONFDIR "/etc"
+#endif
+#define TM_DEFAULT_CONFIG TM_SYSCONFDIR "/tofmosaic/tofmosaic.conf"
+
 struct tm_config {
 	struct {
 		char log_level[16];       /* error | warning | info | debug */

@@ -44,6 +44,11 @@ int store_read_file(const char *path, size_t max, char **out, size_t *len);
  * -errno. */
 int store_clean_temporaries(const char *dir);
 
+/* mkdir -p: path and its parents, each new one with mode (less the
+ * umask); an existing directory is fine, an existing file is not
+ * (-ENOTDIR). 0 or -errno. */
+int store_mkdir_p(const char *path, mode_t mode);
+
 /* A scan directory in use: a shared flock(2) on the directory, taken by
  * every writer (the daemon's scan from its start to its mosaic, tofmosaic
  * process, mosaic and import) for as long as it writes. store_recover and

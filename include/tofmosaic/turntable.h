@@ -30,6 +30,17 @@ struct tt_status {
 	char fault[256];
 };
 
+/* What a backend can do: callers ask this, never the backend's name. */
+enum tt_cap {
+	TT_CAP_USES_RIG = 1u << 0,   /* moves the simulated rig's true angle */
+};
+/* The capabilities of the backend cfg->turntable.backend names (0: unknown). */
+unsigned tt_caps(const struct tm_config *cfg);
+/* What a person does about err (an errno) or fault (the table's own words:
+ * tt_status.fault or tt_error's text; may be NULL) from the configured
+ * table, or NULL when its backend has nothing more than the general advice. */
+const char *tt_fix(const struct tm_config *cfg, int err, const char *fault);
+
 /* NULL with errno set and a sentence in err. cfg must outlive the table. */
 struct tt *tt_create(const struct tm_config *cfg, struct sim_rig *rig, char *err, size_t errlen);
 /* Start homing. 0 or -errno. */

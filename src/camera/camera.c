@@ -25,6 +25,32 @@ const char *const *cam_backend_names(void)
 	return names;
 }
 
+static const struct cam_ops *configured(const struct tm_config *cfg)
+{
+	for (size_t i = 0; i < sizeof(backends) / sizeof(backends[0]); i++)
+		if (strcmp(backends[i].name, cfg->camera.backend) == 0)
+			return backends[i].ops;
+	return NULL;
+}
+
+unsigned cam_caps(const struct tm_config *cfg)
+{
+	const struct cam_ops *ops = configured(cfg);
+	return ops ? ops->caps : 0;
+}
+
+bool cam_on_usb(const struct tm_config *cfg)
+{
+	const struct cam_ops *ops = configured(cfg);
+	return ops && ops->on_usb && ops->on_usb(cfg);
+}
+
+const char *cam_fix(const struct tm_config *cfg, int err)
+{
+	const struct cam_ops *ops = configured(cfg);
+	return ops && ops->fix ? ops->fix(cfg, err) : NULL;
+}
+
 struct cam *cam_create(const struct tm_config *cfg, struct sim_rig *rig, char *err, size_t errlen)
 {
 	for (size_t i = 0; i < sizeof(backends) / sizeof(backends[0]); i++) {

@@ -142,8 +142,23 @@ fail:
 	return NULL;
 }
 
+static const char *replay_fix(const struct tm_config *cfg, int err)
+{
+	switch (err) {
+	case EACCES:
+	case EPERM:
+	case ENOENT:
+	case ENOTDIR:
+		return "[replay] scan_dir must name a scan directory this user can read (tofmosaic info checks one)";
+	default:
+		return NULL;
+	}
+}
+
 const struct cam_ops cam_replay_ops = {
 	.name = "replay",
+	.caps = CAM_CAP_RECORDED,
+	.fix = replay_fix,
 	.create = replay_create,
 	.grab = replay_grab,
 	.destroy = replay_destroy,

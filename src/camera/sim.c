@@ -485,6 +485,7 @@ nomem:
 
 const struct cam_ops cam_sim_ops = {
 	.name = "sim",
+	.caps = CAM_CAP_USES_RIG,
 	.create = sim_create,
 	.grab = sim_grab,
 	.destroy = sim_destroy,

@@ -389,9 +389,43 @@ fail:
 	return NULL;
 }
 
+static bool sr4k_on_usb(const struct tm_config *cfg)
+{
+	return strcmp(cfg->sr4k.interface, "usb") == 0;
+}
+
+/* selftest's fix lines for the SR4000 (src/cli/selftest.c gives the rest) */
+static const char *sr4k_fix(const struct tm_config *cfg, int err)
+{
+	switch (err) {
+	case EACCES:
+	case EPERM:
+		return "no permission on the camera's USB device: install the udev rule "
+		       "(make install puts it in /lib/udev/rules.d) and run as a user in group plugdev";
+	case ENOENT:
+	case ENODEV:
+	case ENXIO:
+		return "no camera found: check the USB or Ethernet cable and the power supply, and "
+		       "[sr4k] serial / address in the config";
+	case ELIBACC:
+	case ELIBBAD:
+		return "MESA's libmesasr is missing or incomplete: install the SDK (libmesasr-dev from "
+		       "MESA) or set [sr4k] library to its path";
+	case ETIMEDOUT:
+	case EAGAIN:
+		return "the camera did not deliver a frame in time: power-cycle it; check the USB cable "
+		       "and that nothing else (a running tofmosaicd?) holds it";
+	default:
+		return NULL;
+	}
+}
+
 const struct cam_ops cam_sr4k_ops = {
 	.name = "sr4k",
+	.caps = CAM_CAP_MAY_LEAVE,
 	.create = sr4k_create,
 	.grab = sr4k_grab,
 	.destroy = sr4k_destroy,
+	.on_usb = sr4k_on_usb,
+	.fix = sr4k_fix,
 };

@@ -27,10 +27,7 @@
 #include "cli/commands.h"
 #include "tofmosaic/command.h"
 #include "tofmosaic/config.h"
-
-#ifndef TM_DEFAULT_CONFIG
-#define TM_DEFAULT_CONFIG "/etc/tofmosaic/tofmosaic.conf"
-#endif
+#include "tofmosaic/store.h"
 
 static void keygen_usage(FILE *out)
 {
@@ -58,14 +55,17 @@ static int put_key(const char *path, const char *text, size_t len, mode_t mode, 
 	}
 	/* its directory too (/etc/tofmosaic on a box installed with another
 	 * SYSCONFDIR), readable by all: the key's own mode guards it */
-	for (char *p = tmp + 1; (p = strchr(p, '/')); p++) {
-		*p = '\0';
-		int e = mkdir(tmp, 0755) < 0 && errno != EEXIST ? errno : 0;
-		*p = '/';
-		if (e) {
-			snprintf(why, whylen, "%s: cannot create its directory: %s", path, strerror(e));
-			return -e;
-		}
+	char dir[PATH_MAX];
+	snprintf(dir, sizeof(dir), "%s", tmp);
+	char *slash = strrchr(dir, '/');
+	int dir_rc = 0;
+	if (slash && slash != dir) {
+		*slash = '\0';
+		dir_rc = store_mkdir_p(dir, 0755);
+	}
+	if (dir_rc < 0) {
+		snprintf(why, whylen, "%s: cannot create its directory: %s", path, strerror(-dir_rc));
+		return dir_rc;
 	}
 	int fd = open(tmp, O_WRONLY | O_CREAT | O_EXCL | O_NOFOLLOW | O_CLOEXEC, 0600);
 	if (fd < 0) {

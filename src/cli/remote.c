@@ -37,10 +37,6 @@
 #include "tofmosaic/registration.h"
 #include "tofmosaic_status_t.h"
 
-#ifndef TM_DEFAULT_CONFIG
-#define TM_DEFAULT_CONFIG "/etc/tofmosaic/tofmosaic.conf"
-#endif
-
 enum { EXIT_DONE = 0, EXIT_FAILED = 1, EXIT_USAGE = 2, EXIT_NO_DAEMON = 3, EXIT_SCAN_FAILED = 4,
        EXIT_NOT_PROCESSED = 5, EXIT_INTERRUPTED = 130 };
 

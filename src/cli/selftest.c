@@ -32,10 +32,6 @@
 #include "tofmosaic/turntable.h"
 #include "tofmosaic/vision.h"
 
-#ifndef TM_DEFAULT_CONFIG
-#define TM_DEFAULT_CONFIG "/etc/tofmosaic/tofmosaic.conf"
-#endif
-
 #define GRAB_TRIES 3
 #define TEST_MOVE_DEG 1.0
 
@@ -66,57 +62,35 @@ static void fail(struct report *r, const char *part, const char *what, const cha
 }
 
 /* The fix for an error, from its errno and the part. Backends put the
- * specifics (device, library, register) in their message; this adds what a
- * person does about that kind of failure. */
+ * specifics (device, library, register) in their message and their own fix
+ * lines in their ops (cam_fix, tt_fix); this adds what a person does about
+ * that kind of failure otherwise. */
 static const char *fix_for(const char *part, int err, const struct tm_config *cfg)
 {
-	bool cam = strcmp(part, "camera") == 0;
+	const char *own = strcmp(part, "camera") == 0      ? cam_fix(cfg, err)
+			  : strcmp(part, "turntable") == 0 ? tt_fix(cfg, err, NULL)
+							   : NULL;
+	if (own)
+		return own;
 	switch (err) {
 	case EACCES:
 	case EPERM:
-		if (cam)
-			return "no permission on the camera's USB device: install the udev rule "
-			       "(make install puts it in /lib/udev/rules.d) and run as a user in group plugdev";
-		if (strcmp(cfg->turntable.backend, "modbus") == 0 && strcmp(part, "turntable") == 0)
-			return "no permission on the serial port: add the user to group dialout";
 		return "no permission on the GPIO chip: add the user to group gpio (or the group owning "
 		       "/dev/gpiochip*) and install the udev rule";
 	case ENOENT:
 	case ENODEV:
 	case ENXIO:
-		if (cam)
-			return "no camera found: check the USB or Ethernet cable and the power supply, and "
-			       "[sr4k] serial / address in the config";
 		return "no such device: check the device, chip and line names in the config "
 		       "(gpiodetect / gpioinfo list the chips and lines; ls /dev/serial/by-id for ports)";
 	case ENOTSUP:
 		return "this build lacks that backend: choose another in the config";
-	case ELIBACC:
-	case ELIBBAD:
-		return "MESA's libmesasr is missing or incomplete: install the SDK (libmesasr-dev from "
-		       "MESA) or set [sr4k] library to its path";
 	case ETIMEDOUT:
 	case EAGAIN:
-		if (cam)
-			return "the camera did not deliver a frame in time: power-cycle it; check the USB cable "
-			       "and that nothing else (a running tofmosaicd?) holds it";
-		if (strcmp(part, "turntable") == 0 && strcmp(cfg->turntable.backend, "gpio") == 0)
-			return "the table did not get there: check the home switch's wiring and polarity "
-			       "([gpio_stepper] home_line, home_active_low), the driver's power and enable line, "
-			       "and [turntable] home_timeout_s";
-		if (strcmp(part, "turntable") == 0 && strcmp(cfg->turntable.backend, "modbus") == 0)
-			return "the drive did not answer or get there: check the wiring, power, baud rate, "
-			       "parity and slave id (a wrong slave id looks like silence), and the drive's alarm";
 		return "no answer in time: check the wiring and power";
 	case EBUSY:
 		return "the device is in use: stop tofmosaicd (systemctl stop tofmosaicd) and retry";
 	case EINVAL:
 		return "the config does not suit this device: check the values the message names";
-	case ECONNREFUSED:
-	case EHOSTUNREACH:
-	case ENETUNREACH:
-		return "nothing answers at that address: check [modbus] host and port, the drive's network "
-		       "settings and that its Modbus TCP server is enabled";
 	case EIO:
 	case EPROTO:
 		return "the device answered wrongly: check for a second master on the bus, cabling and "
@@ -210,17 +184,9 @@ static int wait_done(struct tt *t, enum tt_state busy, double timeout_s, struct 
  * a drive's alarm, an exception, no answer), else the errno's. */
 static const char *fix_for_table(const char *fault, int e, const struct tm_config *cfg)
 {
-	const bool az = strcmp(cfg->turntable.backend, "modbus") == 0 && strcmp(cfg->modbus.profile, "oriental-az") == 0;
-	if (az && (strstr(fault, "alarm 0x62") || strstr(fault, "alarm 0x63") || strstr(fault, "alarm 0x4A") ||
-		   strstr(fault, "without HOME-END")))
-		return "ZHOME returns to the home preset on the drive: set it once (P-PRESET, e.g. in MEXE02 or "
-		       "with the P-PRESET input, at the table's zero), then home again";
-	if (strstr(fault, "drive alarm"))
-		return "the drive is in alarm (named above): remove its cause (the drive manual's alarm list), "
-		       "then home again (homing resets the alarm)";
-	if (strstr(fault, "exception"))
-		return "the drive refused a command (the exception above): check the value it names against the "
-		       "drive's ranges ([modbus] and [turntable] speeds, gearing) and the profile";
+	const char *own = tt_fix(cfg, e, fault);
+	if (own)
+		return own;
 	if (strstr(fault, "no answer"))
 		return fix_for("turntable", ETIMEDOUT, cfg);
 	return fix_for("turntable", e, cfg);
@@ -435,8 +401,7 @@ int cmd_selftest(int argc, char **argv)
 
 	struct report r = { 0 };
 	struct sim_rig *rig = NULL;
-	if ((strcmp(cfg.camera.backend, "sim") == 0 || strcmp(cfg.turntable.backend, "sim") == 0) &&
-	    !(rig = sim_rig_new())) {
+	if (((cam_caps(&cfg) & CAM_CAP_USES_RIG) || (tt_caps(&cfg) & TT_CAP_USES_RIG)) && !(rig = sim_rig_new())) {
 		fprintf(stderr, "tofmosaic selftest: %s\n", strerror(errno));
 		return 1;
 	}

@@ -27,6 +27,7 @@
 #include <unistd.h>
 
 #include "common/gpio_private.h"
+#include "tofmosaic/clock.h"
 
 struct fake_line {
 	int level;                /* physical */
@@ -57,13 +58,6 @@ struct fake_chip {
 
 static pthread_mutex_t registry_lock = PTHREAD_MUTEX_INITIALIZER;
 static struct fake_chip *registry;
-
-static int64_t now_ns(void)
-{
-	struct timespec ts;
-	clock_gettime(CLOCK_MONOTONIC, &ts);
-	return (int64_t)ts.tv_sec * 1000000000 + ts.tv_nsec;
-}
 
 static struct fake_chip *fc(struct gpio_chip *c)
 {
@@ -206,7 +200,7 @@ static int fake_set(struct gpio_line *l, int value)
 {
 	struct fake_chip *f = fc(l->chip);
 	struct fake_line *fl = l->impl;
-	int64_t t = now_ns();
+	int64_t t = clock_mono_ns();
 	pthread_mutex_lock(&f->lock);
 	int level = (value ? 1 : 0) ^ fl->active_low, rc = 0;
 	bool changed = level != fl->level;
@@ -279,7 +273,7 @@ int gpio_fake_drive(struct gpio_chip *c, unsigned offset, int level, int64_t t_n
 	bool rising = (level ^ fl->active_low) == 1;
 	if (fl->edge == GPIO_EDGE_BOTH || (fl->edge == GPIO_EDGE_RISING && rising) ||
 	    (fl->edge == GPIO_EDGE_FALLING && !rising)) {
-		struct gpio_event ev = { .rising = rising, .t_ns = t_ns > 0 ? t_ns : now_ns() };
+		struct gpio_event ev = { .rising = rising, .t_ns = t_ns > 0 ? t_ns : clock_mono_ns() };
 		/* a full pipe loses the event, as a kernel's full kfifo does */
 		if (write(fl->pipe[1], &ev, sizeof(ev)) != (ssize_t)sizeof(ev))
 			rc = -EOVERFLOW;

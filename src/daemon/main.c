@@ -32,10 +32,6 @@
 #include "tofmosaic/sim_rig.h"
 #include "tofmosaic/turntable.h"
 
-#ifndef TM_DEFAULT_CONFIG
-#define TM_DEFAULT_CONFIG "/etc/tofmosaic/tofmosaic.conf"
-#endif
-
 struct daemon {
 	struct tm_config cfg;
 	const char *config_path;
@@ -317,7 +313,7 @@ static int setup(struct daemon *d)
 {
 	char err[512];
 	int rc;
-	bool any_sim = strcmp(d->cfg.camera.backend, "sim") == 0 || strcmp(d->cfg.turntable.backend, "sim") == 0;
+	bool any_sim = (cam_caps(&d->cfg) & CAM_CAP_USES_RIG) || (tt_caps(&d->cfg) & TT_CAP_USES_RIG);
 
 	sigset_t mask;
 	sigemptyset(&mask);

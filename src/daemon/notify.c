@@ -16,6 +16,7 @@
 
 #include "daemon/notify.h"
 #include "daemon/scan.h"
+#include "tofmosaic/clock.h"
 #include "tofmosaic/log.h"
 
 struct notify {
@@ -168,12 +169,10 @@ void notify_reloading(struct notify *n)
 {
 	if (!n || !n->ready)
 		return;
-	struct timespec ts;
-	clock_gettime(CLOCK_MONOTONIC, &ts);
 	/* MONOTONIC_USEC= lets systemd ≥ 253 (Type=notify-reload) match this
 	 * RELOADING=1 to the reload it asked for; 252 ignores it */
 	(void)sd_notifyf(0, "RELOADING=1\nSTATUS=reloading the configuration\nMONOTONIC_USEC=%" PRIu64,
-			 (uint64_t)ts.tv_sec * 1000000u + (uint64_t)ts.tv_nsec / 1000u);
+			 (uint64_t)clock_mono_us());
 	snprintf(n->status, sizeof(n->status), "reloading the configuration");
 }
 

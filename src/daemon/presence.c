@@ -247,8 +247,7 @@ static int on_usb_poll(sd_event_source *s, uint64_t usec, void *ud)
 static void start_usb(struct presence *p)
 {
 	const struct tm_config *cfg = p->cfg;
-	if (strcmp(cfg->camera.backend, "sr4k") != 0 || strcmp(cfg->sr4k.interface, "usb") != 0 ||
-	    strcmp(cfg->usb.presence, "off") == 0)
+	if (!(cam_caps(cfg) & CAM_CAP_MAY_LEAVE) || !cam_on_usb(cfg) || strcmp(cfg->usb.presence, "off") == 0)
 		return;
 	char err[512];
 	uint16_t vid = (uint16_t)cfg_number(cfg->usb.vendor), pid = (uint16_t)cfg_number(cfg->usb.product);
@@ -287,7 +286,7 @@ struct presence *presence_new(sd_event *ev, const struct tm_config *cfg, struct 
 	p->ev = sd_event_ref(ev);
 	p->cfg = cfg;
 	p->rig = rig;
-	p->reopen = strcmp(cfg->camera.backend, "sr4k") == 0;
+	p->reopen = (cam_caps(cfg) & CAM_CAP_MAY_LEAVE) != 0;
 	p->wait = wait;
 	if (!p->reopen) {
 		if (!(p->cam = cam_create(cfg, rig, err, errlen))) {

@@ -379,7 +379,7 @@ static void begin_move(struct scan_ctl *c)
  * already, and averaging would mix stops. */
 static int frames_per_stop(const struct scan_ctl *c)
 {
-	return strcmp(cam_get_info(c->p.cam)->backend, "replay") == 0 ? 1 : c->p.cfg->scan.frames_per_stop;
+	return (cam_caps(c->p.cfg) & CAM_CAP_RECORDED) ? 1 : c->p.cfg->scan.frames_per_stop;
 }
 
 /* Grabs the next of the stop's frames into c->frame (one a stop) or adds it

@@ -15,16 +15,10 @@
 #include "store/mosaic_private.h"
 #include "store/store_private.h"
 #include "tofmosaic/mosaic_io.h"
+#include "tofmosaic/clock.h"
 #include "tofmosaic/store.h"
 
 #define POSE_MATCH_S 5e-4   /* a TUM timestamp within this of a frame's utime is that frame's */
-
-static double ms_now(void)
-{
-	struct timespec ts;
-	clock_gettime(CLOCK_MONOTONIC, &ts);
-	return (double)ts.tv_sec * 1e3 + (double)ts.tv_nsec * 1e-6;
-}
 
 static bool put(json_t *obj, const char *key, json_t *v)
 {
@@ -506,7 +500,7 @@ done:
 int scan_mosaic_build(const char *dir, const char *poses_path, const struct mosaic_params *p,
 		      struct mosaic **keep, struct scan_mosaic_result *res, char *err, size_t errlen)
 {
-	double t0 = ms_now();
+	double t0 = clock_mono_ms();
 	*keep = NULL;
 	memset(res, 0, sizeof(*res));
 	char ppath[1100];
@@ -580,10 +574,10 @@ int scan_mosaic_build(const char *dir, const char *poses_path, const struct mosa
 		in[best].pose = te[k].pose;
 		in[best].missing = false;
 	}
-	double tb = ms_now();
+	double tb = clock_mono_ms();
 	res->load_ms = tb - t0;
 	r = mosaic_build(&s->intr, in, nf, p, &m, why, sizeof(why));
-	res->build_ms = ms_now() - tb;
+	res->build_ms = clock_mono_ms() - tb;
 	if (r < 0) {
 		store_seterr(err, errlen, "%s: %s", dir, why);
 		goto out;
@@ -602,14 +596,14 @@ out:
 	free(in);
 	free(te);
 	scan_close(s);
-	res->total_ms = ms_now() - t0;
+	res->total_ms = clock_mono_ms() - t0;
 	return r;
 }
 
 int scan_mosaic_save(const char *dir, const char *poses_path, const struct mosaic *m, bool do_fsync,
 		     struct scan_mosaic_result *res, char *err, size_t errlen)
 {
-	double t0 = ms_now();
+	double t0 = clock_mono_ms();
 	/* the scan's id is its directory's name; a directory reached through
 	 * a descriptor (store_fd_path) has it from the kernel */
 	char real[PATH_MAX];
@@ -628,7 +622,7 @@ int scan_mosaic_save(const char *dir, const char *poses_path, const struct mosai
 	}
 	int r = mosaic_save(dir, m, &info, err, errlen);
 	store_scan_release(hold);
-	res->save_ms = ms_now() - t0;
+	res->save_ms = clock_mono_ms() - t0;
 	res->total_ms += res->save_ms;
 	if (r == 0)
 		snprintf(res->preview, sizeof(res->preview), "%s/mosaic/preview.png", dir);

@@ -22,7 +22,7 @@
 #include "store/store_private.h"
 #include "tofmosaic/store.h"
 
-int store_mkdir_p(const char *path)
+int store_mkdir_p(const char *path, mode_t mode)
 {
 	char tmp[PATH_MAX];
 	if (snprintf(tmp, sizeof(tmp), "%s", path) >= (int)sizeof(tmp))
@@ -31,11 +31,11 @@ int store_mkdir_p(const char *path)
 		if (*p != '/')
 			continue;
 		*p = '\0';
-		if (mkdir(tmp, 0777) < 0 && errno != EEXIST)
+		if (mkdir(tmp, mode) < 0 && errno != EEXIST)
 			return -errno;
 		*p = '/';
 	}
-	if (mkdir(tmp, 0777) < 0) {
+	if (mkdir(tmp, mode) < 0) {
 		struct stat st;
 		if (errno != EEXIST)
 			return -errno;
@@ -83,7 +83,7 @@ int store_scan_claim(const char *root, time_t when, struct scan_dir *sd, char *e
 {
 	memset(sd, 0, sizeof(*sd));
 	sd->fd = sd->root_fd = -1;
-	int r = store_mkdir_p(root);
+	int r = store_mkdir_p(root, 0777);
 	if (r < 0) {
 		store_seterr(err, errlen, "cannot create %s: %s", root, strerror(-r));
 		return r;

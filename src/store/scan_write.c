@@ -174,7 +174,7 @@ struct scan_writer *scan_writer_create(const char *dir, const struct tm_intrinsi
 	w->planned = planned;
 	w->do_fsync = do_fsync;
 
-	if ((r = store_mkdir_p(w->dir)) < 0) {
+	if ((r = store_mkdir_p(w->dir, 0777)) < 0) {
 		store_seterr(err, errlen, "%s: cannot create: %s", w->dir, strerror(-r));
 		goto fail;
 	}
@@ -188,7 +188,7 @@ struct scan_writer *scan_writer_create(const char *dir, const struct tm_intrinsi
 	if (store_fd_path(w->hold, w->at, sizeof(w->at)) < 0)
 		snprintf(w->at, sizeof(w->at), "%s", w->dir);
 	snprintf(frames, sizeof(frames), "%s/frames", w->at);
-	if ((r = store_mkdir_p(frames)) < 0) {
+	if ((r = store_mkdir_p(frames, 0777)) < 0) {
 		store_seterr(err, errlen, "%s/frames: cannot create: %s", w->dir, strerror(-r));
 		goto fail;
 	}

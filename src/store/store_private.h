@@ -28,10 +28,6 @@ const char *scan_check_path(const char *path);
  * durable. 0 or -errno (EINVAL from a file system that cannot is 0). */
 int store_sync_parent(const char *path);
 
-/* mkdir -p, 0777 less the umask: an existing directory is fine, an
- * existing file is not (-ENOTDIR). 0 or -errno. */
-int store_mkdir_p(const char *path);
-
 /* Creates PATH.tmp-XXXXXX (random, O_EXCL|O_NOFOLLOW, 0666 less the
  * umask) for writing, its name in tmp (tmplen >= strlen(path) + 12): the
  * descriptor, or -errno. */

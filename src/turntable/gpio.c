@@ -45,6 +45,7 @@
 #include <time.h>
 
 #include "tofmosaic/config.h"
+#include "tofmosaic/clock.h"
 #include "tofmosaic/gpio.h"
 #include "tofmosaic/sim_rig.h"
 #include "turntable/turntable_private.h"
@@ -85,20 +86,13 @@ struct tt_gpio {
 	int64_t home_deadline_ns;
 };
 
-static int64_t mono_ns(void)
-{
-	struct timespec ts;
-	clock_gettime(CLOCK_MONOTONIC, &ts);
-	return (int64_t)ts.tv_sec * 1000000000 + ts.tv_nsec;
-}
-
 /* The high time of a step pulse is a few microseconds: shorter than a
  * sleep's own wake-up cost, so it is waited out on the clock. */
 #define SPIN_BELOW_NS 100000
 
 static void spin_until(int64_t t_ns)
 {
-	while (mono_ns() < t_ns)
+	while (clock_mono_ns() < t_ns)
 		;
 }
 
@@ -188,7 +182,7 @@ static enum seg_end run_segment(struct tt_gpio *g, int sign, int64_t n, double v
 	if (n <= 0)
 		return SEG_DONE;
 	int level = (sign > 0) != cfg->gpio_stepper.invert_direction;
-	int64_t t0 = mono_ns();
+	int64_t t0 = clock_mono_ns();
 	if (level != g->dir_level) {
 		if (gpio_line_set(g->dir, level) < 0)
 			return SEG_FAILED;
@@ -243,7 +237,7 @@ static enum seg_end run_segment(struct tt_gpio *g, int sign, int64_t n, double v
 		 * was busy): shift the rest of the segment instead of firing the
 		 * overdue steps back to back, which would ask the motor for a burst
 		 * of speed it cannot follow */
-		int64_t late = mono_ns() - due, interval = (int64_t)((ts - prev_ts) * 1e9);
+		int64_t late = clock_mono_ns() - due, interval = (int64_t)((ts - prev_ts) * 1e9);
 		prev_ts = ts;
 		if (late > interval / 4) {
 			t0 += late;
@@ -255,7 +249,7 @@ static enum seg_end run_segment(struct tt_gpio *g, int sign, int64_t n, double v
 			return SEG_FAILED;
 		/* the width counts from when the line went high: a late wake-up
 		 * must not shorten the pulse below what the driver needs */
-		int64_t high = mono_ns();
+		int64_t high = clock_mono_ns();
 		if (pulse_ns < SPIN_BELOW_NS)
 			spin_until(high + pulse_ns);
 		else
@@ -267,7 +261,7 @@ static enum seg_end run_segment(struct tt_gpio *g, int sign, int64_t n, double v
 		g->timing.steps++;
 		pthread_mutex_unlock(&g->lock);
 		g->last_dir = sign;
-		if (g->home_deadline_ns && mono_ns() > g->home_deadline_ns && !braking) {
+		if (g->home_deadline_ns && clock_mono_ns() > g->home_deadline_ns && !braking) {
 			end = SEG_TIMEOUT;
 			braking = true;
 			bbase = k;
@@ -309,7 +303,7 @@ static void do_home(struct tt_gpio *g)
 	pthread_mutex_lock(&g->lock);
 	double timeout_s = g->job_timeout_s;
 	pthread_mutex_unlock(&g->lock);
-	g->home_deadline_ns = mono_ns() + (int64_t)(timeout_s * 1e9);
+	g->home_deadline_ns = clock_mono_ns() + (int64_t)(timeout_s * 1e9);
 
 	int made = home_made(g);
 	if (made < 0)
@@ -589,8 +583,19 @@ int tt_gpio_timing(struct tt *t, struct tt_gpio_timing *out)
 	return 0;
 }
 
+/* selftest's fix lines for a step/dir table (src/cli/selftest.c gives the rest) */
+static const char *gpio_fix(const struct tm_config *cfg, int err, const char *fault)
+{
+	if (err == ETIMEDOUT || err == EAGAIN)
+		return "the table did not get there: check the home switch's wiring and polarity "
+		       "([gpio_stepper] home_line, home_active_low), the driver's power and enable line, "
+		       "and [turntable] home_timeout_s";
+	return NULL;
+}
+
 const struct tt_ops tt_gpio_ops = {
 	.name = "gpio",
+	.fix = gpio_fix,
 	.create = gpio_create,
 	.home = gpio_home,
 	.move_to = gpio_move_to,

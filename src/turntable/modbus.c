@@ -557,8 +557,47 @@ static int mb_reaches(struct tt *t, double from_deg, double to_deg, char *why, s
 	return rc;
 }
 
+/* selftest's fix lines for a drive (src/cli/selftest.c gives the rest):
+ * first from the fault's own words (an alarm, an exception, no answer),
+ * then from the errno */
+static const char *mb_fix(const struct tm_config *cfg, int err, const char *fault)
+{
+	if (fault) {
+		const bool az = strcmp(cfg->modbus.profile, "oriental-az") == 0;
+		if (az && (strstr(fault, "alarm 0x62") || strstr(fault, "alarm 0x63") || strstr(fault, "alarm 0x4A") ||
+			   strstr(fault, "without HOME-END")))
+			return "ZHOME returns to the home preset on the drive: set it once (P-PRESET, e.g. in MEXE02 or "
+			       "with the P-PRESET input, at the table's zero), then home again";
+		if (strstr(fault, "drive alarm"))
+			return "the drive is in alarm (named above): remove its cause (the drive manual's alarm list), "
+			       "then home again (homing resets the alarm)";
+		if (strstr(fault, "exception"))
+			return "the drive refused a command (the exception above): check the value it names against the "
+			       "drive's ranges ([modbus] and [turntable] speeds, gearing) and the profile";
+		if (strstr(fault, "no answer"))
+			err = ETIMEDOUT;
+	}
+	switch (err) {
+	case EACCES:
+	case EPERM:
+		return "no permission on the serial port: add the user to group dialout";
+	case ETIMEDOUT:
+	case EAGAIN:
+		return "the drive did not answer or get there: check the wiring, power, baud rate, "
+		       "parity and slave id (a wrong slave id looks like silence), and the drive's alarm";
+	case ECONNREFUSED:
+	case EHOSTUNREACH:
+	case ENETUNREACH:
+		return "nothing answers at that address: check [modbus] host and port, the drive's network "
+		       "settings and that its Modbus TCP server is enabled";
+	default:
+		return NULL;
+	}
+}
+
 const struct tt_ops tt_modbus_ops = {
 	.name = "modbus",
+	.fix = mb_fix,
 	.create = mb_create,
 	.home = mb_home,
 	.move_to = mb_move_to,

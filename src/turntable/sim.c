@@ -205,6 +205,7 @@ static void sim_destroy(struct tt *t)
 
 const struct tt_ops tt_sim_ops = {
 	.name = "sim",
+	.caps = TT_CAP_USES_RIG,
 	.create = sim_create,
 	.home = sim_home,
 	.move_to = sim_move_to,

@@ -16,6 +16,26 @@ static const struct {
 	{ "modbus", &tt_modbus_ops, NULL },
 };
 
+static const struct tt_ops *configured(const struct tm_config *cfg)
+{
+	for (size_t i = 0; i < sizeof(backends) / sizeof(backends[0]); i++)
+		if (strcmp(backends[i].name, cfg->turntable.backend) == 0)
+			return backends[i].ops;
+	return NULL;
+}
+
+unsigned tt_caps(const struct tm_config *cfg)
+{
+	const struct tt_ops *ops = configured(cfg);
+	return ops ? ops->caps : 0;
+}
+
+const char *tt_fix(const struct tm_config *cfg, int err, const char *fault)
+{
+	const struct tt_ops *ops = configured(cfg);
+	return ops && ops->fix ? ops->fix(cfg, err, fault) : NULL;
+}
+
 struct tt *tt_create(const struct tm_config *cfg, struct sim_rig *rig, char *err, size_t errlen)
 {
 	for (size_t i = 0; i < sizeof(backends) / sizeof(backends[0]); i++) {

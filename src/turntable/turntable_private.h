@@ -6,14 +6,16 @@
 #include <stddef.h>
 #include <stdint.h>
 
+#include "common/container_of.h"
 #include "tofmosaic/turntable.h"
-
-#ifndef container_of
-#define container_of(ptr, type, member) ((type *)((char *)(ptr) - offsetof(type, member)))
-#endif
 
 struct tt_ops {
 	const char *name;
+	unsigned caps;        /* TT_CAP_* (turntable.h) */
+	/* optional: what a person does about err (an errno) or fault (the
+	 * table's own words, may be NULL) from this backend; NULL leaves it
+	 * to the caller's general advice */
+	const char *(*fix)(const struct tm_config *cfg, int err, const char *fault);
 	struct tt *(*create)(const struct tm_config *cfg, struct sim_rig *rig, char *err, size_t errlen);
 	int (*home)(struct tt *t);
 	int (*move_to)(struct tt *t, double deg);

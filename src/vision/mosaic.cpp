@@ -31,6 +31,7 @@
 #include <Eigen/Dense>
 
 #include "tofmosaic/mosaic.h"
+#include "tofmosaic/clock.h"
 
 namespace {
 
@@ -46,13 +47,6 @@ constexpr double kMinAxisAngle = 0.5 * kPi / 180.0;  // rotations smaller than t
 constexpr double kAxisFitMaxRms = 0.05;  // [m] poses further off one rotation axis than this: not a turntable
 constexpr int kMaxGainFrames = 512;
 constexpr size_t kKeepCells = (size_t)1 << 19;  // z-buffer cells kept between mosaics (16 bytes each: 8 MB)      // exposure gains are estimated for scans up to this many frames
-
-double now_ms()
-{
-	timespec ts;
-	clock_gettime(CLOCK_MONOTONIC, &ts);
-	return ts.tv_sec * 1e3 + ts.tv_nsec * 1e-6;
-}
 
 // wrap into [-pi, pi); the hot paths pass |a| < 3 pi and need no fmod
 inline double wrap_pi(double a)
@@ -943,7 +937,7 @@ float fuse_pixel(const Hit *hs, int n, const mosaic_params &p, uint8_t *inl)
 int build(const tm_intrinsics &intr, const mosaic_input *in, int n, const mosaic_params &p, mosaic **out,
 	  char *err, size_t errlen)
 {
-	double t_start = now_ms();
+	double t_start = clock_mono_ms();
 	if (intr.width < 2 || intr.height < 2 || intr.width > 4096 || intr.height > 4096 || !(intr.fx > 0) ||
 	    !(intr.fy > 0)) {
 		seterr(err, errlen, "mosaic: bad camera model (%dx%d, fx %g, fy %g)", intr.width, intr.height, intr.fx,
@@ -1403,7 +1397,7 @@ int build(const tm_intrinsics &intr, const mosaic_input *in, int n, const mosaic
 		cells += Wd.cell.capacity();
 	if (cells > kKeepCells)
 		std::vector<Window>().swap(wins);
-	m->ms = now_ms() - t_start;
+	m->ms = clock_mono_ms() - t_start;
 	*out = m.release();
 	return 0;
 }
