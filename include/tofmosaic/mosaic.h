@@ -56,22 +56,12 @@
 #include <stdint.h>
 
 #include "tofmosaic/frame.h"
+#include "tofmosaic/projection.h"
 #include "tofmosaic/vision.h"
 
 #ifdef __cplusplus
 extern "C" {
 #endif
-
-enum mosaic_projection {
-	MOSAIC_CYLINDRICAL = 1,
-	MOSAIC_SPHERICAL = 2,
-	MOSAIC_PLANAR = 3,
-};
-
-/* "cylindrical", "spherical", "planar"; "?" for anything else. */
-const char *mosaic_projection_name(enum mosaic_projection p);
-/* 0 and *out set, or -EINVAL for an unknown name. */
-int mosaic_projection_parse(const char *name, enum mosaic_projection *out);
 
 /* Where the axis came from (mosaic.json "axis_source"). */
 enum mosaic_axis_source {

@@ -27,7 +27,7 @@
 #include <time.h>
 #include <unistd.h>
 
-#include "bus/status_wire.h"
+#include "tofmosaic/status_wire.h"
 #include "cli/commands.h"
 #include "tofmosaic/clock.h"
 #include "tofmosaic/command.h"

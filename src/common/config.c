@@ -33,7 +33,7 @@
 #include <ini.h>
 
 #include "tofmosaic/config.h"
-#include "tofmosaic/mosaic.h"
+#include "tofmosaic/projection.h"
 
 /* The longest line inih takes whole: its buffer also holds "\r\n\0". */
 #define LINE_MAX_CHARS (INI_MAX_LINE - 3)

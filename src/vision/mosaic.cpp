@@ -1408,32 +1408,6 @@ int build(const tm_intrinsics &intr, const mosaic_input *in, int n, const mosaic
 
 extern "C" {
 
-const char *mosaic_projection_name(enum mosaic_projection p)
-{
-	switch (p) {
-	case MOSAIC_CYLINDRICAL:
-		return "cylindrical";
-	case MOSAIC_SPHERICAL:
-		return "spherical";
-	case MOSAIC_PLANAR:
-		return "planar";
-	}
-	return "?";
-}
-
-int mosaic_projection_parse(const char *name, enum mosaic_projection *out)
-{
-	static const enum mosaic_projection all[] = { MOSAIC_CYLINDRICAL, MOSAIC_SPHERICAL, MOSAIC_PLANAR };
-	if (!name)
-		return -EINVAL;
-	for (enum mosaic_projection p : all)
-		if (strcmp(name, mosaic_projection_name(p)) == 0) {
-			*out = p;
-			return 0;
-		}
-	return -EINVAL;
-}
-
 const char *mosaic_axis_source_name(enum mosaic_axis_source s)
 {
 	switch (s) {

@@ -77,7 +77,11 @@ class Daemon:
                 self.dump()
                 fail(f"{self.name}: waited {seconds} s for {what}")
             if self.proc.poll() is not None:
+                # what it sent before it exited may still be in the socket
                 self.pump(0.2)
+                for i in range(start, len(self.msgs)):
+                    if pred(self.msgs[i][1]):
+                        return i
                 self.dump()
                 fail(f"{self.name}: the daemon exited ({self.proc.returncode}) while waiting for {what}")
             self.pump(0.1)

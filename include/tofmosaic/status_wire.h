@@ -1,8 +1,8 @@
-/* status_wire.h - status_t from bytes that came off the network, safely
- * (see bus/wire.h): what the client and any other reader of PREFIX_STATUS
- * decode with. */
-#ifndef TOFMOSAIC_BUS_STATUS_WIRE_H
-#define TOFMOSAIC_BUS_STATUS_WIRE_H
+/* status_wire.h - the bus's public decoder: status_t from bytes that came off
+ * the network, safely (src/bus/wire.h): what the client and any other reader
+ * of PREFIX_STATUS decode with. */
+#ifndef TOFMOSAIC_STATUS_WIRE_H
+#define TOFMOSAIC_STATUS_WIRE_H
 
 #include <stddef.h>
 
