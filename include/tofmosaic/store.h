@@ -28,6 +28,19 @@
 /* A scan larger than this is refused as damaged (a full turn at 1° is 360). */
 #define SCAN_MAX_FRAMES 4096
 
+/* The scan directory's names (ARCHITECTURE.md, "The scan directory"),
+ * spelled here once; the mosaic's files are in SCAN_MOSAIC_DIR. */
+#define SCAN_JSON             "scan.json"
+#define SCAN_FRAMES_DIR       "frames"
+#define SCAN_POSES            "poses.txt"
+#define SCAN_REGISTRATION     "registration.json"
+#define SCAN_MOSAIC_JSON      "mosaic.json"
+#define SCAN_MOSAIC_DIR       "mosaic"
+#define SCAN_MOSAIC_DEPTH     "depth.png"
+#define SCAN_MOSAIC_AMPLITUDE "amplitude.png"
+#define SCAN_MOSAIC_PREVIEW   "preview.png"
+#define SCAN_MOSAIC_CLOUD     "cloud.ply"
+
 /* --- files ------------------------------------------------------------ */
 
 /* Writes data to path atomically: PATH.tmp-XXXXXX, fsync (if do_fsync),

@@ -90,7 +90,7 @@ int cmd_calibrate(int argc, char **argv)
 		fprintf(stderr, "tofmosaic calibrate: %s\n", err);
 		return 1;
 	}
-	snprintf(path, sizeof(path), "%s/poses.txt", s->dir);
+	snprintf(path, sizeof(path), "%s/" SCAN_POSES, s->dir);
 	if (tum_read(path, &te, &n, err, sizeof(err)) < 0) {
 		fprintf(stderr, "tofmosaic calibrate: %s\n", err);
 		goto done;
@@ -114,7 +114,7 @@ int cmd_calibrate(int argc, char **argv)
 			}
 		}
 		if (f < 0) {
-			fprintf(stderr, "tofmosaic calibrate: %s: pose %d (timestamp %.6f): no frame of %s/scan.json "
+			fprintf(stderr, "tofmosaic calibrate: %s: pose %d (timestamp %.6f): no frame of %s/" SCAN_JSON " "
 					"has that time\n",
 				path, i + 1, te[i].timestamp, s->dir);
 			goto done;
@@ -202,7 +202,7 @@ int cmd_calibrate(int argc, char **argv)
 		if (!out)
 			printf("calibration: %s/turntable.json\n", s->dir);
 		if (in_scan)
-			printf("calibration: %s/scan.json (\"turntable\")\n", s->dir);
+			printf("calibration: %s/" SCAN_JSON " (\"turntable\")\n", s->dir);
 	}
 	ret = 0;
 done:

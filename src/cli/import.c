@@ -95,7 +95,7 @@ int cmd_import(int argc, char **argv)
 		goto usage;
 	}
 	char path[4096];
-	snprintf(path, sizeof(path), "%s/scan.json", out);
+	snprintf(path, sizeof(path), "%s/" SCAN_JSON, out);
 	struct stat st;
 	if (stat(path, &st) == 0) {
 		fprintf(stderr, "tofmosaic import: %s: already holds a scan (scan.json); choose a new directory\n",

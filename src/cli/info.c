@@ -27,7 +27,7 @@ static int check_results(const struct scan *s)
 	else if (s->processed == 1)
 		printf("processed: yes\n");
 	/* poses.txt: one pose per registered frame, each a frame's time */
-	snprintf(path, sizeof(path), "%s/poses.txt", s->dir);
+	snprintf(path, sizeof(path), "%s/" SCAN_POSES, s->dir);
 	struct tum_entry *te = NULL;
 	int n = 0;
 	if (access(path, F_OK) != 0) {
@@ -53,7 +53,7 @@ static int check_results(const struct scan *s)
 				path, n, unmatched, s->nframes);
 			bad++;
 		} else {
-			printf("poses: %d of %d frames registered (poses.txt)\n", n, s->nframes);
+			printf("poses: %d of %d frames registered (" SCAN_POSES ")\n", n, s->nframes);
 		}
 		free(te);
 	}
@@ -66,7 +66,7 @@ static int check_results(const struct scan *s)
 	} else {
 		printf("%s\n", sum);
 	}
-	snprintf(path, sizeof(path), "%s/mosaic.json", s->dir);
+	snprintf(path, sizeof(path), "%s/" SCAN_MOSAIC_JSON, s->dir);
 	struct mosaic_check mc;
 	if (access(path, F_OK) != 0 && !required) {
 		printf("mosaic: none (tofmosaic mosaic %s)\n", s->dir);
@@ -74,7 +74,7 @@ static int check_results(const struct scan *s)
 		fprintf(stderr, "tofmosaic: %s\n", err);
 		bad++;
 	} else {
-		printf("mosaic: %dx%d %s, %.1f %% of it valid, cloud.ply %zu points, preview %s/mosaic/preview.png\n",
+		printf("mosaic: %dx%d %s, %.1f %% of it valid, " SCAN_MOSAIC_CLOUD " %zu points, preview %s/" SCAN_MOSAIC_DIR "/" SCAN_MOSAIC_PREVIEW "\n",
 		       mc.g.width, mc.g.height, mosaic_projection_name(mc.g.projection),
 		       100.0 * (double)mc.valid / ((double)mc.g.width * mc.g.height), mc.points, s->dir);
 	}

@@ -135,10 +135,10 @@ int cmd_process(int argc, char **argv)
 	int wr = dfd < 0 ? dfd : 0;
 	if (dfd < 0)
 		snprintf(err, sizeof(err), "%.900s: %s", s->dir, strerror(-dfd));
-	snprintf(path, sizeof(path), "%s/poses.txt", at);
+	snprintf(path, sizeof(path), "%s/" SCAN_POSES, at);
 	if (wr == 0)
 		wr = registration_write_poses(path, &res, true, err, sizeof(err));
-	snprintf(path, sizeof(path), "%s/registration.json", at);
+	snprintf(path, sizeof(path), "%s/" SCAN_REGISTRATION, at);
 	if (wr == 0)
 		wr = registration_write_json(path, &res, &params, true, err, sizeof(err));
 	if (dfd >= 0) {
@@ -166,7 +166,7 @@ int cmd_process(int argc, char **argv)
 		printf("turntable axis %s: (%.4f, %.4f, %.4f)\n",
 		       res.calib_from_scan ? "estimated from this scan" : "from calibration",
 		       res.calib.axis[0], res.calib.axis[1], res.calib.axis[2]);
-	printf("registered %d of %d frames in %.1f ms (%d flagged, %d left out): %s/poses.txt, %s/registration.json\n",
+	printf("registered %d of %d frames in %.1f ms (%d flagged, %d left out): %s/" SCAN_POSES ", %s/" SCAN_REGISTRATION "\n",
 	       res.nposes, s->nframes, res.total_ms, flagged, skipped, s->dir, s->dir);
 	if (want_mosaic) {
 		struct scan_mosaic_result mres;

@@ -481,7 +481,7 @@ static int do_scan(struct client *cl)
 	/* every frame taken, but the registration or the mosaic failed */
 	bool processed = complete && s->scans_unprocessed == unprocessed0;
 	char preview[1100];
-	snprintf(preview, sizeof(preview), "%s/mosaic/preview.png", dir);
+	snprintf(preview, sizeof(preview), "%s/" SCAN_MOSAIC_DIR "/" SCAN_MOSAIC_PREVIEW, dir);
 	bool has_preview = access(preview, R_OK) == 0;
 	if (tty && !cl->json)
 		printf("\n");
@@ -606,7 +606,7 @@ static int do_list(struct client *cl)
 			free(names[i]);
 			continue;
 		}
-		snprintf(path, sizeof(path), "%s/mosaic.json", dir);
+		snprintf(path, sizeof(path), "%s/" SCAN_MOSAIC_JSON, dir);
 		bool mosaic = access(path, R_OK) == 0;
 		struct scan *s = scan_open(dir, err, sizeof(err));
 		if (cl->json) {

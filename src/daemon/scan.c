@@ -682,9 +682,9 @@ static void on_worker_result(const struct worker_result *r, void *ud)
 		log_err("scan %s: %s", c->id, c->last_error);
 	} else {
 		char path[PATH_MAX + 32];
-		snprintf(path, sizeof(path), "%s/poses.txt", c->sd.at);
+		snprintf(path, sizeof(path), "%s/" SCAN_POSES, c->sd.at);
 		int rc = registration_write_poses(path, &r->res, c->p.cfg->store.fsync, err, sizeof(err));
-		snprintf(path, sizeof(path), "%s/registration.json", c->sd.at);
+		snprintf(path, sizeof(path), "%s/" SCAN_REGISTRATION, c->sd.at);
 		if (rc == 0)
 			rc = registration_write_json(path, &r->res, &c->vis, c->p.cfg->store.fsync, err, sizeof(err));
 		if (rc < 0)   /* err is written only on a failure */

@@ -288,11 +288,11 @@ int store_clean_temporaries(const char *dir)
 	if (n < 0)
 		return n;
 	size_t dlen = strlen(dir);
-	char *frames = malloc(dlen + sizeof("/frames"));
+	char *frames = malloc(dlen + sizeof("/" SCAN_FRAMES_DIR));
 	if (!frames)
 		return -ENOMEM;
 	memcpy(frames, dir, dlen);
-	memcpy(frames + dlen, "/frames", sizeof("/frames"));
+	memcpy(frames + dlen, "/" SCAN_FRAMES_DIR, sizeof("/" SCAN_FRAMES_DIR));
 	int m = clean_one(frames);
 	if (m == -ENOENT || m == -ENOTDIR)
 		m = 0;

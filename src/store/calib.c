@@ -215,7 +215,7 @@ int calib_load_scan(const char *dir, struct vis_turntable *out, char *err, size_
 {
 	memset(out, 0, sizeof(*out));
 	char path[1100];
-	snprintf(path, sizeof(path), "%s/scan.json", dir);
+	snprintf(path, sizeof(path), "%s/" SCAN_JSON, dir);
 	char *text = NULL;
 	size_t len = 0;
 	int r = read_text(path, &text, &len, err, errlen);
@@ -293,7 +293,7 @@ int calib_save(const char *path, const struct vis_turntable *t, bool do_fsync, c
 int calib_save_scan(const char *dir, const struct vis_turntable *t, bool do_fsync, char *err, size_t errlen)
 {
 	char path[1100];
-	snprintf(path, sizeof(path), "%s/scan.json", dir);
+	snprintf(path, sizeof(path), "%s/" SCAN_JSON, dir);
 	if (!writable(t)) {
 		store_seterr(err, errlen, "%s: not a valid calibration", path);
 		return -EINVAL;

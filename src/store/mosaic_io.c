@@ -124,7 +124,7 @@ static int write_ply(const char *mdir, const struct mosaic *m, bool do_fsync, ch
 			put_u16(p + 18, (unsigned)v);
 			p += PLY_VERTEX;
 		}
-	int r = write_file(mdir, "cloud.ply", buf, len, do_fsync, err, errlen);
+	int r = write_file(mdir, SCAN_MOSAIC_CLOUD, buf, len, do_fsync, err, errlen);
 	free(buf);
 	return r;
 }
@@ -137,11 +137,11 @@ static int write_ply(const char *mdir, const struct mosaic *m, bool do_fsync, ch
 static json_t *flagged_poses_json(const char *dir, const struct mosaic *m, const struct mosaic_save_info *info)
 {
 	json_t *list = json_array();
-	if (!list || !dir || (info && info->poses && strcmp(info->poses, "poses.txt") != 0))
+	if (!list || !dir || (info && info->poses && strcmp(info->poses, SCAN_POSES) != 0))
 		return list;
 	char path[1100], *text = NULL;
 	size_t len = 0;
-	snprintf(path, sizeof(path), "%s/registration.json", dir);
+	snprintf(path, sizeof(path), "%s/" SCAN_REGISTRATION, dir);
 	if (store_read_file(path, STORE_MAX_FILE, &text, &len) < 0)
 		return list;
 	json_t *reg = json_loadb(text, len, 0, NULL);
@@ -168,8 +168,8 @@ static json_t *mosaic_json(const char *dir, const struct mosaic *m, const struct
 {
 	const struct mosaic_geom *g = &m->g;
 	json_t *root = json_object(), *used = json_array(), *out = json_array(), *gains = json_array();
-	json_t *files = json_pack("{ssssssss}", "depth", "mosaic/depth.png", "amplitude", "mosaic/amplitude.png",
-				  "preview", "mosaic/preview.png", "cloud", "mosaic/cloud.ply");
+	json_t *files = json_pack("{ssssssss}", "depth", SCAN_MOSAIC_DIR "/" SCAN_MOSAIC_DEPTH, "amplitude", SCAN_MOSAIC_DIR "/" SCAN_MOSAIC_AMPLITUDE,
+				  "preview", SCAN_MOSAIC_DIR "/" SCAN_MOSAIC_PREVIEW, "cloud", SCAN_MOSAIC_DIR "/" SCAN_MOSAIC_CLOUD);
 	bool ok = root && used && out && gains && files;
 	for (int i = 0; ok && i < m->nframes; i++) {
 		const struct mosaic_frame_report *f = &m->frames[i];
@@ -222,7 +222,7 @@ int mosaic_save(const char *dir, const struct mosaic *m, const struct mosaic_sav
 	}
 	bool do_fsync = info ? info->do_fsync : true;
 	char sub[1100];
-	snprintf(sub, sizeof(sub), "%s/mosaic", dir);
+	snprintf(sub, sizeof(sub), "%s/" SCAN_MOSAIC_DIR, dir);
 	if (mkdir(sub, 0777) < 0 && errno != EEXIST) {
 		int e = errno;
 		store_seterr(err, errlen, "%s: %s", sub, strerror(e));
@@ -256,11 +256,11 @@ int mosaic_save(const char *dir, const struct mosaic *m, const struct mosaic_sav
 		px[i] = m->range[i] > 0 && mm == 0 ? 1 : mm;   /* a range under 0.5 mm is still a range */
 	}
 	if (r == 0)
-		r = write_png16(mdir, "depth.png", px, g->width, g->height, do_fsync, err, errlen);
+		r = write_png16(mdir, SCAN_MOSAIC_DEPTH, px, g->width, g->height, do_fsync, err, errlen);
 	for (size_t i = 0; r == 0 && i < np; i++)
 		px[i] = m->range[i] > 0 ? to_u16(m->amplitude[i]) : 0;
 	if (r == 0)
-		r = write_png16(mdir, "amplitude.png", px, g->width, g->height, do_fsync, err, errlen);
+		r = write_png16(mdir, SCAN_MOSAIC_AMPLITUDE, px, g->width, g->height, do_fsync, err, errlen);
 	free(px);
 	if (r == 0) {
 		void *png = NULL;
@@ -274,7 +274,7 @@ int mosaic_save(const char *dir, const struct mosaic *m, const struct mosaic_sav
 		if (r < 0)
 			store_seterr(err, errlen, "%s/preview.png: cannot render: %s", sub, strerror(-r));
 		else
-			r = write_file(mdir, "preview.png", png, len, do_fsync, err, errlen);
+			r = write_file(mdir, SCAN_MOSAIC_PREVIEW, png, len, do_fsync, err, errlen);
 		free(png);
 	}
 	if (r == 0)
@@ -287,7 +287,7 @@ int mosaic_save(const char *dir, const struct mosaic *m, const struct mosaic_sav
 	}
 	json_t *root = mosaic_json(dir, m, info);
 	char path[1400];
-	snprintf(path, sizeof(path), "%s/mosaic.json", dir);
+	snprintf(path, sizeof(path), "%s/" SCAN_MOSAIC_JSON, dir);
 	r = store_write_json(path, root, do_fsync, err, errlen);
 	json_decref(root);
 	return r;
@@ -331,7 +331,7 @@ int mosaic_load_geom(const char *dir, struct mosaic_geom *g, char *err, size_t e
 		store_seterr(err, errlen, "mosaic: bad directory name");
 		return -EINVAL;
 	}
-	snprintf(path, sizeof(path), "%s/mosaic.json", dir);
+	snprintf(path, sizeof(path), "%s/" SCAN_MOSAIC_JSON, dir);
 	json_t *root;
 	int r = store_read_json(path, &root, err, errlen);
 	if (r < 0)
@@ -379,7 +379,7 @@ int mosaic_load_range(const char *dir, const struct mosaic_geom *g, uint16_t *mm
 		store_seterr(err, errlen, "mosaic: bad arguments");
 		return -EINVAL;
 	}
-	snprintf(path, sizeof(path), "%s/mosaic/depth.png", dir);
+	snprintf(path, sizeof(path), "%s/" SCAN_MOSAIC_DIR "/" SCAN_MOSAIC_DEPTH, dir);
 	char *buf = NULL;
 	size_t len = 0;
 	int r = store_read_file(path, STORE_MAX_FILE, &buf, &len);
@@ -448,7 +448,7 @@ int mosaic_check(const char *dir, struct mosaic_check *out, char *err, size_t er
 	for (size_t i = 0; i < np; i++)
 		out->valid += px[i] > 0;
 	/* the amplitude: 16-bit, the mosaic's size */
-	snprintf(path, sizeof(path), "%s/mosaic/amplitude.png", dir);
+	snprintf(path, sizeof(path), "%s/" SCAN_MOSAIC_DIR "/" SCAN_MOSAIC_AMPLITUDE, dir);
 	char *buf = NULL;
 	size_t len = 0;
 	if ((r = store_read_file(path, STORE_MAX_FILE, &buf, &len)) < 0) {
@@ -462,12 +462,12 @@ int mosaic_check(const char *dir, struct mosaic_check *out, char *err, size_t er
 		store_seterr(err, errlen, "%s: %s", path, why);
 		goto done;
 	}
-	snprintf(path, sizeof(path), "%s/mosaic/preview.png", dir);
+	snprintf(path, sizeof(path), "%s/" SCAN_MOSAIC_DIR "/" SCAN_MOSAIC_PREVIEW, dir);
 	if ((r = check_png_file(path, 0, 0, err, errlen)) < 0)
 		goto done;
 	/* the cloud: one vertex per valid pixel, the header's count, the
 	 * file's length to the byte */
-	snprintf(path, sizeof(path), "%s/mosaic/cloud.ply", dir);
+	snprintf(path, sizeof(path), "%s/" SCAN_MOSAIC_DIR "/" SCAN_MOSAIC_CLOUD, dir);
 	if ((r = store_read_file(path, STORE_MAX_FILE, &buf, &len)) < 0) {
 		store_seterr(err, errlen, "%s: %s", path, strerror(-r));
 		goto done;
@@ -511,7 +511,7 @@ int scan_mosaic_build(const char *dir, const char *poses_path, const struct mosa
 	if (poses_path)
 		snprintf(ppath, sizeof(ppath), "%s", poses_path);
 	else
-		snprintf(ppath, sizeof(ppath), "%s/poses.txt", dir);
+		snprintf(ppath, sizeof(ppath), "%s/" SCAN_POSES, dir);
 
 	int r = 0;
 	struct scan *s = NULL;
@@ -613,7 +613,7 @@ int scan_mosaic_save(const char *dir, const char *poses_path, const struct mosai
 	const char *named = rl > 0 ? real : dir;
 	const char *base = strrchr(named, '/');
 	base = base && base[1] ? base + 1 : named;
-	const char *pname = poses_path ? poses_path : "poses.txt";
+	const char *pname = poses_path ? poses_path : SCAN_POSES;
 	struct mosaic_save_info info = { .scan_id = base, .poses = pname, .do_fsync = do_fsync };
 	int hold = store_scan_hold(dir);
 	if (hold < 0) {
@@ -625,7 +625,7 @@ int scan_mosaic_save(const char *dir, const char *poses_path, const struct mosai
 	res->save_ms = clock_mono_ms() - t0;
 	res->total_ms += res->save_ms;
 	if (r == 0)
-		snprintf(res->preview, sizeof(res->preview), "%s/mosaic/preview.png", dir);
+		snprintf(res->preview, sizeof(res->preview), "%s/" SCAN_MOSAIC_DIR "/" SCAN_MOSAIC_PREVIEW, dir);
 	return r;
 }
 

@@ -175,7 +175,7 @@ int registration_summary(const char *dir, char *buf, size_t n, char *err, size_t
 		return -EINVAL;
 	}
 	buf[0] = '\0';
-	snprintf(path, sizeof(path), "%s/registration.json", dir);
+	snprintf(path, sizeof(path), "%s/" SCAN_REGISTRATION, dir);
 	json_t *root;
 	int r = store_read_json(path, &root, err, errlen);
 	if (r < 0)

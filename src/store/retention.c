@@ -134,7 +134,7 @@ static int list_scans(const char *root, const char *protect, struct found **out,
 			continue;   /* not ours to remove */
 		bool complete = s->complete;
 		scan_close(s);
-		if (snprintf(path, sizeof(path), "%s/%s/scan.json", root, de->d_name) >= (int)sizeof(path) ||
+		if (snprintf(path, sizeof(path), "%s/%s/" SCAN_JSON, root, de->d_name) >= (int)sizeof(path) ||
 		    stat(path, &st) < 0)
 			continue;
 		if (*n == cap) {

@@ -141,8 +141,8 @@ void store_scan_unclaim(struct scan_dir *sd)
 	if (sd->fd < 0)
 		return;
 	(void)store_clean_temporaries(sd->at);
-	(void)unlinkat(sd->fd, "scan.json", 0);
-	(void)unlinkat(sd->fd, "frames", AT_REMOVEDIR);
+	(void)unlinkat(sd->fd, SCAN_JSON, 0);
+	(void)unlinkat(sd->fd, SCAN_FRAMES_DIR, AT_REMOVEDIR);
 	/* the entry in ROOT only while it is still this directory: a symlink
 	 * or another directory put there since is left alone */
 	struct stat now;

@@ -456,13 +456,13 @@ int scan_parse_json(const char *text, size_t len, const char *dir, struct scan *
 
 struct scan *scan_open(const char *dir, char *err, size_t errlen)
 {
-	char path[sizeof(((struct scan *)0)->dir) + sizeof("/scan.json")];
+	char path[sizeof(((struct scan *)0)->dir) + sizeof("/" SCAN_JSON)];
 	if (!dir || strlen(dir) >= sizeof(((struct scan *)0)->dir)) {
 		store_seterr(err, errlen, "%s: scan directory name too long", dir ? dir : "(null)");
 		errno = ENAMETOOLONG;
 		return NULL;
 	}
-	snprintf(path, sizeof(path), "%s/scan.json", dir);
+	snprintf(path, sizeof(path), "%s/" SCAN_JSON, dir);
 
 	char *text = NULL;
 	size_t len = 0;

@@ -120,8 +120,8 @@ static json_t *scan_json(const struct scan_writer *w, bool complete)
 
 static int write_scan_json(const struct scan_writer *w, bool complete, char *err, size_t errlen)
 {
-	char path[sizeof(w->at) + sizeof("/scan.json")];
-	snprintf(path, sizeof(path), "%s/scan.json", w->at);
+	char path[sizeof(w->at) + sizeof("/" SCAN_JSON)];
+	snprintf(path, sizeof(path), "%s/" SCAN_JSON, w->at);
 	json_t *root = scan_json(w, complete);
 	int r = store_write_json(path, root, w->do_fsync, err, errlen);
 	json_decref(root);
@@ -134,7 +134,7 @@ struct scan_writer *scan_writer_create(const char *dir, const struct tm_intrinsi
 				       bool do_fsync, char *err, size_t errlen)
 {
 	struct scan_writer *w = NULL;
-	char frames[sizeof(w->at) + sizeof("/frames")];
+	char frames[sizeof(w->at) + sizeof("/" SCAN_FRAMES_DIR)];
 	int r;
 	if (!dir || !*dir || !intr) {
 		store_seterr(err, errlen, "scan writer: no directory or camera model");
@@ -187,9 +187,9 @@ struct scan_writer *scan_writer_create(const char *dir, const struct tm_intrinsi
 	 * symlink swapped in for it redirects nothing (store_fd_path) */
 	if (store_fd_path(w->hold, w->at, sizeof(w->at)) < 0)
 		snprintf(w->at, sizeof(w->at), "%s", w->dir);
-	snprintf(frames, sizeof(frames), "%s/frames", w->at);
+	snprintf(frames, sizeof(frames), "%s/" SCAN_FRAMES_DIR, w->at);
 	if ((r = store_mkdir_p(frames, 0777)) < 0) {
-		store_seterr(err, errlen, "%s/frames: cannot create: %s", w->dir, strerror(-r));
+		store_seterr(err, errlen, "%s/" SCAN_FRAMES_DIR ": cannot create: %s", w->dir, strerror(-r));
 		goto fail;
 	}
 	r = store_clean_temporaries(w->at);
@@ -308,10 +308,10 @@ int scan_writer_add_frame(struct scan_writer *w, const struct tm_frame *f, char 
 	wf.e.utime = f->utime;
 	wf.e.has_angle = f->has_angle;
 	wf.e.angle_deg = f->has_angle ? f->angle_deg : 0.0;
-	snprintf(wf.e.depth, sizeof(wf.e.depth), "frames/%04u_depth.png", f->index);
-	snprintf(wf.e.amplitude, sizeof(wf.e.amplitude), "frames/%04u_amplitude.png", f->index);
+	snprintf(wf.e.depth, sizeof(wf.e.depth), SCAN_FRAMES_DIR "/%04u_depth.png", f->index);
+	snprintf(wf.e.amplitude, sizeof(wf.e.amplitude), SCAN_FRAMES_DIR "/%04u_amplitude.png", f->index);
 	if (f->confidence)
-		snprintf(wf.e.confidence, sizeof(wf.e.confidence), "frames/%04u_confidence.png", f->index);
+		snprintf(wf.e.confidence, sizeof(wf.e.confidence), SCAN_FRAMES_DIR "/%04u_confidence.png", f->index);
 	wf.has_truth = f->has_truth;
 	wf.truth = f->truth;
 
