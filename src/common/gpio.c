@@ -19,88 +19,6 @@ const char *gpio_implementation(void)
 	return gpio_gpiod_ops.name;
 }
 
-int gpio_parse_offset(const char *line, unsigned *offset)
-{
-	if (!line || !isdigit((unsigned char)line[0]))
-		return -EINVAL;
-	unsigned v = 0;
-	for (const char *p = line; *p; p++) {
-		if (!isdigit((unsigned char)*p))
-			return -EINVAL;
-		v = v * 10 + (unsigned)(*p - '0');
-		if (v >= 1024)
-			return -EINVAL;
-	}
-	*offset = v;
-	return 0;
-}
-
-static bool printable(const char *s)
-{
-	for (; *s; s++)
-		if ((unsigned char)*s < 0x20 || (unsigned char)*s >= 0x7f)
-			return false;
-	return true;
-}
-
-int gpio_parse_chip_spec(const char *spec, char *kind, unsigned *num, char *name, size_t namelen,
-			 char *ctl, size_t ctllen, char *err, size_t errlen)
-{
-	ctl[0] = name[0] = '\0';
-	if (!spec || !*spec) {
-		snprintf(err, errlen, "no GPIO chip given");
-		return -EINVAL;
-	}
-	size_t len = strlen(spec);
-	if (len >= namelen || len >= 128 || !printable(spec)) {
-		snprintf(err, errlen, "GPIO chip spec is too long or holds control characters");
-		return -EINVAL;
-	}
-	if (strncmp(spec, "fake:", 5) == 0) {
-		const char *n = spec + 5, *colon = strchr(n, ':');
-		size_t nl = colon ? (size_t)(colon - n) : strlen(n);
-		if (nl == 0) {
-			snprintf(err, errlen, "GPIO chip '%s': the fake chip needs a name (fake:NAME)", spec);
-			return -EINVAL;
-		}
-		for (size_t i = 0; i < nl; i++)
-			if (!isalnum((unsigned char)n[i]) && n[i] != '_' && n[i] != '-') {
-				snprintf(err, errlen, "GPIO chip '%s': a fake chip's name has only letters, digits, '_' and '-'",
-					 spec);
-				return -EINVAL;
-			}
-		if (colon && (!colon[1] || strlen(colon + 1) >= ctllen)) {
-			snprintf(err, errlen, "GPIO chip '%s': expected fake:NAME:CONTROL_FILE", spec);
-			return -EINVAL;
-		}
-		memcpy(name, n, nl);
-		name[nl] = '\0';
-		if (colon)
-			snprintf(ctl, ctllen, "%s", colon + 1);
-		*kind = 'f';
-		return 0;
-	}
-	snprintf(name, namelen, "%s", spec);
-	if (spec[0] == '/') {
-		*kind = 'p';
-		return 0;
-	}
-	if (gpio_parse_offset(spec, num) == 0) {
-		*kind = 'n';
-		return 0;
-	}
-	if (isdigit((unsigned char)spec[0]) && strspn(spec, "0123456789") == len) {
-		snprintf(err, errlen, "GPIO chip '%s': no chip has so high a number", spec);
-		return -EINVAL;
-	}
-	if (strchr(spec, '/')) {
-		snprintf(err, errlen, "GPIO chip '%s': a path must start with '/'", spec);
-		return -EINVAL;
-	}
-	*kind = 'l';
-	return 0;
-}
-
 /* "gpiochip0 'pinctrl-bcm2711', gpiochip1 (no access)" for messages; the
  * count of chips that could not be opened for lack of permission. */
 static int list_chips(char *buf, size_t n)
@@ -284,7 +202,7 @@ struct gpio_line *gpio_line_request(struct gpio_chip *c, const struct gpio_line_
 	l->chip = c;
 	l->fd = -1;
 	snprintf(l->desc, sizeof(l->desc), "%s:%s", c->spec, spec);
-	if (!*spec || !printable(spec) || strlen(spec) > 63) {
+	if (!*spec || !gpio_spec_printable(spec) || strlen(spec) > 63) {
 		snprintf(err, errlen, "GPIO line on %s: expected an offset or a line name", chip);
 		rc = -EINVAL;
 		goto fail;

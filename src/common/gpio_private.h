@@ -49,4 +49,8 @@ extern const struct gpio_ops gpio_fake_ops;
  * reads commands from it until the chip's last close). 0 or -errno. */
 int gpio_fake_attach_control(struct gpio_chip *c, const char *path);
 
+/* Whether s holds only printable ASCII (gpio_spec.c): specs and line names
+ * reach messages and the kernel. */
+bool gpio_spec_printable(const char *s);
+
 #endif

@@ -15,16 +15,6 @@
 #include "store/store_private.h"
 #include "tofmosaic/store.h"
 
-void store_seterr(char *err, size_t errlen, const char *fmt, ...)
-{
-	if (!err || errlen == 0)
-		return;
-	va_list ap;
-	va_start(ap, fmt);
-	vsnprintf(err, errlen, fmt, ap);
-	va_end(ap);
-}
-
 int store_read_json(const char *path, json_t **out, char *err, size_t errlen)
 {
 	*out = NULL;

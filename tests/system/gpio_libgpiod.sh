@@ -94,7 +94,7 @@ fi
 # our seam with TM_LIBGPIOD_API=2, warnings as errors, linked statically
 gcc -std=c11 -O2 -Wall -Wextra -Wshadow -Wstrict-prototypes -Wmissing-prototypes -Wno-unused-parameter -Werror \
     -D_GNU_SOURCE -DTM_LIBGPIOD_API=2 -Iinclude -Isrc -I"$g/src/include" \
-    src/common/clock.c src/common/gpio.c src/common/gpio_fake.c src/common/gpio_gpiod1.c src/common/gpio_gpiod2.c \
+    src/common/clock.c src/common/gpio.c src/common/gpio_spec.c src/common/gpio_fake.c src/common/gpio_gpiod1.c src/common/gpio_gpiod2.c \
     tests/tools/gpio_probe.c "$g/libgpiod.a" -lpthread -o "$g/gpio_probe2" || fail "the v2 path does not build"
 ok "the libgpiod 2.x path compiles and links against libgpiod $(cat "$g/src/libgpiod-version.txt")"
 check_errors "$g/gpio_probe2" "libgpiod 2.x (request API)"
