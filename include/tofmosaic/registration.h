@@ -15,6 +15,12 @@ int registration_write_json(const char *path, const struct scanreg_result *res, 
 			    bool do_fsync, char *err, size_t errlen);
 int registration_write_poses(const char *path, const struct scanreg_result *res, bool do_fsync,
 			     char *err, size_t errlen);
+/* Both, into the scan directory dir (its path, or the store_fd_path name
+ * of the descriptor held on it): poses.txt, then registration.json. What
+ * the daemon's worker result and tofmosaic process each write. 0 or -errno
+ * with "PATH: why" in err. */
+int registration_write(const char *dir, const struct scanreg_result *res, const struct vis_params *p,
+		       bool do_fsync, char *err, size_t errlen);
 /* How DIR/registration.json says the scan was registered, for people: the
  * pairs and how many are flagged and why (the first few), the loop
  * closure, the rig fit, the flagged poses and where to look; lines split

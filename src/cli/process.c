@@ -73,7 +73,7 @@ int cmd_process(int argc, char **argv)
 		return 2;
 	}
 	const char *dir = argv[optind];
-	char err[1024], path[PATH_MAX + 32];
+	char err[1024];
 	int status = 1;
 	struct tm_frame *f = NULL;
 	struct scanreg *reg = NULL;
@@ -135,12 +135,8 @@ int cmd_process(int argc, char **argv)
 	int wr = dfd < 0 ? dfd : 0;
 	if (dfd < 0)
 		snprintf(err, sizeof(err), "%.900s: %s", s->dir, strerror(-dfd));
-	snprintf(path, sizeof(path), "%s/" SCAN_POSES, at);
 	if (wr == 0)
-		wr = registration_write_poses(path, &res, true, err, sizeof(err));
-	snprintf(path, sizeof(path), "%s/" SCAN_REGISTRATION, at);
-	if (wr == 0)
-		wr = registration_write_json(path, &res, &params, true, err, sizeof(err));
+		wr = registration_write(at, &res, &params, true, err, sizeof(err));
 	if (dfd >= 0) {
 		store_path_humanize(err, sizeof(err), at, s->dir);
 		close(dfd);

@@ -681,12 +681,7 @@ static void on_worker_result(const struct worker_result *r, void *ud)
 		snprintf(c->last_error, sizeof(c->last_error), "registration: %s", r->err);
 		log_err("scan %s: %s", c->id, c->last_error);
 	} else {
-		char path[PATH_MAX + 32];
-		snprintf(path, sizeof(path), "%s/" SCAN_POSES, c->sd.at);
-		int rc = registration_write_poses(path, &r->res, c->p.cfg->store.fsync, err, sizeof(err));
-		snprintf(path, sizeof(path), "%s/" SCAN_REGISTRATION, c->sd.at);
-		if (rc == 0)
-			rc = registration_write_json(path, &r->res, &c->vis, c->p.cfg->store.fsync, err, sizeof(err));
+		int rc = registration_write(c->sd.at, &r->res, &c->vis, c->p.cfg->store.fsync, err, sizeof(err));
 		if (rc < 0)   /* err is written only on a failure */
 			humanize(c, err, sizeof(err));
 		if (rc < 0 && disk_error(rc)) {

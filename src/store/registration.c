@@ -4,6 +4,7 @@
 #include <errno.h>
 #include <jansson.h>
 #include <stdarg.h>
+#include <limits.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -148,6 +149,19 @@ int registration_write_poses(const char *path, const struct scanreg_result *res,
 	free(e);
 	if (rc < 0)
 		store_seterr(err, errlen, "%s: %s", path, strerror(-rc));
+	return rc;
+}
+
+int registration_write(const char *dir, const struct scanreg_result *res, const struct vis_params *p,
+		       bool do_fsync, char *err, size_t errlen)
+{
+	char path[PATH_MAX + 32];
+	snprintf(path, sizeof(path), "%s/" SCAN_POSES, dir);
+	int rc = registration_write_poses(path, res, do_fsync, err, errlen);
+	if (rc == 0) {
+		snprintf(path, sizeof(path), "%s/" SCAN_REGISTRATION, dir);
+		rc = registration_write_json(path, res, p, do_fsync, err, errlen);
+	}
 	return rc;
 }
 
