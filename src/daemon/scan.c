@@ -38,6 +38,7 @@
 #include "tofmosaic/turntable.h"
 
 #define POLL_US 10000   /* turntable poll period while it moves */
+#define FIXED_PARTS 2    /* camera and turntable: the first parts of every status */
 #define SLOT_WAIT_US 5000 /* retry period while every frame slot is in registration */
 #define WORKER_SLOTS 3    /* frames in flight between the main thread and the worker */
 
@@ -75,7 +76,7 @@ struct scan_ctl {
 		char name[16];
 		enum bus_health health;
 		char detail[256];    /* a refused reload's file:line and reason */
-	} extra[6];
+	} extra[BUS_MAX_PARTS - FIXED_PARTS];   /* status_t carries them all, after the fixed ones */
 	int nextra;
 	double angle_deg;
 	struct worker *worker;
@@ -1165,7 +1166,7 @@ static void publish(struct scan_ctl *c, int64_t command_seq, const char *reply)
 		.scans_unprocessed = c->scans_unprocessed,
 		.frames_published = c->frames_published,
 		.frames_dropped = c->frames_dropped,
-		.nparts = 2 + c->nextra,
+		.nparts = FIXED_PARTS + c->nextra,
 	};
 	st.parts[0] = (struct bus_part){ .name = "camera", .health = ci ? BUS_HEALTH_OK : BUS_HEALTH_ABSENT };
 	/* what an operator needs; the serial is the journal's and selftest's
@@ -1179,8 +1180,9 @@ static void publish(struct scan_ctl *c, int64_t command_seq, const char *reply)
 	snprintf(st.parts[1].detail, sizeof(st.parts[1].detail), "%.20s%s%.100s", tt_name(c->p.tt),
 		 c->tt_fault[0] ? ": " : "", c->tt_fault);
 	for (int i = 0; i < c->nextra; i++) {
-		st.parts[2 + i] = (struct bus_part){ .name = c->extra[i].name, .health = c->extra[i].health };
-		snprintf(st.parts[2 + i].detail, sizeof(st.parts[2 + i].detail), "%s", c->extra[i].detail);
+		struct bus_part *part = &st.parts[FIXED_PARTS + i];
+		*part = (struct bus_part){ .name = c->extra[i].name, .health = c->extra[i].health };
+		snprintf(part->detail, sizeof(part->detail), "%s", c->extra[i].detail);
 	}
 	if (bus_publish_status(c->p.bus, &st) < 0)
 		log_debug("status: publish failed, ignoring");
