@@ -55,6 +55,20 @@ void tm_frame_free(struct tm_frame *f);
  * Returns 0 or -EINVAL. */
 int tm_frame_copy(struct tm_frame *dst, const struct tm_frame *src);
 
+/* A stop's average of several frames ([scan] frames_per_stop): each depth
+ * the mean of the frames where it is valid (no data where it is valid in
+ * half of them or fewer, or saturated in any), the amplitudes' mean with
+ * saturation kept, the lowest confidence; utime and truth the first's. */
+struct tm_frame_avg;
+/* NULL with errno set. Free with tm_frame_avg_free(). */
+struct tm_frame_avg *tm_frame_avg_new(int width, int height);
+void tm_frame_avg_free(struct tm_frame_avg *a);
+/* Adds in (the stop's k-th frame, from 0) to the sums; k = 0 starts a new
+ * average into out (its confidence, utime and truth). Same sizes. */
+void tm_frame_avg_add(struct tm_frame_avg *a, int k, const struct tm_frame *in, struct tm_frame *out);
+/* The average of the n frames added into out's depth and amplitude. */
+void tm_frame_avg_end(const struct tm_frame_avg *a, int n, struct tm_frame *out);
+
 /* The published SR4000 calibration (ARCHITECTURE.md, "Facts"): f = 250 px, strong barrel. */
 void tm_intrinsics_sr4000(struct tm_intrinsics *out);
 

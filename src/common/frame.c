@@ -1,4 +1,4 @@
-/* frame.c - frame allocation and the published SR4000 lens. */
+/* frame.c - frame allocation, a stop's average and the published SR4000 lens. */
 #include <errno.h>
 #include <stdlib.h>
 #include <string.h>
@@ -71,4 +71,74 @@ void tm_intrinsics_sr4000(struct tm_intrinsics *out)
 		.fx = 250.0, .fy = 250.0, .cx = 89.5, .cy = 71.5,
 		.dist = { -0.85, 0.54, 0.0, 0.0, 0.0 },
 	};
+}
+
+struct tm_frame_avg {
+	size_t npx;
+	uint32_t *depth, *amp;   /* sums of the valid depths, of the amplitudes */
+	uint16_t *n;             /* valid depths counted; bit 15: saturated in a frame */
+};
+
+struct tm_frame_avg *tm_frame_avg_new(int width, int height)
+{
+	struct tm_frame_avg *a = calloc(1, sizeof(*a));
+	if (!a)
+		return NULL;
+	a->npx = (size_t)width * (size_t)height;
+	a->depth = calloc(a->npx, sizeof(uint32_t));
+	a->amp = calloc(a->npx, sizeof(uint32_t));
+	a->n = calloc(a->npx, sizeof(uint16_t));
+	if (!a->depth || !a->amp || !a->n) {
+		tm_frame_avg_free(a);
+		errno = ENOMEM;
+		return NULL;
+	}
+	return a;
+}
+
+void tm_frame_avg_free(struct tm_frame_avg *a)
+{
+	if (!a)
+		return;
+	free(a->depth);
+	free(a->amp);
+	free(a->n);
+	free(a);
+}
+
+void tm_frame_avg_add(struct tm_frame_avg *a, int k, const struct tm_frame *in, struct tm_frame *out)
+{
+	if (k == 0) {
+		memset(a->depth, 0, a->npx * sizeof(uint32_t));
+		memset(a->amp, 0, a->npx * sizeof(uint32_t));
+		memset(a->n, 0, a->npx * sizeof(uint16_t));
+		for (size_t i = 0; i < a->npx; i++)
+			out->confidence[i] = 0xffff;
+		out->utime = in->utime;
+		out->has_truth = in->has_truth;
+		out->truth = in->truth;
+	}
+	for (size_t i = 0; i < a->npx; i++) {
+		uint16_t d = in->depth[i], amp = in->amplitude[i];
+		a->amp[i] += amp & 0x7fffu;
+		if (amp & TM_AMP_SATURATED)
+			a->n[i] |= 0x8000u;
+		if (d) {
+			a->depth[i] += d;
+			a->n[i]++;
+		}
+		if (in->confidence[i] < out->confidence[i])
+			out->confidence[i] = in->confidence[i];
+	}
+}
+
+void tm_frame_avg_end(const struct tm_frame_avg *a, int n, struct tm_frame *out)
+{
+	for (size_t i = 0; i < a->npx; i++) {
+		unsigned valid = a->n[i] & 0x7fffu;
+		bool sat = a->n[i] & 0x8000u;
+		/* a pixel valid in fewer than half the frames is not trusted */
+		out->depth[i] = (!sat && valid * 2 > (unsigned)n) ? (uint16_t)((a->depth[i] + valid / 2) / valid) : 0;
+		out->amplitude[i] = (uint16_t)((a->amp[i] / (unsigned)n) | (sat ? TM_AMP_SATURATED : 0));
+	}
 }

@@ -63,9 +63,8 @@ struct scan_ctl {
 	int log_rc;                   /* its first write error, acted on by log_failed */
 	char log_err[300];
 	sd_event_source *log_failed;  /* defers that failure out of the publish that hit it */
-	struct tm_frame *frame, *acc_frame;
-	uint32_t *acc_depth, *acc_amp;
-	uint16_t *acc_n;
+	struct tm_frame *frame, *acc_frame;  /* the stop's frame; the one grabbed into, to average */
+	struct tm_frame_avg *avg;
 	char last_error[600];
 	char no_camera[300];     /* why there is no camera (p.cam NULL) */
 	int grab_tries;          /* timed-out grabs retried at this stop */
@@ -384,57 +383,15 @@ static int frames_per_stop(const struct scan_ctl *c)
 }
 
 /* Grabs the next of the stop's frames into c->frame (one a stop) or adds it
- * to the sums (the valid depths and the amplitudes; the lowest confidence
- * is kept). */
+ * to the stop's average (common/frame.c). */
 static int grab_one(struct scan_ctl *c)
 {
-	const int n = c->stop_frames;
-	struct tm_frame *f = c->frame;
-	size_t npx = (size_t)f->width * (size_t)f->height;
-	if (n == 1)
-		return cam_grab(c->p.cam, f);
-	if (c->grabbed == 0) {
-		memset(c->acc_depth, 0, npx * sizeof(uint32_t));
-		memset(c->acc_amp, 0, npx * sizeof(uint32_t));
-		memset(c->acc_n, 0, npx * sizeof(uint16_t));
-		for (size_t i = 0; i < npx; i++)
-			f->confidence[i] = 0xffff;
-	}
+	if (c->stop_frames == 1)
+		return cam_grab(c->p.cam, c->frame);
 	int rc = cam_grab(c->p.cam, c->acc_frame);
-	if (rc < 0)
-		return rc;
-	for (size_t i = 0; i < npx; i++) {
-		uint16_t d = c->acc_frame->depth[i], a = c->acc_frame->amplitude[i];
-		c->acc_amp[i] += a & 0x7fffu;
-		if (a & TM_AMP_SATURATED)
-			c->acc_n[i] |= 0x8000u;
-		if (d) {
-			c->acc_depth[i] += d;
-			c->acc_n[i]++;
-		}
-		if (c->acc_frame->confidence[i] < f->confidence[i])
-			f->confidence[i] = c->acc_frame->confidence[i];
-	}
-	if (c->grabbed == 0) {
-		f->utime = c->acc_frame->utime;
-		f->has_truth = c->acc_frame->has_truth;
-		f->truth = c->acc_frame->truth;
-	}
-	return 0;
-}
-
-/* The stop's average from the sums of its n frames into c->frame. */
-static void average_stop(struct scan_ctl *c, int n)
-{
-	struct tm_frame *f = c->frame;
-	size_t npx = (size_t)f->width * (size_t)f->height;
-	for (size_t i = 0; i < npx; i++) {
-		unsigned valid = c->acc_n[i] & 0x7fffu;
-		bool sat = c->acc_n[i] & 0x8000u;
-		/* a pixel valid in fewer than half the frames is not trusted */
-		f->depth[i] = (!sat && valid * 2 > (unsigned)n) ? (uint16_t)((c->acc_depth[i] + valid / 2) / valid) : 0;
-		f->amplitude[i] = (uint16_t)((c->acc_amp[i] / (unsigned)n) | (sat ? TM_AMP_SATURATED : 0));
-	}
+	if (rc == 0)
+		tm_frame_avg_add(c->avg, c->grabbed, c->acc_frame, c->frame);
+	return rc;
 }
 
 static void finish_scan(struct scan_ctl *c)
@@ -581,7 +538,7 @@ static void capture(struct scan_ctl *c)
 	if (!table_still_ok(c, "capturing at"))
 		return;
 	if (n > 1)
-		average_stop(c, n);
+		tm_frame_avg_end(c->avg, n, c->frame);
 	stop_done(c);
 }
 
@@ -790,14 +747,11 @@ struct scan_ctl *scanctl_new(sd_event *ev, const struct scan_parts *parts, scan_
 	const struct tm_intrinsics *in = parts->cam ? &cam_get_info(parts->cam)->intr : &sr4k;
 	if (!parts->cam)
 		snprintf(c->no_camera, sizeof(c->no_camera), "no camera yet");
-	size_t npx = (size_t)in->width * (size_t)in->height;
 	/* every buffer of a scan is allocated once, here */
 	c->frame = tm_frame_new(in->width, in->height, true);
 	c->acc_frame = tm_frame_new(in->width, in->height, true);
-	c->acc_depth = calloc(npx, sizeof(uint32_t));
-	c->acc_amp = calloc(npx, sizeof(uint32_t));
-	c->acc_n = calloc(npx, sizeof(uint16_t));
-	if (!c->frame || !c->acc_frame || !c->acc_depth || !c->acc_amp || !c->acc_n)
+	c->avg = tm_frame_avg_new(in->width, in->height);
+	if (!c->frame || !c->acc_frame || !c->avg)
 		goto nomem;
 	if (parts->vis)
 		c->vis = *parts->vis;
@@ -847,9 +801,7 @@ void scanctl_free(struct scan_ctl *c)
 	sd_event_unref(c->ev);
 	tm_frame_free(c->frame);
 	tm_frame_free(c->acc_frame);
-	free(c->acc_depth);
-	free(c->acc_amp);
-	free(c->acc_n);
+	tm_frame_avg_free(c->avg);
 	free(c);
 }
 
