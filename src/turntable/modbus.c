@@ -33,17 +33,14 @@
 
 #define MAX_BLOCKING_MS 2000   /* the longest any call may wait on the bus */
 
-struct mb_drive {
+/* The turntable on a drive: the link (what the profiles see) and the
+ * table's state. */
+struct mb_table {
 	struct tt base;
+	struct mb_drive drive;
 	const struct tm_config *cfg;
 	const struct mb_profile *prof;
 	struct sim_rig *rig;       /* the sim camera looks where the drive is, if given */
-	modbus_t *ctx;
-	const struct mb_fake_bus *fake; /* in place of ctx, for the fuzzer */
-	bool connected;
-	char where[96];            /* "slave 1 on /dev/ttyUSB0" */
-	char why[256];             /* the last transaction's failure */
-	int scratch[4];
 
 	double steps_per_deg;
 	enum tt_state state;
@@ -54,178 +51,10 @@ struct mb_drive {
 	char fault[256];
 };
 
-double mb_steps_per_deg(const struct tm_config *cfg)
-{
-	return cfg->modbus.steps_per_rev * cfg->modbus.gear_ratio / 360.0;
-}
-
-const struct tm_config *mb_config(const struct mb_drive *d)
-{
-	return d->cfg;
-}
-
-bool mb_high_first(const struct mb_drive *d)
-{
-	return strcmp(d->cfg->modbus.word_order, "high-first") == 0;
-}
-
-int *mb_scratch(struct mb_drive *d)
-{
-	return d->scratch;
-}
-
-void mb_put32(const struct mb_drive *d, uint16_t *w, uint32_t v)
-{
-	bool hf = d->prof == &mb_profile_oriental_az || mb_high_first(d);
-	w[hf ? 0 : 1] = (uint16_t)(v >> 16);
-	w[hf ? 1 : 0] = (uint16_t)(v & 0xffff);
-}
-
-uint32_t mb_get32(const struct mb_drive *d, const uint16_t *w)
-{
-	bool hf = d->prof == &mb_profile_oriental_az || mb_high_first(d);
-	return (uint32_t)w[hf ? 0 : 1] << 16 | w[hf ? 1 : 0];
-}
-
-/* --- the link ------------------------------------------------------------ */
-
-static bool is_exception(int e)
-{
-	return e >= EMBXILFUN && e <= EMBXGTAR;
-}
-
-/* The link is unusable and must be reopened (as opposed to one bad frame). */
-static bool is_link_error(int e)
-{
-	return e == ECONNRESET || e == EPIPE || e == ECONNREFUSED || e == ENOTCONN || e == EBADF ||
-	       e == EIO || e == ENXIO || e == ENODEV || e == ECONNABORTED || e == EHOSTUNREACH ||
-	       e == ENETUNREACH;
-}
-
-static void link_close(struct mb_drive *d)
-{
-	if (d->connected && d->ctx)
-		modbus_close(d->ctx);
-	d->connected = false;
-}
-
-static int link_open(struct mb_drive *d)
-{
-	if (d->connected)
-		return 0;
-	if (d->fake) {
-		d->connected = true;
-		return 0;
-	}
-	if (modbus_connect(d->ctx) < 0)
-		return -errno;
-	d->connected = true;
-	const char *mode = d->cfg->modbus.serial_mode;
-	if (strcmp(d->cfg->modbus.transport, "rtu") == 0 && strcmp(mode, "keep") != 0) {
-		int m = strcmp(mode, "rs485") == 0 ? MODBUS_RTU_RS485 : MODBUS_RTU_RS232;
-		/* a pseudo-terminal or a plain UART has no RS-485 ioctl; the line
-		 * still works as it is wired */
-		if (modbus_rtu_set_serial_mode(d->ctx, m) < 0)
-			log_warn("tt modbus: %s: setting %s mode: %s, ignoring", d->where, mode,
-				 modbus_strerror(errno));
-	}
-	return 0;
-}
-
-/* One transaction with the retry policy. op returns what libmodbus does
- * (-1 with errno on failure). */
-typedef int (*xfer_fn)(modbus_t *ctx, int addr, int n, uint16_t *buf);
-
-static int xfer_read(modbus_t *ctx, int addr, int n, uint16_t *buf)
-{
-	return modbus_read_registers(ctx, addr, n, buf);
-}
-
-static int xfer_write(modbus_t *ctx, int addr, int n, uint16_t *buf)
-{
-	return n == 1 ? modbus_write_register(ctx, addr, buf[0]) : modbus_write_registers(ctx, addr, n, buf);
-}
-
-static int xfer(struct mb_drive *d, xfer_fn op, const char *verb, int addr, int n, uint16_t *buf,
-		const char *what)
-{
-	int tries = d->cfg->modbus.retries + 1, e = 0, i;
-	for (i = 0; i < tries; i++) {
-		if ((e = -link_open(d)) != 0) {
-			/* no address: this goes into the status on the bus; the
-			 * start's log and selftest name it */
-			snprintf(d->why, sizeof(d->why), "cannot reach the drive (slave %d over %s): %s",
-				 d->cfg->modbus.slave, d->cfg->modbus.transport, modbus_strerror(e));
-			continue;
-		}
-		if (d->fake) {
-			e = op == xfer_read ? d->fake->read(d->fake->ud, addr, n, buf)
-					    : d->fake->write(d->fake->ud, addr, n, buf);
-			if (e == 0)
-				return 0;
-		} else if (op(d->ctx, addr, n, buf) >= 0) {
-			return 0;
-		} else {
-			e = errno;
-		}
-		if (is_exception(e)) {
-			snprintf(d->why, sizeof(d->why), "%s %s 0x%04X: exception %02X (%s)", verb, what, addr,
-				 e - MODBUS_ENOBASE, modbus_strerror(e));
-			return -EPROTO;
-		}
-		if (is_link_error(e)) {
-			link_close(d);
-		} else {
-			/* a late or damaged answer must not be taken for the next
-			 * one; on TCP the stream itself may be out of step. On a
-			 * serial line a reply can still be on its way after its
-			 * timeout, and would answer the next request of the same
-			 * shape: wait one more timeout for the line to go quiet,
-			 * then drop what came (the worst case of a poll counts it) */
-			if (d->ctx && e == ETIMEDOUT && strcmp(d->cfg->modbus.transport, "rtu") == 0)
-				usleep((useconds_t)d->cfg->modbus.response_timeout_ms * 1000u);
-			if (d->ctx)
-				(void)modbus_flush(d->ctx);
-			if (strcmp(d->cfg->modbus.transport, "tcp") == 0 && e != ETIMEDOUT)
-				link_close(d);
-		}
-	}
-	snprintf(d->why, sizeof(d->why), "%s %s 0x%04X: %s (%d %s)", verb, what, addr,
-		 e == ETIMEDOUT ? "no answer" : modbus_strerror(e), tries, tries == 1 ? "try" : "tries");
-	return e == ETIMEDOUT ? -ETIMEDOUT : -EIO;
-}
-
-int mb_read(struct mb_drive *d, int addr, int n, uint16_t *out, const char *what)
-{
-	return xfer(d, xfer_read, "read", addr, n, out, what);
-}
-
-int mb_write(struct mb_drive *d, int addr, int n, const uint16_t *v, const char *what)
-{
-	uint16_t buf[MODBUS_MAX_WRITE_REGISTERS];
-	if (n < 1 || n > MODBUS_MAX_WRITE_REGISTERS)
-		return -EINVAL;
-	memcpy(buf, v, (size_t)n * sizeof(*v));
-	return xfer(d, xfer_write, "write", addr, n, buf, what);
-}
-
-int mb_write1(struct mb_drive *d, int addr, uint16_t v, const char *what)
-{
-	return mb_write(d, addr, 1, &v, what);
-}
-
-void mb_why(struct mb_drive *d, const char *fmt, ...)
-{
-	va_list ap;
-	va_start(ap, fmt);
-	vsnprintf(d->why, sizeof(d->why), fmt, ap);
-	va_end(ap);
-}
-
 /* --- the turntable ------------------------------------------------------- */
 
-static void set_fault(struct mb_drive *d, const char *fmt, ...) __attribute__((format(printf, 2, 3)));
-static void set_fault(struct mb_drive *d, const char *fmt, ...)
+static void set_fault(struct mb_table *d, const char *fmt, ...) __attribute__((format(printf, 2, 3)));
+static void set_fault(struct mb_table *d, const char *fmt, ...)
 {
 	va_list ap;
 	va_start(ap, fmt);
@@ -235,13 +64,13 @@ static void set_fault(struct mb_drive *d, const char *fmt, ...)
 }
 
 /* What a homing that failed on this drive needs, after "; " (or ""). */
-static const char *home_hint(const struct mb_drive *d, const char **sep)
+static const char *home_hint(const struct mb_table *d, const char **sep)
 {
 	*sep = d->prof->home_hint ? "; " : "";
 	return d->prof->home_hint ? d->prof->home_hint : "";
 }
 
-static void alarm_fault(struct mb_drive *d, uint32_t code)
+static void alarm_fault(struct mb_table *d, uint32_t code)
 {
 	const char *text = d->prof->alarm_text(code), *sep = "", *hint = "";
 	/* an alarm while homing (or one that says the home is missing): the
@@ -277,7 +106,7 @@ static struct tt *create(const struct tm_config *cfg, struct sim_rig *rig, const
 			 char *err, size_t errlen)
 {
 	const struct mb_profile *prof = mb_profile_find(cfg->modbus.profile);
-	struct mb_drive *d = NULL;
+	struct mb_table *d = NULL;
 	int e;
 	if (!prof) {
 		snprintf(err, errlen, "turntable modbus: unknown profile '%s'", cfg->modbus.profile);
@@ -314,54 +143,55 @@ static struct tt *create(const struct tm_config *cfg, struct sim_rig *rig, const
 		e = ENOMEM;
 		goto fail;
 	}
-	d->cfg = cfg;
+	d->cfg = d->drive.cfg = cfg;
 	d->prof = prof;
+	d->drive.words_high_first = prof->words_high_first;
 	d->rig = rig;
 	d->state = TT_IDLE;
 	d->steps_per_deg = mb_steps_per_deg(cfg);
 	if (fake) {
-		d->fake = fake;
-		snprintf(d->where, sizeof(d->where), "slave %d on a stand-in bus", cfg->modbus.slave);
-		d->connected = true;
+		d->drive.fake = fake;
+		snprintf(d->drive.where, sizeof(d->drive.where), "slave %d on a stand-in bus", cfg->modbus.slave);
+		d->drive.connected = true;
 		return &d->base;
 	}
 	if (strcmp(cfg->modbus.transport, "tcp") == 0) {
 		char port[8];
 		snprintf(port, sizeof(port), "%d", cfg->modbus.port);
-		snprintf(d->where, sizeof(d->where), "slave %d on %.48s:%d", cfg->modbus.slave, cfg->modbus.host,
+		snprintf(d->drive.where, sizeof(d->drive.where), "slave %d on %.48s:%d", cfg->modbus.slave, cfg->modbus.host,
 			 cfg->modbus.port);
-		d->ctx = modbus_new_tcp_pi(cfg->modbus.host, port);
+		d->drive.ctx = modbus_new_tcp_pi(cfg->modbus.host, port);
 	} else {
 		char parity = cfg->modbus.parity[0] == 'e' ? 'E' : cfg->modbus.parity[0] == 'o' ? 'O' : 'N';
-		snprintf(d->where, sizeof(d->where), "slave %d on %.64s", cfg->modbus.slave, cfg->modbus.device);
-		d->ctx = modbus_new_rtu(cfg->modbus.device, cfg->modbus.baud, parity, cfg->modbus.data_bits,
+		snprintf(d->drive.where, sizeof(d->drive.where), "slave %d on %.64s", cfg->modbus.slave, cfg->modbus.device);
+		d->drive.ctx = modbus_new_rtu(cfg->modbus.device, cfg->modbus.baud, parity, cfg->modbus.data_bits,
 					cfg->modbus.stop_bits);
 	}
-	if (!d->ctx) {
+	if (!d->drive.ctx) {
 		e = errno ? errno : EINVAL;
-		snprintf(err, errlen, "turntable modbus: %s: %s", d->where, modbus_strerror(e));
+		snprintf(err, errlen, "turntable modbus: %s: %s", d->drive.where, modbus_strerror(e));
 		goto fail;
 	}
 	uint32_t to_us = (uint32_t)cfg->modbus.response_timeout_ms * 1000u;
-	if (modbus_set_slave(d->ctx, cfg->modbus.slave) < 0 ||
-	    modbus_set_response_timeout(d->ctx, to_us / 1000000u, to_us % 1000000u) < 0 ||
-	    modbus_set_byte_timeout(d->ctx, to_us / 1000000u, to_us % 1000000u) < 0) {
+	if (modbus_set_slave(d->drive.ctx, cfg->modbus.slave) < 0 ||
+	    modbus_set_response_timeout(d->drive.ctx, to_us / 1000000u, to_us % 1000000u) < 0 ||
+	    modbus_set_byte_timeout(d->drive.ctx, to_us / 1000000u, to_us % 1000000u) < 0) {
 		e = errno;
-		snprintf(err, errlen, "turntable modbus: %s: %s", d->where, modbus_strerror(e));
+		snprintf(err, errlen, "turntable modbus: %s: %s", d->drive.where, modbus_strerror(e));
 		goto fail;
 	}
 	/* an absent drive is said at start-up; one that drops out later is
 	 * reconnected by the next transaction */
-	if ((e = -link_open(d)) != 0) {
-		snprintf(err, errlen, "turntable modbus: cannot open %s: %s", d->where, modbus_strerror(e));
+	if ((e = -mb_link_open(&d->drive)) != 0) {
+		snprintf(err, errlen, "turntable modbus: cannot open %s: %s", d->drive.where, modbus_strerror(e));
 		goto fail;
 	}
 	return &d->base;
 
 fail:
-	if (d && d->ctx) {
-		link_close(d);
-		modbus_free(d->ctx);
+	if (d && d->drive.ctx) {
+		mb_link_close(&d->drive);
+		modbus_free(d->drive.ctx);
 	}
 	free(d);
 	errno = e;
@@ -382,46 +212,46 @@ struct tt *mb_create_on(const struct tm_config *cfg, const struct mb_fake_bus *b
 }
 
 /* The fault says which transaction failed; the caller says which command. */
-static int command_failed(struct mb_drive *d, int rc)
+static int command_failed(struct mb_table *d, int rc)
 {
-	set_fault(d, "%s", d->why);
+	set_fault(d, "%s", d->drive.why);
 	return rc;
 }
 
 static int mb_home(struct tt *t)
 {
-	struct mb_drive *d = container_of(t, struct mb_drive, base);
+	struct mb_table *d = container_of(t, struct mb_table, base);
 	struct mb_status st;
 	int rc;
 	/* homing is the way out of a fault: the drive's alarm is reset first */
-	if ((rc = d->prof->read_status(d, &st)) < 0)
+	if ((rc = d->prof->read_status(&d->drive, &st)) < 0)
 		return command_failed(d, rc);
 	if (st.alarm || d->state == TT_FAULT) {
 		/* said before it is gone: the journal is where the alarm is kept */
 		if (st.alarm) {
 			uint32_t code = st.alarm_code;
 			if (!st.have_code)
-				(void)d->prof->read_alarm(d, &code);
+				(void)d->prof->read_alarm(&d->drive, &code);
 			const char *text = d->prof->alarm_text(code);
-			log_warn("tt modbus: %s: drive alarm 0x%02X%s%s reset by homing", d->where, code,
+			log_warn("tt modbus: %s: drive alarm 0x%02X%s%s reset by homing", d->drive.where, code,
 				 text ? ": " : "", text ? text : "");
 		} else {
-			log_info("tt modbus: %s: the fault (%s) cleared by homing", d->where, d->fault);
+			log_info("tt modbus: %s: the fault (%s) cleared by homing", d->drive.where, d->fault);
 		}
-		if ((rc = d->prof->reset_alarm(d)) < 0)
+		if ((rc = d->prof->reset_alarm(&d->drive)) < 0)
 			return command_failed(d, rc);
-		if ((rc = d->prof->read_status(d, &st)) < 0)
+		if ((rc = d->prof->read_status(&d->drive, &st)) < 0)
 			return command_failed(d, rc);
 		if (st.alarm) {
 			uint32_t code = st.alarm_code;
 			if (!st.have_code)
-				(void)d->prof->read_alarm(d, &code);
+				(void)d->prof->read_alarm(&d->drive, &code);
 			alarm_fault(d, code);
 			return -EIO;
 		}
 	}
 	d->fault[0] = '\0';
-	if ((rc = d->prof->home(d)) < 0)
+	if ((rc = d->prof->home(&d->drive)) < 0)
 		return command_failed(d, rc);
 	d->state = TT_HOMING;
 	d->homed = false;
@@ -433,7 +263,7 @@ static int mb_home(struct tt *t)
 
 static int mb_move_to(struct tt *t, double deg)
 {
-	struct mb_drive *d = container_of(t, struct mb_drive, base);
+	struct mb_table *d = container_of(t, struct mb_table, base);
 	if (!isfinite(deg))
 		return -EINVAL;
 	if (d->state == TT_FAULT)
@@ -444,7 +274,7 @@ static int mb_move_to(struct tt *t, double deg)
 		return -EBUSY;
 	char why[240];
 	if (reach(d->prof, d->cfg, deg, deg, why, sizeof(why)) < 0) {
-		mb_why(d, "%s", why);
+		mb_why(&d->drive, "%s", why);
 		return -ERANGE; /* not the drive's fault: the table is as it was */
 	}
 	double steps = deg * d->steps_per_deg;
@@ -453,7 +283,7 @@ static int mb_move_to(struct tt *t, double deg)
 	speed = speed < 1 ? 1 : speed > 4e9 ? 4e9 : speed;
 	accel = accel < 1 ? 1 : accel > 4e9 ? 4e9 : accel;
 	int32_t target = (int32_t)lround(steps);
-	int rc = d->prof->move(d, target, (uint32_t)lround(speed), (uint32_t)lround(accel));
+	int rc = d->prof->move(&d->drive, target, (uint32_t)lround(speed), (uint32_t)lround(accel));
 	if (rc < 0)
 		return command_failed(d, rc);
 	d->state = TT_MOVING;
@@ -465,20 +295,20 @@ static int mb_move_to(struct tt *t, double deg)
 
 static int mb_stop(struct tt *t)
 {
-	struct mb_drive *d = container_of(t, struct mb_drive, base);
+	struct mb_table *d = container_of(t, struct mb_table, base);
 	/* sent whatever we believe the state is: on an abort the table must
 	 * stop even if our picture of it is stale */
-	int rc = d->prof->stop(d);
+	int rc = d->prof->stop(&d->drive);
 	if (d->state == TT_HOMING)
 		d->homed = false;
 	if (d->state == TT_MOVING || d->state == TT_HOMING)
 		d->state = TT_IDLE;
 	if (rc < 0 && d->state != TT_FAULT)
-		set_fault(d, "%s", d->why);
+		set_fault(d, "%s", d->drive.why);
 	return rc;
 }
 
-static void fill(const struct mb_drive *d, struct tt_status *out)
+static void fill(const struct mb_table *d, struct tt_status *out)
 {
 	memset(out, 0, sizeof(*out));
 	out->state = d->state;
@@ -490,15 +320,15 @@ static void fill(const struct mb_drive *d, struct tt_status *out)
 
 static int mb_poll(struct tt *t, struct tt_status *out)
 {
-	struct mb_drive *d = container_of(t, struct mb_drive, base);
+	struct mb_table *d = container_of(t, struct mb_table, base);
 	struct mb_status st;
 	int32_t pos;
 
 	/* a faulted table stays as it is until tt_home(); no traffic */
 	if (d->state == TT_FAULT)
 		goto done;
-	if (d->prof->read_status(d, &st) < 0 || d->prof->read_position(d, &pos) < 0) {
-		set_fault(d, "%s", d->why);
+	if (d->prof->read_status(&d->drive, &st) < 0 || d->prof->read_position(&d->drive, &pos) < 0) {
+		set_fault(d, "%s", d->drive.why);
 		goto done;
 	}
 	d->position_deg = pos / d->steps_per_deg;
@@ -506,8 +336,8 @@ static int mb_poll(struct tt *t, struct tt_status *out)
 		sim_rig_set_angle(d->rig, d->position_deg);
 	if (st.alarm) {
 		uint32_t code = st.alarm_code;
-		if (!st.have_code && d->prof->read_alarm(d, &code) < 0) {
-			set_fault(d, "drive alarm (code unread: %s)", d->why);
+		if (!st.have_code && d->prof->read_alarm(&d->drive, &code) < 0) {
+			set_fault(d, "drive alarm (code unread: %s)", d->drive.why);
 			goto done;
 		}
 		alarm_fault(d, code);
@@ -540,16 +370,16 @@ done:
 
 static void mb_destroy(struct tt *t)
 {
-	struct mb_drive *d = container_of(t, struct mb_drive, base);
-	link_close(d);
-	if (d->ctx)
-		modbus_free(d->ctx);
+	struct mb_table *d = container_of(t, struct mb_table, base);
+	mb_link_close(&d->drive);
+	if (d->drive.ctx)
+		modbus_free(d->drive.ctx);
 	free(d);
 }
 
 static int mb_reaches(struct tt *t, double from_deg, double to_deg, char *why, size_t n)
 {
-	struct mb_drive *d = container_of(t, struct mb_drive, base);
+	struct mb_table *d = container_of(t, struct mb_table, base);
 	char w[240];
 	int rc = reach(d->prof, d->cfg, from_deg, to_deg, w, sizeof(w));
 	if (rc < 0)

@@ -1,12 +1,15 @@
-/* modbus_private.h - between the Modbus drive backend (modbus.c: the link,
- * retries, faults and the turntable state) and its register-map profiles
- * (modbus_profiles.c: which registers mean what on one kind of drive). */
+/* modbus_private.h - between the Modbus drive backend (modbus.c: faults and
+ * the turntable state), its register-map profiles (modbus_profiles.c: which
+ * registers mean what on one kind of drive) and the link both use
+ * (modbus_link.c: transactions, retries, word order). */
 #ifndef TOFMOSAIC_TURNTABLE_MODBUS_PRIVATE_H
 #define TOFMOSAIC_TURNTABLE_MODBUS_PRIVATE_H
 
 #include <stdbool.h>
 #include <stddef.h>
 #include <stdint.h>
+
+#include <modbus.h>
 
 struct tm_config;
 struct mb_drive;
@@ -40,6 +43,7 @@ struct mb_profile {
 	int (*read_status)(struct mb_drive *d, struct mb_status *st);
 	int (*read_alarm)(struct mb_drive *d, uint32_t *code);
 	int (*read_position)(struct mb_drive *d, int32_t *steps);
+	bool words_high_first;   /* 32-bit values upper word first, whatever [modbus] word_order says */
 	/* the drive's name for an alarm code, or NULL */
 	const char *(*alarm_text)(uint32_t code);
 	/* what a failed homing needs on this drive (set up once on it), or NULL */
@@ -55,6 +59,25 @@ extern const struct mb_profile mb_profile_generic;
 
 /* The profile called NAME, or NULL. */
 const struct mb_profile *mb_profile_find(const char *name);
+
+/* The drive's link, as the profiles and the backend both see it
+ * (modbus_link.c): libmodbus's context or the fuzzer's stand-in bus, and
+ * the last transaction's failure. */
+struct mb_fake_bus;
+struct mb_drive {
+	const struct tm_config *cfg;
+	modbus_t *ctx;
+	const struct mb_fake_bus *fake; /* in place of ctx, for the fuzzer */
+	bool connected;
+	bool words_high_first;     /* the profile's: 32-bit values upper word first whatever the config */
+	char where[96];            /* "slave 1 on /dev/ttyUSB0" */
+	char why[256];             /* the last transaction's failure */
+	int scratch[4];
+};
+/* Opens the link if it is not (0 or -errno); closes it (reopened by the
+ * next transaction). */
+int mb_link_open(struct mb_drive *d);
+void mb_link_close(struct mb_drive *d);
 
 /* The drive as the profiles see it. */
 const struct tm_config *mb_config(const struct mb_drive *d);

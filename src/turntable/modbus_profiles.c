@@ -181,6 +181,7 @@ static int az_check(const struct tm_config *cfg, char *err, size_t errlen)
 
 const struct mb_profile mb_profile_oriental_az = {
 	.name = "oriental-az",
+	.words_high_first = true,
 	.check = az_check,
 	.home = az_home,
 	.move = az_move,
