@@ -8,6 +8,7 @@
 #   make fuzz            libFuzzer targets with clang, each for FUZZ_SECONDS
 #   make soak            SOAK_SCANS (1000) scans through the running daemon: RSS, fds, threads
 #   make install         binaries, conf/ and systemd files under DESTDIR/PREFIX
+#   make check-package   the Debian package built, installed in a fresh Debian 12 root, purged (root)
 #   make lcmtypes-python / lcmtypes-java   LCM bindings for subscribers and lcm-spy
 #
 # JOBS=N sets the parallel jobs of the demo and check builds (default: the
@@ -123,7 +124,7 @@ FUZZ_SECONDS ?= 60
 ALL_OBJS   := $(LIB_OBJS) $(MAIN_SRCS:%.c=$(O)/%.o) $(addsuffix .o,$(basename $(UNIT_SRCS:%=$(O)/%))) $(TEST_HELPER_OBJS) \
               $(addsuffix .o,$(basename $(TOOL_SRCS:%=$(O)/%))) $(FUZZ_SRCS:%.c=$(O)/%.o) $(O)/tests/fuzz/replay_main.o
 
-.PHONY: FORCE all deps demo demo-run check check-run tests bench bench-run install uninstall clean \
+.PHONY: FORCE all deps demo demo-run check check-run check-package tests bench bench-run install uninstall clean \
         lcmtypes-python lcmtypes-java fuzz fuzz-build fuzz-run replay-build soak soak-run
 .DEFAULT_GOAL := all
 
@@ -330,6 +331,10 @@ install: all
 # The config and the scans (/var/lib/tofmosaic) are the operator's: kept.
 uninstall:
 	rm -f $(DESTDIR)$(BINDIR)/tofmosaicd $(DESTDIR)$(BINDIR)/tofmosaic $(addprefix $(DESTDIR),$(SD_FILES))
+
+# Outside make check: it needs root, Debian's archive and a fresh root.
+check-package:
+	$(Q)tests/package/install_fresh_root.sh $(O)/package
 
 clean:
 	rm -rf build

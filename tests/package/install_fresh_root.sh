@@ -1,0 +1,89 @@
+#!/bin/bash
+# The amd64 package where a box meets it: built by dpkg-buildpackage from a
+# clean export of HEAD, checked by lintian (no errors), installed by apt into
+# a fresh Debian 12 root (debootstrap minbase, as ../shared/tools/fresh-debian
+# makes one; apt brings the dependencies from Debian), then:
+#   - the files are there, the user exists, the unit is enabled and
+#     `systemd-analyze verify` passes on it;
+#   - `tofmosaic selftest` passes with the installed config;
+#   - a purge removes every file of the package and the command key the box
+#     made, and keeps the operator's scans.
+# Not part of `make check` (it needs root, debootstrap's archive and ~8 min);
+# .ci/run runs it after. Usage: tests/package/install_fresh_root.sh [OUTDIR]
+set -euo pipefail
+cd "$(dirname "$0")/../.."
+out=$(realpath -m "${1:-build/package}")
+[ "$(id -u)" = 0 ] || { echo "install_fresh_root: needs root (chroot, mounts)" >&2; exit 2; }
+fail() { echo "FAIL: $*" >&2; exit 1; }
+ok() { echo "ok: $*"; }
+
+for p in debhelper lintian debootstrap; do
+  dpkg -s "$p" >/dev/null 2>&1 || apt-get install -y -qq "$p" >/dev/null || fail "cannot install $p"
+done
+
+# --- build ------------------------------------------------------------------
+rm -rf "$out" && mkdir -p "$out/src"
+git archive HEAD | tar -x -C "$out/src"
+(cd "$out/src" && dpkg-buildpackage -b -us -uc -j"$(nproc)") >"$out/build.log" 2>&1 ||
+  { tail -40 "$out/build.log"; fail "dpkg-buildpackage"; }
+deb=$(ls "$out"/tofmosaic_*_amd64.deb)
+lintian --fail-on error "$deb" >"$out/lintian.log" 2>&1 || { cat "$out/lintian.log"; fail "lintian reports errors"; }
+ok "built $(basename "$deb"); lintian: $(grep -c '^E:' "$out/lintian.log" || true) errors, $(grep -c '^W:' "$out/lintian.log" || true) warnings"
+
+# --- a fresh root -------------------------------------------------------------
+cache=${FRESH_CACHE:-$HOME/.cache/fresh-debian}
+if [ ! -f "$cache/root.tar" ]; then
+  mkdir -p "$cache" && rm -rf "$cache/build"
+  debootstrap --variant=minbase --include=ca-certificates,git,make,sudo bookworm "$cache/build" \
+    http://deb.debian.org/debian >"$cache/debootstrap.log" 2>&1 || fail "debootstrap, see $cache/debootstrap.log"
+  tar -C "$cache/build" -cf "$cache/root.tar" . && rm -rf "$cache/build"
+fi
+R=$(mktemp -d -t tofmosaic-pkg.XXXXXX)
+cleanup() {
+  umount -l "$R/proc" 2>/dev/null || true
+  if grep -q " $R/" /proc/self/mounts; then echo "install_fresh_root: mounts remain under $R; left in place" >&2
+  else rm -rf "$R"; fi
+}
+trap cleanup EXIT
+tar -C "$R" -xf "$cache/root.tar"
+cp /etc/resolv.conf "$R/etc/resolv.conf"
+mount -t proc proc "$R/proc"
+cp "$deb" "$R/tmp/"
+in_root() { chroot "$R" env DEBIAN_FRONTEND=noninteractive LC_ALL=C "$@"; }
+
+in_root apt-get update -qq >"$out/apt.log" 2>&1 || { tail "$out/apt.log"; fail "apt-get update in the root"; }
+in_root apt-get install -y -qq "/tmp/$(basename "$deb")" >>"$out/apt.log" 2>&1 ||
+  { tail -30 "$out/apt.log"; fail "apt-get install of the package"; }
+in_root dpkg -L tofmosaic >"$out/files.txt"
+for f in /usr/bin/tofmosaicd /usr/bin/tofmosaic /etc/tofmosaic/tofmosaic.conf /lib/systemd/system/tofmosaicd.service \
+         /usr/lib/sysusers.d/tofmosaic.conf /usr/lib/udev/rules.d/70-tofmosaic.rules /usr/lib/sysctl.d/60-tofmosaic-lcm.conf; do
+  [ -e "$R$f" ] || fail "$f not installed"
+done
+in_root dpkg-query -W -f='${Conffiles}\n' tofmosaic | grep -q '/etc/tofmosaic/tofmosaic.conf' || fail "the config is no conffile"
+in_root getent passwd tofmosaic | grep -q ':/usr/sbin/nologin$' || fail "no tofmosaic user"
+in_root id -nG tofmosaic | grep -qw dialout || fail "tofmosaic is not in dialout: $(in_root id -nG tofmosaic)"
+[ "$(in_root systemctl is-enabled tofmosaicd.service 2>&1)" = enabled ] ||
+  fail "the unit is not enabled: $(in_root systemctl is-enabled tofmosaicd.service 2>&1)"
+in_root systemd-analyze verify /lib/systemd/system/tofmosaicd.service >"$out/verify.log" 2>&1 ||
+  { cat "$out/verify.log"; fail "systemd-analyze verify on the installed unit"; }
+ok "apt installed it into a fresh root: $(grep -c . "$out/files.txt") paths, user tofmosaic, unit enabled, systemd-analyze verify passes"
+
+in_root tofmosaic selftest >"$out/selftest.log" 2>&1 || { cat "$out/selftest.log"; fail "tofmosaic selftest with the installed config"; }
+grep -q "config /etc/tofmosaic/tofmosaic.conf" "$out/selftest.log" || { cat "$out/selftest.log"; fail "selftest did not read the installed config"; }
+ok "tofmosaic selftest with the installed config: $(tail -1 "$out/selftest.log")"
+
+# --- purge ---------------------------------------------------------------------
+in_root tofmosaic keygen >"$out/keygen.log" 2>&1 || { cat "$out/keygen.log"; fail "keygen"; }
+[ -f "$R/etc/tofmosaic/command.key" ] || fail "keygen made no key"
+mkdir -p "$R/var/lib/tofmosaic/scans/20261225-000000"
+echo '{"format": "tofmosaic-scan"}' >"$R/var/lib/tofmosaic/scans/20261225-000000/scan.json"
+in_root apt-get purge -y -qq tofmosaic >>"$out/apt.log" 2>&1 || { tail -20 "$out/apt.log"; fail "apt-get purge"; }
+left=
+while read -r f; do
+  [ -d "$R$f" ] && continue   # directories other packages share (/usr/bin, ...)
+  [ -e "$R$f" ] || [ -L "$R$f" ] && left="$left $f"
+done <"$out/files.txt"
+[ -z "$left" ] || fail "the purge left:$left"
+[ ! -e "$R/etc/tofmosaic" ] || fail "the purge left /etc/tofmosaic: $(ls -A "$R/etc/tofmosaic")"
+[ -f "$R/var/lib/tofmosaic/scans/20261225-000000/scan.json" ] || fail "the purge removed a scan"
+ok "a purge leaves no file of the package, removes the command key, keeps the scans"
