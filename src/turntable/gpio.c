@@ -15,7 +15,7 @@
  * sleeps would add every wake-up delay to all later pulses (the profile would
  * stretch and the speed drift low); with absolute deadlines one late wake-up
  * delays one pulse, and the next is on time again. A wake-up later than a
- * quarter of a step's interval shifts the rest of the segment instead
+ * quarter of a step's interval (its own or the next one's, the shorter) shifts the rest of the segment instead
  * (counted as a slip), so that the motor is never asked for a burst. The
  * jitter that is left (the kernel's wake-up latency) is measured on the
  * fake chip by build/testtools/bench_gpio_pulses. The thread asks for no timer slack;
@@ -233,11 +233,26 @@ static enum seg_end run_segment(struct tt_gpio *g, int sign, int64_t n, double v
 		}
 		int64_t due = t0 + (int64_t)llround(ts * 1e9);
 		sleep_until(due);
-		/* late by more than a quarter of this step's interval (the machine
-		 * was busy): shift the rest of the segment instead of firing the
-		 * overdue steps back to back, which would ask the motor for a burst
-		 * of speed it cannot follow */
+		/* late by more than a quarter of this step's interval or of the
+		 * next one's, whichever is shorter (the machine was busy): shift
+		 * the rest of the segment instead of firing the overdue steps back
+		 * to back, which would ask the motor for a burst of speed it
+		 * cannot follow. The next interval counts too: while accelerating
+		 * it is the shorter one (the first step's is 2.4 times the
+		 * second's), and the lateness comes out of it. */
 		int64_t late = clock_mono_ns() - due, interval = (int64_t)((ts - prev_ts) * 1e9);
+		if (k < n) {
+			double ts_next;
+			if (braking) {
+				double j = (double)(k + 1 - bbase), disc = bv * bv - 2 * g->acc * j;
+				ts_next = btb + (bv - sqrt(disc > 0 ? disc : 0)) / g->acc;
+			} else {
+				ts_next = profile_time(&p, (double)(k + 1));
+			}
+			int64_t next = (int64_t)((ts_next - ts) * 1e9);
+			if (next > 0 && next < interval)
+				interval = next;
+		}
 		prev_ts = ts;
 		if (late > interval / 4) {
 			t0 += late;
