@@ -10,11 +10,6 @@
 
 #include "tofmosaic/scanreg.h"
 
-/* 0 or -errno with "PATH: why" in err. */
-int registration_write_json(const char *path, const struct scanreg_result *res, const struct vis_params *p,
-			    bool do_fsync, char *err, size_t errlen);
-int registration_write_poses(const char *path, const struct scanreg_result *res, bool do_fsync,
-			     char *err, size_t errlen);
 /* Both, into the scan directory dir (its path, or the store_fd_path name
  * of the descriptor held on it): poses.txt, then registration.json. What
  * the daemon's worker result and tofmosaic process each write. 0 or -errno

@@ -7,7 +7,7 @@
 #include "tofmosaic/config.h"
 
 /* A backend not built in keeps its row with a NULL ops and a sentence. */
-static const struct {
+static const struct backend {
 	const char *name;
 	const struct cam_ops *ops;
 	const char *missing;
@@ -25,12 +25,20 @@ const char *const *cam_backend_names(void)
 	return names;
 }
 
-static const struct cam_ops *configured(const struct tm_config *cfg)
+/* The row of the backend cfg names, or NULL. */
+static const struct backend *row(const struct tm_config *cfg)
 {
 	for (size_t i = 0; i < sizeof(backends) / sizeof(backends[0]); i++)
 		if (strcmp(backends[i].name, cfg->camera.backend) == 0)
-			return backends[i].ops;
+			return &backends[i];
 	return NULL;
+}
+
+/* Its ops, or NULL (unknown, or not built in). */
+static const struct cam_ops *configured(const struct tm_config *cfg)
+{
+	const struct backend *b = row(cfg);
+	return b ? b->ops : NULL;
 }
 
 unsigned cam_caps(const struct tm_config *cfg)
@@ -53,24 +61,23 @@ const char *cam_fix(const struct tm_config *cfg, int err)
 
 struct cam *cam_create(const struct tm_config *cfg, struct sim_rig *rig, char *err, size_t errlen)
 {
-	for (size_t i = 0; i < sizeof(backends) / sizeof(backends[0]); i++) {
-		if (strcmp(backends[i].name, cfg->camera.backend) != 0)
-			continue;
-		if (!backends[i].ops) {
-			snprintf(err, errlen, "camera %s: %s", backends[i].name, backends[i].missing);
-			errno = ENOTSUP;
-			return NULL;
-		}
-		struct cam *c = backends[i].ops->create(cfg, rig, err, errlen);
-		if (c) {
-			c->ops = backends[i].ops;
-			snprintf(c->info.backend, sizeof(c->info.backend), "%s", backends[i].name);
-		}
-		return c;
+	const struct backend *b = row(cfg);
+	if (!b) {
+		snprintf(err, errlen, "camera: unknown backend '%s'", cfg->camera.backend);
+		errno = EINVAL;
+		return NULL;
 	}
-	snprintf(err, errlen, "camera: unknown backend '%s'", cfg->camera.backend);
-	errno = EINVAL;
-	return NULL;
+	if (!b->ops) {
+		snprintf(err, errlen, "camera %s: %s", b->name, b->missing);
+		errno = ENOTSUP;
+		return NULL;
+	}
+	struct cam *c = b->ops->create(cfg, rig, err, errlen);
+	if (c) {
+		c->ops = b->ops;
+		snprintf(c->info.backend, sizeof(c->info.backend), "%s", b->name);
+	}
+	return c;
 }
 
 int cam_grab(struct cam *c, struct tm_frame *out)

@@ -110,8 +110,9 @@ static json_t *rig_json(const struct scanreg_result *res)
 			 "rms_m", r->rms_m, "outliers", r->outliers, "ms", r->ms, "frames", frames);
 }
 
-int registration_write_json(const char *path, const struct scanreg_result *res, const struct vis_params *p,
-			    bool do_fsync, char *err, size_t errlen)
+/* 0 or -errno with "PATH: why" in err (both writers). */
+static int write_json(const char *path, const struct scanreg_result *res, const struct vis_params *p,
+		      bool do_fsync, char *err, size_t errlen)
 {
 	json_t *pairs = json_array();
 	for (int i = 0; pairs && i < res->nedges; i++)
@@ -135,8 +136,8 @@ int registration_write_json(const char *path, const struct scanreg_result *res, 
 	return rc;
 }
 
-int registration_write_poses(const char *path, const struct scanreg_result *res, bool do_fsync,
-			     char *err, size_t errlen)
+static int write_poses(const char *path, const struct scanreg_result *res, bool do_fsync, char *err,
+		       size_t errlen)
 {
 	struct tum_entry *e = calloc((size_t)(res->nposes ? res->nposes : 1), sizeof(*e));
 	if (!e)
@@ -157,10 +158,10 @@ int registration_write(const char *dir, const struct scanreg_result *res, const 
 {
 	char path[PATH_MAX + 32];
 	snprintf(path, sizeof(path), "%s/" SCAN_POSES, dir);
-	int rc = registration_write_poses(path, res, do_fsync, err, errlen);
+	int rc = write_poses(path, res, do_fsync, err, errlen);
 	if (rc == 0) {
 		snprintf(path, sizeof(path), "%s/" SCAN_REGISTRATION, dir);
-		rc = registration_write_json(path, res, p, do_fsync, err, errlen);
+		rc = write_json(path, res, p, do_fsync, err, errlen);
 	}
 	return rc;
 }

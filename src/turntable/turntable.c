@@ -6,7 +6,7 @@
 #include "tofmosaic/config.h"
 #include "turntable/turntable_private.h"
 
-static const struct {
+static const struct backend {
 	const char *name;
 	const struct tt_ops *ops;
 	const char *missing;
@@ -16,12 +16,20 @@ static const struct {
 	{ "modbus", &tt_modbus_ops, NULL },
 };
 
-static const struct tt_ops *configured(const struct tm_config *cfg)
+/* The row of the backend cfg names, or NULL. */
+static const struct backend *row(const struct tm_config *cfg)
 {
 	for (size_t i = 0; i < sizeof(backends) / sizeof(backends[0]); i++)
 		if (strcmp(backends[i].name, cfg->turntable.backend) == 0)
-			return backends[i].ops;
+			return &backends[i];
 	return NULL;
+}
+
+/* Its ops, or NULL (unknown, or not built in). */
+static const struct tt_ops *configured(const struct tm_config *cfg)
+{
+	const struct backend *b = row(cfg);
+	return b ? b->ops : NULL;
 }
 
 unsigned tt_caps(const struct tm_config *cfg)
@@ -38,22 +46,21 @@ const char *tt_fix(const struct tm_config *cfg, int err, const char *fault)
 
 struct tt *tt_create(const struct tm_config *cfg, struct sim_rig *rig, char *err, size_t errlen)
 {
-	for (size_t i = 0; i < sizeof(backends) / sizeof(backends[0]); i++) {
-		if (strcmp(backends[i].name, cfg->turntable.backend) != 0)
-			continue;
-		if (!backends[i].ops) {
-			snprintf(err, errlen, "turntable %s: %s", backends[i].name, backends[i].missing);
-			errno = ENOTSUP;
-			return NULL;
-		}
-		struct tt *t = backends[i].ops->create(cfg, rig, err, errlen);
-		if (t)
-			t->ops = backends[i].ops;
-		return t;
+	const struct backend *b = row(cfg);
+	if (!b) {
+		snprintf(err, errlen, "turntable: unknown backend '%s'", cfg->turntable.backend);
+		errno = EINVAL;
+		return NULL;
 	}
-	snprintf(err, errlen, "turntable: unknown backend '%s'", cfg->turntable.backend);
-	errno = EINVAL;
-	return NULL;
+	if (!b->ops) {
+		snprintf(err, errlen, "turntable %s: %s", b->name, b->missing);
+		errno = ENOTSUP;
+		return NULL;
+	}
+	struct tt *t = b->ops->create(cfg, rig, err, errlen);
+	if (t)
+		t->ops = b->ops;
+	return t;
 }
 
 int tt_home(struct tt *t)
