@@ -242,6 +242,12 @@ static void test_busy_refused(void **state)
 	rig_free(r);
 }
 
+static bool worker_idle(struct rig *r, int arg)
+{
+	(void)arg;
+	return worker_backlog(r->scan->worker) == 0;
+}
+
 static void test_abort_each_state(void **state)
 {
 	static const enum scan_state states[] = { SCAN_HOMING, SCAN_MOVING, SCAN_SETTLING, SCAN_CAPTURING,
@@ -275,6 +281,10 @@ static void test_abort_each_state(void **state)
 		/* nothing of the aborted scan comes back: no late result closes
 		 * it again, the table stays where it stopped, the slots return */
 		run_for(r, 300);
+		/* a job the worker had begun ends in its own time (a pair can take
+		 * a second under load and ASan): wait for it, then nothing of it
+		 * may have come back */
+		run_until(r, worker_idle, 0);
 		assert_int_equal(r->done, (int)i + 1);
 		assert_int_equal(scanctl_state(r->scan), SCAN_IDLE);
 		assert_near(sim_rig_angle(r->sim), angle, 1e-9);
