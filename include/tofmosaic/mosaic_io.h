@@ -67,34 +67,24 @@ struct mosaic_check {
  * wrong" in err at the first defect. */
 int mosaic_check(const char *dir, struct mosaic_check *out, char *err, size_t errlen);
 
-/* What scan_mosaic() did. */
+/* What a mosaic's building and writing took (pipeline.h, scan_mosaic_save). */
 struct scan_mosaic_result {
 	char preview[1100];       /* path of preview.png */
 	int width, height;
 	int frames, frames_used;
 	int poses_unmatched;      /* lines of the pose file that name no frame */
-	double load_ms;           /* opening the scan, reading the poses and the frames */
+	double load_ms;           /* from disk: opening the scan, reading the poses and the frames */
 	double build_ms;          /* mosaic_build alone */
 	double save_ms;           /* writing the mosaic's files */
 	double total_ms;          /* loading, building, writing */
 };
 
-/* The one entry point that `tofmosaic mosaic`, `tofmosaic process` and the
- * daemon's worker call: opens the scan in DIR, loads every frame, reads the
- * poses (TUM; poses_path NULL = DIR/poses.txt; a line belongs to the frame
- * whose utime is its timestamp, within 0.5 ms; frames without a line are
- * left out), builds the mosaic with p and writes it (mosaic_save).
- * keep: if not NULL, *keep gets the mosaic (free with mosaic_free), e.g. to
- * publish it. 0 or -errno with a sentence in err. */
-int scan_mosaic(const char *dir, const char *poses_path, const struct mosaic_params *p, bool do_fsync,
-		struct mosaic **keep, struct scan_mosaic_result *res, char *err, size_t errlen);
-
-/* scan_mosaic() in its two halves, for the daemon's worker, which hands the
- * mosaic over for publishing between them: _build loads and builds (*keep
- * gets the mosaic on success, the caller's to free), _save writes its files
- * and fills res->preview. 0 or -errno with a sentence in err. */
-int scan_mosaic_build(const char *dir, const char *poses_path, const struct mosaic_params *p,
-		      struct mosaic **keep, struct scan_mosaic_result *res, char *err, size_t errlen);
+/* Writes m's files into the scan directory dir (a path, or the
+ * store_fd_path name of the descriptor held on it), held against a
+ * daemon's sweep while written; mosaic.json names poses_path (NULL:
+ * poses.txt) and the directory's name as the scan's id. Fills
+ * res->save_ms and res->preview, adds to res->total_ms. 0 or -errno with a
+ * sentence in err. */
 int scan_mosaic_save(const char *dir, const char *poses_path, const struct mosaic *m, bool do_fsync,
 		     struct scan_mosaic_result *res, char *err, size_t errlen);
 

@@ -7,7 +7,7 @@
 
 #include "cli/commands.h"
 #include "tofmosaic/mosaic.h"
-#include "tofmosaic/mosaic_io.h"
+#include "tofmosaic/pipeline.h"
 
 static int usage_to(FILE *out, int rc)
 {
@@ -59,7 +59,7 @@ int cmd_mosaic(int argc, char **argv)
 	char err[2048];
 	struct mosaic *m = NULL;
 	struct scan_mosaic_result res;
-	if (scan_mosaic(dir, poses, &p, do_fsync, &m, &res, err, sizeof(err)) < 0) {
+	if (pipeline_mosaic_dir(dir, poses, &p, do_fsync, &m, &res, err, sizeof(err)) < 0) {
 		fprintf(stderr, "tofmosaic: %s\n", err);
 		return 1;
 	}

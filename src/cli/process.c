@@ -1,6 +1,7 @@
-/* process.c - tofmosaic process SCAN_DIR: register a scan directory and
- * write poses.txt and registration.json into it, exactly as the daemon's
- * worker does frame by frame during a scan. */
+/* process.c - tofmosaic process SCAN_DIR: a scan directory's frames through
+ * the pipeline the daemon's worker runs during a scan (pipeline.h): each
+ * frame registered, the scan adjusted, poses.txt and registration.json
+ * written, the mosaic built from the same frames in memory and written. */
 #include <errno.h>
 #include <getopt.h>
 #include <limits.h>
@@ -13,9 +14,7 @@
 #include "tofmosaic/calib.h"
 #include "tofmosaic/geom.h"
 #include "tofmosaic/mosaic.h"
-#include "tofmosaic/mosaic_io.h"
-#include "tofmosaic/registration.h"
-#include "tofmosaic/scanreg.h"
+#include "tofmosaic/pipeline.h"
 #include "tofmosaic/store.h"
 
 static void usage(FILE *out)
@@ -76,7 +75,10 @@ int cmd_process(int argc, char **argv)
 	char err[1024];
 	int status = 1;
 	struct tm_frame *f = NULL;
-	struct scanreg *reg = NULL;
+	struct pipeline *pl = NULL;
+	struct mosaic *m = NULL;
+	int hold = -1, dfd = -1;
+	char at[PATH_MAX] = "";
 	struct scan *s = scan_open(dir, err, sizeof(err));
 	if (!s)
 		goto fail;
@@ -92,14 +94,18 @@ int cmd_process(int argc, char **argv)
 		goto fail;
 	}
 	f = tm_frame_new(s->intr.width, s->intr.height, true);
-	reg = scanreg_new(&s->intr, &params, calib.valid ? &calib : NULL, err, sizeof(err));
-	if (!f || !reg)
+	if (!f) {
+		snprintf(err, sizeof(err), "out of memory");
+		goto fail;
+	}
+	pl = pipeline_new(&s->intr, &params, &calib, err, sizeof(err));
+	if (!pl)
 		goto fail;
 	int skipped = 0;
 	uint32_t prev_index = 0;
 	for (int i = 0; i < s->nframes; i++) {
 		struct scanreg_step st;
-		if (scan_load_frame(s, i, f, err, sizeof(err)) < 0 || scanreg_add(reg, f, &st, err, sizeof(err)) < 0) {
+		if (scan_load_frame(s, i, f, err, sizeof(err)) < 0 || pipeline_add(pl, f, &st, err, sizeof(err)) < 0) {
 			fprintf(stderr, "tofmosaic: %s; frame left out\n", err);
 			skipped++;
 			continue;
@@ -115,7 +121,7 @@ int cmd_process(int argc, char **argv)
 		       st.q.note[0] ? "  " : "", st.q.note);
 	}
 	struct scanreg_result res;
-	if (scanreg_finish(reg, &res, err, sizeof(err)) < 0)
+	if (pipeline_finish(pl, &res, err, sizeof(err)) < 0)
 		goto fail;
 	if (res.nposes == 0) {
 		snprintf(err, sizeof(err), "%s: no frame could be registered", dir);
@@ -123,26 +129,19 @@ int cmd_process(int argc, char **argv)
 	}
 	/* held while written: a daemon starting on this store now leaves the
 	 * temporaries alone */
-	int hold = store_scan_hold(s->dir);
+	hold = store_scan_hold(s->dir);
 	if (hold < 0) {
 		snprintf(err, sizeof(err), "%.900s: cannot lock: %s", s->dir, strerror(-hold));
 		goto fail;
 	}
 	/* written through the directory held, not its name: a symlink swapped
 	 * in for it since redirects nothing */
-	char at[PATH_MAX] = "";
-	int dfd = store_dir_open(s->dir, at, sizeof(at));
-	int wr = dfd < 0 ? dfd : 0;
-	if (dfd < 0)
+	dfd = store_dir_open(s->dir, at, sizeof(at));
+	if (dfd < 0) {
 		snprintf(err, sizeof(err), "%.900s: %s", s->dir, strerror(-dfd));
-	if (wr == 0)
-		wr = registration_write(at, &res, &params, true, err, sizeof(err));
-	if (dfd >= 0) {
-		store_path_humanize(err, sizeof(err), at, s->dir);
-		close(dfd);
+		goto fail;
 	}
-	store_scan_release(hold);
-	if (wr < 0)
+	if (pipeline_write_registration(pl, at, true, err, sizeof(err)) < 0)
 		goto fail;
 	int flagged = res.flagged_poses;
 	if (res.rig_adjusted)
@@ -166,21 +165,26 @@ int cmd_process(int argc, char **argv)
 	       res.nposes, s->nframes, res.total_ms, flagged, skipped, s->dir, s->dir);
 	if (want_mosaic) {
 		struct scan_mosaic_result mres;
-		if (res.calib.valid) {
-			mp.turntable = res.calib;
-			mp.turntable_from_scan = res.calib_from_scan;
-		}
-		if (scan_mosaic(s->dir, NULL, &mp, true, NULL, &mres, err, sizeof(err)) < 0)
+		if (pipeline_mosaic(pl, &mp, &m, &mres, err, sizeof(err)) < 0 ||
+		    pipeline_write_mosaic(at, m, true, &mres, err, sizeof(err)) < 0)
 			goto fail;
+		store_path_humanize(mres.preview, sizeof(mres.preview), at, s->dir);
 		printf("mosaic %dx%d from %d of %d frames in %.1f ms: %s\n", mres.width, mres.height, mres.frames_used,
 		       mres.frames, mres.build_ms, mres.preview);
 	}
 	status = 0;
 	goto out;
 fail:
+	if (at[0])
+		store_path_humanize(err, sizeof(err), at, s->dir);
 	fprintf(stderr, "tofmosaic: %s\n", err);
 out:
-	scanreg_free(reg);
+	if (dfd >= 0)
+		close(dfd);
+	if (hold >= 0)
+		store_scan_release(hold);
+	mosaic_free(m);
+	pipeline_free(pl);
 	tm_frame_free(f);
 	scan_close(s);
 	return status;

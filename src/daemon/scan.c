@@ -33,7 +33,6 @@
 #include "tofmosaic/clock.h"
 #include "tofmosaic/config.h"
 #include "tofmosaic/log.h"
-#include "tofmosaic/registration.h"
 #include "tofmosaic/store.h"
 #include "tofmosaic/turntable.h"
 
@@ -91,7 +90,7 @@ struct scan_ctl {
 	/* the pipeline's figures (monotonic µs, ms): make bench reads the log line */
 	int64_t t_last_frame_us;
 	double busy_ms, busy_after_ms, last_pair_ms, finish_ms;
-	double published_ms, busy_after_pub_ms, load_ms, build_ms;   /* at the mosaic's publish */
+	double published_ms, busy_after_pub_ms, build_ms;   /* at the mosaic's publish */
 
 	int scans_completed, scans_failed, frames_published, frames_dropped, commands_refused;
 	int scans_unprocessed;   /* complete scans whose registration or mosaic failed */
@@ -598,7 +597,6 @@ static void on_worker_result(const struct worker_result *r, void *ud)
 			log_warn("scan %s: publishing the mosaic (%zu bytes) failed, ignoring", c->id, bytes);
 		c->published_ms = (double)(clock_mono_us() - c->t_last_frame_us) / 1000.0;
 		c->busy_after_pub_ms = c->busy_after_ms;
-		c->load_ms = r->mres.load_ms;
 		c->build_ms = r->mres.build_ms;
 		return;
 	}
@@ -620,10 +618,10 @@ static void on_worker_result(const struct worker_result *r, void *ud)
 			double closed_ms = (double)(clock_mono_us() - c->t_last_frame_us) / 1000.0;
 			log_info("scan %s: pipeline: last frame to mosaic published %.1f ms, to its files written %.1f ms; "
 				 "compute after the last frame %.1f ms to the publish (last pair %.1f, loop closure %.1f, "
-				 "mosaic loading %.1f, building %.1f); writing the mosaic %.1f ms; worker busy %.1f ms, "
+				 "mosaic %.1f); writing the mosaic %.1f ms; worker busy %.1f ms, "
 				 "%.1f %% of it before the last frame; %d stops waited %.1f ms for a slot",
 				 c->id, c->published_ms, closed_ms, c->busy_after_pub_ms, c->last_pair_ms, c->finish_ms,
-				 c->load_ms, c->build_ms, job_ms, c->busy_ms,
+				 c->build_ms, job_ms, c->busy_ms,
 				 c->busy_ms > 0 ? 100.0 * (c->busy_ms - c->busy_after_ms) / c->busy_ms : 0.0,
 				 c->slot_waits, (double)c->waited_us / 1000.0);
 		}
@@ -639,11 +637,11 @@ static void on_worker_result(const struct worker_result *r, void *ud)
 		snprintf(c->last_error, sizeof(c->last_error), "registration: %s", r->err);
 		log_err("scan %s: %s", c->id, c->last_error);
 	} else {
-		int rc = registration_write(c->sd.at, &r->res, &c->vis, c->p.cfg->store.fsync, err, sizeof(err));
+		int rc = pipeline_write_registration(r->pl, c->sd.at, c->p.cfg->store.fsync, err, sizeof(err));
 		if (rc < 0)   /* err is written only on a failure */
 			humanize(c, err, sizeof(err));
 		if (rc < 0 && disk_error(rc)) {
-			scanreg_free(r->reg);
+			(void)worker_end(c->worker);
 			store_failed(c, err);
 			return;
 		}
@@ -665,23 +663,18 @@ static void on_worker_result(const struct worker_result *r, void *ud)
 		}
 	}
 	if (ok) {
-		/* the mosaic follows the last pose, in the worker */
+		/* the mosaic follows the last pose, in the worker, from the
+		 * frames it kept, about the axis the registration used */
 		struct mosaic_params mp;
 		mosaic_params_default(&mp);
 		if (c->projection)
 			mp.projection = (enum mosaic_projection)c->projection;
-		if (r->res.calib.valid) {
-			mp.turntable = r->res.calib;
-			mp.turntable_from_scan = r->res.calib_from_scan;
-		}
-		scanreg_free(r->reg);
 		if (worker_mosaic(c->worker, c->sd.fd, c->dir, &mp, c->p.cfg->store.fsync) == 0)
 			return;
 		snprintf(c->last_error, sizeof(c->last_error), "mosaic: cannot queue it");
 		log_err("scan %s: %s", c->id, c->last_error);
-	} else {
-		scanreg_free(r->reg);
 	}
+	(void)worker_end(c->worker);
 	set_state(c, SCAN_IDLE);
 	close_scan(c, true);
 }

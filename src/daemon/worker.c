@@ -4,9 +4,10 @@
  *  - The main thread owns the control state, LCM, the camera and the
  *    turntable. It takes a free slot from the pool (worker_slot), fills it,
  *    submits it, and goes on moving the table.
- *  - The worker thread pops jobs (begin, frame, finish, mosaic) from a
- *    bounded queue, runs the pure vision code on them (scanreg, the mosaic)
- *    and pushes a result.
+ *  - The worker thread pops jobs (begin, frame, finish, mosaic, end) from a
+ *    bounded queue, runs the scan's pipeline on them (pipeline.h: each
+ *    frame registered and kept, the whole-scan adjustment, the mosaic from
+ *    the frames kept, its files) and pushes a result.
  *  - Results come back to the main thread through an eventfd watched by its
  *    sd-event loop; the callback runs there, never on the worker. A frame's
  *    slot returns to the pool only when the main thread has taken its
@@ -33,7 +34,7 @@
 #include "tofmosaic/clock.h"
 #include "tofmosaic/store.h"
 
-enum job_kind { JOB_BEGIN, JOB_FRAME, JOB_FINISH, JOB_MOSAIC, JOB_QUIT };
+enum job_kind { JOB_BEGIN, JOB_FRAME, JOB_FINISH, JOB_MOSAIC, JOB_END, JOB_QUIT };
 
 struct job {
 	enum job_kind kind;
@@ -89,9 +90,10 @@ struct worker {
 	int backlog;
 	int delay_ms;          /* test only: TOFMOSAIC_TEST_WORKER_DELAY_MS */
 	int64_t stall_at_us, stall_us; /* tests only: TOFMOSAICD_TEST_STALL_WORKER */
-	/* worker-thread only */
-	struct scanreg *reg;
-	uint64_t reg_seq;
+	/* the scan's pipeline: the worker thread's, its result lent to the
+	 * main thread from WORKER_DONE until it queues the mosaic or the end */
+	struct pipeline *pl;
+	uint64_t pl_seq;
 };
 
 static void push_result(struct worker *w, struct worker_result *r, int slot)
@@ -102,8 +104,7 @@ static void push_result(struct worker *w, struct worker_result *r, int slot)
 		w->results[(w->res_head + w->res_len) % w->res_cap] = (struct pending){ *r, slot };
 		w->res_len++;
 	} else {
-		/* cannot happen with the bounds above; never leak the scan */
-		scanreg_free(r->reg);
+		/* cannot happen with the bounds above; never leak the mosaic */
 		if (r->kind != WORKER_MOSAIC_BUILT)
 			mosaic_free(r->mosaic);
 		if (slot >= 0)
@@ -122,10 +123,10 @@ static void run_job(struct worker *w, struct job *j)
 	r.busy_from_us = clock_mono_us();
 	switch (j->kind) {
 	case JOB_BEGIN:
-		scanreg_free(w->reg);
-		w->reg = scanreg_new(&j->intr, &j->params, j->has_calib ? &j->calib : NULL, r.err, sizeof(r.err));
-		w->reg_seq = j->seq;
-		if (!w->reg) {
+		pipeline_free(w->pl);
+		w->pl = pipeline_new(&j->intr, &j->params, j->has_calib ? &j->calib : NULL, r.err, sizeof(r.err));
+		w->pl_seq = j->seq;
+		if (!w->pl) {
 			r.kind = WORKER_STEP;
 			r.rc = -EINVAL;
 			r.step.position = -1;
@@ -136,11 +137,11 @@ static void run_job(struct worker *w, struct job *j)
 		r.kind = WORKER_STEP;
 		if (w->delay_ms > 0)
 			nanosleep(&(struct timespec){ w->delay_ms / 1000, (w->delay_ms % 1000) * 1000000L }, NULL);
-		if (!w->reg || w->reg_seq != j->seq) {
+		if (!w->pl || w->pl_seq != j->seq) {
 			r.rc = -ECANCELED;
 			snprintf(r.err, sizeof(r.err), "no registration under way");
 		} else {
-			r.rc = scanreg_add(w->reg, w->slots[j->slot], &r.step, r.err, sizeof(r.err));
+			r.rc = pipeline_add(w->pl, w->slots[j->slot], &r.step, r.err, sizeof(r.err));
 		}
 		r.step.index = w->slots[j->slot]->index;
 		r.frame_utime = w->slots[j->slot]->utime;
@@ -151,33 +152,44 @@ static void run_job(struct worker *w, struct job *j)
 		break;
 	case JOB_FINISH:
 		r.kind = WORKER_DONE;
-		if (!w->reg || w->reg_seq != j->seq) {
+		if (!w->pl || w->pl_seq != j->seq) {
 			r.rc = -ECANCELED;
 			snprintf(r.err, sizeof(r.err), "no registration under way");
 		} else {
-			r.rc = scanreg_finish(w->reg, &r.res, r.err, sizeof(r.err));
-			r.reg = w->reg;   /* the main thread's now, even on error */
-			w->reg = NULL;
+			r.rc = pipeline_finish(w->pl, &r.res, r.err, sizeof(r.err));
+			r.pl = w->pl;   /* lent: the worker leaves it alone until the next job */
 		}
 		push_result(w, &r, -1);
 		break;
 	case JOB_MOSAIC:
-		/* the one place the worker touches files: the frames are read back
-		 * from the scan directory rather than kept, so a long scan costs no
-		 * memory, and the main thread never waits on the disk for it */
-		r.rc = scan_mosaic_build(j->at, NULL, &j->mosaic, &r.mosaic, &r.mres, r.err, sizeof(r.err));
+		/* from the frames the pipeline kept: nothing is read back from
+		 * disk; the one place the worker writes files, so that the main
+		 * thread never waits on the disk for them */
+		if (!w->pl || w->pl_seq != j->seq) {
+			r.rc = -ECANCELED;
+			snprintf(r.err, sizeof(r.err), "no registration under way");
+		} else {
+			r.rc = pipeline_mosaic(w->pl, &j->mosaic, &r.mosaic, &r.mres, r.err, sizeof(r.err));
+		}
+		/* the frames are not needed any more, however it went */
+		pipeline_free(w->pl);
+		w->pl = NULL;
 		if (r.rc == 0) {
 			/* lent to the main thread to publish while the files are
 			 * written: both only read it until WORKER_MOSAIC */
 			r.kind = WORKER_MOSAIC_BUILT;
 			push_result(w, &r, -1);
 			r.busy_from_us = clock_mono_us();
-			r.rc = scan_mosaic_save(j->at, NULL, r.mosaic, j->do_fsync, &r.mres, r.err, sizeof(r.err));
+			r.rc = pipeline_write_mosaic(j->at, r.mosaic, j->do_fsync, &r.mres, r.err, sizeof(r.err));
 		}
 		store_path_humanize(r.err, sizeof(r.err), j->at, j->dir);
 		store_path_humanize(r.mres.preview, sizeof(r.mres.preview), j->at, j->dir);
 		r.kind = WORKER_MOSAIC;
 		push_result(w, &r, -1);
+		break;
+	case JOB_END:
+		pipeline_free(w->pl);
+		w->pl = NULL;
 		break;
 	case JOB_QUIT:
 		break;
@@ -247,8 +259,8 @@ static void *worker_main(void *arg)
 			run_job(w, &j);
 		job_release(&j);
 	}
-	scanreg_free(w->reg);
-	w->reg = NULL;
+	pipeline_free(w->pl);
+	w->pl = NULL;
 	return NULL;
 }
 
@@ -286,7 +298,6 @@ static int on_results(sd_event_source *s, int fd, uint32_t revents, void *ud)
 		uint64_t want = w->seq;
 		pthread_mutex_unlock(&w->lock);
 		if (r.scan_seq != want) {
-			scanreg_free(r.reg);
 			if (r.kind != WORKER_MOSAIC_BUILT)
 				mosaic_free(r.mosaic);
 			continue;
@@ -369,7 +380,6 @@ void worker_free(struct worker *w)
 	}
 	for (int i = 0; i < w->res_len; i++) {
 		struct worker_result *r = &w->results[(w->res_head + i) % w->res_cap].r;
-		scanreg_free(r->reg);
 		if (r->kind != WORKER_MOSAIC_BUILT)
 			mosaic_free(r->mosaic);
 	}
@@ -474,6 +484,15 @@ int worker_mosaic(struct worker *w, int dirfd, const char *dir, const struct mos
 	if (rc < 0)
 		job_release(&j);
 	return rc;
+}
+
+int worker_end(struct worker *w)
+{
+	pthread_mutex_lock(&w->lock);
+	uint64_t seq = w->seq;
+	pthread_mutex_unlock(&w->lock);
+	struct job j = { .kind = JOB_END, .seq = seq };
+	return push_job(w, &j);
 }
 
 void worker_cancel(struct worker *w)

@@ -3,8 +3,9 @@
  *
  * The main thread fills a frame slot from a small preallocated pool, submits
  * it, and gets the slot back with the result through an eventfd in its
- * sd-event loop. The worker owns nothing global: only the scan's scanreg,
- * which it hands to the main thread at the end. */
+ * sd-event loop. The worker owns nothing global: only the scan's pipeline
+ * (its registration and the frames kept for the mosaic), whose result it
+ * lends to the main thread at the end. */
 #ifndef TOFMOSAIC_DAEMON_WORKER_H
 #define TOFMOSAIC_DAEMON_WORKER_H
 
@@ -13,14 +14,14 @@
 #include <systemd/sd-event.h>
 
 #include "tofmosaic/mosaic.h"
-#include "tofmosaic/mosaic_io.h"
-#include "tofmosaic/scanreg.h"
+#include "tofmosaic/pipeline.h"
 
 struct worker;
 
 enum worker_result_kind {
 	WORKER_STEP,    /* one frame registered (or left out: err set) */
-	WORKER_DONE,    /* the scan's registration is finished: reg is the caller's now */
+	WORKER_DONE,    /* the scan's registration is finished: res (and pl) lent to the
+			 * caller until it calls worker_mosaic or worker_end */
 	WORKER_MOSAIC_BUILT, /* the mosaic is built, its files not yet written: mosaic is
 			      * lent for reading (publishing) until WORKER_MOSAIC */
 	WORKER_MOSAIC,  /* the mosaic is on disk: mosaic is the caller's now (or rc < 0) */
@@ -31,8 +32,8 @@ struct worker_result {
 	uint64_t scan_seq;           /* which scan it belongs to (worker_begin's return) */
 	int rc;                      /* 0, or -errno with err */
 	struct scanreg_step step;    /* WORKER_STEP */
-	struct scanreg *reg;         /* WORKER_DONE: free with scanreg_free */
-	struct scanreg_result res;   /* WORKER_DONE: points into reg */
+	struct pipeline *pl;         /* WORKER_DONE: the scan's, lent (NULL on a cancel) */
+	struct scanreg_result res;   /* WORKER_DONE: points into pl */
 	struct mosaic *mosaic;       /* WORKER_MOSAIC: free with mosaic_free; _BUILT: lent */
 	struct scan_mosaic_result mres;
 	int64_t frame_utime;         /* WORKER_STEP: the registered frame's acquisition time */
@@ -64,12 +65,17 @@ void worker_release(struct worker *w, struct tm_frame *slot);
 int worker_submit(struct worker *w, struct tm_frame *slot);
 /* After the last frame: close the loop and report WORKER_DONE. */
 int worker_finish(struct worker *w);
-/* After WORKER_DONE and poses.txt on disk: ray-cast the mosaic of the scan
- * directory open as dirfd (-1: reached by its path, dir), report
- * WORKER_MOSAIC_BUILT (it can be published before its files are written),
- * write its files and report WORKER_MOSAIC; messages name dir. 0 or
+/* After WORKER_DONE, once the caller is done with its result: ray-cast the
+ * mosaic of the frames the worker kept, report WORKER_MOSAIC_BUILT (it can
+ * be published before its files are written), write its files into the
+ * scan directory open as dirfd (-1: reached by its path, dir), report
+ * WORKER_MOSAIC, and free the scan's frames; messages name dir. 0 or
  * -ENOBUFS / -ENAMETOOLONG / -errno. */
 int worker_mosaic(struct worker *w, int dirfd, const char *dir, const struct mosaic_params *p, bool do_fsync);
+/* After WORKER_DONE, when no mosaic follows: the scan's frames and
+ * registration are freed (the result is not to be read any more). 0 or
+ * -ENOBUFS. */
+int worker_end(struct worker *w);
 /* Drops the scan under way: its queued jobs go (their slots back to the
  * pool) and its results are not reported. */
 void worker_cancel(struct worker *w);

@@ -34,17 +34,17 @@ static int get_vec3(const json_t *obj, const char *key, double out[3], char *err
 {
 	json_t *v = json_object_get(obj, key);
 	if (!v) {
-		store_seterr(err, errlen, "%s: missing", key);
+		tm_seterr(err, errlen, "%s: missing", key);
 		return -EINVAL;
 	}
 	if (!json_is_array(v) || json_array_size(v) != 3) {
-		store_seterr(err, errlen, "%s: expected an array of 3 numbers", key);
+		tm_seterr(err, errlen, "%s: expected an array of 3 numbers", key);
 		return -EINVAL;
 	}
 	for (size_t i = 0; i < 3; i++) {
 		json_t *x = json_array_get(v, i);
 		if (!json_is_number(x) || !isfinite(json_number_value(x))) {
-			store_seterr(err, errlen, "%s[%zu]: expected a finite number", key, i);
+			tm_seterr(err, errlen, "%s[%zu]: expected a finite number", key, i);
 			return -EINVAL;
 		}
 		out[i] = json_number_value(x);
@@ -60,16 +60,16 @@ static int get_num(const json_t *obj, const char *key, double lo, double hi, boo
 	if (!v) {
 		if (!required)
 			return 0;
-		store_seterr(err, errlen, "%s: missing", key);
+		tm_seterr(err, errlen, "%s: missing", key);
 		return -EINVAL;
 	}
 	if (!json_is_number(v) || !isfinite(json_number_value(v))) {
-		store_seterr(err, errlen, "%s: expected a finite number", key);
+		tm_seterr(err, errlen, "%s: expected a finite number", key);
 		return -EINVAL;
 	}
 	double x = json_number_value(v);
 	if (x < lo || x > hi) {
-		store_seterr(err, errlen, "%s: %g out of range %g..%g", key, x, lo, hi);
+		tm_seterr(err, errlen, "%s: %g out of range %g..%g", key, x, lo, hi);
 		return -EINVAL;
 	}
 	*out = x;
@@ -81,7 +81,7 @@ int calib_object_parse(const json_t *o, struct vis_turntable *out, char *err, si
 {
 	memset(out, 0, sizeof(*out));
 	if (!json_is_object(o)) {
-		store_seterr(err, errlen, "expected an object");
+		tm_seterr(err, errlen, "expected an object");
 		return -EINVAL;
 	}
 	struct vis_turntable t;
@@ -91,7 +91,7 @@ int calib_object_parse(const json_t *o, struct vis_turntable *out, char *err, si
 		return r;
 	double n = sqrt(t.axis[0] * t.axis[0] + t.axis[1] * t.axis[1] + t.axis[2] * t.axis[2]);
 	if (!(fabs(n - 1.0) <= 1e-3)) {
-		store_seterr(err, errlen, "axis: length %g, expected a unit vector", n);
+		tm_seterr(err, errlen, "axis: length %g, expected a unit vector", n);
 		return -EINVAL;
 	}
 	double d = 0;
@@ -102,7 +102,7 @@ int calib_object_parse(const json_t *o, struct vis_turntable *out, char *err, si
 	for (int k = 0; k < 3; k++)
 		t.point[k] -= d * t.axis[k];
 	if (calib_lever_m(&t) > CALIB_MAX_LEVER_M) {
-		store_seterr(err, errlen, "point: %g m from the camera, at most %g", calib_lever_m(&t),
+		tm_seterr(err, errlen, "point: %g m from the camera, at most %g", calib_lever_m(&t),
 			     CALIB_MAX_LEVER_M);
 		return -EINVAL;
 	}
@@ -125,13 +125,13 @@ int calib_object_parse(const json_t *o, struct vis_turntable *out, char *err, si
 		return r;
 	json_t *sv = json_object_get(o, "scans");
 	if (sv && !json_is_integer(sv)) {
-		store_seterr(err, errlen, "scans: expected an integer");
+		tm_seterr(err, errlen, "scans: expected an integer");
 		return -EINVAL;
 	}
 	t.scans = (int)scans;
 	json_t *pv = json_object_get(o, "poses");
 	if (pv && !json_is_integer(pv)) {
-		store_seterr(err, errlen, "poses: expected an integer");
+		tm_seterr(err, errlen, "poses: expected an integer");
 		return -EINVAL;
 	}
 	t.poses = (int)poses;
@@ -146,7 +146,7 @@ static json_t *load_json(const char *text, size_t len, char *err, size_t errlen,
 	json_t *root = json_loadb(text, len, JSON_REJECT_DUPLICATES, &jerr);
 	if (!root) {
 		*rc = json_error_code(&jerr) == json_error_out_of_memory ? -ENOMEM : -EINVAL;
-		store_seterr(err, errlen, "not valid JSON: line %d, column %d: %s", jerr.line, jerr.column, jerr.text);
+		tm_seterr(err, errlen, "not valid JSON: line %d, column %d: %s", jerr.line, jerr.column, jerr.text);
 	}
 	return root;
 }
@@ -155,7 +155,7 @@ int calib_parse_json(const char *text, size_t len, struct vis_turntable *out, ch
 {
 	memset(out, 0, sizeof(*out));
 	if (!text) {
-		store_seterr(err, errlen, "no text");
+		tm_seterr(err, errlen, "no text");
 		return -EINVAL;
 	}
 	int r = 0;
@@ -164,13 +164,13 @@ int calib_parse_json(const char *text, size_t len, struct vis_turntable *out, ch
 		return r;
 	json_t *f = json_object_get(root, "format"), *v = json_object_get(root, "version");
 	if (!json_is_object(root)) {
-		store_seterr(err, errlen, "top level: expected an object");
+		tm_seterr(err, errlen, "top level: expected an object");
 		r = -EINVAL;
 	} else if (!json_is_string(f) || strcmp(json_string_value(f), CALIB_FORMAT) != 0) {
-		store_seterr(err, errlen, "format: expected \"%s\"", CALIB_FORMAT);
+		tm_seterr(err, errlen, "format: expected \"%s\"", CALIB_FORMAT);
 		r = -EINVAL;
 	} else if (!json_is_integer(v) || json_integer_value(v) != CALIB_VERSION) {
-		store_seterr(err, errlen, "version: expected %d", CALIB_VERSION);
+		tm_seterr(err, errlen, "version: expected %d", CALIB_VERSION);
 		r = -EINVAL;
 	} else {
 		r = calib_object_parse(root, out, err, errlen);
@@ -182,16 +182,16 @@ int calib_parse_json(const char *text, size_t len, struct vis_turntable *out, ch
 /* "PATH: " in front of a reason. */
 static void prefix_err(char *err, size_t errlen, const char *path, const char *why)
 {
-	store_seterr(err, errlen, "%s: %s", path, why);
+	tm_seterr(err, errlen, "%s: %s", path, why);
 }
 
 static int read_text(const char *path, char **text, size_t *len, char *err, size_t errlen)
 {
 	int r = store_read_file(path, STORE_MAX_FILE, text, len);
 	if (r == -EFBIG)
-		store_seterr(err, errlen, "%s: larger than %u MB, refused as damaged", path, STORE_MAX_FILE >> 20);
+		tm_seterr(err, errlen, "%s: larger than %u MB, refused as damaged", path, STORE_MAX_FILE >> 20);
 	else if (r < 0)
-		store_seterr(err, errlen, "%s: %s", path, strerror(-r));
+		tm_seterr(err, errlen, "%s: %s", path, strerror(-r));
 	return r;
 }
 
@@ -235,7 +235,7 @@ int calib_load_scan(const char *dir, struct vis_turntable *out, char *err, size_
 	} else if (!o) {
 		r = 1;
 	} else if ((r = calib_object_parse(o, out, why, sizeof(why))) < 0) {
-		store_seterr(err, errlen, "%s: turntable.%s", path, why);
+		tm_seterr(err, errlen, "%s: turntable.%s", path, why);
 	}
 	json_decref(root);
 	return r;
@@ -279,7 +279,7 @@ static bool writable(const struct vis_turntable *t)
 int calib_save(const char *path, const struct vis_turntable *t, bool do_fsync, char *err, size_t errlen)
 {
 	if (!writable(t)) {
-		store_seterr(err, errlen, "%s: not a valid calibration", path);
+		tm_seterr(err, errlen, "%s: not a valid calibration", path);
 		return -EINVAL;
 	}
 	json_t *root = json_object();
@@ -295,7 +295,7 @@ int calib_save_scan(const char *dir, const struct vis_turntable *t, bool do_fsyn
 	char path[1100];
 	snprintf(path, sizeof(path), "%s/" SCAN_JSON, dir);
 	if (!writable(t)) {
-		store_seterr(err, errlen, "%s: not a valid calibration", path);
+		tm_seterr(err, errlen, "%s: not a valid calibration", path);
 		return -EINVAL;
 	}
 	char *text = NULL;
@@ -323,7 +323,7 @@ int calib_save_scan(const char *dir, const struct vis_turntable *t, bool do_fsyn
 		json_decref(o);
 	if (!ok || json_object_set_new(root, "turntable", o) != 0) {
 		json_decref(root);
-		store_seterr(err, errlen, "%s: out of memory", path);
+		tm_seterr(err, errlen, "%s: out of memory", path);
 		return -ENOMEM;
 	}
 	r = store_write_json(path, root, do_fsync, err, errlen);

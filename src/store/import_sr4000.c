@@ -113,14 +113,14 @@ int imp_parse_bdat(const void *buf, size_t len, const char *name, struct imp_rec
 		name = "bdat";
 	memset(out, 0, sizeof(*out));
 	if (!buf || len != IMP_BDAT_SIZE) {
-		store_seterr(err, errlen,
+		tm_seterr(err, errlen,
 			     "%s: %zu bytes, expected %zu (176x144 pixels: z, x, y float32, then amplitude, "
 			     "confidence uint16)",
 			     name, buf ? len : 0, IMP_BDAT_SIZE);
 		return -EINVAL;
 	}
 	if (record_alloc(out) < 0) {
-		store_seterr(err, errlen, "%s: out of memory", name);
+		tm_seterr(err, errlen, "%s: out of memory", name);
 		return -ENOMEM;
 	}
 	const unsigned char *p = buf;
@@ -129,7 +129,7 @@ int imp_parse_bdat(const void *buf, size_t len, const char *name, struct imp_rec
 		for (size_t i = 0; i < IMP_PIXELS; i++) {
 			float v = le_float(p + 4 * ((size_t)b * IMP_PIXELS + i));
 			if (!coord_ok(v)) {
-				store_seterr(err, errlen,
+				tm_seterr(err, errlen,
 					     "%s: pixel (%zu, %zu): %s = %g m is no SR4000 reading: the file is damaged "
 					     "or not bdat",
 					     name, i % IMP_WIDTH, i / IMP_WIDTH, block[b], (double)v);
@@ -222,7 +222,7 @@ static int header(struct text *t, const char *ls, const char *le)
 			return k;
 	char q[64];
 	quote(s, n, q, sizeof(q));
-	store_seterr(t->err, t->errlen, "%s:%d: unknown section \"%% %s\"", t->name, t->line, q);
+	tm_seterr(t->err, t->errlen, "%s:%d: unknown section \"%% %s\"", t->name, t->line, q);
 	return -1;
 }
 
@@ -288,12 +288,12 @@ static int numbers(struct text *t, const char *ls, const char *le, double *row, 
 		if (!end || end != tok + len) {
 			char q[64];
 			quote(s, len, q, sizeof(q));
-			store_seterr(t->err, t->errlen, "%s:%d: column %d: \"%s\" is not a number", t->name,
+			tm_seterr(t->err, t->errlen, "%s:%d: column %d: \"%s\" is not a number", t->name,
 				     t->line, n + 1, q);
 			return -1;
 		}
 		if (want && n >= want) {
-			store_seterr(t->err, t->errlen, "%s:%d: more than %d numbers", t->name, t->line, want);
+			tm_seterr(t->err, t->errlen, "%s:%d: more than %d numbers", t->name, t->line, want);
 			return -1;
 		}
 		if (n < IMP_WIDTH)
@@ -302,7 +302,7 @@ static int numbers(struct text *t, const char *ls, const char *le, double *row, 
 		s = e;
 	}
 	if (want && n != want) {
-		store_seterr(t->err, t->errlen, "%s:%d: %d numbers, expected %d", t->name, t->line, n, want);
+		tm_seterr(t->err, t->errlen, "%s:%d: %d numbers, expected %d", t->name, t->line, n, want);
 		return -1;
 	}
 	return n;
@@ -316,7 +316,7 @@ static int store_row(struct text *t, struct imp_record *r, int sec, int rowi, co
 		double v = row[u];
 		size_t i = base + (size_t)u;
 		if ((sec == SEC_Z || sec == SEC_X || sec == SEC_Y) && !coord_ok(v)) {
-			store_seterr(t->err, t->errlen,
+			tm_seterr(t->err, t->errlen,
 				     "%s:%d: column %d: %g m is no SR4000 reading (beyond %g m)", t->name, t->line,
 				     u + 1, v, IMP_MAX_COORD_M);
 			return -1;
@@ -341,7 +341,7 @@ static int close_section(struct text *t, int sec, int rows)
 {
 	if (sec < 0 || sec == SEC_TIME || rows == IMP_HEIGHT)
 		return 0;
-	store_seterr(t->err, t->errlen, "%s:%d: \"%% %s\" has %d rows, expected %d", t->name, t->line,
+	tm_seterr(t->err, t->errlen, "%s:%d: \"%% %s\" has %d rows, expected %d", t->name, t->line,
 		     section_names[sec], rows, IMP_HEIGHT);
 	return -1;
 }
@@ -352,17 +352,17 @@ int imp_parse_mesa_dat(const void *buf, size_t len, const char *name, struct imp
 	struct text t = { buf, (const char *)buf + len, 0, name ? name : "mesa-dat", err, errlen };
 	memset(out, 0, sizeof(*out));
 	if (!buf) {
-		store_seterr(err, errlen, "%s: no data", t.name);
+		tm_seterr(err, errlen, "%s: no data", t.name);
 		return -EINVAL;
 	}
 	if (record_alloc(out) < 0) {
-		store_seterr(err, errlen, "%s: out of memory", t.name);
+		tm_seterr(err, errlen, "%s: out of memory", t.name);
 		return -ENOMEM;
 	}
 	double *row = malloc(IMP_WIDTH * sizeof(*row));
 	if (!row) {
 		imp_record_free(out);
-		store_seterr(err, errlen, "%s: out of memory", t.name);
+		tm_seterr(err, errlen, "%s: out of memory", t.name);
 		return -ENOMEM;
 	}
 	bool seen[SEC_N] = { false };
@@ -380,7 +380,7 @@ int imp_parse_mesa_dat(const void *buf, size_t len, const char *name, struct imp
 			if ((sec = header(&t, s, le)) < 0)
 				goto fail;
 			if (seen[sec]) {
-				store_seterr(err, errlen, "%s:%d: a second \"%% %s\" section", t.name, t.line,
+				tm_seterr(err, errlen, "%s:%d: a second \"%% %s\" section", t.name, t.line,
 					     section_names[sec]);
 				goto fail;
 			}
@@ -389,13 +389,13 @@ int imp_parse_mesa_dat(const void *buf, size_t len, const char *name, struct imp
 			continue;
 		}
 		if (sec < 0) {
-			store_seterr(err, errlen, "%s:%d: numbers before the first section header (\"%% %s\")",
+			tm_seterr(err, errlen, "%s:%d: numbers before the first section header (\"%% %s\")",
 				     t.name, t.line, section_names[SEC_Z]);
 			goto fail;
 		}
 		if (sec == SEC_TIME) {
 			if (rows > 0) {
-				store_seterr(err, errlen, "%s:%d: \"%% %s\" has more than one line", t.name, t.line,
+				tm_seterr(err, errlen, "%s:%d: \"%% %s\" has more than one line", t.name, t.line,
 					     section_names[sec]);
 				goto fail;
 			}
@@ -407,7 +407,7 @@ int imp_parse_mesa_dat(const void *buf, size_t len, const char *name, struct imp
 			continue;
 		}
 		if (rows >= IMP_HEIGHT) {
-			store_seterr(err, errlen, "%s:%d: \"%% %s\" has more than %d rows", t.name, t.line,
+			tm_seterr(err, errlen, "%s:%d: \"%% %s\" has more than %d rows", t.name, t.line,
 				     section_names[sec], IMP_HEIGHT);
 			goto fail;
 		}
@@ -419,7 +419,7 @@ int imp_parse_mesa_dat(const void *buf, size_t len, const char *name, struct imp
 		goto fail;
 	for (int k = 0; k < SEC_TIME; k++) {
 		if (!seen[k]) {
-			store_seterr(err, errlen, "%s: no \"%% %s\" section%s", t.name, section_names[k],
+			tm_seterr(err, errlen, "%s: no \"%% %s\" section%s", t.name, section_names[k],
 				     t.line == 0 ? " (the file is empty)" : "");
 			goto fail;
 		}
@@ -442,7 +442,7 @@ int imp_parse(enum imp_format f, const void *buf, size_t len, const char *name, 
 	case IMP_MESA_DAT: return imp_parse_mesa_dat(buf, len, name, out, err, errlen);
 	}
 	memset(out, 0, sizeof(*out));
-	store_seterr(err, errlen, "%s: unknown format", name ? name : "import");
+	tm_seterr(err, errlen, "%s: unknown format", name ? name : "import");
 	return -EINVAL;
 }
 
@@ -455,15 +455,15 @@ int imp_read_file(enum imp_format f, const char *path, struct imp_record *out, c
 	int r = store_read_file(path, max, &buf, &len);
 	if (r == -EFBIG) {
 		if (f == IMP_BDAT)
-			store_seterr(err, errlen, "%s: larger than %zu bytes, the size of a bdat frame", path,
+			tm_seterr(err, errlen, "%s: larger than %zu bytes, the size of a bdat frame", path,
 				     IMP_BDAT_SIZE);
 		else
-			store_seterr(err, errlen, "%s: larger than %u MB, not one mesa-dat frame", path,
+			tm_seterr(err, errlen, "%s: larger than %u MB, not one mesa-dat frame", path,
 				     IMP_MAX_TEXT_SIZE >> 20);
 		return r;
 	}
 	if (r < 0) {
-		store_seterr(err, errlen, "%s: %s", path, strerror(-r));
+		tm_seterr(err, errlen, "%s: %s", path, strerror(-r));
 		return r;
 	}
 	r = imp_parse(f, buf, len, path, out, err, errlen);

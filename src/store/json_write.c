@@ -34,7 +34,7 @@ int store_write_json(const char *path, const json_t *root, bool do_fsync, char *
 	char *full = text ? realloc(text, len + 2) : NULL;
 	if (!full) {
 		free(text);
-		store_seterr(err, errlen, "%s: out of memory", path);
+		tm_seterr(err, errlen, "%s: out of memory", path);
 		return -ENOMEM;
 	}
 	full[len++] = '\n';
@@ -42,6 +42,6 @@ int store_write_json(const char *path, const json_t *root, bool do_fsync, char *
 	int r = store_write_atomic(path, full, len, do_fsync);
 	free(full);
 	if (r < 0)
-		store_seterr(err, errlen, "%s: %s", path, strerror(-r));
+		tm_seterr(err, errlen, "%s: %s", path, strerror(-r));
 	return r;
 }

@@ -1,5 +1,4 @@
-/* mosaic_io.c - the mosaic's files in the scan directory (mosaic_io.h) and
- * the one entry point that loads a scan, builds its mosaic and writes it. */
+/* mosaic_io.c - the mosaic's files in the scan directory (mosaic_io.h). */
 #include <errno.h>
 #include <fcntl.h>
 #include <jansson.h>
@@ -18,7 +17,6 @@
 #include "tofmosaic/clock.h"
 #include "tofmosaic/store.h"
 
-#define POSE_MATCH_S 5e-4   /* a TUM timestamp within this of a frame's utime is that frame's */
 
 static bool put(json_t *obj, const char *key, json_t *v)
 {
@@ -44,7 +42,7 @@ static int write_file(const char *dir, const char *rel, const void *data, size_t
 	snprintf(path, sizeof(path), "%s/%s", dir, rel);
 	int r = store_write_atomic(path, data, len, do_fsync);
 	if (r < 0)
-		store_seterr(err, errlen, "%s: %s", path, strerror(-r));
+		tm_seterr(err, errlen, "%s: %s", path, strerror(-r));
 	return r;
 }
 
@@ -55,7 +53,7 @@ static int write_png16(const char *dir, const char *rel, const uint16_t *px, int
 	size_t len = 0;
 	int r = png16_encode(px, w, h, &buf, &len);
 	if (r < 0) {
-		store_seterr(err, errlen, "%s/%s: cannot encode: %s", dir, rel, strerror(-r));
+		tm_seterr(err, errlen, "%s/%s: cannot encode: %s", dir, rel, strerror(-r));
 		return r;
 	}
 	r = write_file(dir, rel, buf, len, do_fsync, err, errlen);
@@ -100,7 +98,7 @@ static int write_ply(const char *mdir, const struct mosaic *m, bool do_fsync, ch
 	size_t len = (size_t)hl + n * PLY_VERTEX;
 	unsigned char *buf = malloc(len);
 	if (!buf) {
-		store_seterr(err, errlen, "%s/cloud.ply: out of memory", mdir);
+		tm_seterr(err, errlen, "%s/cloud.ply: out of memory", mdir);
 		return -ENOMEM;
 	}
 	memcpy(buf, head, (size_t)hl);
@@ -113,7 +111,7 @@ static int write_ply(const char *mdir, const struct mosaic *m, bool do_fsync, ch
 			double q[3];
 			if (mosaic_pixel_point(g, u, v, m->range[i], q) < 0) {
 				free(buf);
-				store_seterr(err, errlen, "%s/cloud.ply: the mosaic's geometry is broken", mdir);
+				tm_seterr(err, errlen, "%s/cloud.ply: the mosaic's geometry is broken", mdir);
 				return -EINVAL;
 			}
 			put_f32(p, (float)q[0]);
@@ -213,11 +211,11 @@ int mosaic_save(const char *dir, const struct mosaic *m, const struct mosaic_sav
 		size_t errlen)
 {
 	if (!dir || !m || !m->range || !m->amplitude || m->g.width < 1 || m->g.height < 1) {
-		store_seterr(err, errlen, "mosaic: nothing to save");
+		tm_seterr(err, errlen, "mosaic: nothing to save");
 		return -EINVAL;
 	}
 	if (strlen(dir) > 1000) {
-		store_seterr(err, errlen, "%.64s...: directory name too long", dir);
+		tm_seterr(err, errlen, "%.64s...: directory name too long", dir);
 		return -ENAMETOOLONG;
 	}
 	bool do_fsync = info ? info->do_fsync : true;
@@ -225,7 +223,7 @@ int mosaic_save(const char *dir, const struct mosaic *m, const struct mosaic_sav
 	snprintf(sub, sizeof(sub), "%s/" SCAN_MOSAIC_DIR, dir);
 	if (mkdir(sub, 0777) < 0 && errno != EEXIST) {
 		int e = errno;
-		store_seterr(err, errlen, "%s: %s", sub, strerror(e));
+		tm_seterr(err, errlen, "%s: %s", sub, strerror(e));
 		return -e;
 	}
 	/* the files go into the directory made (or found) here, never through
@@ -235,7 +233,7 @@ int mosaic_save(const char *dir, const struct mosaic *m, const struct mosaic_sav
 		int e = errno;
 		struct stat st;
 		bool link = (e == ELOOP || e == ENOTDIR) && lstat(sub, &st) == 0 && S_ISLNK(st.st_mode);
-		store_seterr(err, errlen, "%s: %s", sub,
+		tm_seterr(err, errlen, "%s: %s", sub,
 			     link ? "a symlink, not the scan's own directory: refused (remove it)" : strerror(e));
 		return -e;
 	}
@@ -248,7 +246,7 @@ int mosaic_save(const char *dir, const struct mosaic *m, const struct mosaic_sav
 	size_t np = (size_t)g->width * (size_t)g->height;
 	uint16_t *px = r == 0 ? malloc(np * sizeof(uint16_t)) : NULL;
 	if (r == 0 && !px) {
-		store_seterr(err, errlen, "%s: out of memory", sub);
+		tm_seterr(err, errlen, "%s: out of memory", sub);
 		r = -ENOMEM;
 	}
 	for (size_t i = 0; px && i < np; i++) {
@@ -272,7 +270,7 @@ int mosaic_save(const char *dir, const struct mosaic *m, const struct mosaic_sav
 			 m->pixel_rad * 57.29577951308232);
 		r = mosaic_preview_png(m, title, &png, &len);
 		if (r < 0)
-			store_seterr(err, errlen, "%s/preview.png: cannot render: %s", sub, strerror(-r));
+			tm_seterr(err, errlen, "%s/preview.png: cannot render: %s", sub, strerror(-r));
 		else
 			r = write_file(mdir, SCAN_MOSAIC_PREVIEW, png, len, do_fsync, err, errlen);
 		free(png);
@@ -299,7 +297,7 @@ static int get_num(json_t *root, const char *key, double *out, const char *path,
 {
 	json_t *v = json_object_get(root, key);
 	if (!v || !json_is_number(v) || !isfinite(json_number_value(v))) {
-		store_seterr(err, errlen, "%s: %s: %s", path, key, v ? "expected a finite number" : "missing");
+		tm_seterr(err, errlen, "%s: %s: %s", path, key, v ? "expected a finite number" : "missing");
 		return -EINVAL;
 	}
 	*out = json_number_value(v);
@@ -310,13 +308,13 @@ static int get_vec(json_t *root, const char *key, double out[3], const char *pat
 {
 	json_t *v = json_object_get(root, key);
 	if (!v || !json_is_array(v) || json_array_size(v) != 3) {
-		store_seterr(err, errlen, "%s: %s: %s", path, key, v ? "expected 3 numbers" : "missing");
+		tm_seterr(err, errlen, "%s: %s: %s", path, key, v ? "expected 3 numbers" : "missing");
 		return -EINVAL;
 	}
 	for (size_t k = 0; k < 3; k++) {
 		json_t *x = json_array_get(v, k);
 		if (!json_is_number(x) || !isfinite(json_number_value(x))) {
-			store_seterr(err, errlen, "%s: %s[%zu]: expected a finite number", path, key, k);
+			tm_seterr(err, errlen, "%s: %s[%zu]: expected a finite number", path, key, k);
 			return -EINVAL;
 		}
 		out[k] = json_number_value(x);
@@ -328,7 +326,7 @@ int mosaic_load_geom(const char *dir, struct mosaic_geom *g, char *err, size_t e
 {
 	char path[1100];
 	if (!dir || strlen(dir) > 1000) {
-		store_seterr(err, errlen, "mosaic: bad directory name");
+		tm_seterr(err, errlen, "mosaic: bad directory name");
 		return -EINVAL;
 	}
 	snprintf(path, sizeof(path), "%s/" SCAN_MOSAIC_JSON, dir);
@@ -342,17 +340,17 @@ int mosaic_load_geom(const char *dir, struct mosaic_geom *g, char *err, size_t e
 	json_t *proj = json_object_get(root, "projection"), *w = json_object_get(root, "width");
 	json_t *h = json_object_get(root, "height"), *full = json_object_get(root, "full_turn");
 	if (!json_is_string(fmt) || strcmp(json_string_value(fmt), MOSAIC_FORMAT) != 0)
-		store_seterr(err, errlen, "%s: format: expected \"%s\"", path, MOSAIC_FORMAT);
+		tm_seterr(err, errlen, "%s: format: expected \"%s\"", path, MOSAIC_FORMAT);
 	else if (!json_is_integer(ver) || json_integer_value(ver) != MOSAIC_VERSION)
-		store_seterr(err, errlen, "%s: version: expected %d", path, MOSAIC_VERSION);
+		tm_seterr(err, errlen, "%s: version: expected %d", path, MOSAIC_VERSION);
 	else if (!json_is_string(proj) || mosaic_projection_parse(json_string_value(proj), &g->projection) < 0)
-		store_seterr(err, errlen, "%s: projection: expected cylindrical, spherical or planar", path);
+		tm_seterr(err, errlen, "%s: projection: expected cylindrical, spherical or planar", path);
 	else if (!json_is_integer(w) || json_integer_value(w) < 1 || json_integer_value(w) > STORE_MAX_SIDE)
-		store_seterr(err, errlen, "%s: width: expected an integer 1..%d", path, STORE_MAX_SIDE);
+		tm_seterr(err, errlen, "%s: width: expected an integer 1..%d", path, STORE_MAX_SIDE);
 	else if (!json_is_integer(h) || json_integer_value(h) < 1 || json_integer_value(h) > STORE_MAX_SIDE)
-		store_seterr(err, errlen, "%s: height: expected an integer 1..%d", path, STORE_MAX_SIDE);
+		tm_seterr(err, errlen, "%s: height: expected an integer 1..%d", path, STORE_MAX_SIDE);
 	else if (!json_is_boolean(full))
-		store_seterr(err, errlen, "%s: full_turn: expected a boolean", path);
+		tm_seterr(err, errlen, "%s: full_turn: expected a boolean", path);
 	else if (get_vec(root, "centre", g->centre, path, err, errlen) == 0 &&
 		 get_vec(root, "axis", g->axis, path, err, errlen) == 0 &&
 		 get_vec(root, "forward", g->forward, path, err, errlen) == 0 &&
@@ -363,7 +361,7 @@ int mosaic_load_geom(const char *dir, struct mosaic_geom *g, char *err, size_t e
 		g->full_turn = json_is_true(full);
 		double d[3];
 		if (mosaic_pixel_ray(g, 0, 0, d) < 0)
-			store_seterr(err, errlen, "%s: the geometry does not give rays (axis and forward must be "
+			tm_seterr(err, errlen, "%s: the geometry does not give rays (axis and forward must be "
 				     "perpendicular unit vectors, du and dv not 0)", path);
 		else
 			r = 0;
@@ -376,7 +374,7 @@ int mosaic_load_range(const char *dir, const struct mosaic_geom *g, uint16_t *mm
 {
 	char path[1100];
 	if (!dir || strlen(dir) > 1000 || !g || !mm) {
-		store_seterr(err, errlen, "mosaic: bad arguments");
+		tm_seterr(err, errlen, "mosaic: bad arguments");
 		return -EINVAL;
 	}
 	snprintf(path, sizeof(path), "%s/" SCAN_MOSAIC_DIR "/" SCAN_MOSAIC_DEPTH, dir);
@@ -384,14 +382,14 @@ int mosaic_load_range(const char *dir, const struct mosaic_geom *g, uint16_t *mm
 	size_t len = 0;
 	int r = store_read_file(path, STORE_MAX_FILE, &buf, &len);
 	if (r < 0) {
-		store_seterr(err, errlen, "%s: %s", path, r == -EFBIG ? "too large, refused as damaged" : strerror(-r));
+		tm_seterr(err, errlen, "%s: %s", path, r == -EFBIG ? "too large, refused as damaged" : strerror(-r));
 		return r;
 	}
 	char why[256] = "";
 	r = png16_decode(buf, len, g->width, g->height, mm, why, sizeof(why));
 	free(buf);
 	if (r < 0)
-		store_seterr(err, errlen, "%s: %s", path, why);
+		tm_seterr(err, errlen, "%s: %s", path, why);
 	return r;
 }
 
@@ -407,22 +405,22 @@ static int check_png_file(const char *path, int w, int h, char *err, size_t errl
 	size_t len = 0;
 	int r = store_read_file(path, STORE_MAX_FILE, &buf, &len);
 	if (r < 0) {
-		store_seterr(err, errlen, "%s: %s", path, strerror(-r));
+		tm_seterr(err, errlen, "%s: %s", path, strerror(-r));
 		return r;
 	}
 	const unsigned char *b = (const unsigned char *)buf;
 	r = 0;
 	if (len < 8 + 25 + 12 || memcmp(b, sig, 8) != 0 || memcmp(b + 12, "IHDR", 4) != 0) {
-		store_seterr(err, errlen, "%s: not a PNG", path);
+		tm_seterr(err, errlen, "%s: not a PNG", path);
 		r = -EINVAL;
 	} else if (memcmp(b + len - 12, iend, 12) != 0) {
-		store_seterr(err, errlen, "%s: cut short (no IEND at its end)", path);
+		tm_seterr(err, errlen, "%s: cut short (no IEND at its end)", path);
 		r = -EINVAL;
 	} else {
 		long pw = (long)b[16] << 24 | b[17] << 16 | b[18] << 8 | b[19];
 		long ph = (long)b[20] << 24 | b[21] << 16 | b[22] << 8 | b[23];
 		if ((w && pw != w) || (h && ph != h)) {
-			store_seterr(err, errlen, "%s: %ldx%ld, the mosaic is %dx%d", path, pw, ph, w, h);
+			tm_seterr(err, errlen, "%s: %ldx%ld, the mosaic is %dx%d", path, pw, ph, w, h);
 			r = -EINVAL;
 		}
 	}
@@ -440,7 +438,7 @@ int mosaic_check(const char *dir, struct mosaic_check *out, char *err, size_t er
 	const size_t np = (size_t)out->g.width * (size_t)out->g.height;
 	uint16_t *px = malloc(np * sizeof(*px));
 	if (!px) {
-		store_seterr(err, errlen, "%s: out of memory", dir);
+		tm_seterr(err, errlen, "%s: out of memory", dir);
 		return -ENOMEM;
 	}
 	if ((r = mosaic_load_range(dir, &out->g, px, err, errlen)) < 0)
@@ -452,14 +450,14 @@ int mosaic_check(const char *dir, struct mosaic_check *out, char *err, size_t er
 	char *buf = NULL;
 	size_t len = 0;
 	if ((r = store_read_file(path, STORE_MAX_FILE, &buf, &len)) < 0) {
-		store_seterr(err, errlen, "%s: %s", path, strerror(-r));
+		tm_seterr(err, errlen, "%s: %s", path, strerror(-r));
 		goto done;
 	}
 	char why[256] = "";
 	r = png16_decode(buf, len, out->g.width, out->g.height, px, why, sizeof(why));
 	free(buf);
 	if (r < 0) {
-		store_seterr(err, errlen, "%s: %s", path, why);
+		tm_seterr(err, errlen, "%s: %s", path, why);
 		goto done;
 	}
 	snprintf(path, sizeof(path), "%s/" SCAN_MOSAIC_DIR "/" SCAN_MOSAIC_PREVIEW, dir);
@@ -469,7 +467,7 @@ int mosaic_check(const char *dir, struct mosaic_check *out, char *err, size_t er
 	 * file's length to the byte */
 	snprintf(path, sizeof(path), "%s/" SCAN_MOSAIC_DIR "/" SCAN_MOSAIC_CLOUD, dir);
 	if ((r = store_read_file(path, STORE_MAX_FILE, &buf, &len)) < 0) {
-		store_seterr(err, errlen, "%s: %s", path, strerror(-r));
+		tm_seterr(err, errlen, "%s: %s", path, strerror(-r));
 		goto done;
 	}
 	const char *end = len > 4 ? memmem(buf, len, "end_header\n", 11) : NULL;
@@ -478,125 +476,20 @@ int mosaic_check(const char *dir, struct mosaic_check *out, char *err, size_t er
 	r = 0;
 	if (len < 4 || memcmp(buf, "ply\n", 4) != 0 || !end || !ve || sscanf(ve + 15, "%llu", &nv) != 1 ||
 	    !memmem(buf, (size_t)(end - buf), "format binary_little_endian 1.0\n", 32)) {
-		store_seterr(err, errlen, "%s: not the PLY the mosaic writes", path);
+		tm_seterr(err, errlen, "%s: not the PLY the mosaic writes", path);
 		r = -EINVAL;
 	} else if ((size_t)(end + 11 - buf) + nv * PLY_VERTEX != len) {
-		store_seterr(err, errlen, "%s: %zu bytes, its header says %llu vertices (%llu bytes)", path, len, nv,
+		tm_seterr(err, errlen, "%s: %zu bytes, its header says %llu vertices (%llu bytes)", path, len, nv,
 			     (unsigned long long)(end + 11 - buf) + nv * PLY_VERTEX);
 		r = -EINVAL;
 	} else if (nv != out->valid) {
-		store_seterr(err, errlen, "%s: %llu points, the depth mosaic has %zu valid pixels", path, nv, out->valid);
+		tm_seterr(err, errlen, "%s: %llu points, the depth mosaic has %zu valid pixels", path, nv, out->valid);
 		r = -EINVAL;
 	}
 	free(buf);
 	out->points = (size_t)nv;
 done:
 	free(px);
-	return r;
-}
-
-/* --- the entry point ------------------------------------------------------ */
-
-int scan_mosaic_build(const char *dir, const char *poses_path, const struct mosaic_params *p,
-		      struct mosaic **keep, struct scan_mosaic_result *res, char *err, size_t errlen)
-{
-	double t0 = clock_mono_ms();
-	*keep = NULL;
-	memset(res, 0, sizeof(*res));
-	char ppath[1100];
-	if (!dir || strlen(dir) > 1000) {
-		store_seterr(err, errlen, "mosaic: bad directory name");
-		return -EINVAL;
-	}
-	if (poses_path)
-		snprintf(ppath, sizeof(ppath), "%s", poses_path);
-	else
-		snprintf(ppath, sizeof(ppath), "%s/" SCAN_POSES, dir);
-
-	int r = 0;
-	struct scan *s = NULL;
-	struct tm_frame **frames = NULL;
-	struct mosaic_input *in = NULL;
-	struct tum_entry *te = NULL;
-	struct mosaic *m = NULL;
-	int nte = 0, nf = 0;
-	char why[1200];
-
-	s = scan_open(dir, why, sizeof(why));
-	if (!s) {
-		r = -errno;
-		store_seterr(err, errlen, "%s", why);
-		goto out;
-	}
-	r = tum_read(ppath, &te, &nte, why, sizeof(why));
-	if (r < 0) {
-		store_seterr(err, errlen, "%s", why);
-		goto out;
-	}
-	nf = s->nframes;
-	frames = calloc((size_t)(nf > 0 ? nf : 1), sizeof(*frames));
-	in = calloc((size_t)(nf > 0 ? nf : 1), sizeof(*in));
-	if (!frames || !in) {
-		r = -ENOMEM;
-		store_seterr(err, errlen, "%s: out of memory", dir);
-		goto out;
-	}
-	for (int i = 0; i < nf; i++) {
-		frames[i] = tm_frame_new(s->intr.width, s->intr.height, true);
-		if (!frames[i]) {
-			r = -ENOMEM;
-			store_seterr(err, errlen, "%s: out of memory", dir);
-			goto out;
-		}
-		r = scan_load_frame(s, i, frames[i], why, sizeof(why));
-		if (r < 0) {
-			store_seterr(err, errlen, "%s", why);
-			goto out;
-		}
-		in[i].frame = frames[i];
-		in[i].missing = true;
-	}
-	/* each pose line to the frame it names */
-	for (int k = 0; k < nte; k++) {
-		int best = -1;
-		double bd = POSE_MATCH_S;
-		for (int i = 0; i < nf; i++) {
-			double d = fabs(te[k].timestamp - (double)frames[i]->utime * 1e-6);
-			if (d <= bd) {
-				bd = d;
-				best = i;
-			}
-		}
-		if (best < 0) {
-			res->poses_unmatched++;
-			continue;
-		}
-		in[best].pose = te[k].pose;
-		in[best].missing = false;
-	}
-	double tb = clock_mono_ms();
-	res->load_ms = tb - t0;
-	r = mosaic_build(&s->intr, in, nf, p, &m, why, sizeof(why));
-	res->build_ms = clock_mono_ms() - tb;
-	if (r < 0) {
-		store_seterr(err, errlen, "%s: %s", dir, why);
-		goto out;
-	}
-	res->width = m->g.width;
-	res->height = m->g.height;
-	res->frames = m->nframes;
-	res->frames_used = m->frames_used;
-	*keep = m;
-	m = NULL;
-out:
-	mosaic_free(m);
-	for (int i = 0; frames && i < nf; i++)
-		tm_frame_free(frames[i]);
-	free(frames);
-	free(in);
-	free(te);
-	scan_close(s);
-	res->total_ms = clock_mono_ms() - t0;
 	return r;
 }
 
@@ -617,7 +510,7 @@ int scan_mosaic_save(const char *dir, const char *poses_path, const struct mosai
 	struct mosaic_save_info info = { .scan_id = base, .poses = pname, .do_fsync = do_fsync };
 	int hold = store_scan_hold(dir);
 	if (hold < 0) {
-		store_seterr(err, errlen, "%s: cannot lock: %s", dir, strerror(-hold));
+		tm_seterr(err, errlen, "%s: cannot lock: %s", dir, strerror(-hold));
 		return hold;
 	}
 	int r = mosaic_save(dir, m, &info, err, errlen);
@@ -626,36 +519,5 @@ int scan_mosaic_save(const char *dir, const char *poses_path, const struct mosai
 	res->total_ms += res->save_ms;
 	if (r == 0)
 		snprintf(res->preview, sizeof(res->preview), "%s/" SCAN_MOSAIC_DIR "/" SCAN_MOSAIC_PREVIEW, dir);
-	return r;
-}
-
-int scan_mosaic(const char *dir, const char *poses_path, const struct mosaic_params *p, bool do_fsync,
-		struct mosaic **keep, struct scan_mosaic_result *res, char *err, size_t errlen)
-{
-	struct scan_mosaic_result dummy;
-	struct mosaic *m = NULL;
-	if (keep)
-		*keep = NULL;
-	if (!res)
-		res = &dummy;
-	/* the directory named once, then reached through its descriptor: a
-	 * rename or a symlink swapped in meanwhile redirects nothing */
-	char at[PATH_MAX];
-	int fd = store_dir_open(dir, at, sizeof(at));
-	if (fd < 0) {
-		store_seterr(err, errlen, "%s: %s", dir, strerror(-fd));
-		return fd;
-	}
-	int r = scan_mosaic_build(at, poses_path, p, &m, res, err, errlen);
-	if (r == 0)
-		r = scan_mosaic_save(at, poses_path, m, do_fsync, res, err, errlen);
-	close(fd);
-	if (err)
-		store_path_humanize(err, errlen, at, dir);
-	store_path_humanize(res->preview, sizeof(res->preview), at, dir);
-	if (r == 0 && keep)
-		*keep = m;
-	else
-		mosaic_free(m);
 	return r;
 }

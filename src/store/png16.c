@@ -53,40 +53,40 @@ static const char *colour_name(unsigned t)
 static int check_header(const unsigned char *b, size_t len, int width, int height, char *err, size_t errlen)
 {
 	if (len < sizeof(png_signature) || memcmp(b, png_signature, sizeof(png_signature)) != 0) {
-		store_seterr(err, errlen, "not a PNG file (bad signature)");
+		tm_seterr(err, errlen, "not a PNG file (bad signature)");
 		return -EINVAL;
 	}
 	if (len < PNG_HEADER_LEN) {
-		store_seterr(err, errlen, "truncated PNG (%zu bytes, no complete header)", len);
+		tm_seterr(err, errlen, "truncated PNG (%zu bytes, no complete header)", len);
 		return -EINVAL;
 	}
 	const unsigned char *chunk = b + 8;
 	if (be32(chunk) != 13 || memcmp(chunk + 4, "IHDR", 4) != 0) {
-		store_seterr(err, errlen, "corrupt PNG: first chunk is not a 13-byte IHDR");
+		tm_seterr(err, errlen, "corrupt PNG: first chunk is not a 13-byte IHDR");
 		return -EINVAL;
 	}
 	uint32_t crc = (uint32_t)crc32(0L, chunk + 4, 4 + 13);
 	if (crc != be32(chunk + 8 + 13)) {
-		store_seterr(err, errlen, "corrupt PNG: IHDR CRC mismatch");
+		tm_seterr(err, errlen, "corrupt PNG: IHDR CRC mismatch");
 		return -EINVAL;
 	}
 	const unsigned char *h = chunk + 8;
 	uint32_t w = be32(h), hh = be32(h + 4);
 	unsigned depth = h[8], colour = h[9], compression = h[10], filter = h[11], interlace = h[12];
 	if (w != (uint32_t)width || hh != (uint32_t)height) {
-		store_seterr(err, errlen, "%" PRIu32 "x%" PRIu32 ", expected %dx%d", w, hh, width, height);
+		tm_seterr(err, errlen, "%" PRIu32 "x%" PRIu32 ", expected %dx%d", w, hh, width, height);
 		return -EINVAL;
 	}
 	if (depth != 16) {
-		store_seterr(err, errlen, "%u-bit, expected 16-bit", depth);
+		tm_seterr(err, errlen, "%u-bit, expected 16-bit", depth);
 		return -EINVAL;
 	}
 	if (colour != 0) {
-		store_seterr(err, errlen, "colour type %u (%s), expected 0 (grey)", colour, colour_name(colour));
+		tm_seterr(err, errlen, "colour type %u (%s), expected 0 (grey)", colour, colour_name(colour));
 		return -EINVAL;
 	}
 	if (compression != 0 || filter != 0 || interlace > 1) {
-		store_seterr(err, errlen, "corrupt PNG: compression %u, filter %u, interlace %u", compression,
+		tm_seterr(err, errlen, "corrupt PNG: compression %u, filter %u, interlace %u", compression,
 		       filter, interlace);
 		return -EINVAL;
 	}
@@ -244,7 +244,7 @@ static void mem_read(png_structp png, png_bytep out, size_t n)
 int png16_decode(const void *buf, size_t len, int width, int height, uint16_t *px, char *err, size_t errlen)
 {
 	if (!buf || !px || width <= 0 || height <= 0 || width > PNG_MAX_SIDE || height > PNG_MAX_SIDE) {
-		store_seterr(err, errlen, "invalid arguments");
+		tm_seterr(err, errlen, "invalid arguments");
 		return -EINVAL;
 	}
 	int r = check_header(buf, len, width, height, err, errlen);
@@ -262,14 +262,14 @@ int png16_decode(const void *buf, size_t len, int width, int height, uint16_t *p
 		png_destroy_read_struct(png ? &png : NULL, NULL, NULL);
 		free(rows);
 		free(img);
-		store_seterr(err, errlen, "out of memory decoding PNG");
+		tm_seterr(err, errlen, "out of memory decoding PNG");
 		return -ENOMEM;
 	}
 	if (setjmp(png_jmpbuf(png))) {
 		png_destroy_read_struct(&png, &info, NULL);
 		free(rows);
 		free(img);
-		store_seterr(err, errlen, "corrupt or truncated PNG data (%s)", ctx.msg);
+		tm_seterr(err, errlen, "corrupt or truncated PNG data (%s)", ctx.msg);
 		return -EINVAL;
 	}
 	for (int y = 0; y < height; y++)

@@ -149,7 +149,7 @@ static int write_poses(const char *path, const struct scanreg_result *res, bool 
 	int rc = tum_write(path, e, res->nposes, do_fsync);
 	free(e);
 	if (rc < 0)
-		store_seterr(err, errlen, "%s: %s", path, strerror(-rc));
+		tm_seterr(err, errlen, "%s: %s", path, strerror(-rc));
 	return rc;
 }
 
@@ -186,7 +186,7 @@ int registration_summary(const char *dir, char *buf, size_t n, char *err, size_t
 {
 	char path[1100];
 	if (!dir || strlen(dir) > 1000 || !buf || n == 0) {
-		store_seterr(err, errlen, "registration: bad arguments");
+		tm_seterr(err, errlen, "registration: bad arguments");
 		return -EINVAL;
 	}
 	buf[0] = '\0';
@@ -198,7 +198,7 @@ int registration_summary(const char *dir, char *buf, size_t n, char *err, size_t
 	const char *fmt = json_string_value(json_object_get(root, "format"));
 	json_t *pairs = json_object_get(root, "pairs");
 	if (!fmt || strcmp(fmt, "tofmosaic-registration") != 0 || !json_is_array(pairs)) {
-		store_seterr(err, errlen, "%s: not a tofmosaic registration (format, pairs)", path);
+		tm_seterr(err, errlen, "%s: not a tofmosaic registration (format, pairs)", path);
 		json_decref(root);
 		return -EINVAL;
 	}

@@ -205,7 +205,7 @@ int store_prune(const char *root, const struct store_retention *p, store_removed
 	int n, r;
 	uint64_t need = p->min_free_bytes, have = 0;
 	if (need > 0 && (r = store_free_bytes(root, &have)) < 0) {
-		store_seterr(err, errlen, "%s: free space unknown: %s", root, strerror(-r));
+		tm_seterr(err, errlen, "%s: free space unknown: %s", root, strerror(-r));
 		return r;
 	}
 	/* no count to keep and room enough: no need to read a thousand
@@ -215,7 +215,7 @@ int store_prune(const char *root, const struct store_retention *p, store_removed
 		return 0;
 	r = list_scans(root, p->protect, &v, &n);
 	if (r < 0) {
-		store_seterr(err, errlen, "%s: cannot list the scans: %s", root, strerror(-r));
+		tm_seterr(err, errlen, "%s: cannot list the scans: %s", root, strerror(-r));
 		return r;
 	}
 	/* the protected scan is one of the keep_scans newest */
@@ -227,7 +227,7 @@ int store_prune(const char *root, const struct store_retention *p, store_removed
 			fn(v[i].name, v[i].complete, STORE_PRUNED_COUNT, rc, ud);
 	}
 	if (i > 0 && need > 0 && (r = store_free_bytes(root, &have)) < 0) {
-		store_seterr(err, errlen, "%s: free space unknown: %s", root, strerror(-r));
+		tm_seterr(err, errlen, "%s: free space unknown: %s", root, strerror(-r));
 		goto out;
 	}
 	for (; need > 0 && have < need && i < n; i++) {
@@ -235,13 +235,13 @@ int store_prune(const char *root, const struct store_retention *p, store_removed
 		if (fn)
 			fn(v[i].name, v[i].complete, STORE_PRUNED_SPACE, rc, ud);
 		if ((r = store_free_bytes(root, &have)) < 0) {
-			store_seterr(err, errlen, "%s: free space unknown: %s", root, strerror(-r));
+			tm_seterr(err, errlen, "%s: free space unknown: %s", root, strerror(-r));
 			goto out;
 		}
 	}
 	r = 0;
 	if (need > 0 && have < need) {
-		store_seterr(err, errlen, "%s: %.1f MB free, [store] min_free_mb = %.0f, and no older scan is left to remove",
+		tm_seterr(err, errlen, "%s: %.1f MB free, [store] min_free_mb = %.0f, and no older scan is left to remove",
 			     root, (double)have / STORE_MB, (double)need / STORE_MB);
 		r = -ENOSPC;
 	}

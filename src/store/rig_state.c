@@ -31,7 +31,7 @@ static int get_int64(const json_t *o, const char *key, int64_t *out, char *err, 
 	if (!v)
 		return 0;
 	if (!json_is_integer(v) || json_integer_value(v) < 0) {
-		store_seterr(err, errlen, "%s: expected a non-negative integer", key);
+		tm_seterr(err, errlen, "%s: expected a non-negative integer", key);
 		return -EINVAL;
 	}
 	*out = json_integer_value(v);
@@ -44,7 +44,7 @@ static int get_str(const json_t *o, const char *key, char *out, size_t outlen, c
 	if (!v)
 		return 0;
 	if (!json_is_string(v) || json_string_length(v) >= outlen) {
-		store_seterr(err, errlen, "%s: expected a string of at most %zu characters", key, outlen - 1);
+		tm_seterr(err, errlen, "%s: expected a string of at most %zu characters", key, outlen - 1);
 		return -EINVAL;
 	}
 	snprintf(out, outlen, "%s", json_string_value(v));
@@ -57,7 +57,7 @@ static int get_real(const json_t *o, const char *key, double *out, char *err, si
 	if (!v)
 		return 0;
 	if (!json_is_number(v) || !isfinite(json_number_value(v))) {
-		store_seterr(err, errlen, "%s: expected a finite number", key);
+		tm_seterr(err, errlen, "%s: expected a finite number", key);
 		return -EINVAL;
 	}
 	*out = json_number_value(v);
@@ -69,7 +69,7 @@ static int parse_history(const json_t *h, struct rig_state *s, char *err, size_t
 	if (!h)
 		return 0;
 	if (!json_is_array(h)) {
-		store_seterr(err, errlen, "history: expected an array");
+		tm_seterr(err, errlen, "history: expected an array");
 		return -EINVAL;
 	}
 	size_t n = json_array_size(h), first = n > RIG_HISTORY_MAX ? n - RIG_HISTORY_MAX : 0;
@@ -80,7 +80,7 @@ static int parse_history(const json_t *h, struct rig_state *s, char *err, size_t
 		char why[256] = "";
 		int rc;
 		if (!json_is_object(e)) {
-			store_seterr(err, errlen, "history[%zu]: expected an object", i);
+			tm_seterr(err, errlen, "history[%zu]: expected an object", i);
 			return -EINVAL;
 		}
 		if ((rc = get_int64(e, "utime", &r->utime, why, sizeof(why))) < 0 ||
@@ -91,7 +91,7 @@ static int parse_history(const json_t *h, struct rig_state *s, char *err, size_t
 		    (rc = get_real(e, "sd_axis_deg", &r->sd_axis_deg, why, sizeof(why))) < 0 ||
 		    (rc = get_real(e, "sigmas", &r->sigmas, why, sizeof(why))) < 0 ||
 		    (rc = get_str(e, "note", r->note, sizeof(r->note), why, sizeof(why))) < 0) {
-			store_seterr(err, errlen, "history[%zu].%s", i, why);
+			tm_seterr(err, errlen, "history[%zu].%s", i, why);
 			return rc;
 		}
 		s->nhistory++;
@@ -103,13 +103,13 @@ int rig_state_parse_json(const char *text, size_t len, struct rig_state *out, ch
 {
 	memset(out, 0, sizeof(*out));
 	if (!text) {
-		store_seterr(err, errlen, "no text");
+		tm_seterr(err, errlen, "no text");
 		return -EINVAL;
 	}
 	json_error_t jerr;
 	json_t *root = json_loadb(text, len, JSON_REJECT_DUPLICATES, &jerr);
 	if (!root) {
-		store_seterr(err, errlen, "not valid JSON: line %d, column %d: %s", jerr.line, jerr.column, jerr.text);
+		tm_seterr(err, errlen, "not valid JSON: line %d, column %d: %s", jerr.line, jerr.column, jerr.text);
 		return json_error_code(&jerr) == json_error_out_of_memory ? -ENOMEM : -EINVAL;
 	}
 	struct rig_state s;
@@ -119,16 +119,16 @@ int rig_state_parse_json(const char *text, size_t len, struct rig_state *out, ch
 	json_t *c = json_object_get(root, "calibration");
 	char why[384] = "";
 	if (!json_is_object(root)) {
-		store_seterr(err, errlen, "top level: expected an object");
+		tm_seterr(err, errlen, "top level: expected an object");
 		r = -EINVAL;
 	} else if (!json_is_string(f) || strcmp(json_string_value(f), RIG_STATE_FORMAT) != 0) {
-		store_seterr(err, errlen, "format: expected \"%s\"", RIG_STATE_FORMAT);
+		tm_seterr(err, errlen, "format: expected \"%s\"", RIG_STATE_FORMAT);
 		r = -EINVAL;
 	} else if (!json_is_integer(v) || json_integer_value(v) != RIG_STATE_VERSION) {
-		store_seterr(err, errlen, "version: expected %d", RIG_STATE_VERSION);
+		tm_seterr(err, errlen, "version: expected %d", RIG_STATE_VERSION);
 		r = -EINVAL;
 	} else if (c && !json_is_null(c) && (r = calib_object_parse(c, &s.calib, why, sizeof(why))) < 0) {
-		store_seterr(err, errlen, "calibration.%s", why);
+		tm_seterr(err, errlen, "calibration.%s", why);
 	} else if ((r = get_int64(root, "since_utime", &s.since_utime, err, errlen)) < 0 ||
 		   (r = get_int64(root, "updated_utime", &s.updated_utime, err, errlen)) < 0 ||
 		   (r = parse_history(json_object_get(root, "history"), &s, err, errlen)) < 0) {
@@ -149,14 +149,14 @@ int rig_state_load(const char *path, struct rig_state *out, char *err, size_t er
 	if (r == -ENOENT)
 		return 1;
 	if (r < 0) {
-		store_seterr(err, errlen, "%s: %s", path, r == -EFBIG ? "too large, refused as damaged" : strerror(-r));
+		tm_seterr(err, errlen, "%s: %s", path, r == -EFBIG ? "too large, refused as damaged" : strerror(-r));
 		return r;
 	}
 	char why[512] = "";
 	r = rig_state_parse_json(text, len, out, why, sizeof(why));
 	free(text);
 	if (r < 0)
-		store_seterr(err, errlen, "%s: %s", path, why);
+		tm_seterr(err, errlen, "%s: %s", path, why);
 	return r;
 }
 

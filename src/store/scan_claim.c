@@ -85,12 +85,12 @@ int store_scan_claim(const char *root, time_t when, struct scan_dir *sd, char *e
 	sd->fd = sd->root_fd = -1;
 	int r = store_mkdir_p(root, 0777);
 	if (r < 0) {
-		store_seterr(err, errlen, "cannot create %s: %s", root, strerror(-r));
+		tm_seterr(err, errlen, "cannot create %s: %s", root, strerror(-r));
 		return r;
 	}
 	if ((sd->root_fd = open(root, O_RDONLY | O_DIRECTORY | O_CLOEXEC)) < 0) {
 		r = -errno;
-		store_seterr(err, errlen, "cannot open %s: %s", root, strerror(-r));
+		tm_seterr(err, errlen, "cannot open %s: %s", root, strerror(-r));
 		return r;
 	}
 	struct tm tm;
@@ -103,7 +103,7 @@ int store_scan_claim(const char *root, time_t when, struct scan_dir *sd, char *e
 		else
 			snprintf(sd->id, sizeof(sd->id), "%s-%d", stamp, n);
 		if (snprintf(sd->path, sizeof(sd->path), "%s/%s", root, sd->id) >= (int)sizeof(sd->path) - 64) {
-			store_seterr(err, errlen, "path too long under %s", root);
+			tm_seterr(err, errlen, "path too long under %s", root);
 			r = -ENAMETOOLONG;
 			goto fail;
 		}
@@ -112,24 +112,24 @@ int store_scan_claim(const char *root, time_t when, struct scan_dir *sd, char *e
 			if (errno == EEXIST)
 				continue;
 			r = -errno;
-			store_seterr(err, errlen, "cannot create %s: %s", sd->path, strerror(-r));
+			tm_seterr(err, errlen, "cannot create %s: %s", sd->path, strerror(-r));
 			goto fail;
 		}
 		if ((sd->fd = openat(sd->root_fd, sd->id, O_RDONLY | O_DIRECTORY | O_NOFOLLOW | O_CLOEXEC)) < 0) {
 			r = -errno;
-			store_seterr(err, errlen, "%s: swapped as it was made (%s): refused", sd->path, strerror(-r));
+			tm_seterr(err, errlen, "%s: swapped as it was made (%s): refused", sd->path, strerror(-r));
 			goto fail;
 		}
 		if (fstat(sd->fd, &sd->st) < 0 || sd->st.st_uid != geteuid()) {
 			r = -EPERM;
-			store_seterr(err, errlen, "%s: not the directory this process made: refused", sd->path);
+			tm_seterr(err, errlen, "%s: not the directory this process made: refused", sd->path);
 			goto fail;
 		}
 		if (store_fd_path(sd->fd, sd->at, sizeof(sd->at)) < 0)
 			snprintf(sd->at, sizeof(sd->at), "%s", sd->path);
 		return 0;
 	}
-	store_seterr(err, errlen, "too many scans started in one second under %s", root);
+	tm_seterr(err, errlen, "too many scans started in one second under %s", root);
 	r = -EEXIST;
 fail:
 	store_scan_dir_close(sd);

@@ -41,19 +41,19 @@ struct scan_log *scan_log_open(const char *dir, bool do_fsync, char *err, size_t
 	struct scan_log *l = calloc(1, sizeof(*l));
 	int r, fd = -1;
 	if (!l) {
-		store_seterr(err, errlen, "%s/" SCAN_LOG_NAME ": out of memory", dir);
+		tm_seterr(err, errlen, "%s/" SCAN_LOG_NAME ": out of memory", dir);
 		errno = ENOMEM;
 		return NULL;
 	}
 	if ((l->hold = store_scan_hold(dir)) < 0) {
 		r = l->hold;
-		store_seterr(err, errlen, "%s/" SCAN_LOG_NAME ": cannot lock the scan directory: %s", dir,
+		tm_seterr(err, errlen, "%s/" SCAN_LOG_NAME ": cannot lock the scan directory: %s", dir,
 			     strerror(-r));
 		goto fail;
 	}
 	if (snprintf(l->path, sizeof(l->path), "%s/" SCAN_LOG_NAME, dir) >= (int)sizeof(l->path) ||
 	    snprintf(l->tmp, sizeof(l->tmp), "%s.tmp-XXXXXX", l->path) >= (int)sizeof(l->tmp)) {
-		store_seterr(err, errlen, "%.64s...: path too long", dir);
+		tm_seterr(err, errlen, "%.64s...: path too long", dir);
 		r = -ENAMETOOLONG;
 		goto fail;
 	}
@@ -63,13 +63,13 @@ struct scan_log *scan_log_open(const char *dir, bool do_fsync, char *err, size_t
 	fd = store_open_temporary(l->path, l->tmp, sizeof(l->tmp));
 	if (fd < 0) {
 		r = fd;
-		store_seterr(err, errlen, "%s: %s", l->path, strerror(-r));
+		tm_seterr(err, errlen, "%s: %s", l->path, strerror(-r));
 		goto fail;
 	}
 	l->el = lcm_eventlog_create(l->tmp, "w");
 	if (!l->el) {
 		r = errno ? -errno : -EIO;
-		store_seterr(err, errlen, "%s: %s", l->tmp, strerror(-r));
+		tm_seterr(err, errlen, "%s: %s", l->tmp, strerror(-r));
 		goto fail;
 	}
 	close(fd);
@@ -89,12 +89,12 @@ int scan_log_write(struct scan_log *l, const char *channel, int64_t utime, const
 		   char *err, size_t errlen)
 {
 	if (l->error < 0) {
-		store_seterr(err, errlen, "%s: %s", l->path, strerror(-l->error));
+		tm_seterr(err, errlen, "%s: %s", l->path, strerror(-l->error));
 		return l->error;
 	}
 	size_t clen = strlen(channel);
 	if (len > INT32_MAX || clen > INT32_MAX) {
-		store_seterr(err, errlen, "%s: a %zu-byte message is too long for an LCM log", l->path, len);
+		tm_seterr(err, errlen, "%s: a %zu-byte message is too long for an LCM log", l->path, len);
 		return -EFBIG;
 	}
 	lcm_eventlog_event_t ev = {
@@ -116,7 +116,7 @@ int scan_log_write(struct scan_log *l, const char *channel, int64_t utime, const
 		/* the tail may hold half an event: nothing more goes in, and close
 		 * removes the file */
 		l->error = r;
-		store_seterr(err, errlen, "%s: %s", l->path, strerror(-r));
+		tm_seterr(err, errlen, "%s: %s", l->path, strerror(-r));
 		return r;
 	}
 	l->st.events++;
@@ -147,7 +147,7 @@ int scan_log_close(struct scan_log *l, bool keep, char *err, size_t errlen)
 	if (!keep || r < 0)
 		(void)unlink(l->tmp);
 	if (r < 0)
-		store_seterr(err, errlen, "%s: %s", l->path, strerror(-r));
+		tm_seterr(err, errlen, "%s: %s", l->path, strerror(-r));
 	else if (keep && l->do_fsync)
 		(void)store_sync_parent(l->path);
 	store_scan_release(l->hold);

@@ -22,14 +22,14 @@ int store_read_json(const char *path, json_t **out, char *err, size_t errlen)
 	size_t len = 0;
 	int r = store_read_file(path, STORE_MAX_FILE, &text, &len);
 	if (r < 0) {
-		store_seterr(err, errlen, "%s: %s", path, r == -EFBIG ? "too large, refused as damaged" : strerror(-r));
+		tm_seterr(err, errlen, "%s: %s", path, r == -EFBIG ? "too large, refused as damaged" : strerror(-r));
 		return r;
 	}
 	json_error_t jerr;
 	json_t *root = json_loadb(text, len, JSON_REJECT_DUPLICATES, &jerr);
 	free(text);
 	if (!root || !json_is_object(root)) {
-		store_seterr(err, errlen, "%s:%d: %s", path, root ? 1 : jerr.line, root ? "not an object" : jerr.text);
+		tm_seterr(err, errlen, "%s:%d: %s", path, root ? 1 : jerr.line, root ? "not an object" : jerr.text);
 		r = root || json_error_code(&jerr) != json_error_out_of_memory ? -EINVAL : -ENOMEM;
 		json_decref(root);
 		return r;
@@ -41,11 +41,11 @@ int store_read_json(const char *path, json_t **out, char *err, size_t errlen)
 int scan_check_intrinsics(const struct tm_intrinsics *intr, char *err, size_t errlen)
 {
 	if (intr->width < 1 || intr->width > STORE_MAX_SIDE) {
-		store_seterr(err, errlen, "camera.width: %d out of range 1..%d", intr->width, STORE_MAX_SIDE);
+		tm_seterr(err, errlen, "camera.width: %d out of range 1..%d", intr->width, STORE_MAX_SIDE);
 		return -EINVAL;
 	}
 	if (intr->height < 1 || intr->height > STORE_MAX_SIDE) {
-		store_seterr(err, errlen, "camera.height: %d out of range 1..%d", intr->height, STORE_MAX_SIDE);
+		tm_seterr(err, errlen, "camera.height: %d out of range 1..%d", intr->height, STORE_MAX_SIDE);
 		return -EINVAL;
 	}
 	const struct { const char *name; double v; bool positive; } vals[] = {
@@ -54,14 +54,14 @@ int scan_check_intrinsics(const struct tm_intrinsics *intr, char *err, size_t er
 	};
 	for (size_t i = 0; i < sizeof(vals) / sizeof(vals[0]); i++) {
 		if (!isfinite(vals[i].v) || (vals[i].positive && !(vals[i].v > 0))) {
-			store_seterr(err, errlen, "camera.%s: %g, expected a finite%s number", vals[i].name,
+			tm_seterr(err, errlen, "camera.%s: %g, expected a finite%s number", vals[i].name,
 				     vals[i].v, vals[i].positive ? " positive" : "");
 			return -EINVAL;
 		}
 	}
 	for (int i = 0; i < 5; i++) {
 		if (!isfinite(intr->dist[i])) {
-			store_seterr(err, errlen, "camera.distortion[%d]: %g, expected a finite number", i,
+			tm_seterr(err, errlen, "camera.distortion[%d]: %g, expected a finite number", i,
 				     intr->dist[i]);
 			return -EINVAL;
 		}
@@ -135,7 +135,7 @@ static int member(const json_t *obj, const char *prefix, const char *key, json_t
 	if (!v) {
 		if (!required)
 			return KEY_ABSENT;
-		store_seterr(err, errlen, "%s%s: missing", prefix, key);
+		tm_seterr(err, errlen, "%s%s: missing", prefix, key);
 		return -EINVAL;
 	}
 	bool ok;
@@ -167,7 +167,7 @@ static int member(const json_t *obj, const char *prefix, const char *key, json_t
 		break;
 	}
 	if (!ok) {
-		store_seterr(err, errlen, "%s%s: expected %s, got %s", prefix, key, what, type_name(v));
+		tm_seterr(err, errlen, "%s%s: expected %s, got %s", prefix, key, what, type_name(v));
 		return -EINVAL;
 	}
 	return KEY_OK;
@@ -182,7 +182,7 @@ static int get_int(const json_t *obj, const char *prefix, const char *key, long 
 		return r;
 	long long x = json_integer_value(v);
 	if (x < min || x > max) {
-		store_seterr(err, errlen, "%s%s: %lld out of range %lld..%lld", prefix, key, x, min, max);
+		tm_seterr(err, errlen, "%s%s: %lld out of range %lld..%lld", prefix, key, x, min, max);
 		return -EINVAL;
 	}
 	*out = x;
@@ -198,7 +198,7 @@ static int get_double(const json_t *obj, const char *prefix, const char *key, bo
 		return r;
 	double x = json_number_value(v);
 	if (!isfinite(x)) {
-		store_seterr(err, errlen, "%s%s: not a finite number", prefix, key);
+		tm_seterr(err, errlen, "%s%s: not a finite number", prefix, key);
 		return -EINVAL;
 	}
 	*out = x;
@@ -216,7 +216,7 @@ static int get_path(const json_t *obj, const char *prefix, const char *key, bool
 	const char *s = json_string_value(v);
 	size_t n = json_string_length(v);
 	if (n >= fieldlen) {
-		store_seterr(err, errlen, "%s%s: path longer than %zu bytes", prefix, key, fieldlen - 1);
+		tm_seterr(err, errlen, "%s%s: path longer than %zu bytes", prefix, key, fieldlen - 1);
 		return -EINVAL;
 	}
 	memcpy(field, s, n);
@@ -225,7 +225,7 @@ static int get_path(const json_t *obj, const char *prefix, const char *key, bool
 	if (why) {
 		char q[64];
 		quote(field, q, sizeof(q));
-		store_seterr(err, errlen, "%s%s: \"%s\": %s", prefix, key, q, why);
+		tm_seterr(err, errlen, "%s%s: \"%s\": %s", prefix, key, q, why);
 		return -EINVAL;
 	}
 	return KEY_OK;
@@ -253,14 +253,14 @@ static int parse_camera(const json_t *root, struct tm_intrinsics *intr, char *er
 	if (r != KEY_OK)
 		return r;
 	if (json_array_size(dist) != 5) {
-		store_seterr(err, errlen, "camera.distortion: expected 5 numbers [k1, k2, p1, p2, k3], got %zu",
+		tm_seterr(err, errlen, "camera.distortion: expected 5 numbers [k1, k2, p1, p2, k3], got %zu",
 			     json_array_size(dist));
 		return -EINVAL;
 	}
 	for (size_t i = 0; i < 5; i++) {
 		json_t *v = json_array_get(dist, i);
 		if (!json_is_number(v)) {
-			store_seterr(err, errlen, "camera.distortion[%zu]: expected a number, got %s", i,
+			tm_seterr(err, errlen, "camera.distortion[%zu]: expected a number, got %s", i,
 				     type_name(v));
 			return -EINVAL;
 		}
@@ -274,7 +274,7 @@ static int parse_frame(const json_t *fr, size_t i, struct scan_frame_entry *e, c
 	char prefix[32];
 	snprintf(prefix, sizeof(prefix), "frames[%zu].", i);
 	if (!json_is_object(fr)) {
-		store_seterr(err, errlen, "frames[%zu]: expected an object, got %s", i, type_name(fr));
+		tm_seterr(err, errlen, "frames[%zu]: expected an object, got %s", i, type_name(fr));
 		return -EINVAL;
 	}
 	long long index = 0, utime = 0;
@@ -320,7 +320,7 @@ static int check_unique(const struct scan *s, char *err, size_t errlen)
 		return 0;
 	struct index_pos *ip = malloc((size_t)s->nframes * sizeof(*ip));
 	if (!ip) {
-		store_seterr(err, errlen, "out of memory");
+		tm_seterr(err, errlen, "out of memory");
 		return -ENOMEM;
 	}
 	for (int i = 0; i < s->nframes; i++)
@@ -329,7 +329,7 @@ static int check_unique(const struct scan *s, char *err, size_t errlen)
 	int r = 0;
 	for (int i = 1; i < s->nframes; i++) {
 		if (ip[i].index == ip[i - 1].index) {
-			store_seterr(err, errlen, "frames[%zu].index: duplicate index %d (also frames[%zu])",
+			tm_seterr(err, errlen, "frames[%zu].index: duplicate index %d (also frames[%zu])",
 				     ip[i].pos, ip[i].index, ip[i - 1].pos);
 			r = -EINVAL;
 			break;
@@ -344,7 +344,7 @@ static int parse_root(const json_t *root, struct scan *out, char *err, size_t er
 	json_t *v, *frames;
 	int r;
 	if (!json_is_object(root)) {
-		store_seterr(err, errlen, "top level: expected an object, got %s", type_name(root));
+		tm_seterr(err, errlen, "top level: expected an object, got %s", type_name(root));
 		return -EINVAL;
 	}
 	if ((r = member(root, "", "format", JSON_STRING, true, &v, err, errlen)) != KEY_OK)
@@ -352,13 +352,13 @@ static int parse_root(const json_t *root, struct scan *out, char *err, size_t er
 	if (strcmp(json_string_value(v), SCAN_FORMAT) != 0 || json_string_length(v) != strlen(SCAN_FORMAT)) {
 		char q[64];
 		quote(json_string_value(v), q, sizeof(q));
-		store_seterr(err, errlen, "format: \"%s\", expected \"%s\"", q, SCAN_FORMAT);
+		tm_seterr(err, errlen, "format: \"%s\", expected \"%s\"", q, SCAN_FORMAT);
 		return -EINVAL;
 	}
 	if ((r = member(root, "", "version", JSON_INTEGER, true, &v, err, errlen)) != KEY_OK)
 		return r;
 	if (json_integer_value(v) != SCAN_VERSION) {
-		store_seterr(err, errlen, "version: %lld is not supported (this build reads version %d)",
+		tm_seterr(err, errlen, "version: %lld is not supported (this build reads version %d)",
 			     (long long)json_integer_value(v), SCAN_VERSION);
 		return -EINVAL;
 	}
@@ -370,12 +370,12 @@ static int parse_root(const json_t *root, struct scan *out, char *err, size_t er
 		return r;
 	size_t n = json_array_size(frames);
 	if (n > SCAN_MAX_FRAMES) {
-		store_seterr(err, errlen, "frames: %zu entries, at most %d", n, SCAN_MAX_FRAMES);
+		tm_seterr(err, errlen, "frames: %zu entries, at most %d", n, SCAN_MAX_FRAMES);
 		return -EINVAL;
 	}
 	out->frames = calloc(n ? n : 1, sizeof(*out->frames));
 	if (!out->frames) {
-		store_seterr(err, errlen, "out of memory");
+		tm_seterr(err, errlen, "out of memory");
 		return -ENOMEM;
 	}
 	for (size_t i = 0; i < n; i++) {
@@ -413,12 +413,12 @@ int scan_parse_json(const char *text, size_t len, const char *dir, struct scan *
 	if (!dir)
 		dir = "";
 	if (strlen(dir) >= sizeof(out->dir)) {
-		store_seterr(err, errlen, "scan directory name longer than %zu bytes", sizeof(out->dir) - 1);
+		tm_seterr(err, errlen, "scan directory name longer than %zu bytes", sizeof(out->dir) - 1);
 		return -EINVAL;
 	}
 	snprintf(out->dir, sizeof(out->dir), "%s", dir);
 	if (!text) {
-		store_seterr(err, errlen, "no text");
+		tm_seterr(err, errlen, "no text");
 		return -EINVAL;
 	}
 
@@ -426,11 +426,11 @@ int scan_parse_json(const char *text, size_t len, const char *dir, struct scan *
 	json_t *root = json_loadb(text, len, JSON_REJECT_DUPLICATES, &jerr);
 	if (!root) {
 		if (json_error_code(&jerr) == json_error_invalid_utf8)
-			store_seterr(err, errlen, "invalid UTF-8 at line %d, column %d", jerr.line, jerr.column);
+			tm_seterr(err, errlen, "invalid UTF-8 at line %d, column %d", jerr.line, jerr.column);
 		else if (json_error_code(&jerr) == json_error_out_of_memory)
-			store_seterr(err, errlen, "out of memory");
+			tm_seterr(err, errlen, "out of memory");
 		else
-			store_seterr(err, errlen, "not valid JSON: line %d, column %d: %s", jerr.line,
+			tm_seterr(err, errlen, "not valid JSON: line %d, column %d: %s", jerr.line,
 				     jerr.column, jerr.text);
 		return json_error_code(&jerr) == json_error_out_of_memory ? -ENOMEM : -EINVAL;
 	}
@@ -448,7 +448,7 @@ struct scan *scan_open(const char *dir, char *err, size_t errlen)
 {
 	char path[sizeof(((struct scan *)0)->dir) + sizeof("/" SCAN_JSON)];
 	if (!dir || strlen(dir) >= sizeof(((struct scan *)0)->dir)) {
-		store_seterr(err, errlen, "%s: scan directory name too long", dir ? dir : "(null)");
+		tm_seterr(err, errlen, "%s: scan directory name too long", dir ? dir : "(null)");
 		errno = ENAMETOOLONG;
 		return NULL;
 	}
@@ -459,17 +459,17 @@ struct scan *scan_open(const char *dir, char *err, size_t errlen)
 	int r = store_read_file(path, STORE_MAX_FILE, &text, &len);
 	if (r < 0) {
 		if (r == -EFBIG)
-			store_seterr(err, errlen, "%s: larger than %u MB, refused as damaged", path,
+			tm_seterr(err, errlen, "%s: larger than %u MB, refused as damaged", path,
 				     STORE_MAX_FILE >> 20);
 		else
-			store_seterr(err, errlen, "%s: %s", path, strerror(-r));
+			tm_seterr(err, errlen, "%s: %s", path, strerror(-r));
 		errno = -r;
 		return NULL;
 	}
 	struct scan *s = calloc(1, sizeof(*s));
 	if (!s) {
 		free(text);
-		store_seterr(err, errlen, "%s: out of memory", path);
+		tm_seterr(err, errlen, "%s: out of memory", path);
 		errno = ENOMEM;
 		return NULL;
 	}
@@ -478,7 +478,7 @@ struct scan *scan_open(const char *dir, char *err, size_t errlen)
 	r = scan_parse_json(text, len, dir, s, why, sizeof(why));
 	free(text);
 	if (r < 0) {
-		store_seterr(err, errlen, "%s: %s", path, why);
+		tm_seterr(err, errlen, "%s: %s", path, why);
 		free(s);
 		errno = -r;
 		return NULL;
@@ -492,7 +492,7 @@ static int load_png(const struct scan *s, const char *rel, uint16_t *px, char *e
 	char path[sizeof(s->dir) + sizeof(((struct scan_frame_entry *)0)->depth) + 1];
 	const char *why = scan_check_path(rel);
 	if (why) {
-		store_seterr(err, errlen, "%s/%.255s: %s", s->dir, rel, why);
+		tm_seterr(err, errlen, "%s/%.255s: %s", s->dir, rel, why);
 		return -EINVAL;
 	}
 	snprintf(path, sizeof(path), "%s/%s", s->dir, rel);
@@ -502,10 +502,10 @@ static int load_png(const struct scan *s, const char *rel, uint16_t *px, char *e
 	int r = store_read_file(path, STORE_MAX_FILE, &buf, &len);
 	if (r < 0) {
 		if (r == -EFBIG)
-			store_seterr(err, errlen, "%s: larger than %u MB, refused as damaged", path,
+			tm_seterr(err, errlen, "%s: larger than %u MB, refused as damaged", path,
 				     STORE_MAX_FILE >> 20);
 		else
-			store_seterr(err, errlen, "%s: %s", path, strerror(-r));
+			tm_seterr(err, errlen, "%s: %s", path, strerror(-r));
 		return r;
 	}
 	char reason[256];
@@ -513,20 +513,20 @@ static int load_png(const struct scan *s, const char *rel, uint16_t *px, char *e
 	r = png16_decode(buf, len, s->intr.width, s->intr.height, px, reason, sizeof(reason));
 	free(buf);
 	if (r < 0)
-		store_seterr(err, errlen, "%s: %s", path, reason);
+		tm_seterr(err, errlen, "%s: %s", path, reason);
 	return r;
 }
 
 int scan_load_frame(const struct scan *s, int i, struct tm_frame *out, char *err, size_t errlen)
 {
 	if (!s || !out || i < 0 || i >= s->nframes) {
-		store_seterr(err, errlen, "%s: frame %d: no such frame (the scan lists %d)", s ? s->dir : "",
+		tm_seterr(err, errlen, "%s: frame %d: no such frame (the scan lists %d)", s ? s->dir : "",
 			     i, s ? s->nframes : 0);
 		return -EINVAL;
 	}
 	if (out->width != s->intr.width || out->height != s->intr.height || !out->depth ||
 	    !out->amplitude) {
-		store_seterr(err, errlen, "%s: frame %d: buffer is %dx%d, the scan's frames are %dx%d", s->dir,
+		tm_seterr(err, errlen, "%s: frame %d: buffer is %dx%d, the scan's frames are %dx%d", s->dir,
 			     i, out->width, out->height, s->intr.width, s->intr.height);
 		return -EINVAL;
 	}

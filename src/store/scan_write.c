@@ -137,30 +137,30 @@ struct scan_writer *scan_writer_create(const char *dir, const struct tm_intrinsi
 	char frames[sizeof(w->at) + sizeof("/" SCAN_FRAMES_DIR)];
 	int r;
 	if (!dir || !*dir || !intr) {
-		store_seterr(err, errlen, "scan writer: no directory or camera model");
+		tm_seterr(err, errlen, "scan writer: no directory or camera model");
 		r = -EINVAL;
 		goto fail;
 	}
 	/* room for "/frames/NNNN_confidence.png.tmp-XXXXXX" and more below */
 	if (strlen(dir) >= sizeof(w->dir) - 64) {
-		store_seterr(err, errlen, "%.64s...: scan directory name too long", dir);
+		tm_seterr(err, errlen, "%.64s...: scan directory name too long", dir);
 		r = -ENAMETOOLONG;
 		goto fail;
 	}
 	char why[256];
 	if ((r = scan_check_intrinsics(intr, why, sizeof(why))) < 0) {
-		store_seterr(err, errlen, "%s: %s", dir, why);
+		tm_seterr(err, errlen, "%s: %s", dir, why);
 		goto fail;
 	}
 	if (planned < 1 || planned > SCAN_MAX_FRAMES) {
-		store_seterr(err, errlen, "%s: %d planned frames, expected 1..%d", dir, planned,
+		tm_seterr(err, errlen, "%s: %d planned frames, expected 1..%d", dir, planned,
 			     SCAN_MAX_FRAMES);
 		r = -EINVAL;
 		goto fail;
 	}
 	w = calloc(1, sizeof(*w));
 	if (!w) {
-		store_seterr(err, errlen, "%s: out of memory", dir);
+		tm_seterr(err, errlen, "%s: out of memory", dir);
 		r = -ENOMEM;
 		goto fail;
 	}
@@ -175,12 +175,12 @@ struct scan_writer *scan_writer_create(const char *dir, const struct tm_intrinsi
 	w->do_fsync = do_fsync;
 
 	if ((r = store_mkdir_p(w->dir, 0777)) < 0) {
-		store_seterr(err, errlen, "%s: cannot create: %s", w->dir, strerror(-r));
+		tm_seterr(err, errlen, "%s: cannot create: %s", w->dir, strerror(-r));
 		goto fail;
 	}
 	if ((w->hold = store_scan_hold(w->dir)) < 0) {
 		r = w->hold;
-		store_seterr(err, errlen, "%s: cannot lock: %s", w->dir, strerror(-r));
+		tm_seterr(err, errlen, "%s: cannot lock: %s", w->dir, strerror(-r));
 		goto fail;
 	}
 	/* from here on the directory held, not its name: a rename or a
@@ -189,12 +189,12 @@ struct scan_writer *scan_writer_create(const char *dir, const struct tm_intrinsi
 		snprintf(w->at, sizeof(w->at), "%s", w->dir);
 	snprintf(frames, sizeof(frames), "%s/" SCAN_FRAMES_DIR, w->at);
 	if ((r = store_mkdir_p(frames, 0777)) < 0) {
-		store_seterr(err, errlen, "%s/" SCAN_FRAMES_DIR ": cannot create: %s", w->dir, strerror(-r));
+		tm_seterr(err, errlen, "%s/" SCAN_FRAMES_DIR ": cannot create: %s", w->dir, strerror(-r));
 		goto fail;
 	}
 	r = store_clean_temporaries(w->at);
 	if (r < 0) {
-		store_seterr(err, errlen, "%s: removing stale temporary files: %s", w->dir, strerror(-r));
+		tm_seterr(err, errlen, "%s: removing stale temporary files: %s", w->dir, strerror(-r));
 		goto fail;
 	}
 	if (do_fsync) {
@@ -221,13 +221,13 @@ static int write_png(const struct scan_writer *w, const char *rel, const uint16_
 	size_t len = 0;
 	int r = png16_encode(px, w->intr.width, w->intr.height, &png, &len);
 	if (r < 0) {
-		store_seterr(err, errlen, "%s/%s: PNG encoding failed: %s", w->dir, rel, strerror(-r));
+		tm_seterr(err, errlen, "%s/%s: PNG encoding failed: %s", w->dir, rel, strerror(-r));
 		return r;
 	}
 	r = store_write_atomic(path, png, len, w->do_fsync);
 	free(png);
 	if (r < 0)
-		store_seterr(err, errlen, "%s/%s: %s", w->dir, rel, strerror(-r));
+		tm_seterr(err, errlen, "%s/%s: %s", w->dir, rel, strerror(-r));
 	return r;
 }
 
@@ -259,25 +259,25 @@ void scan_writer_set_turntable(struct scan_writer *w, const struct vis_turntable
 int scan_writer_add_frame(struct scan_writer *w, const struct tm_frame *f, char *err, size_t errlen)
 {
 	if (!w || !f) {
-		store_seterr(err, errlen, "scan writer: no frame");
+		tm_seterr(err, errlen, "scan writer: no frame");
 		return -EINVAL;
 	}
 	if (w->finished) {
-		store_seterr(err, errlen, "%s: frame %u: the scan is already finished", w->dir, f->index);
+		tm_seterr(err, errlen, "%s: frame %u: the scan is already finished", w->dir, f->index);
 		return -EINVAL;
 	}
 	if (f->width != w->intr.width || f->height != w->intr.height || !f->depth || !f->amplitude) {
-		store_seterr(err, errlen, "%s: frame %u: %dx%d%s, the scan's frames are %dx%d", w->dir,
+		tm_seterr(err, errlen, "%s: frame %u: %dx%d%s, the scan's frames are %dx%d", w->dir,
 			     f->index, f->width, f->height, f->depth && f->amplitude ? "" : " without images",
 			     w->intr.width, w->intr.height);
 		return -EINVAL;
 	}
 	if (f->index > INT_MAX) {
-		store_seterr(err, errlen, "%s: frame index %u out of range", w->dir, f->index);
+		tm_seterr(err, errlen, "%s: frame index %u out of range", w->dir, f->index);
 		return -EINVAL;
 	}
 	if (f->has_angle && !isfinite(f->angle_deg)) {
-		store_seterr(err, errlen, "%s: frame %u: turntable angle is not a finite number", w->dir,
+		tm_seterr(err, errlen, "%s: frame %u: turntable angle is not a finite number", w->dir,
 			     f->index);
 		return -EINVAL;
 	}
@@ -287,7 +287,7 @@ int scan_writer_add_frame(struct scan_writer *w, const struct tm_frame *f, char 
 		if (w->frames[i].e.index == (int)f->index)
 			slot = i;
 	if (slot == w->nframes && w->nframes >= SCAN_MAX_FRAMES) {
-		store_seterr(err, errlen, "%s: frame %u: a scan holds at most %d frames", w->dir, f->index,
+		tm_seterr(err, errlen, "%s: frame %u: a scan holds at most %d frames", w->dir, f->index,
 			     SCAN_MAX_FRAMES);
 		return -E2BIG;
 	}
@@ -295,7 +295,7 @@ int scan_writer_add_frame(struct scan_writer *w, const struct tm_frame *f, char 
 		int ncap = w->cap ? w->cap * 2 : 16;
 		struct written_frame *nf = realloc(w->frames, (size_t)ncap * sizeof(*nf));
 		if (!nf) {
-			store_seterr(err, errlen, "%s: out of memory", w->dir);
+			tm_seterr(err, errlen, "%s: out of memory", w->dir);
 			return -ENOMEM;
 		}
 		w->frames = nf;
@@ -343,7 +343,7 @@ int scan_writer_add_frame(struct scan_writer *w, const struct tm_frame *f, char 
 int scan_writer_finish(struct scan_writer *w, bool complete, char *err, size_t errlen)
 {
 	if (!w) {
-		store_seterr(err, errlen, "scan writer: none");
+		tm_seterr(err, errlen, "scan writer: none");
 		return -EINVAL;
 	}
 	bool all_truth = w->nframes > 0;
@@ -352,7 +352,7 @@ int scan_writer_finish(struct scan_writer *w, bool complete, char *err, size_t e
 	if (all_truth) {
 		struct tum_entry *te = calloc((size_t)w->nframes, sizeof(*te));
 		if (!te) {
-			store_seterr(err, errlen, "%s: out of memory", w->dir);
+			tm_seterr(err, errlen, "%s: out of memory", w->dir);
 			return -ENOMEM;
 		}
 		struct tm_pose inv0;
@@ -366,7 +366,7 @@ int scan_writer_finish(struct scan_writer *w, bool complete, char *err, size_t e
 		int r = tum_write(path, te, w->nframes, w->do_fsync);
 		free(te);
 		if (r < 0) {
-			store_seterr(err, errlen, "%s/ground_truth.txt: %s", w->dir, strerror(-r));
+			tm_seterr(err, errlen, "%s/ground_truth.txt: %s", w->dir, strerror(-r));
 			return r;
 		}
 	}

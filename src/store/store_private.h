@@ -13,8 +13,7 @@
 #define STORE_MAX_FILE (16u * 1024u * 1024u)
 #define STORE_MAX_SIDE 4096
 
-/* snprintf into err when err is not NULL. */
-void store_seterr(char *err, size_t errlen, const char *fmt, ...) __attribute__((format(printf, 3, 4)));
+#include "common/seterr.h"
 
 /* 0, or -EINVAL with "camera.KEY: what is wrong" in err. */
 int scan_check_intrinsics(const struct tm_intrinsics *intr, char *err, size_t errlen);

@@ -108,9 +108,9 @@ int tum_read(const char *path, struct tum_entry **out, int *n, char *err, size_t
 	int r = store_read_file(path, STORE_MAX_FILE, &text, &len);
 	if (r < 0) {
 		if (r == -EFBIG)
-			store_seterr(err, errlen, "%s: larger than %u MB, refused", path, STORE_MAX_FILE >> 20);
+			tm_seterr(err, errlen, "%s: larger than %u MB, refused", path, STORE_MAX_FILE >> 20);
 		else
-			store_seterr(err, errlen, "%s: %s", path, strerror(-r));
+			tm_seterr(err, errlen, "%s: %s", path, strerror(-r));
 		return r;
 	}
 
@@ -126,12 +126,12 @@ int tum_read(const char *path, struct tum_entry **out, int *n, char *err, size_t
 		size_t n_line = nl ? (size_t)(nl - start) : len - pos;
 		pos += n_line + (nl ? 1 : 0);
 		if (n_line > TUM_MAX_LINE) {
-			store_seterr(err, errlen, "%s:%zu: line longer than %d bytes", path, lineno, TUM_MAX_LINE);
+			tm_seterr(err, errlen, "%s:%zu: line longer than %d bytes", path, lineno, TUM_MAX_LINE);
 			r = -EINVAL;
 			break;
 		}
 		if (memchr(start, '\0', n_line)) {
-			store_seterr(err, errlen, "%s:%zu: NUL byte in the line", path, lineno);
+			tm_seterr(err, errlen, "%s:%zu: NUL byte in the line", path, lineno);
 			r = -EINVAL;
 			break;
 		}
@@ -142,14 +142,14 @@ int tum_read(const char *path, struct tum_entry **out, int *n, char *err, size_t
 			continue;
 		if (count == cap) {
 			if (cap >= (1 << 24)) {
-				store_seterr(err, errlen, "%s:%zu: too many poses", path, lineno);
+				tm_seterr(err, errlen, "%s:%zu: too many poses", path, lineno);
 				r = -EFBIG;
 				break;
 			}
 			int ncap = cap ? cap * 2 : 64;
 			struct tum_entry *nv = realloc(v, (size_t)ncap * sizeof(*nv));
 			if (!nv) {
-				store_seterr(err, errlen, "%s: out of memory", path);
+				tm_seterr(err, errlen, "%s: out of memory", path);
 				r = -ENOMEM;
 				break;
 			}
@@ -157,7 +157,7 @@ int tum_read(const char *path, struct tum_entry **out, int *n, char *err, size_t
 			cap = ncap;
 		}
 		if (parse_line(line, &v[count], why, sizeof(why))) {
-			store_seterr(err, errlen, "%s:%zu: %s", path, lineno, why);
+			tm_seterr(err, errlen, "%s:%zu: %s", path, lineno, why);
 			r = -EINVAL;
 			break;
 		}

@@ -30,6 +30,7 @@
 
 #include <Eigen/Dense>
 
+#include "common/seterr.h"
 #include "tofmosaic/mosaic.h"
 #include "tofmosaic/clock.h"
 
@@ -107,17 +108,6 @@ inline float fast_atan2(float y, float x)
 	if (x < 0)
 		a = (float)kPi - a;
 	return y < 0 ? -a : a;
-}
-
-void seterr(char *err, size_t errlen, const char *fmt, ...) __attribute__((format(printf, 3, 4)));
-void seterr(char *err, size_t errlen, const char *fmt, ...)
-{
-	if (!err || !errlen)
-		return;
-	va_list ap;
-	va_start(ap, fmt);
-	vsnprintf(err, errlen, fmt, ap);
-	va_end(ap);
 }
 
 // --- the lens --------------------------------------------------------------
@@ -614,7 +604,7 @@ int plan_grid(const Ctx &C, const std::vector<Used> &live, double pix, Grid &G, 
 		}
 	}
 	if (best_len >= kHistBins) {
-		seterr(err, errlen, "mosaic: no frame has a surface to show");
+		tm_seterr(err, errlen, "mosaic: no frame has a surface to show");
 		return -EINVAL;
 	}
 	// gaps up to this are the coarse sampling (and a scan that stopped a
@@ -940,16 +930,16 @@ int build(const tm_intrinsics &intr, const mosaic_input *in, int n, const mosaic
 	double t_start = clock_mono_ms();
 	if (intr.width < 2 || intr.height < 2 || intr.width > 4096 || intr.height > 4096 || !(intr.fx > 0) ||
 	    !(intr.fy > 0)) {
-		seterr(err, errlen, "mosaic: bad camera model (%dx%d, fx %g, fy %g)", intr.width, intr.height, intr.fx,
+		tm_seterr(err, errlen, "mosaic: bad camera model (%dx%d, fx %g, fy %g)", intr.width, intr.height, intr.fx,
 		       intr.fy);
 		return -EINVAL;
 	}
 	if (n < 0 || (n > 0 && !in) || n > 65535) {
-		seterr(err, errlen, "mosaic: bad frame list (%d frames)", n);
+		tm_seterr(err, errlen, "mosaic: bad frame list (%d frames)", n);
 		return -EINVAL;
 	}
 	if (p.projection != MOSAIC_CYLINDRICAL && p.projection != MOSAIC_SPHERICAL && p.projection != MOSAIC_PLANAR) {
-		seterr(err, errlen, "mosaic: unknown projection %d", (int)p.projection);
+		tm_seterr(err, errlen, "mosaic: unknown projection %d", (int)p.projection);
 		return -EINVAL;
 	}
 	if (!(p.pixel_deg >= 0 && p.pixel_deg <= 10) || !(p.edge_rel >= 0) || !(p.edge_abs_m >= 0) ||
@@ -959,7 +949,7 @@ int build(const tm_intrinsics &intr, const mosaic_input *in, int n, const mosaic
 			       std::isfinite(p.az_min_deg) && std::isfinite(p.az_max_deg) &&
 			       std::isfinite(p.el_min_deg) && std::isfinite(p.el_max_deg) &&
 			       p.az_max_deg - p.az_min_deg <= 360 + 1e-9))) {
-		seterr(err, errlen, "mosaic: a parameter is out of range");
+		tm_seterr(err, errlen, "mosaic: a parameter is out of range");
 		return -EINVAL;
 	}
 
@@ -1000,7 +990,7 @@ int build(const tm_intrinsics &intr, const mosaic_input *in, int n, const mosaic
 		}
 	}
 	if (used.empty()) {
-		seterr(err, errlen, "mosaic: none of the %d frames has a usable pose", n);
+		tm_seterr(err, errlen, "mosaic: none of the %d frames has a usable pose", n);
 		return -EINVAL;
 	}
 	// the axis, the basis, the centre
@@ -1024,7 +1014,7 @@ int build(const tm_intrinsics &intr, const mosaic_input *in, int n, const mosaic
 	if (p.centre_set) {
 		C.c = Vec3(p.centre[0], p.centre[1], p.centre[2]);
 		if (!C.c.allFinite()) {
-			seterr(err, errlen, "mosaic: the centre given is not finite");
+			tm_seterr(err, errlen, "mosaic: the centre given is not finite");
 			return -EINVAL;
 		}
 	} else {
@@ -1080,7 +1070,7 @@ int build(const tm_intrinsics &intr, const mosaic_input *in, int n, const mosaic
 		Window &Wd = wins[nw];
 		int got = frame_vertices(C, u, V) == 0 ? 0 : raster_frame(C, G, u, V, Wd);
 		if (got == -E2BIG) {
-			seterr(err, errlen, "mosaic: frame %u alone is over the limit %d x %d pixels (a larger pixel_deg?)",
+			tm_seterr(err, errlen, "mosaic: frame %u alone is over the limit %d x %d pixels (a larger pixel_deg?)",
 			       u.f->index, p.max_width, p.max_height);
 			return -E2BIG;
 		}
@@ -1093,7 +1083,7 @@ int build(const tm_intrinsics &intr, const mosaic_input *in, int n, const mosaic
 	}
 	wins.resize(nw);
 	if (live.empty()) {
-		seterr(err, errlen, "mosaic: none of the %zu frames with a pose has a valid surface%s", used.size(),
+		tm_seterr(err, errlen, "mosaic: none of the %zu frames with a pose has a valid surface%s", used.size(),
 		       G.clip ? " inside the extent" : "");
 		return -EINVAL;
 	}
@@ -1123,7 +1113,7 @@ int build(const tm_intrinsics &intr, const mosaic_input *in, int n, const mosaic
 		}
 	}
 	if ((long)W > p.max_width || (long)H > p.max_height) {
-		seterr(err, errlen, "mosaic: %d x %d pixels is over the limit %d x %d (a larger pixel_deg?)", W, H,
+		tm_seterr(err, errlen, "mosaic: %d x %d pixels is over the limit %d x %d (a larger pixel_deg?)", W, H,
 		       p.max_width, p.max_height);
 		return -E2BIG;
 	}
@@ -1464,17 +1454,17 @@ int mosaic_build(const struct tm_intrinsics *intr, const struct mosaic_input *in
 		 const struct mosaic_params *p, struct mosaic **out, char *err, size_t errlen)
 {
 	if (!intr || !p || !out) {
-		seterr(err, errlen, "mosaic: missing argument");
+		tm_seterr(err, errlen, "mosaic: missing argument");
 		return -EINVAL;
 	}
 	*out = nullptr;
 	try {
 		return build(*intr, in, n, *p, out, err, errlen);
 	} catch (const std::bad_alloc &) {
-		seterr(err, errlen, "mosaic: out of memory");
+		tm_seterr(err, errlen, "mosaic: out of memory");
 		return -ENOMEM;
 	} catch (...) {
-		seterr(err, errlen, "mosaic: internal error");
+		tm_seterr(err, errlen, "mosaic: internal error");
 		return -EIO;
 	}
 }
