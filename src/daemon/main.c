@@ -17,6 +17,7 @@
 #include <systemd/sd-event.h>
 
 #include "daemon/commands.h"
+#include "daemon/health.h"
 #include "daemon/notify.h"
 #include "daemon/panel_glue.h"
 #include "daemon/presence.h"
@@ -38,6 +39,7 @@ struct daemon {
 	bool scan_once;
 	int exit_code;
 	sd_event *ev;
+	struct health health;   /* every part's, as status_t carries it */
 	struct sim_rig *rig;
 	struct presence *camera;      /* opens the camera, and again when it returns */
 	struct tt *tt;
@@ -153,7 +155,7 @@ static void config_part_ok(struct daemon *d, const char *how)
 {
 	char detail[300];
 	snprintf(detail, sizeof(detail), "%s %s", how, d->config_path ? d->config_path : "(defaults)");
-	(void)scanctl_set_part(d->scan, "config", BUS_HEALTH_OK, detail);
+	(void)health_report(&d->health, "config", BUS_HEALTH_OK, "%s", detail);
 }
 
 static int on_hup(sd_event_source *s, const struct signalfd_siginfo *si, void *ud)
@@ -171,7 +173,7 @@ static int on_hup(sd_event_source *s, const struct signalfd_siginfo *si, void *u
 		 * watching the bus, not the journal */
 		char detail[256];
 		snprintf(detail, sizeof(detail), "reload refused, running the previous config: %.200s", err);
-		(void)scanctl_set_part(d->scan, "config", BUS_HEALTH_DEGRADED, detail);
+		(void)health_report(&d->health, "config", BUS_HEALTH_DEGRADED, "%s", detail);
 	} else {
 		struct vis_turntable old = d->calib, old_given = d->given;
 		cfg_apply_reload(&d->cfg, &next, warn_restart, NULL);
@@ -229,8 +231,8 @@ static void rig_part(struct daemon *d)
 	else
 		snprintf(detail, sizeof(detail), "learned: %s", learned);
 	bool changed = d->learned.nhistory && !strcmp(d->learned.history[d->learned.nhistory - 1].verdict, "changed");
-	(void)scanctl_set_part(d->scan, "rig", d->calib.valid && !changed ? BUS_HEALTH_OK : BUS_HEALTH_DEGRADED,
-			       detail);
+	(void)health_report(&d->health, "rig", d->calib.valid && !changed ? BUS_HEALTH_OK : BUS_HEALTH_DEGRADED,
+			    "%s", detail);
 }
 
 /* The learned calibration, if [turntable] learn. A damaged file is set
@@ -359,14 +361,14 @@ static int setup(struct daemon *d)
 	}
 	recover_store(d);
 	struct scan_parts parts = { .cfg = &d->cfg, .cam = presence_camera(d->camera), .tt = d->tt,
-				    .bus = d->bus, .register_frames = true, .calib = &d->calib,
+				    .bus = d->bus, .health = &d->health, .register_frames = true, .calib = &d->calib,
 				    .camera_lost = presence_lost_cb, .camera_lost_ud = d->camera,
 				    .registered = on_registered, .registered_ud = d };
 	if (!(d->scan = scanctl_new(d->ev, &parts, on_scan_done, d))) {
 		log_err("scan: %s", strerror(errno));
 		return -errno;
 	}
-	if (d->cfg.panel.chip[0] && !(d->panel = dpanel_new(d->ev, &d->cfg, d->scan, d->tt, err, sizeof(err)))) {
+	if (d->cfg.panel.chip[0] && !(d->panel = dpanel_new(d->ev, &d->cfg, d->scan, &d->health, d->tt, err, sizeof(err)))) {
 		log_err("%s", err);
 		return -errno;
 	}

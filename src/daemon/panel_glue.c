@@ -7,6 +7,7 @@
 #include <string.h>
 
 #include "daemon/panel_glue.h"
+#include "daemon/health.h"
 #include "daemon/scan.h"
 #include "tofmosaic/clock.h"
 #include "tofmosaic/config.h"
@@ -18,6 +19,7 @@
 struct daemon_panel {
 	struct panel *panel;
 	struct scan_ctl *scan;
+	struct health *health;   /* the panel reports its own here */
 	struct tt *tt;
 	sd_event_source *io, *timer;
 };
@@ -76,7 +78,7 @@ static int on_io(sd_event_source *s, int fd, uint32_t revents, void *ud)
 		char why[128];
 		snprintf(why, sizeof(why), "reading the button: %s", strerror(-rc));
 		log_warn("panel: %s, ignoring", why);
-		(void)scanctl_set_part(dp->scan, "panel", BUS_HEALTH_DEGRADED, why);
+		(void)health_report(dp->health, "panel", BUS_HEALTH_DEGRADED, "%s", why);
 	}
 	rearm(dp);
 	return 0;
@@ -90,7 +92,7 @@ static int on_timer(sd_event_source *s, uint64_t usec, void *ud)
 		char why[128];
 		snprintf(why, sizeof(why), "setting the LED: %s", strerror(-rc));
 		log_warn("panel: %s, ignoring", why);
-		(void)scanctl_set_part(dp->scan, "panel", BUS_HEALTH_DEGRADED, why);
+		(void)health_report(dp->health, "panel", BUS_HEALTH_DEGRADED, "%s", why);
 	}
 	rearm(dp);
 	return 0;
@@ -117,8 +119,8 @@ void dpanel_scan_done(struct daemon_panel *dp, bool complete)
 	rearm(dp);
 }
 
-struct daemon_panel *dpanel_new(sd_event *ev, const struct tm_config *cfg, struct scan_ctl *scan, struct tt *tt,
-				char *err, size_t errlen)
+struct daemon_panel *dpanel_new(sd_event *ev, const struct tm_config *cfg, struct scan_ctl *scan, struct health *health,
+				struct tt *tt, char *err, size_t errlen)
 {
 	int rc;
 	struct daemon_panel *dp = calloc(1, sizeof(*dp));
@@ -127,6 +129,7 @@ struct daemon_panel *dpanel_new(sd_event *ev, const struct tm_config *cfg, struc
 		return NULL;
 	}
 	dp->scan = scan;
+	dp->health = health;
 	dp->tt = tt;
 	if (!(dp->panel = panel_new(cfg, on_press, dp, clock_mono_us(), err, errlen))) {
 		rc = -errno;
@@ -146,7 +149,7 @@ struct daemon_panel *dpanel_new(sd_event *ev, const struct tm_config *cfg, struc
 	snprintf(detail, sizeof(detail), "button %.20s, LED %.20s on %.60s",
 		 cfg->panel.button_line[0] ? cfg->panel.button_line : "none",
 		 cfg->panel.led_line[0] ? cfg->panel.led_line : "none", cfg->panel.chip);
-	(void)scanctl_set_part(scan, "panel", BUS_HEALTH_OK, detail);
+	(void)health_report(health, "panel", BUS_HEALTH_OK, "%s", detail);
 	rearm(dp);
 	log_info("panel: button %s, LED %s on %s (%s, %s debounce)", cfg->panel.button_line[0] ? cfg->panel.button_line : "none",
 		 cfg->panel.led_line[0] ? cfg->panel.led_line : "none", cfg->panel.chip, gpio_implementation(),

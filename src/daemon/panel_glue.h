@@ -9,13 +9,14 @@
 #include <systemd/sd-event.h>
 
 struct daemon_panel;
+struct health;
 struct scan_ctl;
 struct tt;
 struct tm_config;
 
 /* NULL with errno set and a sentence in err. The parts must outlive it. */
-struct daemon_panel *dpanel_new(sd_event *ev, const struct tm_config *cfg, struct scan_ctl *scan, struct tt *tt,
-				char *err, size_t errlen);
+struct daemon_panel *dpanel_new(sd_event *ev, const struct tm_config *cfg, struct scan_ctl *scan, struct health *health,
+				struct tt *tt, char *err, size_t errlen);
 /* A scan ended (the daemon's scan_done callback): done, error or idle. */
 void dpanel_scan_done(struct daemon_panel *dp, bool complete);
 void dpanel_free(struct daemon_panel *dp);

@@ -26,6 +26,7 @@
 #include <time.h>
 #include <unistd.h>
 
+#include "daemon/health.h"
 #include "daemon/scan.h"
 #include "daemon/worker.h"
 #include "tofmosaic/bus.h"
@@ -37,7 +38,6 @@
 #include "tofmosaic/turntable.h"
 
 #define POLL_US 10000   /* turntable poll period while it moves */
-#define FIXED_PARTS 2    /* camera and turntable: the first parts of every status */
 #define SLOT_WAIT_US 5000 /* retry period while every frame slot is in registration */
 #define WORKER_SLOTS 3    /* frames in flight between the main thread and the worker */
 
@@ -70,12 +70,8 @@ struct scan_ctl {
 	char tt_fault[256];      /* the table's last fault, "" while it answers and has none */
 	int64_t idle_poll_us;    /* when the table was last read between scans */
 	bool unlogged;           /* what is being published now stays out of the scan's log */
-	struct {                 /* parts the daemon adds: the panel, the config, ... */
-		char name[16];
-		enum bus_health health;
-		char detail[256];    /* a refused reload's file:line and reason */
-	} extra[BUS_MAX_PARTS - FIXED_PARTS];   /* status_t carries them all, after the fixed ones */
-	int nextra;
+	struct health *health;   /* each part's, the camera's and the turntable's reported here */
+	struct health own_health;   /* when the daemon gives none */
 	double angle_deg;
 	struct worker *worker;
 	struct vis_params vis;
@@ -110,6 +106,8 @@ const char *scan_state_name(enum scan_state s)
 
 /* A store message names the scan's directory by ROOT/ID, not by the
  * descriptor it was reached through. */
+static void report_camera(struct scan_ctl *c);
+
 static void humanize(const struct scan_ctl *c, char *msg, size_t len)
 {
 	if (c->sd.fd >= 0)
@@ -234,6 +232,13 @@ static void drop_slot(struct scan_ctl *c)
 	c->slot = NULL;
 }
 
+/* The turntable's health: its name, and its fault while it has one. */
+static void report_table(struct scan_ctl *c)
+{
+	(void)health_report(c->health, "turntable", c->tt_fault[0] ? BUS_HEALTH_FAILED : BUS_HEALTH_OK,
+			    "%.20s%s%.100s", tt_name(c->p.tt), c->tt_fault[0] ? ": " : "", c->tt_fault);
+}
+
 /* Reads the table into *st and keeps what the status says of it: its
  * position, and its fault ("" while it answers and has none). 0, or the
  * poll's -errno. */
@@ -242,11 +247,13 @@ static int read_table(struct scan_ctl *c, struct tt_status *st)
 	int rc = tt_poll(c->p.tt, st);
 	if (rc < 0) {
 		snprintf(c->tt_fault, sizeof(c->tt_fault), "poll: %s", strerror(-rc));
+		report_table(c);
 		return rc;
 	}
 	c->angle_deg = st->position_deg;
 	snprintf(c->tt_fault, sizeof(c->tt_fault), "%s",
 		 st->state == TT_FAULT ? (st->fault[0] ? st->fault : "fault") : "");
+	report_table(c);
 	return 0;
 }
 
@@ -740,6 +747,10 @@ struct scan_ctl *scanctl_new(sd_event *ev, const struct scan_parts *parts, scan_
 	const struct tm_intrinsics *in = parts->cam ? &cam_get_info(parts->cam)->intr : &sr4k;
 	if (!parts->cam)
 		snprintf(c->no_camera, sizeof(c->no_camera), "no camera yet");
+	/* the camera and the turntable first: status_t's first two parts */
+	c->health = parts->health ? parts->health : &c->own_health;
+	report_camera(c);
+	report_table(c);
 	/* every buffer of a scan is allocated once, here */
 	c->frame = tm_frame_new(in->width, in->height, true);
 	c->acc_frame = tm_frame_new(in->width, in->height, true);
@@ -849,6 +860,19 @@ static void say_no_camera(const struct scan_ctl *c, char *out, size_t len)
 	}
 	short_why[o] = '\0';
 	snprintf(out, len, "no camera: %s", short_why);
+}
+
+static void report_camera(struct scan_ctl *c)
+{
+	const struct cam_info *ci = c->p.cam ? cam_get_info(c->p.cam) : NULL;
+	char detail[sizeof(((struct health *)0)->part[0].detail)];
+	/* what an operator needs; the serial is the journal's and selftest's
+	 * (the bus may reach the LAN, and nobody there needs it) */
+	if (ci)
+		snprintf(detail, sizeof(detail), "%.31s on %.60s", ci->model, ci->device);
+	else
+		say_no_camera(c, detail, sizeof(detail));
+	(void)health_report(c->health, "camera", ci ? BUS_HEALTH_OK : BUS_HEALTH_ABSENT, "%s", detail);
 }
 
 int scanctl_start(struct scan_ctl *c, const struct scan_request *req, char *why, size_t whylen)
@@ -979,6 +1003,7 @@ void scanctl_set_camera(struct scan_ctl *c, struct cam *cam, const char *why_non
 		snprintf(c->no_camera, sizeof(c->no_camera), "%s", why_none ? why_none : "camera gone");
 	}
 	c->p.cam = cam;
+	report_camera(c);
 	/* a camera back (or first found) re-arms the box: the failed scan's
 	 * error stays in last_error, the state is ready for the next */
 	if (cam && c->state == SCAN_ERROR)
@@ -997,21 +1022,6 @@ void scanctl_set_observer(struct scan_ctl *c, scan_state_fn fn, void *ud)
 {
 	c->observer = fn;
 	c->observer_ud = ud;
-}
-
-int scanctl_set_part(struct scan_ctl *c, const char *name, enum bus_health health, const char *detail)
-{
-	int i = 0;
-	while (i < c->nextra && strcmp(c->extra[i].name, name) != 0)
-		i++;
-	if (i == (int)(sizeof(c->extra) / sizeof(c->extra[0])))
-		return -ENOSPC;
-	if (i == c->nextra)
-		c->nextra++;
-	snprintf(c->extra[i].name, sizeof(c->extra[i].name), "%s", name);
-	c->extra[i].health = health;
-	snprintf(c->extra[i].detail, sizeof(c->extra[i].detail), "%s", detail);
-	return 0;
 }
 
 void scanctl_set_changed_hook(struct scan_ctl *c, scan_changed_fn fn, void *ud)
@@ -1092,7 +1102,6 @@ static void publish(struct scan_ctl *c, int64_t command_seq, const char *reply)
 		c->changed(c, c->changed_ud);
 	if (!c->p.bus)
 		return;
-	const struct cam_info *ci = c->p.cam ? cam_get_info(c->p.cam) : NULL;
 	enum scan_state state = scanctl_state(c);
 	struct bus_status st = {
 		.state = (int)state,
@@ -1111,24 +1120,8 @@ static void publish(struct scan_ctl *c, int64_t command_seq, const char *reply)
 		.scans_unprocessed = c->scans_unprocessed,
 		.frames_published = c->frames_published,
 		.frames_dropped = c->frames_dropped,
-		.nparts = FIXED_PARTS + c->nextra,
 	};
-	st.parts[0] = (struct bus_part){ .name = "camera", .health = ci ? BUS_HEALTH_OK : BUS_HEALTH_ABSENT };
-	/* what an operator needs; the serial is the journal's and selftest's
-	 * (the bus may reach the LAN, and nobody there needs it) */
-	if (ci)
-		snprintf(st.parts[0].detail, sizeof(st.parts[0].detail), "%.31s on %.60s", ci->model, ci->device);
-	else
-		say_no_camera(c, st.parts[0].detail, sizeof(st.parts[0].detail));
-	st.parts[1] = (struct bus_part){ .name = "turntable",
-					 .health = c->tt_fault[0] ? BUS_HEALTH_FAILED : BUS_HEALTH_OK };
-	snprintf(st.parts[1].detail, sizeof(st.parts[1].detail), "%.20s%s%.100s", tt_name(c->p.tt),
-		 c->tt_fault[0] ? ": " : "", c->tt_fault);
-	for (int i = 0; i < c->nextra; i++) {
-		struct bus_part *part = &st.parts[FIXED_PARTS + i];
-		*part = (struct bus_part){ .name = c->extra[i].name, .health = c->extra[i].health };
-		snprintf(part->detail, sizeof(part->detail), "%s", c->extra[i].detail);
-	}
+	st.nparts = health_parts(c->health, st.parts, BUS_MAX_PARTS);
 	if (bus_publish_status(c->p.bus, &st) < 0)
 		log_debug("status: publish failed, ignoring");
 }

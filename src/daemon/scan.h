@@ -17,6 +17,7 @@ struct vis_params;
 struct vis_turntable;
 struct bus;
 struct tm_config;
+struct health;
 struct scan_ctl;
 
 enum scan_state {
@@ -37,6 +38,10 @@ struct scan_parts {
 	struct cam *cam;
 	struct tt *tt;
 	struct bus *bus;      /* may be NULL: nothing is published */
+	/* every part's health, which status_t carries: the controller reports
+	 * the camera and the turntable into it (first), the daemon its other
+	 * parts; NULL: the controller keeps its own */
+	struct health *health;
 	bool register_frames; /* run the registration worker during scans */
 	const struct vis_params *vis;        /* registration parameters (NULL: defaults) */
 	const struct vis_turntable *calib;   /* stored turntable calibration, or NULL */
@@ -93,9 +98,6 @@ void scanctl_set_changed_hook(struct scan_ctl *ctl, scan_changed_fn fn, void *ud
 int scanctl_summary(const struct scan_ctl *ctl, char *buf, size_t len);
 /* The registration thread answered within max_age_us (true without one). */
 bool scanctl_worker_alive(const struct scan_ctl *ctl, int64_t max_age_us);
-/* Adds or updates a part of the daemon's own (the panel, ...) in status_t's
- * health list. 0, or -ENOSPC when there is no room for another. */
-int scanctl_set_part(struct scan_ctl *ctl, const char *name, enum bus_health health, const char *detail);
 /* Publishes status_t now (on change and from the periodic timer). */
 void scanctl_publish_status(struct scan_ctl *ctl);
 /* Between scans: reads the table every 5 s at most, so that
