@@ -163,9 +163,10 @@ static void mem_flush(png_structp png)
 
 /* width x height pixels of `channels` samples of `depth` bits (8: bytes;
  * 16: host uint16), rows `stride` bytes apart. bgr: 3 channels in
- * OpenCV's order. 0, -ENOMEM, -EIO. */
+ * OpenCV's order. One row filter for every row (PNG_FILTER_*), zlib at
+ * level. 0, -ENOMEM, -EIO. */
 static int encode(const void *px, int width, int height, size_t stride, int depth, int channels, bool bgr,
-		  int level, void **out, size_t *len)
+		  int filter, int level, void **out, size_t *len)
 {
 	struct png_ctx ctx = { "", false };
 	struct png_out o = { NULL, 0, 0, &ctx };
@@ -189,6 +190,7 @@ static int encode(const void *px, int width, int height, size_t stride, int dept
 	png_set_IHDR(png, info, (png_uint_32)width, (png_uint_32)height, depth,
 		     channels == 3 ? PNG_COLOR_TYPE_RGB : PNG_COLOR_TYPE_GRAY, PNG_INTERLACE_NONE,
 		     PNG_COMPRESSION_TYPE_DEFAULT, PNG_FILTER_TYPE_DEFAULT);
+	png_set_filter(png, PNG_FILTER_TYPE_BASE, filter);
 	png_set_compression_level(png, level);
 	png_write_info(png, info);
 	if (depth == 16 && host_little_endian())
@@ -210,9 +212,11 @@ int png16_encode(const uint16_t *px, int width, int height, void **out, size_t *
 	*len = 0;
 	if (!px || width <= 0 || height <= 0 || width > PNG_MAX_SIDE || height > PNG_MAX_SIDE)
 		return -EINVAL;
-	/* zlib level 3: depth maps shrink nearly as much as at 9 for a
-	 * fraction of the time on a Pi */
-	return encode(px, width, height, (size_t)width * sizeof(uint16_t), 16, 1, false, 3, out, len);
+	/* one filter, Paeth, and zlib level 1: the mosaic's two 515 x 167
+	 * images take 9 ms instead of 12-16 (libpng's choice of filter per row
+	 * at level 3), for 3 % more bytes */
+	return encode(px, width, height, (size_t)width * sizeof(uint16_t), 16, 1, false, PNG_FILTER_PAETH, 1, out,
+		      len);
 }
 
 int png_rgb8_encode(const uint8_t *px, int width, int height, size_t stride, bool bgr, void **out, size_t *len)
@@ -222,7 +226,11 @@ int png_rgb8_encode(const uint8_t *px, int width, int height, size_t stride, boo
 	if (!px || width <= 0 || height <= 0 || width > 2 * PNG_MAX_SIDE || height > 2 * PNG_MAX_SIDE ||
 	    stride < (size_t)width * 3)
 		return -EINVAL;
-	return encode(px, width, height, stride, 8, 3, bgr, 6, out, len);
+	/* the preview is 2x enlarged, so its rows repeat and Sub compresses
+	 * it well: one filter at level 1 takes 7-10 ms for a 1030 x 446
+	 * preview instead of 20-25 (per-row choice at level 6), for 18 % more
+	 * bytes */
+	return encode(px, width, height, stride, 8, 3, bgr, PNG_FILTER_SUB, 1, out, len);
 }
 
 /* --- reading from memory --- */
