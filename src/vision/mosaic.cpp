@@ -1,8 +1,9 @@
 // mosaic.cpp - the panoramic depth mosaic (include/tofmosaic/mosaic.h says
 // what it makes; this file says how).
 //
-// 1. Lens: every camera pixel's undistorted ray (Newton on the OpenCV
-//    model), its illumination falloff and its border taper, once per call.
+// 1. Lens: every camera pixel's undistorted ray (the registration's own
+//    camera model and ray table, lens.cpp), its illumination falloff and its
+//    border taper, once per camera and parameters.
 // 2. Axis and centre: the calibration, else a rotation axis fitted to the
 //    poses (the relative rotations' axes, averaged; the point from
 //    t_i = (I - R_i) p in least squares), else the reference camera's y.
@@ -31,6 +32,7 @@
 #include <Eigen/Dense>
 
 #include "common/seterr.h"
+#include "vision/vision_internal.hpp"
 #include "tofmosaic/mosaic.h"
 #include "tofmosaic/clock.h"
 
@@ -120,44 +122,6 @@ struct Lens {
 	std::vector<uint8_t> ok;     // the model inverts here
 };
 
-void distort(const tm_intrinsics &in, double x, double y, double &xd, double &yd, double J[4])
-{
-	const double k1 = in.dist[0], k2 = in.dist[1], p1 = in.dist[2], p2 = in.dist[3], k3 = in.dist[4];
-	double r2 = x * x + y * y;
-	double rad = 1 + r2 * (k1 + r2 * (k2 + r2 * k3));
-	double drad = k1 + r2 * (2 * k2 + 3 * k3 * r2);   // d rad / d r2
-	xd = x * rad + 2 * p1 * x * y + p2 * (r2 + 2 * x * x);
-	yd = y * rad + p1 * (r2 + 2 * y * y) + 2 * p2 * x * y;
-	J[0] = rad + 2 * x * x * drad + 2 * p1 * y + 6 * p2 * x;
-	J[1] = 2 * x * y * drad + 2 * p1 * x + 2 * p2 * y;
-	J[2] = 2 * x * y * drad + 2 * p1 * x + 2 * p2 * y;
-	J[3] = rad + 2 * y * y * drad + 6 * p1 * y + 2 * p2 * x;
-}
-
-// Newton from the distorted point; false where the model folds over.
-bool undistort(const tm_intrinsics &in, double u, double v, double &x, double &y)
-{
-	const double xd = (u - in.cx) / in.fx, yd = (v - in.cy) / in.fy;
-	x = xd;
-	y = yd;
-	for (int it = 0; it < 20; it++) {
-		double fx, fy, J[4];
-		distort(in, x, y, fx, fy, J);
-		double ex = fx - xd, ey = fy - yd;
-		if (ex * ex + ey * ey < 1e-22)
-			break;
-		double det = J[0] * J[3] - J[1] * J[2];
-		if (!(det > 1e-6))
-			return false;
-		x -= (J[3] * ex - J[1] * ey) / det;
-		y -= (-J[2] * ex + J[0] * ey) / det;
-	}
-	double fx, fy, J[4];
-	distort(in, x, y, fx, fy, J);
-	return std::isfinite(x) && std::isfinite(y) && std::hypot(fx - xd, fy - yd) < 1e-9 &&
-	       J[0] * J[3] - J[1] * J[2] > 1e-6;
-}
-
 void build_lens(const tm_intrinsics &in, const mosaic_params &p, Lens &L)
 {
 	L.w = in.width;
@@ -168,15 +132,27 @@ void build_lens(const tm_intrinsics &in, const mosaic_params &p, Lens &L)
 	L.fall.assign(n, 1);
 	L.feather.assign(n, 1);
 	L.ok.assign(n, 0);
+	// the camera model the registration uses (lens.cpp), and its ray
+	// table, which the registration has built already on this thread
+	tmv::Lens cam;
+	cam.width = in.width;
+	cam.height = in.height;
+	cam.fx = in.fx;
+	cam.fy = in.fy;
+	cam.cx = in.cx;
+	cam.cy = in.cy;
+	for (int k = 0; k < 5; k++)
+		cam.k[k] = in.dist[k];
+	const std::vector<Eigen::Vector2f> &rays = tmv::lens_ray_table(cam);
 	for (int y = 0; y < L.h; y++)
 		for (int x = 0; x < L.w; x++) {
 			size_t i = (size_t)y * (size_t)L.w + (size_t)x;
-			double xu, yu;
-			if (!undistort(in, x, y, xu, yu))
+			if (!std::isfinite(rays[i].x()) || !std::isfinite(rays[i].y()))
 				continue;
+			double xu = rays[i].x(), yu = rays[i].y();
 			L.ok[i] = 1;
-			L.xn[i] = (float)xu;
-			L.yn[i] = (float)yu;
+			L.xn[i] = rays[i].x();
+			L.yn[i] = rays[i].y();
 			double cosang = 1.0 / std::sqrt(1 + xu * xu + yu * yu);
 			double c2 = cosang * cosang;
 			L.fall[i] = p.falloff_power == 4 ? (float)(c2 * c2)
