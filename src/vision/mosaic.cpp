@@ -1,20 +1,24 @@
 // mosaic.cpp - the panoramic depth mosaic (include/tofmosaic/mosaic.h says
 // what it makes; this file says how).
 //
-// 1. Lens: every camera pixel's undistorted ray (the registration's own
-//    camera model and ray table, lens.cpp), its illumination falloff and its
-//    border taper, once per camera and parameters.
-// 2. Axis and centre: the calibration, else a rotation axis fitted to the
-//    poses (the relative rotations' axes, averaged; the point from
+// 1. Lens (lens_for): every camera pixel's undistorted ray (the
+//    registration's own camera model and ray table, lens.cpp), its
+//    illumination falloff and its border taper, once per camera and
+//    parameters.
+// 2. Axis and centre (place): the calibration, else a rotation axis fitted
+//    to the poses (the relative rotations' axes, averaged; the point from
 //    t_i = (I - R_i) p in least squares), else the reference camera's y.
-// 3. Pass 1 over the frames: every valid pixel a vertex in the mosaic basis,
-//    triangles between neighbours that are no depth edge; the extent is
-//    what those triangles' vertices cover (an azimuth histogram finds the
-//    largest empty gap, or that there is none: a full turn).
-// 4. Pass 2: each frame's triangles rasterised into its own window of the
-//    grid (the exact ray-plane hit, nearest per frame), the hits kept.
-// 5. Fusion per pixel (consensus, weighted mean), exposure gains from the
-//    agreeing overlaps, then the amplitude.
+// 3. Pass 1 over the frames (raster_frames, plan_grid): every valid pixel a
+//    vertex in the mosaic basis, triangles between neighbours that are no
+//    depth edge; the extent is what those triangles' vertices cover (an
+//    azimuth histogram finds the largest empty gap, or that there is none:
+//    a full turn).
+// 4. Pass 2 (raster_frames, raster_frame): each frame's triangles
+//    rasterised into its own window of the grid (the exact ray-plane hit,
+//    nearest per frame), the hits kept; lay_out places the mosaic in it.
+// 5. Fusion per pixel (fuse_ranges: consensus, weighted mean), exposure
+//    gains from the agreeing overlaps (solve_gains), then the amplitude
+//    (fuse_amplitude).
 // Single-threaded; every buffer is sized by the frames, not by the scene.
 #include <algorithm>
 #include <cerrno>
@@ -900,10 +904,70 @@ float fuse_pixel(const Hit *hs, int n, const mosaic_params &p, uint8_t *inl)
 	return mean;
 }
 
-int build(const tm_intrinsics &intr, const mosaic_input *in, int n, const mosaic_params &p, mosaic **out,
-	  char *err, size_t errlen)
+// --- the stages -----------------------------------------------------------------
+//
+// build() runs them in order on one Build; each stage fills what the next
+// reads, and any of them may stop the mosaic with -errno and a sentence.
+
+struct Build {
+	const tm_intrinsics &intr;
+	const mosaic_params &p;
+	mosaic *m;                        // the result, filled stage by stage
+	std::vector<Used> used;           // the frames with a usable pose
+	std::vector<Mat3> Rs;             // their poses, reference frame
+	std::vector<Vec3> ts;
+	Axis ax;
+	Vec3 down, fwd;                   // the mosaic basis' axis and forward
+	Ctx C;
+	double pix = 0;                   // the angular pixel size
+	Grid G;
+	std::vector<Window> *wins = nullptr;   // one per live frame (the thread's scratch)
+	std::vector<Used> live;           // the used frames that left a surface
+	int W = 0, H = 0, ishift = 0, jshift = 0;   // the mosaic in the provisional grid
+	// which windows cover each mosaic column (coff: offsets into cwin and
+	// ccol, per column), and at which window column
+	std::vector<uint32_t> coff;
+	std::vector<uint16_t> cwin;
+	std::vector<int32_t> ccol;
+	// exposure: pairwise sums of log amplitude ratios, their counts, the gains
+	bool gains = false;
+	std::vector<double> Lsum, Ncnt, gain;
+	std::vector<int> contrib;         // pixels each live frame is fused into
+
+	Build(const tm_intrinsics &in, const mosaic_params &pp, mosaic *mm) : intr(in), p(pp), m(mm) {}
+
+	// window column of mosaic column u in window Wd, or -1
+	int win_col(const Window &Wd, int u) const
+	{
+		int I = u + ishift;
+		if (G.full)
+			I = Wd.i0 + ((I - Wd.i0) % W + W) % W;
+		int c = I - Wd.i0;
+		return c >= 0 && c < Wd.bw ? c : -1;
+	}
+
+	// the hits of pixel (u, v) into hs, in a fixed order: how many
+	int gather(int u, int v, Hit *hs) const
+	{
+		int n_ = 0, J = v + jshift;
+		for (uint32_t e = coff[(size_t)u]; e < coff[(size_t)u + 1]; e++) {
+			const Window &Wd = (*wins)[cwin[e]];
+			int rr = J - Wd.j0;
+			if (rr < 0 || rr >= Wd.bh)
+				continue;
+			size_t o = (size_t)rr * (size_t)Wd.bw + (size_t)ccol[e];
+			const Cell &cl = Wd.cell[o];
+			if (!(cl.r < kInf))
+				continue;
+			hs[n_++] = Hit{ cwin[e], cl.r, cl.sig, cl.amp, cl.w };
+		}
+		return n_;
+	}
+};
+
+int check_inputs(const tm_intrinsics &intr, const mosaic_input *in, int n, const mosaic_params &p, char *err,
+		 size_t errlen)
 {
-	double t_start = clock_mono_ms();
 	if (intr.width < 2 || intr.height < 2 || intr.width > 4096 || intr.height > 4096 || !(intr.fx > 0) ||
 	    !(intr.fy > 0)) {
 		tm_seterr(err, errlen, "mosaic: bad camera model (%dx%d, fx %g, fy %g)", intr.width, intr.height, intr.fx,
@@ -928,27 +992,20 @@ int build(const tm_intrinsics &intr, const mosaic_input *in, int n, const mosaic
 		tm_seterr(err, errlen, "mosaic: a parameter is out of range");
 		return -EINVAL;
 	}
+	return 0;
+}
 
-	std::unique_ptr<mosaic, void (*)(mosaic *)> m((mosaic *)calloc(1, sizeof(mosaic)), mosaic_free);
-	if (!m)
-		return -ENOMEM;
-	m->nframes = n;
-	m->frames = (mosaic_frame_report *)calloc((size_t)std::max(n, 1), sizeof(mosaic_frame_report));
-	if (!m->frames)
-		return -ENOMEM;
-
-	// frames and poses
-	std::vector<Used> used;
-	std::vector<Mat3> Rs;
-	std::vector<Vec3> ts;
+// Each input's report; the frames with a usable pose into B.used.
+int take_frames(Build &B, const mosaic_input *in, int n, char *err, size_t errlen)
+{
 	for (int i = 0; i < n; i++) {
-		mosaic_frame_report &fr = m->frames[i];
+		mosaic_frame_report &fr = B.m->frames[i];
 		fr.gain = 1;
 		const tm_frame *f = in[i].frame;
 		fr.index = f ? f->index : (uint32_t)i;
 		Mat3 R;
 		Vec3 t;
-		if (!f || f->width != intr.width || f->height != intr.height || !f->depth || !f->amplitude)
+		if (!f || f->width != B.intr.width || f->height != B.intr.height || !f->depth || !f->amplitude)
 			fr.status = MOSAIC_FRAME_BAD_SIZE;
 		else if (in[i].missing)
 			fr.status = MOSAIC_FRAME_NO_POSE;
@@ -960,32 +1017,39 @@ int build(const tm_intrinsics &intr, const mosaic_input *in, int n, const mosaic
 			u.f = f;
 			u.A = R;
 			u.b = t;
-			used.push_back(u);
-			Rs.push_back(R);
-			ts.push_back(t);
+			B.used.push_back(u);
+			B.Rs.push_back(R);
+			B.ts.push_back(t);
 		}
 	}
-	if (used.empty()) {
+	if (B.used.empty()) {
 		tm_seterr(err, errlen, "mosaic: none of the %d frames has a usable pose", n);
 		return -EINVAL;
 	}
-	// the axis, the basis, the centre
-	Axis ax = fit_axis(Rs, ts, p);
-	Ctx C;
-	C.in = &intr;
+	return 0;
+}
+
+// Stage 2: the axis, the basis, the centre; every used frame's pose into
+// the mosaic basis.
+int place(Build &B, char *err, size_t errlen)
+{
+	const mosaic_params &p = B.p;
+	B.ax = fit_axis(B.Rs, B.ts, p);
+	Ctx &C = B.C;
+	C.in = &B.intr;
 	C.p = &p;
-	Vec3 down = ax.dir;
-	Vec3 fwd = Vec3(0, 0, 1) - down.z() * down;
-	if (fwd.norm() < 0.1)
-		fwd = Vec3(1, 0, 0) - down.x() * down;  // looking along the axis
-	fwd.normalize();
-	Vec3 right = down.cross(fwd);
+	B.down = B.ax.dir;
+	B.fwd = Vec3(0, 0, 1) - B.down.z() * B.down;
+	if (B.fwd.norm() < 0.1)
+		B.fwd = Vec3(1, 0, 0) - B.down.x() * B.down;  // looking along the axis
+	B.fwd.normalize();
+	Vec3 right = B.down.cross(B.fwd);
 	if (p.projection == MOSAIC_PLANAR)
 		C.B = Mat3::Identity();
 	else {
 		C.B.row(0) = right.transpose();
-		C.B.row(1) = down.transpose();
-		C.B.row(2) = fwd.transpose();
+		C.B.row(1) = B.down.transpose();
+		C.B.row(2) = B.fwd.transpose();
 	}
 	if (p.centre_set) {
 		C.c = Vec3(p.centre[0], p.centre[1], p.centre[2]);
@@ -995,11 +1059,11 @@ int build(const tm_intrinsics &intr, const mosaic_input *in, int n, const mosaic
 		}
 	} else {
 		double hsum = 0;
-		for (const Vec3 &t : ts)
-			hsum += down.dot(t - ax.point);
-		C.c = ax.point + down * (hsum / (double)ts.size());
+		for (const Vec3 &t : B.ts)
+			hsum += B.down.dot(t - B.ax.point);
+		C.c = B.ax.point + B.down * (hsum / (double)B.ts.size());
 	}
-	for (Used &u : used) {
+	for (Used &u : B.used) {
 		Mat3 R = u.A;
 		Vec3 t = u.b;
 		u.A = C.B * R;
@@ -1007,9 +1071,13 @@ int build(const tm_intrinsics &intr, const mosaic_input *in, int n, const mosaic
 		Vec3 zc = u.A.col(2);
 		u.theta_axis = std::atan2(zc.x(), zc.z());
 	}
+	return 0;
+}
 
-	// the lens table, kept per thread for the next mosaic of the same camera
-	// (the worker makes one per scan): about 17 bytes per camera pixel
+// Stage 1: the lens table, kept per thread for the next mosaic of the same
+// camera (the worker makes one per scan): about 17 bytes per camera pixel.
+const Lens &lens_for(const tm_intrinsics &intr, const mosaic_params &p)
+{
 	static thread_local Lens lens_cache;
 	static thread_local tm_intrinsics lens_intr;
 	static thread_local double lens_fall = -1, lens_feather = -1;
@@ -1022,48 +1090,75 @@ int build(const tm_intrinsics &intr, const mosaic_input *in, int n, const mosaic
 		lens_fall = p.falloff_power;
 		lens_feather = p.feather_px;
 	}
-	C.lensp = &lens_cache;
-	double pix = p.pixel_deg > 0 ? p.pixel_deg * kPi / 180.0 : std::atan(1.0 / intr.fx);
-	Grid G;
-	int rc = plan_grid(C, used, pix, G, err, errlen);
+	return lens_cache;
+}
+
+// The thread's vertex records and z-buffers, kept for the next mosaic as
+// the lens table is: a mosaic of 8 frames otherwise faults in some 5 MB of
+// fresh pages each time (a tenth of its time). Z-buffers of more than
+// kKeepCells cells in all are given back after the mosaic (release_scratch),
+// so that a large one (a full turn, a fine pixel) is not held for ever.
+Scratch &scratch()
+{
+	static thread_local Scratch s;
+	return s;
+}
+
+void release_scratch()
+{
+	std::vector<Window> &wins = scratch().wins;
+	size_t cells = 0;
+	for (const Window &Wd : wins)
+		cells += Wd.cell.capacity();
+	if (cells > kKeepCells)
+		std::vector<Window>().swap(wins);
+}
+
+// Stages 3 and 4: the provisional grid from every frame's vertices (pass
+// 1), then every frame's surface into it, one window each (pass 2).
+int raster_frames(Build &B, char *err, size_t errlen)
+{
+	const mosaic_params &p = B.p;
+	B.pix = p.pixel_deg > 0 ? p.pixel_deg * kPi / 180.0 : std::atan(1.0 / B.intr.fx);
+	int rc = plan_grid(B.C, B.used, B.pix, B.G, err, errlen);
 	if (rc < 0)
 		return rc;
-
-	// every frame's surface into the provisional grid, one window each.
-	// The vertex records and the z-buffers are kept per thread for the next
-	// mosaic, as the lens table is: a mosaic of 8 frames otherwise faults in
-	// some 5 MB of fresh pages each time (a tenth of its time). Z-buffers of
-	// more than kKeepCells cells in all are given back after the mosaic, so
-	// that a large one (a full turn, a fine pixel) is not held for ever.
-	static thread_local Scratch scratch;
-	Verts &V = scratch.V;
-	std::vector<Window> &wins = scratch.wins;
-	std::vector<Used> live;
+	Verts &V = scratch().V;
+	std::vector<Window> &wins = scratch().wins;
+	B.wins = &wins;
 	size_t nw = 0;
-	for (const Used &u : used) {
+	for (const Used &u : B.used) {
 		if (wins.size() <= nw)
 			wins.emplace_back();
 		Window &Wd = wins[nw];
-		int got = frame_vertices(C, u, V) == 0 ? 0 : raster_frame(C, G, u, V, Wd);
+		int got = frame_vertices(B.C, u, V) == 0 ? 0 : raster_frame(B.C, B.G, u, V, Wd);
 		if (got == -E2BIG) {
 			tm_seterr(err, errlen, "mosaic: frame %u alone is over the limit %d x %d pixels (a larger pixel_deg?)",
 			       u.f->index, p.max_width, p.max_height);
 			return -E2BIG;
 		}
 		if (got == 0) {
-			m->frames[u.input].status = MOSAIC_FRAME_NO_SURFACE;
+			B.m->frames[u.input].status = MOSAIC_FRAME_NO_SURFACE;
 			continue;
 		}
-		live.push_back(u);
+		B.live.push_back(u);
 		nw++;
 	}
 	wins.resize(nw);
-	if (live.empty()) {
-		tm_seterr(err, errlen, "mosaic: none of the %zu frames with a pose has a valid surface%s", used.size(),
-		       G.clip ? " inside the extent" : "");
+	if (B.live.empty()) {
+		tm_seterr(err, errlen, "mosaic: none of the %zu frames with a pose has a valid surface%s", B.used.size(),
+		       B.G.clip ? " inside the extent" : "");
 		return -EINVAL;
 	}
-	// the extent: what the hits cover
+	return 0;
+}
+
+// The extent (what the hits cover), the geometry, the output images.
+int lay_out(Build &B, char *err, size_t errlen)
+{
+	const mosaic_params &p = B.p;
+	const Grid &G = B.G;
+	const std::vector<Window> &wins = *B.wins;
 	int imin = INT32_MAX, imax = INT32_MIN, jmin = INT32_MAX, jmax = INT32_MIN;
 	for (const Window &Wd : wins) {
 		imin = std::min(imin, Wd.hi0);
@@ -1093,15 +1188,20 @@ int build(const tm_intrinsics &intr, const mosaic_input *in, int n, const mosaic
 		       p.max_width, p.max_height);
 		return -E2BIG;
 	}
+	B.W = W;
+	B.H = H;
+	B.ishift = ishift;
+	B.jshift = jshift;
+	mosaic *m = B.m;
 	mosaic_geom &g = m->g;
 	g.projection = p.projection;
 	g.width = W;
 	g.height = H;
 	g.full_turn = G.full;
 	for (int k = 0; k < 3; k++) {
-		g.centre[k] = C.c(k);
-		g.axis[k] = down(k);
-		g.forward[k] = fwd(k);
+		g.centre[k] = B.C.c(k);
+		g.axis[k] = B.down(k);
+		g.forward[k] = B.fwd(k);
 	}
 	if (p.projection == MOSAIC_PLANAR) {
 		// x = a_ref + I / f and u = I - ishift: u0 = -ishift - a_ref f
@@ -1115,9 +1215,9 @@ int build(const tm_intrinsics &intr, const mosaic_input *in, int n, const mosaic
 		g.v0 = G.b_ref + jshift * G.dv;
 	}
 
-	m->axis_source = ax.source;
-	m->axis_fit_rms_m = ax.rms;
-	m->pixel_rad = pix;
+	m->axis_source = B.ax.source;
+	m->axis_fit_rms_m = B.ax.rms;
+	m->pixel_rad = B.pix;
 	const size_t np = (size_t)W * (size_t)H;
 	m->range = (float *)calloc(np, sizeof(float));
 	m->amplitude = (float *)calloc(np, sizeof(float));
@@ -1128,59 +1228,45 @@ int build(const tm_intrinsics &intr, const mosaic_input *in, int n, const mosaic
 		return -ENOMEM;
 
 	// which windows cover each mosaic column, and at which window column
-	const size_t nl = live.size();
-	std::vector<uint32_t> coff((size_t)W + 1, 0);
-	auto win_col = [&](const Window &Wd, int u) {   // window column of mosaic column u, or -1
-		int I = u + ishift;
-		if (G.full) {
-			I = Wd.i0 + ((I - Wd.i0) % W + W) % W;
-		}
-		int c = I - Wd.i0;
-		return c >= 0 && c < Wd.bw ? c : -1;
-	};
+	const size_t nl = B.live.size();
+	B.coff.assign((size_t)W + 1, 0);
 	for (size_t k = 0; k < nl; k++)
 		for (int u = 0; u < W; u++)
-			coff[(size_t)u + 1] += win_col(wins[k], u) >= 0;
+			B.coff[(size_t)u + 1] += B.win_col(wins[k], u) >= 0;
 	for (int u = 0; u < W; u++)
-		coff[(size_t)u + 1] += coff[(size_t)u];
-	std::vector<uint16_t> cwin(coff[(size_t)W]);
-	std::vector<int32_t> ccol(coff[(size_t)W]);
-	{
-		std::vector<uint32_t> pos(coff.begin(), coff.end() - 1);
-		for (size_t k = 0; k < nl; k++)
-			for (int u = 0; u < W; u++) {
-				int c = win_col(wins[k], u);
-				if (c < 0)
-					continue;
-				cwin[pos[(size_t)u]] = (uint16_t)k;
-				ccol[pos[(size_t)u]++] = c;
-			}
-	}
-	// the hits of pixel (u, v), in a fixed order
-	std::vector<Hit> hs(nl);
-	auto gather = [&](int u, int v) {
-		int n_ = 0, J = v + jshift;
-		for (uint32_t e = coff[(size_t)u]; e < coff[(size_t)u + 1]; e++) {
-			const Window &Wd = wins[cwin[e]];
-			int rr = J - Wd.j0;
-			if (rr < 0 || rr >= Wd.bh)
+		B.coff[(size_t)u + 1] += B.coff[(size_t)u];
+	B.cwin.assign(B.coff[(size_t)W], 0);
+	B.ccol.assign(B.coff[(size_t)W], 0);
+	std::vector<uint32_t> pos(B.coff.begin(), B.coff.end() - 1);
+	for (size_t k = 0; k < nl; k++)
+		for (int u = 0; u < W; u++) {
+			int c = B.win_col(wins[k], u);
+			if (c < 0)
 				continue;
-			size_t o = (size_t)rr * (size_t)Wd.bw + (size_t)ccol[e];
-			const Cell &cl = Wd.cell[o];
-			if (!(cl.r < kInf))
-				continue;
-			hs[(size_t)n_++] = Hit{ cwin[e], cl.r, cl.sig, cl.amp, cl.w };
+			B.cwin[pos[(size_t)u]] = (uint16_t)k;
+			B.ccol[pos[(size_t)u]++] = c;
 		}
-		return n_;
-	};
+	return 0;
+}
+
+// Stage 5a: each pixel's range from its hits (consensus, weighted mean),
+// and, for the exposure gains, the log amplitude ratios of the hits that
+// agree.
+void fuse_ranges(Build &B)
+{
+	const mosaic_params &p = B.p;
+	const Grid &G = B.G;
+	mosaic *m = B.m;
+	const int W = B.W, H = B.H;
+	const size_t nl = B.live.size();
 	// for the exposure gains: the camera centres in the mosaic basis, and
 	// each column's and row's share of the pixels' rays (as the windows')
 	std::vector<float> camc(3 * nl), colx((size_t)W), colz((size_t)W), rowy((size_t)H), rown((size_t)H);
 	for (size_t k = 0; k < nl; k++)
 		for (int a = 0; a < 3; a++)
-			camc[3 * k + (size_t)a] = (float)live[k].b(a);
+			camc[3 * k + (size_t)a] = (float)B.live[k].b(a);
 	for (int u = 0; u < W; u++) {
-		int I = u + ishift;
+		int I = u + B.ishift;
 		if (G.proj == MOSAIC_PLANAR) {
 			colx[(size_t)u] = (float)(G.a_ref + I / G.f);
 			colz[(size_t)u] = 1;
@@ -1190,7 +1276,7 @@ int build(const tm_intrinsics &intr, const mosaic_input *in, int n, const mosaic
 		}
 	}
 	for (int v = 0; v < H; v++) {
-		int J = v + jshift;
+		int J = v + B.jshift;
 		if (G.proj == MOSAIC_PLANAR) {
 			rowy[(size_t)v] = (float)(G.b_ref + J / G.f);
 			rown[(size_t)v] = 1;
@@ -1204,19 +1290,19 @@ int build(const tm_intrinsics &intr, const mosaic_input *in, int n, const mosaic
 		}
 	}
 
-	const bool gains = p.exposure && nl >= 2 && nl <= (size_t)kMaxGainFrames;
-	std::vector<double> Lsum, Ncnt;
-	if (gains) {
-		Lsum.assign(nl * nl, 0.0);
-		Ncnt.assign(nl * nl, 0.0);
+	B.gains = p.exposure && nl >= 2 && nl <= (size_t)kMaxGainFrames;
+	if (B.gains) {
+		B.Lsum.assign(nl * nl, 0.0);
+		B.Ncnt.assign(nl * nl, 0.0);
 	}
-	std::vector<int> contrib(nl, 0);
+	B.contrib.assign(nl, 0);
+	std::vector<Hit> hs(nl);
 	std::vector<uint8_t> inl(nl);
 	std::vector<float> la(nl);
 	int rejected = 0, valid = 0;
 	for (int v = 0; v < H; v++)
 		for (int u = 0; u < W; u++) {
-			int cnt = gather(u, v);
+			int cnt = B.gather(u, v, hs.data());
 			if (!cnt)
 				continue;
 			size_t px = (size_t)v * (size_t)W + (size_t)u;
@@ -1229,11 +1315,11 @@ int build(const tm_intrinsics &intr, const mosaic_input *in, int n, const mosaic
 					continue;
 				}
 				ni++;
-				contrib[hs[(size_t)j].frame]++;
+				B.contrib[hs[(size_t)j].frame]++;
 				lo = std::min(lo, hs[(size_t)j].frame);
 				hi = std::max(hi, hs[(size_t)j].frame);
 			}
-			if (gains && ni >= 2) {
+			if (B.gains && ni >= 2) {
 				// Each hit's amplitude times its squared range from its own
 				// camera: the same surface seen from two stops differs by
 				// the range (the lens sits a lever arm off the axis), not
@@ -1265,33 +1351,38 @@ int build(const tm_intrinsics &intr, const mosaic_input *in, int n, const mosaic
 						if (std::fabs(lr) > 1.5f)
 							continue;   // a glint or a mismatch, not exposure
 						size_t e = (size_t)hs[(size_t)j].frame * nl + hs[(size_t)q].frame;
-						Lsum[e] += lr;
-						Ncnt[e] += 1;
+						B.Lsum[e] += lr;
+						B.Ncnt[e] += 1;
 					}
 				}
 			}
 			m->range[px] = r;
 			m->count[px] = (uint8_t)std::min(ni, 255);
-			m->frame_lo[px] = (uint16_t)live[lo].input;
-			m->frame_hi[px] = (uint16_t)live[hi].input;
+			m->frame_lo[px] = (uint16_t)B.live[lo].input;
+			m->frame_hi[px] = (uint16_t)B.live[hi].input;
 			valid++;
 		}
 	m->valid = valid;
 	m->rejected_hits = rejected;
+}
 
-	// exposure: log gains g with g_i - g_j = mean log(a_i / a_j), g_0 = 0
-	std::vector<double> gain(nl, 1.0);
-	if (gains) {
+// Stage 5b: exposure, log gains g with g_i - g_j = mean log(a_i / a_j),
+// g_0 = 0; every live frame's report.
+void solve_gains(Build &B)
+{
+	const size_t nl = B.live.size();
+	B.gain.assign(nl, 1.0);
+	if (B.gains) {
 		const Eigen::Index N = (Eigen::Index)nl;
 		Eigen::MatrixXd M = Eigen::MatrixXd::Zero(N, N);
 		Eigen::VectorXd rhs = Eigen::VectorXd::Zero(N);
 		double total = 0;
 		for (Eigen::Index i = 0; i < N; i++)
 			for (Eigen::Index j = 0; j < N; j++) {
-				double c = Ncnt[(size_t)(i * N + j)];
+				double c = B.Ncnt[(size_t)(i * N + j)];
 				if (c <= 0)
 					continue;
-				double mlr = Lsum[(size_t)(i * N + j)] / c;
+				double mlr = B.Lsum[(size_t)(i * N + j)] / c;
 				M(i, i) += c;
 				M(j, j) += c;
 				M(i, j) -= c;
@@ -1308,32 +1399,40 @@ int build(const tm_intrinsics &intr, const mosaic_input *in, int n, const mosaic
 			Eigen::VectorXd gv = M.ldlt().solve(rhs);
 			if (gv.allFinite())
 				for (Eigen::Index i = 0; i < N; i++)
-					gain[(size_t)i] = std::exp(std::max(-5.0, std::min(5.0, gv(i))));
+					B.gain[(size_t)i] = std::exp(std::max(-5.0, std::min(5.0, gv(i))));
 		}
 	}
 	for (size_t k = 0; k < nl; k++) {
-		mosaic_frame_report &fr = m->frames[live[k].input];
+		mosaic_frame_report &fr = B.m->frames[B.live[k].input];
 		fr.status = MOSAIC_FRAME_USED;
-		fr.gain = gain[k];
-		fr.pixels = contrib[k];
+		fr.gain = B.gain[k];
+		fr.pixels = B.contrib[k];
 	}
-	m->frames_used = (int)nl;
-	// the amplitude, with the gains, feathered
+	B.m->frames_used = (int)nl;
+}
+
+// Stage 5c: the amplitude, with the gains, feathered, from the hits that
+// agree with the fused range (the fusion's last test), swept window by
+// window: each window cell is one mosaic pixel's hit, and windows in order
+// add up at every pixel in the order the fusion gathers them (no second
+// gather).
+void fuse_amplitude(Build &B)
+{
+	const mosaic_params &p = B.p;
+	mosaic *m = B.m;
+	const int W = B.W, H = B.H;
+	const size_t nl = B.live.size(), np = (size_t)W * (size_t)H;
 	std::vector<float> igain(nl);
 	for (size_t k = 0; k < nl; k++)
-		igain[k] = (float)(1.0 / gain[k]);
-	// the hits that agree with the fused range (the fusion's last test),
-	// swept window by window: each window cell is one mosaic pixel's hit, and
-	// windows in order add up at every pixel in the order the fusion gathers
-	// them (no second gather)
+		igain[k] = (float)(1.0 / B.gain[k]);
 	const float gk = (float)p.gate_sigma, gab = (float)p.gate_abs_m;
 	std::vector<float> swv(np, 0.0f);
 	float *swa = m->amplitude;
 	for (size_t k = 0; k < nl; k++) {
-		const Window &Wd = wins[k];
+		const Window &Wd = (*B.wins)[k];
 		const float ig = igain[k];
 		for (int rr = 0; rr < Wd.bh; rr++) {
-			int v = rr + Wd.j0 - jshift;
+			int v = rr + Wd.j0 - B.jshift;
 			if (v < 0 || v >= H)
 				continue;
 			const Cell *row = Wd.cell.data() + (size_t)rr * (size_t)Wd.bw;
@@ -1341,8 +1440,8 @@ int build(const tm_intrinsics &intr, const mosaic_input *in, int n, const mosaic
 				const Cell &h = row[c];
 				if (!(h.r < kInf))
 					continue;
-				int u = c + Wd.i0 - ishift;
-				if (G.full)
+				int u = c + Wd.i0 - B.ishift;
+				if (B.G.full)
 					u = (u % W + W) % W;
 				else if (u < 0 || u >= W)
 					continue;
@@ -1358,11 +1457,32 @@ int build(const tm_intrinsics &intr, const mosaic_input *in, int n, const mosaic
 	}
 	for (size_t px = 0; px < np; px++)
 		swa[px] = swv[px] > 0 ? swa[px] / swv[px] : 0.0f;
-	size_t cells = 0;
-	for (const Window &Wd : wins)
-		cells += Wd.cell.capacity();
-	if (cells > kKeepCells)
-		std::vector<Window>().swap(wins);
+}
+
+int build(const tm_intrinsics &intr, const mosaic_input *in, int n, const mosaic_params &p, mosaic **out,
+	  char *err, size_t errlen)
+{
+	double t_start = clock_mono_ms();
+	int rc = check_inputs(intr, in, n, p, err, errlen);
+	if (rc < 0)
+		return rc;
+	std::unique_ptr<mosaic, void (*)(mosaic *)> m((mosaic *)calloc(1, sizeof(mosaic)), mosaic_free);
+	if (!m)
+		return -ENOMEM;
+	m->nframes = n;
+	m->frames = (mosaic_frame_report *)calloc((size_t)std::max(n, 1), sizeof(mosaic_frame_report));
+	if (!m->frames)
+		return -ENOMEM;
+	Build B(intr, p, m.get());
+	if ((rc = take_frames(B, in, n, err, errlen)) < 0 || (rc = place(B, err, errlen)) < 0)
+		return rc;
+	B.C.lensp = &lens_for(intr, p);
+	if ((rc = raster_frames(B, err, errlen)) < 0 || (rc = lay_out(B, err, errlen)) < 0)
+		return rc;
+	fuse_ranges(B);
+	solve_gains(B);
+	fuse_amplitude(B);
+	release_scratch();
 	m->ms = clock_mono_ms() - t_start;
 	*out = m.release();
 	return 0;
