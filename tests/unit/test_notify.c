@@ -27,6 +27,7 @@
 
 #include "daemon/notify.h"
 #include "daemon/scan.h"
+#include "helpers/scan_rig.h"
 #include "helpers/tmpdir.h"
 #include "tofmosaic/camera.h"
 #include "tofmosaic/config.h"
@@ -41,33 +42,17 @@ static void test_max_age(void **state)
 }
 
 struct rig {
-	struct tm_config cfg;
-	sd_event *ev;
-	struct sim_rig *sim;
-	struct tt *tt;
-	struct cam *cam;
-	struct scan_ctl *scan;
+	struct scan_rig s;
 	int sock;
 	char msg[1024];
 };
 
 static void rig_up(struct rig *r, const char *dir)
 {
-	char err[512];
-	cfg_defaults(&r->cfg);
-	snprintf(r->cfg.store.root, sizeof(r->cfg.store.root), "%.200s/scans", dir);
-	r->cfg.store.fsync = false;
-	assert_int_equal(sd_event_new(&r->ev), 0);
-	r->sim = sim_rig_new();
-	assert_non_null(r->sim);
-	r->tt = tt_create(&r->cfg, r->sim, err, sizeof(err));
-	assert_non_null(r->tt);
-	r->cam = cam_create(&r->cfg, r->sim, err, sizeof(err));
-	assert_non_null(r->cam);
+	scan_rig_init(&r->s, tmpdir_pathf("%.200s/scans", dir));
 	/* no camera yet, as the keeper starts when the SR4000 is not there */
-	struct scan_parts parts = { .cfg = &r->cfg, .cam = NULL, .tt = r->tt, .register_frames = true };
-	r->scan = scanctl_new(r->ev, &parts, NULL, NULL);
-	assert_non_null(r->scan);
+	struct scan_parts parts = { .cam = NULL, .register_frames = true };
+	scan_rig_up(&r->s, true, &parts);
 
 	struct sockaddr_un sa = { .sun_family = AF_UNIX };
 	snprintf(sa.sun_path, sizeof(sa.sun_path), "%.80s/notify", dir);
@@ -82,11 +67,7 @@ static void rig_up(struct rig *r, const char *dir)
 
 static void rig_down(struct rig *r)
 {
-	scanctl_free(r->scan);
-	cam_destroy(r->cam);
-	tt_destroy(r->tt);
-	sim_rig_free(r->sim);
-	sd_event_unref(r->ev);
+	scan_rig_down(&r->s);
 	close(r->sock);
 	unsetenv("NOTIFY_SOCKET");
 	unsetenv("WATCHDOG_USEC");
@@ -105,7 +86,7 @@ static const char *next_msg(struct rig *r, int ms, int *watchdogs)
 			if (watchdogs)
 				(*watchdogs)++;
 		}
-		assert_true(sd_event_run(r->ev, 1000) >= 0);
+		assert_true(sd_event_run(r->s.ev, 1000) >= 0);
 	}
 	return NULL;
 }
@@ -115,7 +96,7 @@ static void test_ready_when_the_camera_comes(void **state)
 	struct rig r = { 0 };
 	char err[512];
 	rig_up(&r, *state);
-	struct notify *n = notify_new(r.ev, r.scan, 30, err, sizeof(err));
+	struct notify *n = notify_new(r.s.ev, r.s.scan, 30, err, sizeof(err));
 	if (!n)
 		fail_msg("%s", err);
 	const char *m = next_msg(&r, 100, NULL);
@@ -125,18 +106,18 @@ static void test_ready_when_the_camera_comes(void **state)
 	assert_null(next_msg(&r, 300, &wd));   /* nothing new, READY=1 least of all */
 	assert_true(wd >= 2);
 
-	scanctl_set_camera(r.scan, r.cam, NULL);
+	scanctl_set_camera(r.s.scan, r.s.cam, NULL);
 	m = next_msg(&r, 100, NULL);
 	assert_non_null(m);
 	assert_string_equal(m, "READY=1\nSTATUS=idle");
-	scanctl_publish_status(r.scan);        /* unchanged: not sent again */
+	scanctl_publish_status(r.s.scan);        /* unchanged: not sent again */
 	assert_null(next_msg(&r, 50, NULL));
 
-	scanctl_set_camera(r.scan, NULL, "unplugged: it left the USB bus");
+	scanctl_set_camera(r.s.scan, NULL, "unplugged: it left the USB bus");
 	m = next_msg(&r, 100, NULL);
 	assert_non_null(m);
 	assert_string_equal(m, "STATUS=no camera: unplugged: it left the USB bus");
-	scanctl_set_camera(r.scan, r.cam, NULL);
+	scanctl_set_camera(r.s.scan, r.s.cam, NULL);
 	m = next_msg(&r, 100, NULL);
 	assert_non_null(m);
 	assert_string_equal(m, "STATUS=idle");
@@ -159,7 +140,7 @@ static void test_ready_when_the_camera_comes(void **state)
 	m = next_msg(&r, 100, NULL);
 	assert_non_null(m);
 	assert_string_equal(m, "STOPPING=1\nSTATUS=stopping");
-	scanctl_set_camera(r.scan, NULL, "gone");   /* after STOPPING=1: silence */
+	scanctl_set_camera(r.s.scan, NULL, "gone");   /* after STOPPING=1: silence */
 	assert_null(next_msg(&r, 50, NULL));
 	notify_free(n);
 	rig_down(&r);
@@ -170,7 +151,7 @@ static void test_ready_without_the_camera_after_the_wait(void **state)
 	struct rig r = { 0 };
 	char err[512];
 	rig_up(&r, *state);
-	struct notify *n = notify_new(r.ev, r.scan, 0.2, err, sizeof(err));
+	struct notify *n = notify_new(r.s.ev, r.s.scan, 0.2, err, sizeof(err));
 	assert_non_null(n);
 	/* before READY=1 there is no reload to announce */
 	notify_reloading(n);

@@ -28,6 +28,7 @@
 
 #include "daemon/presence.h"
 #include "daemon/scan.h"
+#include "helpers/scan_rig.h"
 #include "helpers/tmpdir.h"
 #include "tofmosaic/camera.h"
 #include "tofmosaic/log.h"
@@ -164,52 +165,38 @@ static void test_usb_watch(void **state)
 /* --- the keeper with the scan controller ------------------------------------- */
 
 struct rig {
-	sd_event *ev;
-	struct tm_config cfg;
-	struct sim_rig *sim;
-	struct tt *tt;
+	struct scan_rig s;
 	struct presence *pr;
-	struct scan_ctl *scan;
-	int done, complete;
-	char dir[1024];
 };
-
-static void on_done(struct scan_ctl *ctl, bool complete, bool processed, const char *dir, void *ud)
-{
-	struct rig *r = ud;
-	r->done++;
-	r->complete += complete;
-	snprintf(r->dir, sizeof(r->dir), "%s", dir);
-}
 
 /* Runs the loop until cond or 20 s. */
 static void run_until(struct rig *r, bool (*cond)(struct rig *))
 {
 	for (int i = 0; i < 20000 && !cond(r); i++)
-		assert_true(sd_event_run(r->ev, 1000) >= 0);
+		assert_true(sd_event_run(r->s.ev, 1000) >= 0);
 	assert_true(cond(r));
 }
 
 /* The scan under way is the one directory under the store root. */
 static bool two_frames(struct rig *r)
 {
-	if (!r->dir[0]) {
-		DIR *d = opendir(r->cfg.store.root);
+	if (!r->s.dir[0]) {
+		DIR *d = opendir(r->s.cfg.store.root);
 		struct dirent *e;
 		while (d && (e = readdir(d)))
 			if (e->d_name[0] != '.')
-				snprintf(r->dir, sizeof(r->dir), "%s/%s", r->cfg.store.root, e->d_name);
+				snprintf(r->s.dir, sizeof(r->s.dir), "%s/%s", r->s.cfg.store.root, e->d_name);
 		if (d)
 			closedir(d);
 	}
 	char path[1100];
-	snprintf(path, sizeof(path), "%s/frames/0001_confidence.png", r->dir);
-	return r->dir[0] && access(path, F_OK) == 0;
+	snprintf(path, sizeof(path), "%s/frames/0001_confidence.png", r->s.dir);
+	return r->s.dir[0] && access(path, F_OK) == 0;
 }
 
 static bool scan_done(struct rig *r)
 {
-	return r->done > 0;
+	return r->s.done > 0;
 }
 
 static void make_plane_bdat(const char *path)
@@ -248,51 +235,44 @@ static void test_keeper(void **state)
 
 	struct rig *r = calloc(1, sizeof(*r));
 	assert_non_null(r);
-	cfg_defaults(&r->cfg);
-	strcpy(r->cfg.camera.backend, "sr4k");
-	snprintf(r->cfg.sr4k.library, sizeof(r->cfg.sr4k.library), "%.200s/libmesasr.so", self);
-	strcpy(r->cfg.usb.presence, "off");
-	snprintf(r->cfg.store.root, sizeof(r->cfg.store.root), "%.200s/scans", dir);
-	r->cfg.store.fsync = false;
-	r->cfg.scan.stops = 4;
-	r->cfg.scan.settle_ms = 0;
-	r->cfg.sim_turntable.time_scale = 200;
-	assert_int_equal(sd_event_new(&r->ev), 0);
-	r->sim = sim_rig_new();
-	r->tt = tt_create(&r->cfg, r->sim, err, sizeof(err));
-	assert_non_null(r->tt);
+	scan_rig_init(&r->s, tmpdir_pathf("%.200s/scans", dir));
+	strcpy(r->s.cfg.camera.backend, "sr4k");
+	snprintf(r->s.cfg.sr4k.library, sizeof(r->s.cfg.sr4k.library), "%.200s/libmesasr.so", self);
+	strcpy(r->s.cfg.usb.presence, "off");
+	r->s.cfg.scan.stops = 4;
+	r->s.cfg.scan.settle_ms = 0;
+	r->s.cfg.sim_turntable.time_scale = 200;
 	bool absent = true;
-	r->pr = presence_new(r->ev, &r->cfg, r->sim, true, err, sizeof(err), &absent);
+	r->pr = presence_new(r->s.ev, &r->s.cfg, r->s.sim, true, err, sizeof(err), &absent);
 	if (!r->pr)
 		fail_msg("%s", err);
 	assert_false(absent);
-	struct scan_parts parts = { .cfg = &r->cfg, .cam = presence_camera(r->pr), .tt = r->tt,
-				    .camera_lost = presence_lost_cb, .camera_lost_ud = r->pr };
-	r->scan = scanctl_new(r->ev, &parts, on_done, r);
-	assert_non_null(r->scan);
-	presence_attach(r->pr, r->scan);
-	assert_int_equal(scanctl_state(r->scan), SCAN_IDLE);
+	struct scan_parts parts = { .cam = presence_camera(r->pr), .camera_lost = presence_lost_cb,
+				    .camera_lost_ud = r->pr };
+	scan_rig_up(&r->s, false, &parts);
+	presence_attach(r->pr, r->s.scan);
+	assert_int_equal(scanctl_state(r->s.scan), SCAN_IDLE);
 
 	/* a scan under way when the camera leaves the bus */
-	assert_int_equal(scanctl_start(r->scan, NULL, err, sizeof(err)), 0);
+	assert_int_equal(scanctl_start(r->s.scan, NULL, err, sizeof(err)), 0);
 	struct scan *s = NULL;
 	run_until(r, two_frames);
 	presence_event(r->pr, PRESENCE_USB_LEFT);
 	assert_null(presence_camera(r->pr));
-	assert_int_equal(r->done, 1);
-	assert_int_equal(r->complete, 0);
-	assert_int_equal(scanctl_state(r->scan), SCAN_NO_CAMERA);
+	assert_int_equal(r->s.done, 1);
+	assert_int_equal(r->s.complete, 0);
+	assert_int_equal(scanctl_state(r->s.scan), SCAN_NO_CAMERA);
 	struct tt_status st;
-	assert_int_equal(tt_poll(r->tt, &st), 0);
+	assert_int_equal(tt_poll(r->s.tt, &st), 0);
 	assert_true(st.state != TT_MOVING && st.state != TT_HOMING);
-	s = scan_open(r->dir, err, sizeof(err));
+	s = scan_open(r->s.dir, err, sizeof(err));
 	if (!s)
 		fail_msg("%s", err);
 	assert_false(s->complete);
 	assert_true(s->nframes >= 2);
 	scan_close(s);
 	/* nothing to scan with */
-	assert_int_equal(scanctl_start(r->scan, NULL, err, sizeof(err)), -ENODEV);
+	assert_int_equal(scanctl_start(r->s.scan, NULL, err, sizeof(err)), -ENODEV);
 	assert_non_null(strstr(err, "no camera: unplugged"));
 	/* a second departure changes nothing */
 	presence_event(r->pr, PRESENCE_USB_LEFT);
@@ -301,25 +281,25 @@ static void test_keeper(void **state)
 	/* back: the bus is not watched here, so the retry reopens it */
 	presence_event(r->pr, PRESENCE_RETRY);
 	assert_non_null(presence_camera(r->pr));
-	assert_int_not_equal(scanctl_state(r->scan), SCAN_NO_CAMERA);
+	assert_int_not_equal(scanctl_state(r->s.scan), SCAN_NO_CAMERA);
 	presence_event(r->pr, PRESENCE_USB_ARRIVED);   /* already open: nothing */
 	struct cam *same = presence_camera(r->pr);
 	assert_non_null(same);
-	r->done = 0;
-	assert_int_equal(scanctl_start(r->scan, NULL, err, sizeof(err)), 0);
+	r->s.done = 0;
+	assert_int_equal(scanctl_start(r->s.scan, NULL, err, sizeof(err)), 0);
 	run_until(r, scan_done);
-	assert_int_equal(r->complete, 1);
-	s = scan_open(r->dir, err, sizeof(err));
+	assert_int_equal(r->s.complete, 1);
+	s = scan_open(r->s.dir, err, sizeof(err));
 	assert_non_null(s);
 	assert_true(s->complete);
 	assert_int_equal(s->nframes, 4);
 	scan_close(s);
 
-	scanctl_free(r->scan);
+	/* the controller first: it holds the keeper's camera */
+	scanctl_free(r->s.scan);
+	r->s.scan = NULL;
 	presence_free(r->pr);
-	tt_destroy(r->tt);
-	sim_rig_free(r->sim);
-	sd_event_unref(r->ev);
+	scan_rig_down(&r->s);
 	free(r);
 	unsetenv("MESASR_STANDIN_DATA");
 }

@@ -24,92 +24,44 @@
 
 #include "tm_test.h"
 
+#include "helpers/scan_rig.h"
 #include "helpers/tmpdir.h"
 #include "tofmosaic/sim_rig.h"
 #include "turntable/turntable_private.h"
 
-struct rig {
-	sd_event *ev;
-	struct tm_config cfg;
-	struct sim_rig *sim;
-	struct cam *cam;
-	struct tt *tt;
-	struct scan_ctl *scan;
-	int done, complete;
-	char dir[1024];
-};
-
-static void on_done(struct scan_ctl *ctl, bool complete, bool processed, const char *dir, void *ud)
+static struct scan_rig *rig_new(const char *root, int stops)
 {
-	struct rig *r = ud;
-	(void)processed;
-	r->done++;
-	r->complete += complete;
-	snprintf(r->dir, sizeof(r->dir), "%s", dir);
-}
-
-static struct rig *rig_new(const char *root, int stops)
-{
-	char err[512];
-	struct rig *r = calloc(1, sizeof(*r));
+	struct scan_rig *r = calloc(1, sizeof(*r));
 	assert_non_null(r);
-	cfg_defaults(&r->cfg);
-	snprintf(r->cfg.store.root, sizeof(r->cfg.store.root), "%.200s", root);
-	r->cfg.store.fsync = false;
+	scan_rig_init(r, root);
 	r->cfg.scan.stops = stops;
 	r->cfg.scan.settle_ms = 30;
 	r->cfg.scan.frames_per_stop = 2;   /* capturing lasts two ticks */
 	r->cfg.sim_turntable.time_scale = 20;
-	assert_int_equal(sd_event_new(&r->ev), 0);
-	r->sim = sim_rig_new();
-	r->cam = cam_create(&r->cfg, r->sim, err, sizeof(err));
-	if (!r->cam)
-		fail_msg("%s", err);
-	r->tt = tt_create(&r->cfg, r->sim, err, sizeof(err));
-	if (!r->tt)
-		fail_msg("%s", err);
-	struct scan_parts parts = { .cfg = &r->cfg, .cam = r->cam, .tt = r->tt, .register_frames = true };
-	r->scan = scanctl_new(r->ev, &parts, on_done, r);
-	assert_non_null(r->scan);
+	scan_rig_up(r, true, NULL);
 	return r;
 }
 
-static void rig_free(struct rig *r)
+static void rig_free(struct scan_rig *r)
 {
-	scanctl_free(r->scan);
-	tt_destroy(r->tt);
-	cam_destroy(r->cam);
-	sim_rig_free(r->sim);
-	sd_event_unref(r->ev);
+	scan_rig_down(r);
 	free(r);
 }
 
-/* Runs the loop until cond (checked between iterations, as an event from
- * outside would see the state) or 120 s. */
-static void run_until(struct rig *r, bool (*cond)(struct rig *, int), int arg)
+/* Runs the loop until cond or 120 s. */
+static void run_until(struct scan_rig *r, bool (*cond)(struct scan_rig *, int), int arg)
 {
-	int64_t end = clock_mono_us() + 120 * 1000000LL;
-	while (!cond(r, arg) && clock_mono_us() < end)
-		assert_true(sd_event_run(r->ev, 10000) >= 0);
-	if (!cond(r, arg))
-		fail_msg("state %s, frame %d: condition never met", scan_state_name(r->scan->state), r->scan->next);
-}
-
-static void run_for(struct rig *r, int ms)
-{
-	int64_t end = clock_mono_us() + ms * 1000LL;
-	while (clock_mono_us() < end)
-		assert_true(sd_event_run(r->ev, 10000) >= 0);
+	scan_rig_run_until(r, cond, arg, 120 * 1000);
 }
 
 /* In the state asked for; past the first frame (with frames in the worker)
  * for the states that come back at every stop. */
-static bool in_state(struct rig *r, int s)
+static bool in_state(struct scan_rig *r, int s)
 {
 	return (int)r->scan->state == s && (s == SCAN_HOMING || r->scan->next >= 1);
 }
 
-static bool scan_done(struct rig *r, int n)
+static bool scan_done(struct scan_rig *r, int n)
 {
 	return r->done >= n;
 }
@@ -167,7 +119,7 @@ static int count_dirs(const char *dir)
 static void test_busy_refused(void **state)
 {
 	char err[512];
-	struct rig *r = rig_new(tmpdir_pathf("%s/scans", (const char *)*state), 3);
+	struct scan_rig *r = rig_new(tmpdir_pathf("%s/scans", (const char *)*state), 3);
 	assert_int_equal(scanctl_start(r->scan, NULL, err, sizeof(err)), 0);
 	char id[64];
 	snprintf(id, sizeof(id), "%s", r->scan->id);
@@ -242,7 +194,7 @@ static void test_busy_refused(void **state)
 	rig_free(r);
 }
 
-static bool worker_idle(struct rig *r, int arg)
+static bool worker_idle(struct scan_rig *r, int arg)
 {
 	(void)arg;
 	return worker_backlog(r->scan->worker) == 0;
@@ -253,7 +205,7 @@ static void test_abort_each_state(void **state)
 	static const enum scan_state states[] = { SCAN_HOMING, SCAN_MOVING, SCAN_SETTLING, SCAN_CAPTURING,
 						  SCAN_FINISHING };
 	char err[512];
-	struct rig *r = rig_new(tmpdir_pathf("%s/scans", (const char *)*state), 4);
+	struct scan_rig *r = rig_new(tmpdir_pathf("%s/scans", (const char *)*state), 4);
 	for (size_t i = 0; i < sizeof(states) / sizeof(states[0]); i++) {
 		const char *name = scan_state_name(states[i]);
 		/* the previous abort left the controller ready for the next scan */
@@ -280,7 +232,7 @@ static void test_abort_each_state(void **state)
 		scan_close(s);
 		/* nothing of the aborted scan comes back: no late result closes
 		 * it again, the table stays where it stopped, the slots return */
-		run_for(r, 300);
+		scan_rig_run_for(r, 300);
 		/* a job the worker had begun ends in its own time (a pair can take
 		 * a second under load and ASan): wait for it, then nothing of it
 		 * may have come back */
@@ -362,7 +314,7 @@ static void assert_same_poses(const char *a, const char *b, int want)
 static int one_scan(const char *root, int stops, char *dir, size_t dirlen)
 {
 	char err[512];
-	struct rig *r = rig_new(root, stops);
+	struct scan_rig *r = rig_new(root, stops);
 	if (scanctl_start(r->scan, NULL, err, sizeof(err)) < 0)
 		fail_msg("%s", err);
 	run_until(r, scan_done, 1);
