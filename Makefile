@@ -18,7 +18,7 @@
 VERSION      := 0.1.0
 PREFIX       ?= /usr/local
 BINDIR       ?= $(PREFIX)/bin
-# /etc whatever PREFIX: the programs read their config there (include/tofmosaic/config.h)
+# /etc whatever PREFIX: the programs read their config there (include/tofmosaic/common/config.h)
 SYSCONFDIR   ?= /etc
 DESTDIR      ?=
 CROSS_COMPILE ?=
@@ -160,7 +160,7 @@ $(O)/%.o: %.cpp
 	$(Q)$(CXX) $(CPPFLAGS) $(ALL_CXXFLAGS) -c $< -o $@
 
 # The programs read SYSCONFDIR/tofmosaic/tofmosaic.conf when no --config
-# names a file (include/tofmosaic/config.h): the place make install puts it.
+# names a file (include/tofmosaic/common/config.h): the place make install puts it.
 # A stamp holds the value, so that the files using it rebuild when it changes.
 SYSCONF_STAMP := $(O)/gen/sysconfdir
 SYSCONF_USERS := $(O)/src/daemon/main.o $(O)/src/cli/selftest.o $(O)/src/cli/keygen.o $(O)/src/cli/remote.o

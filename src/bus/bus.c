@@ -8,9 +8,9 @@
 #include <string.h>
 
 #include "bus/image.h"
-#include "tofmosaic/bus.h"
-#include "tofmosaic/clock.h"
-#include "tofmosaic/mosaic.h"
+#include "tofmosaic/bus/bus.h"
+#include "tofmosaic/common/clock.h"
+#include "tofmosaic/vision/mosaic.h"
 #include "tofmosaic_frame_t.h"
 #include "tofmosaic_pose_t.h"
 #include "tofmosaic_mosaic_t.h"

@@ -19,9 +19,9 @@
 #include <openssl/hmac.h>
 
 #include "bus/wire.h"
-#include "tofmosaic/command.h"
-#include "tofmosaic/config.h"
-#include "tofmosaic/mosaic.h"
+#include "tofmosaic/bus/command.h"
+#include "tofmosaic/common/config.h"
+#include "tofmosaic/vision/mosaic.h"
 #include "tofmosaic_command_t.h"
 
 const char *cmd_code_name(int code)

@@ -8,7 +8,7 @@
 #include <stdint.h>
 #include <string.h>
 
-#include "tofmosaic/status_wire.h"
+#include "tofmosaic/bus/status_wire.h"
 #include "bus/wire.h"
 
 static int walk(const uint8_t *b, size_t len, char *why, size_t whylen)

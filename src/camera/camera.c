@@ -4,7 +4,7 @@
 #include <string.h>
 
 #include "camera/camera_private.h"
-#include "tofmosaic/config.h"
+#include "tofmosaic/common/config.h"
 
 /* A backend not built in keeps its row with a NULL ops and a sentence. */
 static const struct backend {

@@ -11,7 +11,7 @@
 #include <stddef.h>
 
 #include "common/container_of.h"
-#include "tofmosaic/camera.h"
+#include "tofmosaic/camera/camera.h"
 
 struct cam_ops {
 	const char *name;

@@ -18,9 +18,9 @@
 #include <time.h>
 
 #include "camera/camera_private.h"
-#include "tofmosaic/clock.h"
-#include "tofmosaic/config.h"
-#include "tofmosaic/store.h"
+#include "tofmosaic/common/clock.h"
+#include "tofmosaic/common/config.h"
+#include "tofmosaic/store/store.h"
 
 struct cam_replay {
 	struct cam base;

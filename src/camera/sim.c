@@ -67,10 +67,10 @@
 #include "sim/lens.h"
 #include "sim/rng.h"
 #include "sim/scene.h"
-#include "tofmosaic/clock.h"
-#include "tofmosaic/config.h"
-#include "tofmosaic/geom.h"
-#include "tofmosaic/sim_rig.h"
+#include "tofmosaic/common/clock.h"
+#include "tofmosaic/common/config.h"
+#include "tofmosaic/common/geom.h"
+#include "tofmosaic/common/sim_rig.h"
 
 #define SIM_C 299792458.0          /* [m/s] */
 #define SIM_NSUB 9                 /* samples per pixel: 3 x 3 */

@@ -38,9 +38,9 @@
 #include <string.h>
 
 #include "camera/camera_private.h"
-#include "tofmosaic/clock.h"
-#include "tofmosaic/config.h"
-#include "tofmosaic/vision.h"
+#include "tofmosaic/common/clock.h"
+#include "tofmosaic/common/config.h"
+#include "tofmosaic/vision/vision.h"
 
 /* --- what libMesaSR.h declares (only what is used) ----------------------- */
 

@@ -16,7 +16,7 @@
 #include <sys/time.h>
 #include <libusb.h>
 
-#include "tofmosaic/usb_presence.h"
+#include "tofmosaic/camera/usb_presence.h"
 
 struct usbp {
 	libusb_context *ctx;

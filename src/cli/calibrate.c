@@ -16,9 +16,9 @@
 #include <unistd.h>
 
 #include "cli/commands.h"
-#include "tofmosaic/calib.h"
-#include "tofmosaic/store.h"
-#include "tofmosaic/vision.h"
+#include "tofmosaic/store/calib.h"
+#include "tofmosaic/store/store.h"
+#include "tofmosaic/vision/vision.h"
 
 /* TUM timestamps are printed to the microsecond: allow for the rounding */
 #define MATCH_TOLERANCE_US 2

@@ -16,10 +16,10 @@
 #include <sys/stat.h>
 
 #include "cli/commands.h"
-#include "tofmosaic/frame.h"
-#include "tofmosaic/import.h"
-#include "tofmosaic/store.h"
-#include "tofmosaic/vision.h"
+#include "tofmosaic/common/frame.h"
+#include "tofmosaic/store/import.h"
+#include "tofmosaic/store/store.h"
+#include "tofmosaic/vision/vision.h"
 
 static void import_usage(FILE *out)
 {

@@ -7,11 +7,11 @@
 #include <unistd.h>
 
 #include "cli/commands.h"
-#include "tofmosaic/frame.h"
-#include "tofmosaic/mosaic.h"
-#include "tofmosaic/mosaic_io.h"
-#include "tofmosaic/registration.h"
-#include "tofmosaic/store.h"
+#include "tofmosaic/common/frame.h"
+#include "tofmosaic/vision/mosaic.h"
+#include "tofmosaic/store/mosaic_io.h"
+#include "tofmosaic/store/registration.h"
+#include "tofmosaic/store/store.h"
 
 /* Every file of the results (poses.txt, registration.json, mosaic.json and
  * the mosaic's four files): each is checked if present, and required when

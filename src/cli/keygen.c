@@ -25,9 +25,9 @@
 #include <unistd.h>
 
 #include "cli/commands.h"
-#include "tofmosaic/command.h"
-#include "tofmosaic/config.h"
-#include "tofmosaic/store.h"
+#include "tofmosaic/bus/command.h"
+#include "tofmosaic/common/config.h"
+#include "tofmosaic/store/store.h"
 
 static void keygen_usage(FILE *out)
 {

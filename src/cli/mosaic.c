@@ -6,8 +6,8 @@
 #include <string.h>
 
 #include "cli/commands.h"
-#include "tofmosaic/mosaic.h"
-#include "tofmosaic/pipeline.h"
+#include "tofmosaic/vision/mosaic.h"
+#include "tofmosaic/pipeline/pipeline.h"
 
 static int usage_to(FILE *out, int rc)
 {

@@ -7,8 +7,8 @@
 #include <stdlib.h>
 
 #include "cli/commands.h"
-#include "tofmosaic/mosaic.h"
-#include "tofmosaic/mosaic_io.h"
+#include "tofmosaic/vision/mosaic.h"
+#include "tofmosaic/store/mosaic_io.h"
 
 int cmd_pixel(int argc, char **argv)
 {

@@ -11,11 +11,11 @@
 #include <unistd.h>
 
 #include "cli/commands.h"
-#include "tofmosaic/calib.h"
-#include "tofmosaic/geom.h"
-#include "tofmosaic/mosaic.h"
-#include "tofmosaic/pipeline.h"
-#include "tofmosaic/store.h"
+#include "tofmosaic/store/calib.h"
+#include "tofmosaic/common/geom.h"
+#include "tofmosaic/vision/mosaic.h"
+#include "tofmosaic/pipeline/pipeline.h"
+#include "tofmosaic/store/store.h"
 
 static void usage(FILE *out)
 {

@@ -27,14 +27,14 @@
 #include <time.h>
 #include <unistd.h>
 
-#include "tofmosaic/status_wire.h"
+#include "tofmosaic/bus/status_wire.h"
 #include "cli/commands.h"
-#include "tofmosaic/clock.h"
-#include "tofmosaic/command.h"
-#include "tofmosaic/config.h"
-#include "tofmosaic/mosaic.h"
-#include "tofmosaic/store.h"
-#include "tofmosaic/registration.h"
+#include "tofmosaic/common/clock.h"
+#include "tofmosaic/bus/command.h"
+#include "tofmosaic/common/config.h"
+#include "tofmosaic/vision/mosaic.h"
+#include "tofmosaic/store/store.h"
+#include "tofmosaic/store/registration.h"
 #include "tofmosaic_status_t.h"
 
 enum { EXIT_DONE = 0, EXIT_FAILED = 1, EXIT_USAGE = 2, EXIT_NO_DAEMON = 3, EXIT_SCAN_FAILED = 4,

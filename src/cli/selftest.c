@@ -20,17 +20,17 @@
 #include <unistd.h>
 
 #include "cli/commands.h"
-#include "tofmosaic/calib.h"
-#include "tofmosaic/camera.h"
-#include "tofmosaic/clock.h"
-#include "tofmosaic/config.h"
-#include "tofmosaic/frame.h"
-#include "tofmosaic/log.h"
-#include "tofmosaic/panel.h"
-#include "tofmosaic/rig_state.h"
-#include "tofmosaic/sim_rig.h"
-#include "tofmosaic/turntable.h"
-#include "tofmosaic/vision.h"
+#include "tofmosaic/store/calib.h"
+#include "tofmosaic/camera/camera.h"
+#include "tofmosaic/common/clock.h"
+#include "tofmosaic/common/config.h"
+#include "tofmosaic/common/frame.h"
+#include "tofmosaic/common/log.h"
+#include "tofmosaic/panel/panel.h"
+#include "tofmosaic/store/rig_state.h"
+#include "tofmosaic/common/sim_rig.h"
+#include "tofmosaic/turntable/turntable.h"
+#include "tofmosaic/vision/vision.h"
 
 #define GRAB_TRIES 3
 #define TEST_MOVE_DEG 1.0

@@ -1,7 +1,7 @@
 /* clock.c - wall and monotonic time (clock.h). */
 #include <time.h>
 
-#include "tofmosaic/clock.h"
+#include "tofmosaic/common/clock.h"
 
 static int64_t read_us(clockid_t id)
 {

@@ -32,8 +32,8 @@
 
 #include <ini.h>
 
-#include "tofmosaic/config.h"
-#include "tofmosaic/projection.h"
+#include "tofmosaic/common/config.h"
+#include "tofmosaic/common/projection.h"
 
 /* The longest line inih takes whole: its buffer also holds "\r\n\0". */
 #define LINE_MAX_CHARS (INI_MAX_LINE - 3)

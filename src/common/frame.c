@@ -3,7 +3,7 @@
 #include <stdlib.h>
 #include <string.h>
 
-#include "tofmosaic/frame.h"
+#include "tofmosaic/common/frame.h"
 
 struct tm_frame *tm_frame_new(int width, int height, bool with_confidence)
 {

@@ -2,7 +2,7 @@
 #include <math.h>
 #include <string.h>
 
-#include "tofmosaic/geom.h"
+#include "tofmosaic/common/geom.h"
 
 void geom_mat_mul(const double a[9], const double b[9], double out[9])
 {

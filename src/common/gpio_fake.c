@@ -27,7 +27,7 @@
 #include <unistd.h>
 
 #include "common/gpio_private.h"
-#include "tofmosaic/clock.h"
+#include "tofmosaic/common/clock.h"
 
 struct fake_line {
 	int level;                /* physical */

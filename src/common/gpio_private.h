@@ -5,7 +5,7 @@
 #ifndef TOFMOSAIC_GPIO_PRIVATE_H
 #define TOFMOSAIC_GPIO_PRIVATE_H
 
-#include "tofmosaic/gpio.h"
+#include "tofmosaic/common/gpio.h"
 
 struct gpio_ops {
 	const char *name;

@@ -1,5 +1,5 @@
 /* gpio_spec.c - chip and line specs as the config writes them, parsed
- * (include/tofmosaic/gpio.h): pure text, no chip opened. Below both the seam
+ * (include/tofmosaic/common/gpio.h): pure text, no chip opened. Below both the seam
  * (gpio.c) and the fake chip (gpio_fake.c), which use it. */
 #include <ctype.h>
 #include <errno.h>
@@ -8,7 +8,7 @@
 #include <string.h>
 
 #include "common/gpio_private.h"
-#include "tofmosaic/gpio.h"
+#include "tofmosaic/common/gpio.h"
 
 int gpio_parse_offset(const char *line, unsigned *offset)
 {

@@ -12,7 +12,7 @@
 #include <sys/mman.h>
 #include <unistd.h>
 
-#include "tofmosaic/log.h"
+#include "tofmosaic/common/log.h"
 
 static enum log_level max_level = LOG_LVL_INFO;
 static int to_journal = -1;

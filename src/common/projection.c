@@ -3,7 +3,7 @@
 #include <stddef.h>
 #include <string.h>
 
-#include "tofmosaic/projection.h"
+#include "tofmosaic/common/projection.h"
 
 const char *mosaic_projection_name(enum mosaic_projection p)
 {

@@ -5,7 +5,7 @@
 #include <pthread.h>
 #include <stdlib.h>
 
-#include "tofmosaic/sim_rig.h"
+#include "tofmosaic/common/sim_rig.h"
 
 struct sim_rig {
 	pthread_mutex_t lock;

@@ -31,13 +31,13 @@
 
 #include "daemon/commands.h"
 #include "daemon/scan.h"
-#include "tofmosaic/bus.h"
-#include "tofmosaic/clock.h"
-#include "tofmosaic/command.h"
-#include "tofmosaic/config.h"
-#include "tofmosaic/log.h"
-#include "tofmosaic/store.h"
-#include "tofmosaic/turntable.h"
+#include "tofmosaic/bus/bus.h"
+#include "tofmosaic/common/clock.h"
+#include "tofmosaic/bus/command.h"
+#include "tofmosaic/common/config.h"
+#include "tofmosaic/common/log.h"
+#include "tofmosaic/store/store.h"
+#include "tofmosaic/turntable/turntable.h"
 
 #define RECENT 16	/* decided commands kept, per ring, to answer their copies */
 

@@ -8,7 +8,7 @@
 #ifndef TOFMOSAIC_DAEMON_HEALTH_H
 #define TOFMOSAIC_DAEMON_HEALTH_H
 
-#include "tofmosaic/bus.h"
+#include "tofmosaic/bus/bus.h"
 
 struct health {
 	struct {

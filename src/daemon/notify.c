@@ -16,8 +16,8 @@
 
 #include "daemon/notify.h"
 #include "daemon/scan.h"
-#include "tofmosaic/clock.h"
-#include "tofmosaic/log.h"
+#include "tofmosaic/common/clock.h"
+#include "tofmosaic/common/log.h"
 
 struct notify {
 	sd_event *ev;

@@ -9,12 +9,12 @@
 #include "daemon/panel_glue.h"
 #include "daemon/health.h"
 #include "daemon/scan.h"
-#include "tofmosaic/clock.h"
-#include "tofmosaic/config.h"
-#include "tofmosaic/gpio.h"
-#include "tofmosaic/log.h"
-#include "tofmosaic/panel.h"
-#include "tofmosaic/turntable.h"
+#include "tofmosaic/common/clock.h"
+#include "tofmosaic/common/config.h"
+#include "tofmosaic/common/gpio.h"
+#include "tofmosaic/common/log.h"
+#include "tofmosaic/panel/panel.h"
+#include "tofmosaic/turntable/turntable.h"
 
 struct daemon_panel {
 	struct panel *panel;

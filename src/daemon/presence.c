@@ -27,11 +27,11 @@
 
 #include "daemon/presence.h"
 #include "daemon/scan.h"
-#include "tofmosaic/camera.h"
-#include "tofmosaic/clock.h"
-#include "tofmosaic/config.h"
-#include "tofmosaic/log.h"
-#include "tofmosaic/usb_presence.h"
+#include "tofmosaic/camera/camera.h"
+#include "tofmosaic/common/clock.h"
+#include "tofmosaic/common/config.h"
+#include "tofmosaic/common/log.h"
+#include "tofmosaic/camera/usb_presence.h"
 
 #define MAX_USB_FDS 16
 

@@ -29,13 +29,13 @@
 #include "daemon/health.h"
 #include "daemon/scan.h"
 #include "daemon/worker.h"
-#include "tofmosaic/bus.h"
-#include "tofmosaic/camera.h"
-#include "tofmosaic/clock.h"
-#include "tofmosaic/config.h"
-#include "tofmosaic/log.h"
-#include "tofmosaic/store.h"
-#include "tofmosaic/turntable.h"
+#include "tofmosaic/bus/bus.h"
+#include "tofmosaic/camera/camera.h"
+#include "tofmosaic/common/clock.h"
+#include "tofmosaic/common/config.h"
+#include "tofmosaic/common/log.h"
+#include "tofmosaic/store/store.h"
+#include "tofmosaic/turntable/turntable.h"
 
 #define POLL_US 10000   /* turntable poll period while it moves */
 #define SLOT_WAIT_US 5000 /* retry period while every frame slot is in registration */

@@ -9,7 +9,7 @@
 #include <stdint.h>
 #include <systemd/sd-event.h>
 
-#include "tofmosaic/bus.h"
+#include "tofmosaic/bus/bus.h"
 
 struct cam;
 struct tt;

@@ -31,8 +31,8 @@
 #include <unistd.h>
 
 #include "daemon/worker.h"
-#include "tofmosaic/clock.h"
-#include "tofmosaic/store.h"
+#include "tofmosaic/common/clock.h"
+#include "tofmosaic/store/store.h"
 
 enum job_kind { JOB_BEGIN, JOB_FRAME, JOB_FINISH, JOB_MOSAIC, JOB_END, JOB_QUIT };
 

@@ -13,8 +13,8 @@
 #include <stdint.h>
 #include <systemd/sd-event.h>
 
-#include "tofmosaic/mosaic.h"
-#include "tofmosaic/pipeline.h"
+#include "tofmosaic/vision/mosaic.h"
+#include "tofmosaic/pipeline/pipeline.h"
 
 struct worker;
 

@@ -8,9 +8,9 @@
 #include <string.h>
 #include <unistd.h>
 
-#include "tofmosaic/config.h"
-#include "tofmosaic/gpio.h"
-#include "tofmosaic/panel.h"
+#include "tofmosaic/common/config.h"
+#include "tofmosaic/common/gpio.h"
+#include "tofmosaic/panel/panel.h"
 
 #define MS 1000
 

@@ -7,9 +7,9 @@
 #include <string.h>
 
 #include "common/seterr.h"
-#include "tofmosaic/clock.h"
-#include "tofmosaic/pipeline.h"
-#include "tofmosaic/registration.h"
+#include "tofmosaic/common/clock.h"
+#include "tofmosaic/pipeline/pipeline.h"
+#include "tofmosaic/store/registration.h"
 
 struct pipeline {
 	struct tm_intrinsics intr;

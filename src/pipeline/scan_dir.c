@@ -9,9 +9,9 @@
 #include <unistd.h>
 
 #include "common/seterr.h"
-#include "tofmosaic/clock.h"
-#include "tofmosaic/pipeline.h"
-#include "tofmosaic/store.h"
+#include "tofmosaic/common/clock.h"
+#include "tofmosaic/pipeline/pipeline.h"
+#include "tofmosaic/store/store.h"
 
 #define POSE_MATCH_S 5e-4   /* a TUM timestamp within this of a frame's utime is that frame's */
 

@@ -5,7 +5,7 @@
 #ifndef TOFMOSAIC_SIM_LENS_H
 #define TOFMOSAIC_SIM_LENS_H
 
-#include "tofmosaic/frame.h"
+#include "tofmosaic/common/frame.h"
 
 /* Pixel coordinates of the camera-frame point p (p[2] > 0). */
 void lens_project(const struct tm_intrinsics *in, const double p[3], double uv[2]);

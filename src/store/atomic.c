@@ -19,7 +19,7 @@
 #include <unistd.h>
 
 #include "store/store_private.h"
-#include "tofmosaic/store.h"
+#include "tofmosaic/store/store.h"
 
 #define TMP_SUFFIX ".tmp-XXXXXX"
 

@@ -1,4 +1,4 @@
-/* calib.c - the turntable calibration as JSON (include/tofmosaic/calib.h):
+/* calib.c - the turntable calibration as JSON (include/tofmosaic/store/calib.h):
  * a file of its own, or the "turntable" object inside scan.json. One
  * parser for the object serves both, so they never disagree. */
 #include <errno.h>
@@ -10,8 +10,8 @@
 #include <jansson.h>
 
 #include "store/store_private.h"
-#include "tofmosaic/calib.h"
-#include "tofmosaic/store.h"
+#include "tofmosaic/store/calib.h"
+#include "tofmosaic/store/store.h"
 
 double calib_tilt_deg(const struct vis_turntable *t)
 {

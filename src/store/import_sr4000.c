@@ -13,8 +13,8 @@
 #include <string.h>
 
 #include "store/store_private.h"
-#include "tofmosaic/import.h"
-#include "tofmosaic/store.h"
+#include "tofmosaic/store/import.h"
+#include "tofmosaic/store/store.h"
 
 int imp_format_from_name(const char *name)
 {

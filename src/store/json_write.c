@@ -7,7 +7,7 @@
 #include <string.h>
 
 #include "store/store_private.h"
-#include "tofmosaic/store.h"
+#include "tofmosaic/store/store.h"
 
 /* Pretty text with the fewest significant digits (15, 16 or 17, one choice
  * for the whole file) that read back to the same values, so that 250.0 and

@@ -13,9 +13,9 @@
 
 #include "store/mosaic_private.h"
 #include "store/store_private.h"
-#include "tofmosaic/mosaic_io.h"
-#include "tofmosaic/clock.h"
-#include "tofmosaic/store.h"
+#include "tofmosaic/store/mosaic_io.h"
+#include "tofmosaic/common/clock.h"
+#include "tofmosaic/store/store.h"
 
 
 static bool put(json_t *obj, const char *key, json_t *v)

@@ -7,7 +7,7 @@
 #include <stddef.h>
 #include <stdint.h>
 
-#include "tofmosaic/mosaic.h"
+#include "tofmosaic/vision/mosaic.h"
 
 #ifdef __cplusplus
 extern "C" {

@@ -26,7 +26,7 @@
 
 #include "store/mosaic_private.h"
 #include "store/store_private.h"
-#include "tofmosaic/store.h"
+#include "tofmosaic/store/store.h"
 
 static const unsigned char png_signature[8] = { 0x89, 'P', 'N', 'G', '\r', '\n', 0x1a, '\n' };
 /* signature, IHDR length + type + 13 bytes of data + CRC */

@@ -10,9 +10,9 @@
 #include <string.h>
 
 #include "store/store_private.h"
-#include "tofmosaic/geom.h"
-#include "tofmosaic/registration.h"
-#include "tofmosaic/store.h"
+#include "tofmosaic/common/geom.h"
+#include "tofmosaic/store/registration.h"
+#include "tofmosaic/store/store.h"
 
 static json_t *vec(const double *v, int n)
 {

@@ -23,7 +23,7 @@
 #include <unistd.h>
 
 #include "store/store_private.h"
-#include "tofmosaic/store.h"
+#include "tofmosaic/store/store.h"
 
 #define REMOVING_PREFIX ".tofmosaic-removing-"
 

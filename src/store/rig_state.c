@@ -1,5 +1,5 @@
 /* rig_state.c - the box's own rig calibration on disk and how a scan
- * refines it (include/tofmosaic/rig_state.h). The combining itself is
+ * refines it (include/tofmosaic/store/rig_state.h). The combining itself is
  * vis_rig_merge's; this file decides which scans may teach it and keeps
  * the record. */
 #include <errno.h>
@@ -11,9 +11,9 @@
 #include <jansson.h>
 
 #include "store/store_private.h"
-#include "tofmosaic/calib.h"
-#include "tofmosaic/rig_state.h"
-#include "tofmosaic/store.h"
+#include "tofmosaic/store/calib.h"
+#include "tofmosaic/store/rig_state.h"
+#include "tofmosaic/store/store.h"
 
 /* What a scan must show to teach the rig (rig_state.h) */
 #define LEARN_MIN_FRAMES 6

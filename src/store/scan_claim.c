@@ -20,7 +20,7 @@
 #include <unistd.h>
 
 #include "store/store_private.h"
-#include "tofmosaic/store.h"
+#include "tofmosaic/store/store.h"
 
 int store_mkdir_p(const char *path, mode_t mode)
 {

@@ -23,8 +23,8 @@
 #include <unistd.h>
 
 #include "store/store_private.h"
-#include "tofmosaic/clock.h"
-#include "tofmosaic/store.h"
+#include "tofmosaic/common/clock.h"
+#include "tofmosaic/store/store.h"
 
 struct scan_log {
 	lcm_eventlog_t *el;

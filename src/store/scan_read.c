@@ -13,7 +13,7 @@
 #include <jansson.h>
 
 #include "store/store_private.h"
-#include "tofmosaic/store.h"
+#include "tofmosaic/store/store.h"
 
 int store_read_json(const char *path, json_t **out, char *err, size_t errlen)
 {

@@ -17,9 +17,9 @@
 #include <jansson.h>
 
 #include "store/store_private.h"
-#include "tofmosaic/vision.h"
-#include "tofmosaic/geom.h"
-#include "tofmosaic/store.h"
+#include "tofmosaic/vision/vision.h"
+#include "tofmosaic/common/geom.h"
+#include "tofmosaic/store/store.h"
 
 struct written_frame {
 	struct scan_frame_entry e;

@@ -6,7 +6,7 @@
 #include <stdbool.h>
 #include <stddef.h>
 
-#include "tofmosaic/frame.h"
+#include "tofmosaic/common/frame.h"
 
 /* Files larger than this are refused as damaged: a 176x144 16-bit PNG is at
  * most ~51 KB, a scan.json of SCAN_MAX_FRAMES frames about 1 MB. */

@@ -7,7 +7,7 @@
 #include <string.h>
 
 #include "store/store_private.h"
-#include "tofmosaic/store.h"
+#include "tofmosaic/store/store.h"
 
 #define TUM_MAX_LINE 4096
 #define TUM_QUAT_TOLERANCE 1e-3

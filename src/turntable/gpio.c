@@ -44,10 +44,10 @@
 #include <sys/prctl.h>
 #include <time.h>
 
-#include "tofmosaic/config.h"
-#include "tofmosaic/clock.h"
-#include "tofmosaic/gpio.h"
-#include "tofmosaic/sim_rig.h"
+#include "tofmosaic/common/config.h"
+#include "tofmosaic/common/clock.h"
+#include "tofmosaic/common/gpio.h"
+#include "tofmosaic/common/sim_rig.h"
 #include "turntable/turntable_private.h"
 
 enum job { JOB_NONE, JOB_HOME, JOB_MOVE, JOB_QUIT };

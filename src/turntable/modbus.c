@@ -25,9 +25,9 @@
 
 #include <modbus.h>
 
-#include "tofmosaic/config.h"
-#include "tofmosaic/log.h"
-#include "tofmosaic/sim_rig.h"
+#include "tofmosaic/common/config.h"
+#include "tofmosaic/common/log.h"
+#include "tofmosaic/common/sim_rig.h"
 #include "turntable/modbus_private.h"
 #include "turntable/turntable_private.h"
 

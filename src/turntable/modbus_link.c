@@ -15,8 +15,8 @@
 
 #include <modbus.h>
 
-#include "tofmosaic/config.h"
-#include "tofmosaic/log.h"
+#include "tofmosaic/common/config.h"
+#include "tofmosaic/common/log.h"
 #include "turntable/modbus_private.h"
 
 double mb_steps_per_deg(const struct tm_config *cfg)

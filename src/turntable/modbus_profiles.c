@@ -12,7 +12,7 @@
 #include <stdio.h>
 #include <string.h>
 
-#include "tofmosaic/config.h"
+#include "tofmosaic/common/config.h"
 #include "turntable/modbus_private.h"
 
 /* --- Oriental Motor AZ ----------------------------------------------------- */

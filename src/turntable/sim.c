@@ -10,9 +10,9 @@
 #include <stdlib.h>
 #include <string.h>
 
-#include "tofmosaic/clock.h"
-#include "tofmosaic/config.h"
-#include "tofmosaic/sim_rig.h"
+#include "tofmosaic/common/clock.h"
+#include "tofmosaic/common/config.h"
+#include "tofmosaic/common/sim_rig.h"
 #include "turntable/turntable_private.h"
 
 struct tt_sim {

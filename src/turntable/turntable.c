@@ -3,7 +3,7 @@
 #include <stdio.h>
 #include <string.h>
 
-#include "tofmosaic/config.h"
+#include "tofmosaic/common/config.h"
 #include "turntable/turntable_private.h"
 
 static const struct backend {

@@ -7,7 +7,7 @@
 #include <stdint.h>
 
 #include "common/container_of.h"
-#include "tofmosaic/turntable.h"
+#include "tofmosaic/turntable/turntable.h"
 
 struct tt_ops {
 	const char *name;

@@ -20,7 +20,7 @@
 #include <Eigen/Core>
 #include <Eigen/QR>
 
-#include "tofmosaic/vision.h"
+#include "tofmosaic/vision/vision.h"
 
 namespace {
 

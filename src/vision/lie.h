@@ -10,7 +10,7 @@
 #include <Eigen/Core>
 #include <Eigen/Geometry>
 
-#include "tofmosaic/frame.h"
+#include "tofmosaic/common/frame.h"
 
 namespace tm_lie {
 

@@ -1,4 +1,4 @@
-// mosaic.cpp - the panoramic depth mosaic (include/tofmosaic/mosaic.h says
+// mosaic.cpp - the panoramic depth mosaic (include/tofmosaic/vision/mosaic.h says
 // what it makes; this file says how).
 //
 // 1. Lens (lens_for): every camera pixel's undistorted ray (the
@@ -37,8 +37,8 @@
 
 #include "common/seterr.h"
 #include "vision/vision_internal.hpp"
-#include "tofmosaic/mosaic.h"
-#include "tofmosaic/clock.h"
+#include "tofmosaic/vision/mosaic.h"
+#include "tofmosaic/common/clock.h"
 
 namespace {
 

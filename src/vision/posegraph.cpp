@@ -28,7 +28,7 @@
 #include <Eigen/SparseCholesky>
 #include <Eigen/SparseCore>
 
-#include "tofmosaic/vision.h"
+#include "tofmosaic/vision/vision.h"
 #include "vision/lie.h"
 
 namespace {

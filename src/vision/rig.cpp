@@ -33,7 +33,7 @@
 #include <Eigen/Core>
 #include <Eigen/Eigenvalues>
 
-#include "tofmosaic/vision.h"
+#include "tofmosaic/vision/vision.h"
 #include "vision/lie.h"
 
 namespace {

@@ -9,9 +9,9 @@
 #include <stdlib.h>
 #include <string.h>
 
-#include "tofmosaic/clock.h"
-#include "tofmosaic/geom.h"
-#include "tofmosaic/scanreg.h"
+#include "tofmosaic/common/clock.h"
+#include "tofmosaic/common/geom.h"
+#include "tofmosaic/vision/scanreg.h"
 
 /* A frame further than this from another (in commanded angle) shares too
  * little of the SR4000's 43.6° field of view to register to it. */

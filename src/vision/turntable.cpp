@@ -27,7 +27,7 @@
 #include <Eigen/QR>
 #include <Eigen/SVD>
 
-#include "tofmosaic/vision.h"
+#include "tofmosaic/vision/vision.h"
 #include "vision/lie.h"
 
 namespace {

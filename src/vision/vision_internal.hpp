@@ -1,5 +1,5 @@
 /* vision_internal.hpp - the C++ level of the pairwise registration, behind
- * include/tofmosaic/vision.h: plain structs and free functions (KISS-ICP's
+ * include/tofmosaic/vision/vision.h: plain structs and free functions (KISS-ICP's
  * core is the model), Eigen and OpenCV types inside. Unit tests and the
  * measuring tools include it; nothing outside src/vision and tests does.
  *
@@ -33,8 +33,8 @@
 #include <opencv2/features2d.hpp>
 
 extern "C" {
-#include "tofmosaic/frame.h"
-#include "tofmosaic/vision.h"
+#include "tofmosaic/common/frame.h"
+#include "tofmosaic/vision/vision.h"
 }
 
 namespace tmv {

@@ -7,7 +7,7 @@
 #include <stdlib.h>
 #include <string.h>
 
-#include "tofmosaic/calib.h"
+#include "tofmosaic/store/calib.h"
 
 int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size);
 

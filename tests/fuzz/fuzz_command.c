@@ -10,8 +10,8 @@
 #include <stdlib.h>
 #include <string.h>
 
-#include "tofmosaic/command.h"
-#include "tofmosaic/config.h"
+#include "tofmosaic/bus/command.h"
+#include "tofmosaic/common/config.h"
 
 int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size);
 

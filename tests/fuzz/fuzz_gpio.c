@@ -10,7 +10,7 @@
 #include <stdlib.h>
 #include <string.h>
 
-#include "tofmosaic/gpio.h"
+#include "tofmosaic/common/gpio.h"
 
 int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size);
 

@@ -11,8 +11,8 @@
 #include <stdlib.h>
 #include <string.h>
 
-#include "tofmosaic/frame.h"
-#include "tofmosaic/import.h"
+#include "tofmosaic/common/frame.h"
+#include "tofmosaic/store/import.h"
 
 int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size);
 

@@ -15,8 +15,8 @@
 
 #include <modbus.h>
 
-#include "tofmosaic/config.h"
-#include "tofmosaic/turntable.h"
+#include "tofmosaic/common/config.h"
+#include "tofmosaic/turntable/turntable.h"
 #include "turntable/modbus_private.h"
 
 int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size);

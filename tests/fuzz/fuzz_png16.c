@@ -11,7 +11,7 @@
 
 #include <zlib.h>
 
-#include "tofmosaic/store.h"
+#include "tofmosaic/store/store.h"
 
 int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size);
 

@@ -9,8 +9,8 @@
 #include <stdlib.h>
 #include <string.h>
 
-#include "tofmosaic/calib.h"
-#include "tofmosaic/rig_state.h"
+#include "tofmosaic/store/calib.h"
+#include "tofmosaic/store/rig_state.h"
 
 int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size);
 

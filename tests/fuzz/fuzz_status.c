@@ -7,7 +7,7 @@
 #include <stdlib.h>
 #include <string.h>
 
-#include "tofmosaic/status_wire.h"
+#include "tofmosaic/bus/status_wire.h"
 
 int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size);
 

@@ -20,8 +20,8 @@
 #include "vision/vision_internal.hpp"
 
 extern "C" {
-#include "tofmosaic/geom.h"
-#include "tofmosaic/store.h"
+#include "tofmosaic/common/geom.h"
+#include "tofmosaic/store/store.h"
 }
 
 using namespace tmv;

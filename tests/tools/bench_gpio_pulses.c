@@ -24,9 +24,9 @@
 
 #include "stats.h"
 #include "trapezoid.h"
-#include "tofmosaic/config.h"
-#include "tofmosaic/gpio.h"
-#include "tofmosaic/turntable.h"
+#include "tofmosaic/common/config.h"
+#include "tofmosaic/common/gpio.h"
+#include "tofmosaic/turntable/turntable.h"
 #include "turntable/turntable_private.h"
 
 static double pct(double *v, int n, double p)

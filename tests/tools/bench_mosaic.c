@@ -57,12 +57,12 @@
 #include "sim/lens.h"
 #include "sim/scene.h"
 #include "stats.h"
-#include "tofmosaic/camera.h"
-#include "tofmosaic/config.h"
-#include "tofmosaic/geom.h"
-#include "tofmosaic/mosaic.h"
-#include "tofmosaic/sim_rig.h"
-#include "tofmosaic/store.h"
+#include "tofmosaic/camera/camera.h"
+#include "tofmosaic/common/config.h"
+#include "tofmosaic/common/geom.h"
+#include "tofmosaic/vision/mosaic.h"
+#include "tofmosaic/common/sim_rig.h"
+#include "tofmosaic/store/store.h"
 
 #define AMP_STEP_COLS 10   /* the feather (8 camera pixels) and a little */
 

@@ -17,11 +17,11 @@
 #include <string.h>
 
 #include "stats.h"
-#include "tofmosaic/clock.h"
-#include "tofmosaic/geom.h"
-#include "tofmosaic/scanreg.h"
-#include "tofmosaic/store.h"
-#include "tofmosaic/vision.h"
+#include "tofmosaic/common/clock.h"
+#include "tofmosaic/common/geom.h"
+#include "tofmosaic/vision/scanreg.h"
+#include "tofmosaic/store/store.h"
+#include "tofmosaic/vision/vision.h"
 
 /* The pose of b in a, from two poses in frame 0. */
 static void relative(const struct tm_pose *a, const struct tm_pose *b, struct tm_pose *out)

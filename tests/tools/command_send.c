@@ -26,8 +26,8 @@
 #include <string.h>
 #include <sys/random.h>
 
-#include "tofmosaic/clock.h"
-#include "tofmosaic/command.h"
+#include "tofmosaic/common/clock.h"
+#include "tofmosaic/bus/command.h"
 #include "tofmosaic_status_t.h"
 
 struct ctx {

@@ -21,9 +21,9 @@
 #include <time.h>
 
 #include "stats.h"
-#include "tofmosaic/geom.h"
-#include "tofmosaic/store.h"
-#include "tofmosaic/vision.h"
+#include "tofmosaic/common/geom.h"
+#include "tofmosaic/store/store.h"
+#include "tofmosaic/vision/vision.h"
 
 static double now_ms(void)
 {

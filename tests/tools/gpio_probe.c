@@ -10,7 +10,7 @@
  * Exit status 0 when everything opened, 1 with the seam's message when not. */
 #include <stdio.h>
 
-#include "tofmosaic/gpio.h"
+#include "tofmosaic/common/gpio.h"
 
 int main(int argc, char **argv)
 {

@@ -22,7 +22,7 @@
 #include <string.h>
 
 #include "bus/image.h"
-#include "tofmosaic/store.h"
+#include "tofmosaic/store/store.h"
 #include "tofmosaic_frame_t.h"
 #include "tofmosaic_mosaic_t.h"
 #include "tofmosaic_pose_t.h"

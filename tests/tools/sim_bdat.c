@@ -18,10 +18,10 @@
 #include <string.h>
 
 #include "sim/lens.h"
-#include "tofmosaic/camera.h"
-#include "tofmosaic/config.h"
-#include "tofmosaic/import.h"
-#include "tofmosaic/sim_rig.h"
+#include "tofmosaic/camera/camera.h"
+#include "tofmosaic/common/config.h"
+#include "tofmosaic/store/import.h"
+#include "tofmosaic/common/sim_rig.h"
 
 int main(int argc, char **argv)
 {

@@ -13,8 +13,8 @@
 
 #include "bus/image.h"
 #include "helpers/sim_scan.h"
-#include "tofmosaic/mosaic.h"
-#include "tofmosaic/bus.h"
+#include "tofmosaic/vision/mosaic.h"
+#include "tofmosaic/bus/bus.h"
 #include "tofmosaic_command_t.h"
 #include "tofmosaic_frame_t.h"
 #include "tofmosaic_mosaic_t.h"

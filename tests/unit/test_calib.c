@@ -22,12 +22,12 @@
 
 #include "cli/calibrate.c"
 
-#include "tofmosaic/calib.h"
-#include "tofmosaic/frame.h"
-#include "tofmosaic/geom.h"
-#include "tofmosaic/rig_state.h"
-#include "tofmosaic/store.h"
-#include "tofmosaic/vision.h"
+#include "tofmosaic/store/calib.h"
+#include "tofmosaic/common/frame.h"
+#include "tofmosaic/common/geom.h"
+#include "tofmosaic/store/rig_state.h"
+#include "tofmosaic/store/store.h"
+#include "tofmosaic/vision/vision.h"
 
 /* --- fixtures and helpers ------------------------------------------------------ */
 

@@ -16,10 +16,10 @@
 
 #include "helpers/sim_scan.h"
 #include "helpers/tmpdir.h"
-#include "tofmosaic/camera.h"
-#include "tofmosaic/clock.h"
-#include "tofmosaic/config.h"
-#include "tofmosaic/store.h"
+#include "tofmosaic/camera/camera.h"
+#include "tofmosaic/common/clock.h"
+#include "tofmosaic/common/config.h"
+#include "tofmosaic/store/store.h"
 
 #define NF 3
 

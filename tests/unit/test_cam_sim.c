@@ -22,10 +22,10 @@
 
 #include "sim/lens.h"
 #include "sim/scene.h"
-#include "tofmosaic/camera.h"
-#include "tofmosaic/config.h"
-#include "tofmosaic/geom.h"
-#include "tofmosaic/sim_rig.h"
+#include "tofmosaic/camera/camera.h"
+#include "tofmosaic/common/config.h"
+#include "tofmosaic/common/geom.h"
+#include "tofmosaic/common/sim_rig.h"
 
 #define W TM_SR4K_WIDTH
 #define H TM_SR4K_HEIGHT

@@ -23,10 +23,10 @@
 
 #include "helpers/tmpdir.h"
 #include "sim/lens.h"
-#include "tofmosaic/camera.h"
-#include "tofmosaic/config.h"
-#include "tofmosaic/frame.h"
-#include "tofmosaic/import.h"
+#include "tofmosaic/camera/camera.h"
+#include "tofmosaic/common/config.h"
+#include "tofmosaic/common/frame.h"
+#include "tofmosaic/store/import.h"
 
 #define W TM_SR4K_WIDTH
 #define H TM_SR4K_HEIGHT

@@ -18,9 +18,9 @@
 #include "tm_test.h"
 
 #include "helpers/tmpdir.h"
-#include "tofmosaic/command.h"
-#include "tofmosaic/config.h"
-#include "tofmosaic/mosaic.h"
+#include "tofmosaic/bus/command.h"
+#include "tofmosaic/common/config.h"
+#include "tofmosaic/vision/mosaic.h"
 
 static const uint8_t KEY[] = "0123456789abcdef0123456789abcdef";
 #define KEYLEN 32

@@ -13,7 +13,7 @@
 
 #include "tm_test.h"
 
-#include "tofmosaic/config.h"
+#include "tofmosaic/common/config.h"
 
 static const char *argv0 = "test_config";
 

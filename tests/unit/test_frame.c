@@ -7,7 +7,7 @@
 
 #include "tm_test.h"
 
-#include "tofmosaic/frame.h"
+#include "tofmosaic/common/frame.h"
 
 /* Three frames of 4 pixels: a pixel valid in all, one valid in one of
  * three (not trusted), one saturated in one frame, one with no data. */

@@ -7,7 +7,7 @@
 
 #include "tm_test.h"
 
-#include "tofmosaic/geom.h"
+#include "tofmosaic/common/geom.h"
 
 static void test_axis_angle_and_quaternions(void **state)
 {

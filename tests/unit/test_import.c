@@ -27,10 +27,10 @@
 
 #include "cli/import.c"
 
-#include "tofmosaic/frame.h"
-#include "tofmosaic/import.h"
-#include "tofmosaic/store.h"
-#include "tofmosaic/vision.h"
+#include "tofmosaic/common/frame.h"
+#include "tofmosaic/store/import.h"
+#include "tofmosaic/store/store.h"
+#include "tofmosaic/vision/vision.h"
 
 #define W IMP_WIDTH
 #define H IMP_HEIGHT

@@ -19,10 +19,10 @@
 
 #include "helpers/sim_scan.h"
 #include "sim/lens.h"
-#include "tofmosaic/geom.h"
-#include "tofmosaic/mosaic.h"
-#include "tofmosaic/mosaic_io.h"
-#include "tofmosaic/store.h"
+#include "tofmosaic/common/geom.h"
+#include "tofmosaic/vision/mosaic.h"
+#include "tofmosaic/store/mosaic_io.h"
+#include "tofmosaic/store/store.h"
 
 #define D2R 0.017453292519943295
 

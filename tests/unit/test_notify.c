@@ -29,10 +29,10 @@
 #include "daemon/scan.h"
 #include "helpers/scan_rig.h"
 #include "helpers/tmpdir.h"
-#include "tofmosaic/camera.h"
-#include "tofmosaic/config.h"
-#include "tofmosaic/sim_rig.h"
-#include "tofmosaic/turntable.h"
+#include "tofmosaic/camera/camera.h"
+#include "tofmosaic/common/config.h"
+#include "tofmosaic/common/sim_rig.h"
+#include "tofmosaic/turntable/turntable.h"
 
 static void test_max_age(void **state)
 {

@@ -13,10 +13,10 @@
 
 #include "tm_test.h"
 
-#include "tofmosaic/clock.h"
-#include "tofmosaic/config.h"
-#include "tofmosaic/gpio.h"
-#include "tofmosaic/panel.h"
+#include "tofmosaic/common/clock.h"
+#include "tofmosaic/common/config.h"
+#include "tofmosaic/common/gpio.h"
+#include "tofmosaic/panel/panel.h"
 
 enum { BUTTON = 5, LED = 6 };
 

@@ -14,13 +14,13 @@
 #include "tm_test.h"
 #include "helpers/tmpdir.h"
 
-#include "tofmosaic/camera.h"
-#include "tofmosaic/config.h"
-#include "tofmosaic/mosaic_io.h"
-#include "tofmosaic/pipeline.h"
-#include "tofmosaic/registration.h"
-#include "tofmosaic/sim_rig.h"
-#include "tofmosaic/store.h"
+#include "tofmosaic/camera/camera.h"
+#include "tofmosaic/common/config.h"
+#include "tofmosaic/store/mosaic_io.h"
+#include "tofmosaic/pipeline/pipeline.h"
+#include "tofmosaic/store/registration.h"
+#include "tofmosaic/common/sim_rig.h"
+#include "tofmosaic/store/store.h"
 
 #define NFRAMES 4
 

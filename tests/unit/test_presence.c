@@ -30,13 +30,13 @@
 #include "daemon/scan.h"
 #include "helpers/scan_rig.h"
 #include "helpers/tmpdir.h"
-#include "tofmosaic/camera.h"
-#include "tofmosaic/log.h"
-#include "tofmosaic/config.h"
-#include "tofmosaic/sim_rig.h"
-#include "tofmosaic/store.h"
-#include "tofmosaic/turntable.h"
-#include "tofmosaic/usb_presence.h"
+#include "tofmosaic/camera/camera.h"
+#include "tofmosaic/common/log.h"
+#include "tofmosaic/common/config.h"
+#include "tofmosaic/common/sim_rig.h"
+#include "tofmosaic/store/store.h"
+#include "tofmosaic/turntable/turntable.h"
+#include "tofmosaic/camera/usb_presence.h"
 
 /* What another library writes to stderr inside a catch comes back to the
  * caller and not to stderr; a log line of another thread waits for the

@@ -23,10 +23,10 @@
 
 #include "tm_test.h"
 
-#include "tofmosaic/geom.h"
-#include "tofmosaic/import.h"
-#include "tofmosaic/scanreg.h"
-#include "tofmosaic/vision.h"
+#include "tofmosaic/common/geom.h"
+#include "tofmosaic/store/import.h"
+#include "tofmosaic/vision/scanreg.h"
+#include "tofmosaic/vision/vision.h"
 
 #define DATA "../shared/data/sr4000"
 

@@ -26,7 +26,7 @@
 
 #include "helpers/scan_rig.h"
 #include "helpers/tmpdir.h"
-#include "tofmosaic/sim_rig.h"
+#include "tofmosaic/common/sim_rig.h"
 #include "turntable/turntable_private.h"
 
 static struct scan_rig *rig_new(const char *root, int stops)

@@ -12,11 +12,11 @@
 
 #include "tm_test.h"
 
-#include "tofmosaic/camera.h"
-#include "tofmosaic/config.h"
-#include "tofmosaic/geom.h"
-#include "tofmosaic/scanreg.h"
-#include "tofmosaic/sim_rig.h"
+#include "tofmosaic/camera/camera.h"
+#include "tofmosaic/common/config.h"
+#include "tofmosaic/common/geom.h"
+#include "tofmosaic/vision/scanreg.h"
+#include "tofmosaic/common/sim_rig.h"
 
 struct fixture {
 	struct tm_config cfg;

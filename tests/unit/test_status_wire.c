@@ -11,7 +11,7 @@
 #include <string.h>
 #include <cmocka.h>
 
-#include "tofmosaic/status_wire.h"
+#include "tofmosaic/bus/status_wire.h"
 
 static uint8_t *encode(int *n)
 {

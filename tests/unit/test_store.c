@@ -25,9 +25,9 @@
 #include <lcm/eventlog.h>
 #include <zlib.h>
 
-#include "tofmosaic/frame.h"
-#include "tofmosaic/geom.h"
-#include "tofmosaic/store.h"
+#include "tofmosaic/common/frame.h"
+#include "tofmosaic/common/geom.h"
+#include "tofmosaic/store/store.h"
 
 #define W TM_SR4K_WIDTH
 #define H TM_SR4K_HEIGHT

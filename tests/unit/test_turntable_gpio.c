@@ -19,9 +19,9 @@
 
 #include "tm_test.h"
 
-#include "tofmosaic/config.h"
-#include "tofmosaic/gpio.h"
-#include "tofmosaic/turntable.h"
+#include "tofmosaic/common/config.h"
+#include "tofmosaic/common/gpio.h"
+#include "tofmosaic/turntable/turntable.h"
 #include "turntable/turntable_private.h"
 
 enum { STEP = 20, DIR = 21, EN = 16, HOME = 26 };

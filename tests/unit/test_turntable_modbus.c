@@ -23,9 +23,9 @@
 
 #include "tm_test.h"
 
-#include "tofmosaic/clock.h"
-#include "tofmosaic/config.h"
-#include "tofmosaic/turntable.h"
+#include "tofmosaic/common/clock.h"
+#include "tofmosaic/common/config.h"
+#include "tofmosaic/turntable/turntable.h"
 #include "turntable/modbus_private.h"
 
 static char python[512];

@@ -11,10 +11,10 @@
 
 #include "tm_test.h"
 
-#include "tofmosaic/clock.h"
-#include "tofmosaic/config.h"
-#include "tofmosaic/sim_rig.h"
-#include "tofmosaic/turntable.h"
+#include "tofmosaic/common/clock.h"
+#include "tofmosaic/common/config.h"
+#include "tofmosaic/common/sim_rig.h"
+#include "tofmosaic/turntable/turntable.h"
 
 static struct tm_config cfg;
 

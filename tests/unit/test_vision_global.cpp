@@ -15,10 +15,10 @@
 extern "C" {
 #include <cmocka.h>
 
-#include "tofmosaic/frame.h"
-#include "tofmosaic/geom.h"
+#include "tofmosaic/common/frame.h"
+#include "tofmosaic/common/geom.h"
 }
-#include "tofmosaic/vision.h"
+#include "tofmosaic/vision/vision.h"
 #include "sim/rng.h"
 #include "tm_test.h"
 

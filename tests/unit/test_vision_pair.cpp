@@ -16,10 +16,10 @@
 #include "vision/vision_internal.hpp"
 
 extern "C" {
-#include "tofmosaic/camera.h"
-#include "tofmosaic/config.h"
-#include "tofmosaic/geom.h"
-#include "tofmosaic/sim_rig.h"
+#include "tofmosaic/camera/camera.h"
+#include "tofmosaic/common/config.h"
+#include "tofmosaic/common/geom.h"
+#include "tofmosaic/common/sim_rig.h"
 }
 
 /* Debian's cmocka 1.1.5 header has no extern "C" of its own */

@@ -8,10 +8,10 @@
 #include <cmocka.h>
 
 #include "scan_rig.h"
-#include "tofmosaic/camera.h"
-#include "tofmosaic/clock.h"
-#include "tofmosaic/sim_rig.h"
-#include "tofmosaic/turntable.h"
+#include "tofmosaic/camera/camera.h"
+#include "tofmosaic/common/clock.h"
+#include "tofmosaic/common/sim_rig.h"
+#include "tofmosaic/turntable/turntable.h"
 
 static void on_done(struct scan_ctl *ctl, bool complete, bool processed, const char *dir, void *ud)
 {

@@ -10,7 +10,7 @@
 #include <systemd/sd-event.h>
 
 #include "daemon/scan.h"
-#include "tofmosaic/config.h"
+#include "tofmosaic/common/config.h"
 
 struct scan_rig {
 	struct tm_config cfg;

@@ -4,9 +4,9 @@
 #include <string.h>
 
 #include "sim_scan.h"
-#include "tofmosaic/camera.h"
-#include "tofmosaic/geom.h"
-#include "tofmosaic/sim_rig.h"
+#include "tofmosaic/camera/camera.h"
+#include "tofmosaic/common/geom.h"
+#include "tofmosaic/common/sim_rig.h"
 
 struct sim_scan *sim_scan_make(const char *scene, int stops, double step_deg, void (*tweak)(struct tm_config *))
 {

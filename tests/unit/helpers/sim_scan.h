@@ -4,9 +4,9 @@
 #ifndef TOFMOSAIC_TEST_SIM_SCAN_H
 #define TOFMOSAIC_TEST_SIM_SCAN_H
 
-#include "tofmosaic/config.h"
-#include "tofmosaic/frame.h"
-#include "tofmosaic/mosaic.h"
+#include "tofmosaic/common/config.h"
+#include "tofmosaic/common/frame.h"
+#include "tofmosaic/vision/mosaic.h"
 
 struct sim_scan {
 	struct tm_config cfg;

@@ -12,7 +12,7 @@
 #include <stdbool.h>
 #include <stddef.h>
 
-#include "tofmosaic/frame.h"
+#include "tofmosaic/common/frame.h"
 
 #ifdef __cplusplus
 extern "C" {

@@ -55,9 +55,9 @@
 #include <stddef.h>
 #include <stdint.h>
 
-#include "tofmosaic/frame.h"
-#include "tofmosaic/projection.h"
-#include "tofmosaic/vision.h"
+#include "tofmosaic/common/frame.h"
+#include "tofmosaic/common/projection.h"
+#include "tofmosaic/vision/vision.h"
 
 #ifdef __cplusplus
 extern "C" {

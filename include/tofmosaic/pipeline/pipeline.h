@@ -22,11 +22,11 @@
 #include <stdbool.h>
 #include <stddef.h>
 
-#include "tofmosaic/frame.h"
-#include "tofmosaic/mosaic.h"
-#include "tofmosaic/mosaic_io.h"
-#include "tofmosaic/scanreg.h"
-#include "tofmosaic/vision.h"
+#include "tofmosaic/common/frame.h"
+#include "tofmosaic/vision/mosaic.h"
+#include "tofmosaic/store/mosaic_io.h"
+#include "tofmosaic/vision/scanreg.h"
+#include "tofmosaic/vision/vision.h"
 
 struct pipeline;
 

@@ -22,8 +22,8 @@
 #include <stddef.h>
 #include <stdint.h>
 
-#include "tofmosaic/scanreg.h"
-#include "tofmosaic/vision.h"
+#include "tofmosaic/vision/scanreg.h"
+#include "tofmosaic/vision/vision.h"
 
 #define RIG_STATE_FORMAT "tofmosaic-rig-state"
 #define RIG_STATE_VERSION 1

@@ -8,7 +8,7 @@
 #include <stdbool.h>
 #include <stddef.h>
 
-#include "tofmosaic/scanreg.h"
+#include "tofmosaic/vision/scanreg.h"
 
 /* Both, into the scan directory dir (its path, or the store_fd_path name
  * of the descriptor held on it): poses.txt, then registration.json. What

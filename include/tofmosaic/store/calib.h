@@ -19,7 +19,7 @@
 #include <stdbool.h>
 #include <stddef.h>
 
-#include "tofmosaic/vision.h"
+#include "tofmosaic/vision/vision.h"
 
 #define CALIB_FORMAT "tofmosaic-turntable"
 #define CALIB_VERSION 1

@@ -29,7 +29,7 @@
 #include <stddef.h>
 #include <stdint.h>
 
-#include "tofmosaic/mosaic.h"
+#include "tofmosaic/vision/mosaic.h"
 
 #define MOSAIC_FORMAT "tofmosaic-mosaic"
 #define MOSAIC_VERSION 1

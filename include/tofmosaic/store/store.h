@@ -21,7 +21,7 @@
 #include <sys/stat.h>
 #include <time.h>
 
-#include "tofmosaic/frame.h"
+#include "tofmosaic/common/frame.h"
 
 #define SCAN_FORMAT "tofmosaic-scan"
 #define SCAN_VERSION 1

@@ -3,7 +3,7 @@
 #ifndef TOFMOSAIC_GEOM_H
 #define TOFMOSAIC_GEOM_H
 
-#include "tofmosaic/frame.h"
+#include "tofmosaic/common/frame.h"
 
 #define TM_DEG2RAD(d) ((d) * 0.017453292519943295)
 #define TM_RAD2DEG(r) ((r) * 57.29577951308232)

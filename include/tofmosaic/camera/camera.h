@@ -8,7 +8,7 @@
 #include <stdbool.h>
 #include <stddef.h>
 
-#include "tofmosaic/frame.h"
+#include "tofmosaic/common/frame.h"
 
 struct cam;
 struct sim_rig;

@@ -8,7 +8,7 @@
 #include <stddef.h>
 #include <stdint.h>
 
-#include "tofmosaic/frame.h"
+#include "tofmosaic/common/frame.h"
 
 struct mosaic;
 
