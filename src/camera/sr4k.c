@@ -401,7 +401,8 @@ static const char *sr4k_fix(const struct tm_config *cfg, int err)
 	case EACCES:
 	case EPERM:
 		return "no permission on the camera's USB device: install the udev rule "
-		       "(make install puts it in /lib/udev/rules.d) and run as a user in group plugdev";
+		       "70-tofmosaic.rules (the package and make install put it in lib/udev/rules.d), "
+		       "then udevadm trigger, and run as a user in group tofmosaic (the daemon's user is)";
 	case ENOENT:
 	case ENODEV:
 	case ENXIO:
