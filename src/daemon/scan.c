@@ -484,9 +484,15 @@ static void stop_done(struct scan_ctl *c)
 		c->slot = NULL;
 	}
 	/* and the loop closure right after the last frame, also while it is
-	 * written */
-	if (c->worker && c->next + 1 == c->planned)
-		c->finish_queued = worker_finish(c->worker) == 0;
+	 * written; the mosaic follows it in the worker, from the frames it
+	 * kept, about the axis the registration used */
+	if (c->worker && c->next + 1 == c->planned) {
+		struct mosaic_params mp;
+		mosaic_params_default(&mp);
+		if (c->projection)
+			mp.projection = (enum mosaic_projection)c->projection;
+		c->finish_queued = worker_finish(c->worker, &mp) == 0;
+	}
 	int rc = scan_writer_add_frame(c->writer, f, err, sizeof(err));
 	if (rc < 0) {
 		humanize(c, err, sizeof(err));
@@ -670,13 +676,9 @@ static void on_worker_result(const struct worker_result *r, void *ud)
 		}
 	}
 	if (ok) {
-		/* the mosaic follows the last pose, in the worker, from the
-		 * frames it kept, about the axis the registration used */
-		struct mosaic_params mp;
-		mosaic_params_default(&mp);
-		if (c->projection)
-			mp.projection = (enum mosaic_projection)c->projection;
-		if (worker_mosaic(c->worker, c->sd.fd, c->dir, &mp, c->p.cfg->store.fsync) == 0)
+		/* the worker has built the mosaic meanwhile (or is at it): it
+		 * publishes and writes it now */
+		if (worker_mosaic(c->worker, c->sd.fd, c->dir, c->p.cfg->store.fsync) == 0)
 			return;
 		snprintf(c->last_error, sizeof(c->last_error), "mosaic: cannot queue it");
 		log_err("scan %s: %s", c->id, c->last_error);

@@ -94,11 +94,30 @@ struct worker {
 	 * main thread from WORKER_DONE until it queues the mosaic or the end */
 	struct pipeline *pl;
 	uint64_t pl_seq;
+	/* the scan's mosaic, built right after the registration while the
+	 * main thread writes the registration's files, waiting for JOB_MOSAIC
+	 * (which publishes and writes it) or for the scan's end */
+	struct mosaic *built;
+	int built_rc;
+	struct scan_mosaic_result built_res;
+	int64_t built_from_us, built_to_us;
+	char built_err[256];
 };
+
+/* The scan's frames, registration and built mosaic, once nothing will
+ * read them again. */
+static void drop_scan(struct worker *w)
+{
+	pipeline_free(w->pl);
+	w->pl = NULL;
+	mosaic_free(w->built);
+	w->built = NULL;
+}
 
 static void push_result(struct worker *w, struct worker_result *r, int slot)
 {
-	r->busy_to_us = clock_mono_us();
+	if (!r->busy_to_us)
+		r->busy_to_us = clock_mono_us();
 	pthread_mutex_lock(&w->lock);
 	if (w->res_len < w->res_cap) {
 		w->results[(w->res_head + w->res_len) % w->res_cap] = (struct pending){ *r, slot };
@@ -123,7 +142,7 @@ static void run_job(struct worker *w, struct job *j)
 	r.busy_from_us = clock_mono_us();
 	switch (j->kind) {
 	case JOB_BEGIN:
-		pipeline_free(w->pl);
+		drop_scan(w);
 		w->pl = pipeline_new(&j->intr, &j->params, j->has_calib ? &j->calib : NULL, r.err, sizeof(r.err));
 		w->pl_seq = j->seq;
 		if (!w->pl) {
@@ -157,29 +176,45 @@ static void run_job(struct worker *w, struct job *j)
 			snprintf(r.err, sizeof(r.err), "no registration under way");
 		} else {
 			r.rc = pipeline_finish(w->pl, &r.res, r.err, sizeof(r.err));
-			r.pl = w->pl;   /* lent: the worker leaves it alone until the next job */
+			r.pl = w->pl;   /* lent: from here on both threads only read it */
 		}
 		push_result(w, &r, -1);
+		if (r.rc < 0)
+			break;
+		/* the mosaic now, from the frames kept, while the main thread
+		 * writes poses.txt and registration.json: it reads the same
+		 * finished pipeline, and neither changes it */
+		w->built_from_us = clock_mono_us();
+		w->built_rc = pipeline_mosaic(w->pl, &j->mosaic, &w->built, &w->built_res, w->built_err,
+					      sizeof(w->built_err));
+		w->built_to_us = clock_mono_us();
 		break;
 	case JOB_MOSAIC:
-		/* from the frames the pipeline kept: nothing is read back from
-		 * disk; the one place the worker writes files, so that the main
-		 * thread never waits on the disk for them */
+		/* built after the registration, from the frames the pipeline
+		 * kept: nothing is read back from disk; the one place the worker
+		 * writes files, so that the main thread never waits on the disk
+		 * for them */
 		if (!w->pl || w->pl_seq != j->seq) {
 			r.rc = -ECANCELED;
 			snprintf(r.err, sizeof(r.err), "no registration under way");
 		} else {
-			r.rc = pipeline_mosaic(w->pl, &j->mosaic, &r.mosaic, &r.mres, r.err, sizeof(r.err));
+			r.rc = w->built_rc;
+			r.mosaic = w->built;
+			r.mres = w->built_res;
+			snprintf(r.err, sizeof(r.err), "%s", w->built_err);
+			w->built = NULL;
 		}
 		/* the frames are not needed any more, however it went */
-		pipeline_free(w->pl);
-		w->pl = NULL;
+		drop_scan(w);
 		if (r.rc == 0) {
 			/* lent to the main thread to publish while the files are
 			 * written: both only read it until WORKER_MOSAIC */
 			r.kind = WORKER_MOSAIC_BUILT;
+			r.busy_from_us = w->built_from_us;   /* the building's time */
+			r.busy_to_us = w->built_to_us;
 			push_result(w, &r, -1);
 			r.busy_from_us = clock_mono_us();
+			r.busy_to_us = 0;
 			r.rc = pipeline_write_mosaic(j->at, r.mosaic, j->do_fsync, &r.mres, r.err, sizeof(r.err));
 		}
 		store_path_humanize(r.err, sizeof(r.err), j->at, j->dir);
@@ -188,8 +223,7 @@ static void run_job(struct worker *w, struct job *j)
 		push_result(w, &r, -1);
 		break;
 	case JOB_END:
-		pipeline_free(w->pl);
-		w->pl = NULL;
+		drop_scan(w);
 		break;
 	case JOB_QUIT:
 		break;
@@ -259,8 +293,7 @@ static void *worker_main(void *arg)
 			run_job(w, &j);
 		job_release(&j);
 	}
-	pipeline_free(w->pl);
-	w->pl = NULL;
+	drop_scan(w);
 	return NULL;
 }
 
@@ -457,21 +490,21 @@ int worker_submit(struct worker *w, struct tm_frame *slot)
 	return rc;
 }
 
-int worker_finish(struct worker *w)
+int worker_finish(struct worker *w, const struct mosaic_params *p)
 {
 	pthread_mutex_lock(&w->lock);
 	uint64_t seq = w->seq;
 	pthread_mutex_unlock(&w->lock);
-	struct job j = { .kind = JOB_FINISH, .seq = seq };
+	struct job j = { .kind = JOB_FINISH, .seq = seq, .mosaic = *p };
 	return push_job(w, &j);
 }
 
-int worker_mosaic(struct worker *w, int dirfd, const char *dir, const struct mosaic_params *p, bool do_fsync)
+int worker_mosaic(struct worker *w, int dirfd, const char *dir, bool do_fsync)
 {
 	pthread_mutex_lock(&w->lock);
 	uint64_t seq = w->seq;
 	pthread_mutex_unlock(&w->lock);
-	struct job j = { .kind = JOB_MOSAIC, .seq = seq, .mosaic = *p, .do_fsync = do_fsync, .dirfd = -1 };
+	struct job j = { .kind = JOB_MOSAIC, .seq = seq, .do_fsync = do_fsync, .dirfd = -1 };
 	if (snprintf(j.dir, sizeof(j.dir), "%s", dir) >= (int)sizeof(j.dir))
 		return -ENAMETOOLONG;
 	if (dirfd < 0)

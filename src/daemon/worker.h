@@ -63,15 +63,17 @@ void worker_release(struct worker *w, struct tm_frame *slot);
 /* Hands the slot from worker_slot() over. The slot comes back to the pool
  * when its WORKER_STEP result has been handed to the callback. 0 or -EINVAL. */
 int worker_submit(struct worker *w, struct tm_frame *slot);
-/* After the last frame: close the loop and report WORKER_DONE. */
-int worker_finish(struct worker *w);
-/* After WORKER_DONE, once the caller is done with its result: ray-cast the
- * mosaic of the frames the worker kept, report WORKER_MOSAIC_BUILT (it can
+/* After the last frame: close the loop and report WORKER_DONE, then build
+ * the mosaic with p from the frames kept (the main thread meanwhile writes
+ * the registration's files), for worker_mosaic to hand over. */
+int worker_finish(struct worker *w, const struct mosaic_params *p);
+/* After WORKER_DONE, once the caller is done with its result: report
+ * WORKER_MOSAIC_BUILT with the mosaic built after the registration (it can
  * be published before its files are written), write its files into the
  * scan directory open as dirfd (-1: reached by its path, dir), report
  * WORKER_MOSAIC, and free the scan's frames; messages name dir. 0 or
  * -ENOBUFS / -ENAMETOOLONG / -errno. */
-int worker_mosaic(struct worker *w, int dirfd, const char *dir, const struct mosaic_params *p, bool do_fsync);
+int worker_mosaic(struct worker *w, int dirfd, const char *dir, bool do_fsync);
 /* After WORKER_DONE, when no mosaic follows: the scan's frames and
  * registration are freed (the result is not to be read any more). 0 or
  * -ENOBUFS. */
