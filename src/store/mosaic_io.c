@@ -4,6 +4,7 @@
 #include <jansson.h>
 #include <limits.h>
 #include <math.h>
+#include <pthread.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -46,21 +47,6 @@ static int write_file(const char *dir, const char *rel, const void *data, size_t
 	return r;
 }
 
-static int write_png16(const char *dir, const char *rel, const uint16_t *px, int w, int h, bool do_fsync,
-		       char *err, size_t errlen)
-{
-	void *buf = NULL;
-	size_t len = 0;
-	int r = png16_encode(px, w, h, &buf, &len);
-	if (r < 0) {
-		tm_seterr(err, errlen, "%s/%s: cannot encode: %s", dir, rel, strerror(-r));
-		return r;
-	}
-	r = write_file(dir, rel, buf, len, do_fsync, err, errlen);
-	free(buf);
-	return r;
-}
-
 /* Little-endian on every host. */
 static void put_f32(unsigned char *p, float f)
 {
@@ -81,10 +67,13 @@ static void put_u16(unsigned char *p, unsigned v)
 #define PLY_VERTEX 20   /* 4 floats + 2 ushorts */
 
 /* mdir: the mosaic's directory (DIR/mosaic) */
-static int write_ply(const char *mdir, const struct mosaic *m, bool do_fsync, char *err, size_t errlen)
+/* cloud.ply in memory: *out (malloc'd) and *len. 0, -ENOMEM, or -EINVAL
+ * for a broken geometry. */
+static int encode_ply(const struct mosaic *m, unsigned char **out, size_t *len)
 {
 	const struct mosaic_geom *g = &m->g;
 	size_t np = (size_t)g->width * (size_t)g->height, n = 0;
+	*out = NULL;
 	for (size_t i = 0; i < np; i++)
 		n += m->range[i] > 0;
 	char head[512];
@@ -95,12 +84,10 @@ static int write_ply(const char *mdir, const struct mosaic *m, bool do_fsync, ch
 			  "element vertex %zu\nproperty float x\nproperty float y\nproperty float z\n"
 			  "property float amplitude\nproperty ushort u\nproperty ushort v\nend_header\n",
 			  mosaic_projection_name(g->projection), n);
-	size_t len = (size_t)hl + n * PLY_VERTEX;
-	unsigned char *buf = malloc(len);
-	if (!buf) {
-		tm_seterr(err, errlen, "%s/cloud.ply: out of memory", mdir);
+	*len = (size_t)hl + n * PLY_VERTEX;
+	unsigned char *buf = malloc(*len);
+	if (!buf)
 		return -ENOMEM;
-	}
 	memcpy(buf, head, (size_t)hl);
 	unsigned char *p = buf + hl;
 	for (int v = 0; v < g->height; v++)
@@ -111,7 +98,6 @@ static int write_ply(const char *mdir, const struct mosaic *m, bool do_fsync, ch
 			double q[3];
 			if (mosaic_pixel_point(g, u, v, m->range[i], q) < 0) {
 				free(buf);
-				tm_seterr(err, errlen, "%s/cloud.ply: the mosaic's geometry is broken", mdir);
 				return -EINVAL;
 			}
 			put_f32(p, (float)q[0]);
@@ -122,9 +108,50 @@ static int write_ply(const char *mdir, const struct mosaic *m, bool do_fsync, ch
 			put_u16(p + 18, (unsigned)v);
 			p += PLY_VERTEX;
 		}
-	int r = write_file(mdir, SCAN_MOSAIC_CLOUD, buf, len, do_fsync, err, errlen);
-	free(buf);
-	return r;
+	*out = buf;
+	return 0;
+}
+
+/* The depth and amplitude PNGs and the PLY, encoded in memory: the part of
+ * mosaic_save that runs on a thread of its own beside the preview's. */
+struct encoded {
+	const struct mosaic *m;
+	void *depth, *amplitude;
+	size_t depth_len, amplitude_len;
+	unsigned char *ply;
+	size_t ply_len;
+	int rc;                  /* 0 or -errno */
+	const char *what;        /* the file it failed on */
+};
+
+static void *encode_files(void *arg)
+{
+	struct encoded *e = arg;
+	const struct mosaic *m = e->m;
+	size_t np = (size_t)m->g.width * (size_t)m->g.height;
+	uint16_t *px = malloc(np * sizeof(uint16_t));
+	e->what = SCAN_MOSAIC_DEPTH;
+	if (!px) {
+		e->rc = -ENOMEM;
+		return NULL;
+	}
+	for (size_t i = 0; i < np; i++) {
+		uint16_t mm = to_u16(m->range[i] * 1000.0);
+		px[i] = m->range[i] > 0 && mm == 0 ? 1 : mm;   /* a range under 0.5 mm is still a range */
+	}
+	e->rc = png16_encode(px, m->g.width, m->g.height, &e->depth, &e->depth_len);
+	if (e->rc == 0) {
+		e->what = SCAN_MOSAIC_AMPLITUDE;
+		for (size_t i = 0; i < np; i++)
+			px[i] = m->range[i] > 0 ? to_u16(m->amplitude[i]) : 0;
+		e->rc = png16_encode(px, m->g.width, m->g.height, &e->amplitude, &e->amplitude_len);
+	}
+	free(px);
+	if (e->rc == 0) {
+		e->what = SCAN_MOSAIC_CLOUD;
+		e->rc = encode_ply(m, &e->ply, &e->ply_len);
+	}
+	return NULL;
 }
 
 /* The frames used whose pose the registration flagged, from
@@ -240,43 +267,47 @@ int mosaic_save(const char *dir, const struct mosaic *m, const struct mosaic_sav
 	char mdir[sizeof(sub)];
 	if (store_fd_path(subfd, mdir, sizeof(mdir)) < 0)
 		snprintf(mdir, sizeof(mdir), "%s", sub);   /* no /proc: the path is all there is */
-	int r = 0;
 	(void)store_clean_temporaries(mdir);   /* a stale temporary costs room, not the mosaic */
 	const struct mosaic_geom *g = &m->g;
-	size_t np = (size_t)g->width * (size_t)g->height;
-	uint16_t *px = r == 0 ? malloc(np * sizeof(uint16_t)) : NULL;
-	if (r == 0 && !px) {
-		tm_seterr(err, errlen, "%s: out of memory", sub);
-		r = -ENOMEM;
-	}
-	for (size_t i = 0; px && i < np; i++) {
-		uint16_t mm = to_u16(m->range[i] * 1000.0);
-		px[i] = m->range[i] > 0 && mm == 0 ? 1 : mm;   /* a range under 0.5 mm is still a range */
+	/* the PNGs and the PLY are encoded on a second thread while this one
+	 * renders the preview (together they are most of the time); the files
+	 * are then written one after the other, in the order they always were */
+	struct encoded enc = { .m = m };
+	pthread_t th;
+	bool threaded = pthread_create(&th, NULL, encode_files, &enc) == 0;
+	if (!threaded)
+		encode_files(&enc);
+	void *png = NULL;
+	size_t len = 0;
+	char title[256];
+	snprintf(title, sizeof(title), "%s%s%s %dx%d, %d of %d frames, %.3f deg/px",
+		 info && info->scan_id ? info->scan_id : "", info && info->scan_id ? "  " : "",
+		 mosaic_projection_name(g->projection), g->width, g->height, m->frames_used, m->nframes,
+		 m->pixel_rad * 57.29577951308232);
+	int pr = mosaic_preview_png(m, title, &png, &len);
+	if (threaded)
+		pthread_join(th, NULL);
+	int r = enc.rc;
+	if (r < 0)
+		tm_seterr(err, errlen, "%s/%s: %s", sub, enc.what,
+			  r == -EINVAL ? "the mosaic's geometry is broken" : r == -ENOMEM ? "out of memory"
+											   : "cannot encode");
+	if (r == 0)
+		r = write_file(mdir, SCAN_MOSAIC_DEPTH, enc.depth, enc.depth_len, do_fsync, err, errlen);
+	if (r == 0)
+		r = write_file(mdir, SCAN_MOSAIC_AMPLITUDE, enc.amplitude, enc.amplitude_len, do_fsync, err, errlen);
+	if (r == 0 && pr < 0) {
+		r = pr;
+		tm_seterr(err, errlen, "%s/preview.png: cannot render: %s", sub, strerror(-pr));
 	}
 	if (r == 0)
-		r = write_png16(mdir, SCAN_MOSAIC_DEPTH, px, g->width, g->height, do_fsync, err, errlen);
-	for (size_t i = 0; r == 0 && i < np; i++)
-		px[i] = m->range[i] > 0 ? to_u16(m->amplitude[i]) : 0;
+		r = write_file(mdir, SCAN_MOSAIC_PREVIEW, png, len, do_fsync, err, errlen);
 	if (r == 0)
-		r = write_png16(mdir, SCAN_MOSAIC_AMPLITUDE, px, g->width, g->height, do_fsync, err, errlen);
-	free(px);
-	if (r == 0) {
-		void *png = NULL;
-		size_t len = 0;
-		char title[256];
-		snprintf(title, sizeof(title), "%s%s%s %dx%d, %d of %d frames, %.3f deg/px",
-			 info && info->scan_id ? info->scan_id : "", info && info->scan_id ? "  " : "",
-			 mosaic_projection_name(g->projection), g->width, g->height, m->frames_used, m->nframes,
-			 m->pixel_rad * 57.29577951308232);
-		r = mosaic_preview_png(m, title, &png, &len);
-		if (r < 0)
-			tm_seterr(err, errlen, "%s/preview.png: cannot render: %s", sub, strerror(-r));
-		else
-			r = write_file(mdir, SCAN_MOSAIC_PREVIEW, png, len, do_fsync, err, errlen);
-		free(png);
-	}
-	if (r == 0)
-		r = write_ply(mdir, m, do_fsync, err, errlen);
+		r = write_file(mdir, SCAN_MOSAIC_CLOUD, enc.ply, enc.ply_len, do_fsync, err, errlen);
+	free(png);
+	free(enc.depth);
+	free(enc.amplitude);
+	free(enc.ply);
 	close(subfd);
 	if (r < 0) {
 		if (err)
