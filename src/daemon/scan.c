@@ -27,6 +27,8 @@
 #include <unistd.h>
 
 #include "daemon/health.h"
+#include "daemon/pipeline_figures.h"
+#include "daemon/retention.h"
 #include "daemon/scan.h"
 #include "daemon/worker.h"
 #include "tofmosaic/bus/bus.h"
@@ -76,17 +78,12 @@ struct scan_ctl {
 	struct worker *worker;
 	struct vis_params vis;
 	int poses_done;
-	int slot_waits;          /* stops that waited for a free slot */
-	int64_t wait_since_us, waited_us;   /* that wait: since when; in all */
 	int last_reg_index;      /* the frame the next pose is relative to */
 	struct tm_frame *slot;   /* the worker's slot the stop is grabbed for, NULL without */
 	int grabbed;             /* frames grabbed at this stop so far */
 	bool finish_queued;      /* the worker has the loop closure */
 	int stop_frames;         /* of how many (latched: a reload must not change it mid-stop) */
-	/* the pipeline's figures (monotonic µs, ms): make bench reads the log line */
-	int64_t t_last_frame_us;
-	double busy_ms, busy_after_ms, last_pair_ms, finish_ms;
-	double published_ms, busy_after_pub_ms, build_ms;   /* at the mosaic's publish */
+	struct pipeline_figures fig;   /* the pipeline timed: make bench reads the log line */
 
 	int scans_completed, scans_failed, frames_published, frames_dropped, commands_refused;
 	int scans_unprocessed;   /* complete scans whose registration or mosaic failed */
@@ -142,53 +139,6 @@ static void arm(struct scan_ctl *c, uint64_t usec)
 static bool disk_error(int rc)
 {
 	return rc == -ENOSPC || rc == -EDQUOT || rc == -EIO || rc == -EROFS;
-}
-
-/* "12.3 MB free on ROOT", for every message about a store that failed. */
-static const char *free_space(const struct scan_ctl *c, char *buf, size_t n)
-{
-	uint64_t b;
-	const char *root = c->p.cfg->store.root;
-	if (store_free_bytes(root, &b) == 0)
-		snprintf(buf, n, "%.1f MB free on %s", (double)b / STORE_MB, root);
-	else
-		snprintf(buf, n, "free space on %s unknown", root);
-	return buf;
-}
-
-static void on_pruned(const char *name, bool complete, enum store_pruned why, int rc, void *ud)
-{
-	struct scan_ctl *c = ud;
-	const struct tm_config *cfg = c->p.cfg;
-	char reason[96];
-	if (why == STORE_PRUNED_COUNT)
-		snprintf(reason, sizeof(reason), "[store] keep_scans = %d", cfg->store.keep_scans);
-	else
-		snprintf(reason, sizeof(reason), "under [store] min_free_mb = %d", cfg->store.min_free_mb);
-	if (rc == -EBUSY) {
-		log_info("store: scan %s/%s is being written by another process: kept (%s)", cfg->store.root,
-			 name, reason);
-	} else if (rc < 0) {
-		log_warn("store: cannot remove scan %s/%s (%s): %s, ignoring", cfg->store.root, name, reason,
-			 strerror(-rc));
-	} else {
-		char fs[PATH_MAX + 64];
-		log_info("store: removed %s scan %s/%s (%s); %s", complete ? "complete" : "incomplete",
-			 cfg->store.root, name, reason, free_space(c, fs, sizeof(fs)));
-	}
-}
-
-/* Retention: the oldest scans beyond keep_scans, then more of the oldest
- * while space is short. protect: the scan just closed, never removed. */
-static int prune(struct scan_ctl *c, const char *protect, char *why, size_t whylen)
-{
-	const struct tm_config *cfg = c->p.cfg;
-	struct store_retention rp = {
-		.keep_scans = cfg->store.keep_scans,
-		.min_free_bytes = (uint64_t)cfg->store.min_free_mb * (uint64_t)STORE_MB,
-		.protect = protect,
-	};
-	return store_prune(cfg->store.root, &rp, on_pruned, c, why, whylen);
 }
 
 /* The bus's recorder while a scan runs: its own traffic into its log. A
@@ -288,7 +238,8 @@ static void close_scan(struct scan_ctl *c, bool complete)
 	if (lrc < 0 && c->log_rc == 0) {
 		/* the last write of the scan: the log's fsync or rename */
 		char fs[PATH_MAX + 64];
-		snprintf(c->last_error, sizeof(c->last_error), "store: %s (%s)", err, free_space(c, fs, sizeof(fs)));
+		snprintf(c->last_error, sizeof(c->last_error), "store: %s (%s)", err,
+			 retention_free_space(c->p.cfg, fs, sizeof(fs)));
 		log_err("scan %s: %s", c->id, c->last_error);
 		complete = false;
 		set_state(c, SCAN_ERROR);
@@ -312,7 +263,7 @@ static void close_scan(struct scan_ctl *c, bool complete)
 	if (!complete)
 		processed = false;
 	count_scan(c, complete, processed, +1);
-	if (c->id[0] && prune(c, c->id, err, sizeof(err)) == -ENOSPC)
+	if (c->id[0] && retention_prune(c->p.cfg, c->id, err, sizeof(err)) == -ENOSPC)
 		log_warn("store: %s, ignoring until the next scan", err);
 	if (c->state == SCAN_ERROR && lrc < 0)
 		set_state(c, SCAN_IDLE);
@@ -353,7 +304,7 @@ static void store_failed(struct scan_ctl *c, const char *what)
 	char fs[PATH_MAX + 64], msg[1024];
 	snprintf(msg, sizeof(msg), "%s", what);
 	humanize(c, msg, sizeof(msg));
-	fail(c, "store: %s (%s)", msg, free_space(c, fs, sizeof(fs)));
+	fail(c, "store: %s (%s)", msg, retention_free_space(c->p.cfg, fs, sizeof(fs)));
 	if (c->state == SCAN_ERROR)
 		set_state(c, SCAN_IDLE);
 }
@@ -444,17 +395,11 @@ static void begin_capture(struct scan_ctl *c)
 	if (c->worker && !c->slot && !(c->slot = worker_slot(c->worker))) {
 		/* registration is behind: wait here, at the stop, rather than
 		 * drop a frame of our own */
-		if (!c->wait_since_us) {
-			c->slot_waits++;
-			c->wait_since_us = clock_mono_us();
-		}
+		figures_wait(&c->fig);
 		arm(c, SLOT_WAIT_US);
 		return;
 	}
-	if (c->wait_since_us) {
-		c->waited_us += clock_mono_us() - c->wait_since_us;
-		c->wait_since_us = 0;
-	}
+	figures_waited(&c->fig);
 	if (!table_still_ok(c, "settling at"))
 		return;
 	c->grabbed = 0;
@@ -473,7 +418,7 @@ static void stop_done(struct scan_ctl *c)
 	f->has_angle = true;
 	f->angle_deg = c->start_deg + c->next * c->step_deg;
 	if (c->next + 1 == c->planned)
-		c->t_last_frame_us = clock_mono_us();
+		figures_last_frame(&c->fig);
 	/* registration first: it runs while the frame is written and the table
 	 * moves on */
 	if (c->slot) {
@@ -554,28 +499,14 @@ static void capture(struct scan_ctl *c)
 	stop_done(c);
 }
 
-/* Worker time, split at the last frame: before it the worker ran while the
- * table moved, after it the scan waits for the worker. */
-static double account_busy(struct scan_ctl *c, const struct worker_result *r)
-{
-	double ms = (double)(r->busy_to_us - r->busy_from_us) / 1000.0;
-	c->busy_ms += ms;
-	if (c->t_last_frame_us) {
-		int64_t from = r->busy_from_us > c->t_last_frame_us ? r->busy_from_us : c->t_last_frame_us;
-		if (r->busy_to_us > from)
-			c->busy_after_ms += (double)(r->busy_to_us - from) / 1000.0;
-	}
-	return ms;
-}
-
 static void on_worker_result(const struct worker_result *r, void *ud)
 {
 	struct scan_ctl *c = ud;
 	char err[512];
-	double job_ms = account_busy(c, r);
+	double job_ms = figures_busy(&c->fig, r->busy_from_us, r->busy_to_us);
 	if (r->kind == WORKER_STEP) {
 		if ((int)r->step.index + 1 == c->planned)
-			c->last_pair_ms = job_ms;
+			c->fig.last_pair_ms = job_ms;
 		if (r->rc < 0) {
 			log_warn("scan %s: frame %u left out of the registration: %s", c->id, r->step.index, r->err);
 			return;
@@ -608,9 +539,7 @@ static void on_worker_result(const struct worker_result *r, void *ud)
 		size_t bytes = 0;
 		if (c->p.bus && bus_publish_mosaic(c->p.bus, c->id, r->mosaic, &bytes) < 0)
 			log_warn("scan %s: publishing the mosaic (%zu bytes) failed, ignoring", c->id, bytes);
-		c->published_ms = (double)(clock_mono_us() - c->t_last_frame_us) / 1000.0;
-		c->busy_after_pub_ms = c->busy_after_ms;
-		c->build_ms = r->mres.build_ms;
+		figures_published(&c->fig, r->mres.build_ms);
 		return;
 	}
 	if (r->kind == WORKER_MOSAIC) {
@@ -626,17 +555,7 @@ static void on_worker_result(const struct worker_result *r, void *ud)
 			c->processed = true;
 			log_info("scan %s: mosaic %dx%d from %d of %d frames in %.1f ms: %s", c->id, r->mres.width,
 				 r->mres.height, r->mres.frames_used, r->mres.frames, r->mres.build_ms, r->mres.preview);
-			/* the figures make bench reports, on the daemon's clock
-			 * (ARCHITECTURE.md, "The targets": the last frame to the mosaic published) */
-			double closed_ms = (double)(clock_mono_us() - c->t_last_frame_us) / 1000.0;
-			log_info("scan %s: pipeline: last frame to mosaic published %.1f ms, to its files written %.1f ms; "
-				 "compute after the last frame %.1f ms to the publish (last pair %.1f, loop closure %.1f, "
-				 "mosaic %.1f); writing the mosaic %.1f ms; worker busy %.1f ms, "
-				 "%.1f %% of it before the last frame; %d stops waited %.1f ms for a slot",
-				 c->id, c->published_ms, closed_ms, c->busy_after_pub_ms, c->last_pair_ms, c->finish_ms,
-				 c->build_ms, job_ms, c->busy_ms,
-				 c->busy_ms > 0 ? 100.0 * (c->busy_ms - c->busy_after_ms) / c->busy_ms : 0.0,
-				 c->slot_waits, (double)c->waited_us / 1000.0);
+			figures_log(&c->fig, c->id, job_ms);
 		}
 		mosaic_free(r->mosaic);
 		set_state(c, SCAN_IDLE);
@@ -644,7 +563,7 @@ static void on_worker_result(const struct worker_result *r, void *ud)
 		return;
 	}
 	/* WORKER_DONE: the frames are whole on disk whatever happens here */
-	c->finish_ms = job_ms;
+	c->fig.finish_ms = job_ms;
 	bool ok = r->rc == 0;
 	if (!ok) {
 		snprintf(c->last_error, sizeof(c->last_error), "registration: %s", r->err);
@@ -903,17 +822,14 @@ int scanctl_start(struct scan_ctl *c, const struct scan_request *req, char *why,
 	c->next = 0;
 	c->grab_tries = 0;
 	c->poses_done = 0;
-	c->slot_waits = 0;
-	c->wait_since_us = c->waited_us = 0;
-	c->t_last_frame_us = 0;
+	figures_reset(&c->fig);
 	c->finish_queued = false;
 	c->processed = false;
-	c->busy_ms = c->busy_after_ms = c->last_pair_ms = c->finish_ms = 0;
 	c->last_error[0] = '\0';
 	int rc = make_scan_dir(c, why, whylen);
 	if (rc < 0)
 		return rc;
-	if ((rc = prune(c, c->id, err, sizeof(err))) < 0) {
+	if ((rc = retention_prune(c->p.cfg, c->id, err, sizeof(err))) < 0) {
 		/* the box cannot scan until there is room: say so on status */
 		snprintf(why, whylen, "store: %s", err);
 		snprintf(c->last_error, sizeof(c->last_error), "scan refused: %s", why);
@@ -928,7 +844,7 @@ int scanctl_start(struct scan_ctl *c, const struct scan_request *req, char *why,
 		rc = -errno;
 		humanize(c, err, sizeof(err));
 		char fs[PATH_MAX + 64];
-		snprintf(why, whylen, "store: %s (%s)", err, free_space(c, fs, sizeof(fs)));
+		snprintf(why, whylen, "store: %s (%s)", err, retention_free_space(c->p.cfg, fs, sizeof(fs)));
 		drop_scan_dir(c);
 		return rc;
 	}
@@ -940,7 +856,7 @@ int scanctl_start(struct scan_ctl *c, const struct scan_request *req, char *why,
 		rc = -errno;
 		humanize(c, err, sizeof(err));
 		char fs[PATH_MAX + 64];
-		snprintf(why, whylen, "store: %s (%s)", err, free_space(c, fs, sizeof(fs)));
+		snprintf(why, whylen, "store: %s (%s)", err, retention_free_space(c->p.cfg, fs, sizeof(fs)));
 		scan_writer_free(c->writer);
 		c->writer = NULL;
 		drop_scan_dir(c);

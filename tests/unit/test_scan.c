@@ -320,7 +320,7 @@ static int one_scan(const char *root, int stops, char *dir, size_t dirlen)
 	run_until(r, scan_done, 1);
 	assert_int_equal(r->complete, 1);
 	assert_int_equal(r->scan->poses_done, stops);
-	int waits = r->scan->slot_waits;
+	int waits = r->scan->fig.slot_waits;
 	snprintf(dir, dirlen, "%s", r->dir);
 	rig_free(r);
 	return waits;
