@@ -165,8 +165,12 @@ int cmd_process(int argc, char **argv)
 	       res.nposes, s->nframes, res.total_ms, flagged, skipped, s->dir, s->dir);
 	if (want_mosaic) {
 		struct scan_mosaic_result mres;
-		if (pipeline_mosaic(pl, &mp, &m, &mres, err, sizeof(err)) < 0 ||
-		    pipeline_write_mosaic(at, m, true, &mres, err, sizeof(err)) < 0)
+		char why[900];
+		if (pipeline_mosaic(pl, &mp, &m, &mres, why, sizeof(why)) < 0) {
+			snprintf(err, sizeof(err), "%s: %s", s->dir, why);
+			goto fail;
+		}
+		if (pipeline_write_mosaic(at, m, true, &mres, err, sizeof(err)) < 0)
 			goto fail;
 		store_path_humanize(mres.preview, sizeof(mres.preview), at, s->dir);
 		printf("mosaic %dx%d from %d of %d frames in %.1f ms: %s\n", mres.width, mres.height, mres.frames_used,

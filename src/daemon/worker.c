@@ -14,9 +14,10 @@
  *    result, so a slot has one owner at a time: the main thread filling
  *    it, the queue, the worker, or the result on its way back.
  *  - The queues are bounded by construction: a frame job or result holds a
- *    slot, and there are nslots slots; control jobs (begin, finish, mosaic)
- *    come at most one of each per scan, and a cancel purges the cancelled
- *    scan's queued jobs. When every slot is busy, the main thread waits for
+ *    slot, and there are nslots slots; control jobs (begin, finish, mosaic
+ *    or end) come at most one of each per scan, and a cancel purges the
+ *    cancelled scan's queued jobs, leaving one end in their place to free
+ *    its frames. When every slot is busy, the main thread waits for
  *    one (the scan loses no frame); nothing is dropped here.
  *  - One mutex guards the queues, the slot flags and the heartbeat; the
  *    vision work runs outside it. */
@@ -112,6 +113,18 @@ static void drop_scan(struct worker *w)
 	w->pl = NULL;
 	mosaic_free(w->built);
 	w->built = NULL;
+	/* nothing built: a JOB_MOSAIC now says so rather than hand over NULL */
+	w->built_rc = -ECANCELED;
+	snprintf(w->built_err, sizeof(w->built_err), "no mosaic was built");
+}
+
+/* The scan this job belongs to is still the one the main thread wants. */
+static bool still_wanted(struct worker *w, const struct job *j)
+{
+	pthread_mutex_lock(&w->lock);
+	bool yes = j->seq == w->seq;
+	pthread_mutex_unlock(&w->lock);
+	return yes;
 }
 
 static void push_result(struct worker *w, struct worker_result *r, int slot)
@@ -179,7 +192,9 @@ static void run_job(struct worker *w, struct job *j)
 			r.pl = w->pl;   /* lent: from here on both threads only read it */
 		}
 		push_result(w, &r, -1);
-		if (r.rc < 0)
+		/* not for a scan aborted or failed meanwhile: the next scan's
+		 * frames would wait behind it, and a shutdown too */
+		if (r.rc < 0 || !still_wanted(w, j))
 			break;
 		/* the mosaic now, from the frames kept, while the main thread
 		 * writes poses.txt and registration.json: it reads the same
@@ -198,7 +213,7 @@ static void run_job(struct worker *w, struct job *j)
 			r.rc = -ECANCELED;
 			snprintf(r.err, sizeof(r.err), "no registration under way");
 		} else {
-			r.rc = w->built_rc;
+			r.rc = w->built || w->built_rc < 0 ? w->built_rc : -ECANCELED;
 			r.mosaic = w->built;
 			r.mres = w->built_res;
 			snprintf(r.err, sizeof(r.err), "%s", w->built_err);
@@ -546,6 +561,13 @@ void worker_cancel(struct worker *w)
 			job_release(j);
 	}
 	w->job_len = kept;
+	/* and the cancelled scan's frames and mosaic go now, not at the next
+	 * scan's begin (a JOB_END is never stale: it carries the new seq) */
+	if (w->job_len < w->job_cap) {
+		w->jobs[(w->job_head + w->job_len) % w->job_cap] = (struct job){ .kind = JOB_END, .seq = w->seq, .dirfd = -1 };
+		w->job_len++;
+		pthread_cond_signal(&w->wake);
+	}
 	pthread_mutex_unlock(&w->lock);
 }
 

@@ -288,10 +288,10 @@ int mosaic_save(const char *dir, const struct mosaic *m, const struct mosaic_sav
 	if (threaded)
 		pthread_join(th, NULL);
 	int r = enc.rc;
-	if (r < 0)
-		tm_seterr(err, errlen, "%s/%s: %s", sub, enc.what,
-			  r == -EINVAL ? "the mosaic's geometry is broken" : r == -ENOMEM ? "out of memory"
-											   : "cannot encode");
+	if (r < 0 && r == -EINVAL && strcmp(enc.what, SCAN_MOSAIC_CLOUD) == 0)
+		tm_seterr(err, errlen, "%s/%s: the mosaic's geometry is broken", sub, enc.what);
+	else if (r < 0)
+		tm_seterr(err, errlen, "%s/%s: cannot encode: %s", sub, enc.what, strerror(-r));
 	if (r == 0)
 		r = write_file(mdir, SCAN_MOSAIC_DEPTH, enc.depth, enc.depth_len, do_fsync, err, errlen);
 	if (r == 0)
