@@ -213,7 +213,7 @@ static void run_job(struct worker *w, struct job *j)
 			r.rc = -ECANCELED;
 			snprintf(r.err, sizeof(r.err), "no registration under way");
 		} else {
-			r.rc = w->built || w->built_rc < 0 ? w->built_rc : -ECANCELED;
+			r.rc = w->built_rc;
 			r.mosaic = w->built;
 			r.mres = w->built_res;
 			snprintf(r.err, sizeof(r.err), "%s", w->built_err);
@@ -312,18 +312,23 @@ static void *worker_main(void *arg)
 	return NULL;
 }
 
-static int push_job(struct worker *w, const struct job *j)
+/* Queues j, the lock held. 0, or -ENOBUFS when the queue is full. */
+static int push_job_locked(struct worker *w, const struct job *j)
 {
-	pthread_mutex_lock(&w->lock);
-	if (w->job_len == w->job_cap) {
-		pthread_mutex_unlock(&w->lock);
+	if (w->job_len == w->job_cap)
 		return -ENOBUFS;
-	}
 	w->jobs[(w->job_head + w->job_len) % w->job_cap] = *j;
 	w->job_len++;
 	pthread_cond_signal(&w->wake);
-	pthread_mutex_unlock(&w->lock);
 	return 0;
+}
+
+static int push_job(struct worker *w, const struct job *j)
+{
+	pthread_mutex_lock(&w->lock);
+	int rc = push_job_locked(w, j);
+	pthread_mutex_unlock(&w->lock);
+	return rc;
 }
 
 static int on_results(sd_event_source *s, int fd, uint32_t revents, void *ud)
@@ -390,6 +395,7 @@ struct worker *worker_new(sd_event *ev, int nslots, int width, int height, worke
 		goto fail;
 	}
 	w->beat_us = clock_mono_us();
+	drop_scan(w);   /* nothing built yet: a mosaic job now says so */
 	const char *delay = getenv("TOFMOSAIC_TEST_WORKER_DELAY_MS");
 	if (delay)
 		w->delay_ms = (int)strtol(delay, NULL, 10);
@@ -563,11 +569,7 @@ void worker_cancel(struct worker *w)
 	w->job_len = kept;
 	/* and the cancelled scan's frames and mosaic go now, not at the next
 	 * scan's begin (a JOB_END is never stale: it carries the new seq) */
-	if (w->job_len < w->job_cap) {
-		w->jobs[(w->job_head + w->job_len) % w->job_cap] = (struct job){ .kind = JOB_END, .seq = w->seq, .dirfd = -1 };
-		w->job_len++;
-		pthread_cond_signal(&w->wake);
-	}
+	(void)push_job_locked(w, &(struct job){ .kind = JOB_END, .seq = w->seq, .dirfd = -1 });
 	pthread_mutex_unlock(&w->lock);
 }
 
