@@ -1,44 +1,62 @@
-/* camera.c - the backend table and the one-line wrappers. */
+/* camera.c - the backend table, the [camera] rows and the one-line wrappers. */
 #include <errno.h>
 #include <stdio.h>
 #include <string.h>
 
 #include "camera/camera_private.h"
-#include "tofmosaic/common/config.h"
+#include "tofmosaic/common/config_rows.h"
 
-/* A backend not built in keeps its row with a NULL ops and a sentence. */
-static const struct backend {
-	const char *name;
-	const struct cam_ops *ops;
-	const char *missing;
-} backends[] = {
-	{ "sim", &cam_sim_ops, NULL },
-	{ "sr4k", &cam_sr4k_ops, NULL },
-	{ "replay", &cam_replay_ops, NULL },
+/* The backends, by their ops: a new one is its file and one line here.
+ * [camera] backend holds an index into this table, and its labels are the
+ * ops' names. */
+static const struct cam_ops *const backends[] = {
+	&cam_sim_ops,
+	&cam_sr4k_ops,
+	&cam_replay_ops,
+};
+#define NBACKENDS (sizeof(backends) / sizeof(backends[0]))
+
+static const char *cam_backend_label(int i)
+{
+	return i >= 0 && (size_t)i < NBACKENDS ? backends[i]->name : NULL;
+}
+
+const struct cfg_key cam_keys[] = {
+	K_ENUM(camera, backend, "sim", cam_backend_label, RESTART, "Where frames come from"),
+	K_DBL(camera, fx, "250", 50, 2000, RESTART, "Focal length along x [px]"),
+	K_DBL(camera, fy, "250", 50, 2000, RESTART, "Focal length along y [px]"),
+	K_DBL(camera, cx, "89.5", 0, 176, RESTART, "Principal point x [px]"),
+	K_DBL(camera, cy, "71.5", 0, 144, RESTART, "Principal point y [px]"),
+	K_DBL(camera, k1, "-0.85", -5, 5, RESTART, "Radial distortion, r^2 term [1]"),
+	K_DBL(camera, k2, "0.54", -5, 5, RESTART, "Radial distortion, r^4 term [1]"),
+	K_DBL(camera, p1, "0", -5, 5, RESTART, "Tangential distortion p1 [1]"),
+	K_DBL(camera, p2, "0", -5, 5, RESTART, "Tangential distortion p2 [1]"),
+	K_DBL(camera, k3, "0", -5, 5, RESTART, "Radial distortion, r^6 term [1]"),
+	K_DBL(camera, modulation_mhz, "30", 10, 60, RESTART,
+	      "Modulation frequency [MHz] (5.0 m non-ambiguity range at 30 MHz)"),
+	{ 0 }
 };
 
-const char *const *cam_backend_names(void)
+size_t cam_backend_count(void)
 {
-	static const char *names[sizeof(backends) / sizeof(backends[0]) + 1];
-	for (size_t i = 0; i < sizeof(backends) / sizeof(backends[0]); i++)
-		names[i] = backends[i].name;
-	return names;
+	return NBACKENDS;
 }
 
-/* The row of the backend cfg names, or NULL. */
-static const struct backend *row(const struct tm_config *cfg)
+const struct cfg_key *cam_backend_keys(size_t i)
 {
-	for (size_t i = 0; i < sizeof(backends) / sizeof(backends[0]); i++)
-		if (strcmp(backends[i].name, cfg->camera.backend) == 0)
-			return &backends[i];
-	return NULL;
+	return i < NBACKENDS ? backends[i]->keys : NULL;
 }
 
-/* Its ops, or NULL (unknown, or not built in). */
+/* The ops of the backend cfg names, or NULL. */
 static const struct cam_ops *configured(const struct tm_config *cfg)
 {
-	const struct backend *b = row(cfg);
-	return b ? b->ops : NULL;
+	return cam_backend_label(cfg->camera.backend) ? backends[cfg->camera.backend] : NULL;
+}
+
+const char *cam_backend_name(const struct tm_config *cfg)
+{
+	const char *name = cam_backend_label(cfg->camera.backend);
+	return name ? name : "?";
 }
 
 unsigned cam_caps(const struct tm_config *cfg)
@@ -61,21 +79,16 @@ const char *cam_fix(const struct tm_config *cfg, int err)
 
 struct cam *cam_create(const struct tm_config *cfg, struct sim_rig *rig, char *err, size_t errlen)
 {
-	const struct backend *b = row(cfg);
-	if (!b) {
-		snprintf(err, errlen, "camera: unknown backend '%s'", cfg->camera.backend);
+	const struct cam_ops *ops = configured(cfg);
+	if (!ops) {
+		snprintf(err, errlen, "camera: unknown backend %d", cfg->camera.backend);
 		errno = EINVAL;
 		return NULL;
 	}
-	if (!b->ops) {
-		snprintf(err, errlen, "camera %s: %s", b->name, b->missing);
-		errno = ENOTSUP;
-		return NULL;
-	}
-	struct cam *c = b->ops->create(cfg, rig, err, errlen);
+	struct cam *c = ops->create(cfg, rig, err, errlen);
 	if (c) {
-		c->ops = b->ops;
-		snprintf(c->info.backend, sizeof(c->info.backend), "%s", b->name);
+		c->ops = ops;
+		snprintf(c->info.backend, sizeof(c->info.backend), "%s", ops->name);
 	}
 	return c;
 }

@@ -14,8 +14,9 @@
 #include "tofmosaic/camera/camera.h"
 
 struct cam_ops {
-	const char *name;
+	const char *name;         /* [camera] backend's label for it */
 	unsigned caps;            /* CAM_CAP_* (camera.h): what callers may count on */
+	const struct cfg_key *keys; /* the sections it brings (config_rows.h), or NULL */
 	/* NULL with errno set and a sentence in err on failure */
 	struct cam *(*create)(const struct tm_config *cfg, struct sim_rig *rig, char *err, size_t errlen);
 	int (*grab)(struct cam *c, struct tm_frame *out);

@@ -19,7 +19,7 @@
 
 #include "camera/camera_private.h"
 #include "tofmosaic/common/clock.h"
-#include "tofmosaic/common/config.h"
+#include "tofmosaic/common/config_rows.h"
 #include "tofmosaic/store/store.h"
 
 struct cam_replay {
@@ -155,7 +155,17 @@ static const char *replay_fix(const struct tm_config *cfg, int err)
 	}
 }
 
+static const struct cfg_key replay_keys[] = {
+	/* [replay]: frames of a recorded scan served as if live (src/camera/replay.c) */
+	K_STR(replay, scan_dir, "", RESTART, "Scan directory whose frames the replay camera serves", NULL),
+	K_DBL(replay, rate_hz, "10", 0.1, 100, RESTART, "Frames per second the replay camera delivers [1/s]"),
+	K_BOOL(replay, loop, "true", RESTART,
+	       "Start again after the last frame (false: the camera is gone after it)"),
+	{ 0 }
+};
+
 const struct cam_ops cam_replay_ops = {
+	.keys = replay_keys,
 	.name = "replay",
 	.caps = CAM_CAP_RECORDED,
 	.fix = replay_fix,

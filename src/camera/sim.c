@@ -56,6 +56,7 @@
  * 0xFFFF for a strong return, half at sigma_d = 5 cm (about A = 300 at
  * gain 20000, where the real camera's confidence map falls to half too). */
 #include <errno.h>
+#include <limits.h>
 #include <math.h>
 #include <stdbool.h>
 #include <stdint.h>
@@ -68,9 +69,11 @@
 #include "sim/rng.h"
 #include "sim/scene.h"
 #include "tofmosaic/common/clock.h"
-#include "tofmosaic/common/config.h"
+#include "tofmosaic/common/config_rows.h"
 #include "tofmosaic/common/geom.h"
 #include "tofmosaic/common/sim_rig.h"
+
+static const char *scene_label(int i);
 
 #define SIM_C 299792458.0          /* [m/s] */
 #define SIM_NSUB 9                 /* samples per pixel: 3 x 3 */
@@ -414,10 +417,10 @@ static struct cam *sim_create(const struct tm_config *cfg, struct sim_rig *rig, 
 	cs->cull = calloc(ntiles, sizeof(*cs->cull));
 	if (!cs->ray || !cs->fall || !cs->cz || !cs->ret || !cs->tile_axis || !cs->tile_half || !cs->cull)
 		goto nomem;
-	cs->scene = scene_create(cfg->sim.scene, cfg->sim.seed);
+	cs->scene = scene_create(scene_label(cfg->sim.scene), cfg->sim.seed);
 	if (!cs->scene) {
 		if (errno == EINVAL) {
-			snprintf(err, errlen, "camera sim: unknown scene '%s' (room, lowtex or wall)",
+			snprintf(err, errlen, "camera sim: unknown scene %d (room, lowtex or wall)",
 				 cfg->sim.scene);
 			sim_destroy(&cs->base);
 			errno = EINVAL;
@@ -471,7 +474,7 @@ static struct cam *sim_create(const struct tm_config *cfg, struct sim_rig *rig, 
 	struct cam_info *info = &cs->base.info;
 	snprintf(info->model, sizeof(info->model), "SR4000 (simulated)");
 	snprintf(info->serial, sizeof(info->serial), "SIM-%u", cfg->sim.seed);
-	snprintf(info->device, sizeof(info->device), "sim:%s", cfg->sim.scene);
+	snprintf(info->device, sizeof(info->device), "sim:%s", scene_label(cfg->sim.scene));
 	info->frame_period_s = 1.0 / 54.0;
 	return &cs->base;
 
@@ -483,7 +486,46 @@ nomem:
 	return NULL;
 }
 
+/* [sim]: the simulated camera's scene, rig and sensor; the simulated
+ * turntable moves the same rig. */
+static const char *scene_label(int i)
+{
+	const char *const *names = scene_names();
+	for (int n = 0; names[n]; n++)
+		if (n == i)
+			return names[n];
+	return NULL;
+}
+
+static const struct cfg_key sim_keys[] = {
+	K_UINT(sim, seed, "1", 0, UINT_MAX, RESTART, "Seed of the simulator's random numbers"),
+	K_ENUM(sim, scene, "room", scene_label, RESTART, "Simulated scene (lowtex: little texture)"),
+	K_DBL(sim, lever_x, "0.02", -1, 1, RESTART,
+	      "Camera centre from the axis at angle 0, x [m], turntable frame"),
+	K_DBL(sim, lever_y, "0", -1, 1, RESTART,
+	      "Camera centre from the axis at angle 0, y [m], turntable frame"),
+	K_DBL(sim, lever_z, "0.05", -1, 1, RESTART,
+	      "Camera centre from the axis at angle 0, z [m], turntable frame"),
+	K_DBL(sim, axis_tilt_deg, "1", 0, 30, RESTART, "Tilt of the rotation axis from vertical [deg]"),
+	K_DBL(sim, axis_tilt_azimuth_deg, "30", -360, 360, RESTART,
+	      "Direction of that tilt about the vertical [deg]"),
+	K_DBL(sim, pitch_deg, "3", -90, 90, RESTART, "Camera pitched down (+) about its x axis [deg]"),
+	K_DBL(sim, roll_deg, "0.5", -45, 45, RESTART, "Camera roll about its optical axis [deg]"),
+	K_DBL(sim, noise_mm, "4", 0, 100, RESTART,
+	      "Depth sigma on white at 1.3 m, image centre, normal incidence [mm]"),
+	K_BOOL(sim, noise, "true", RESTART, "Add depth noise"),
+	K_BOOL(sim, flying_pixels, "true", RESTART, "Add flying pixels at depth edges"),
+	K_BOOL(sim, wrap, "true", RESTART, "Wrap distances beyond the non-ambiguity range"),
+	K_BOOL(sim, saturation, "true", RESTART, "Saturate the amplitude of near bright surfaces"),
+	K_BOOL(sim, distortion, "true", RESTART, "Render through the lens distortion of [camera]"),
+	K_BOOL(sim, falloff, "true", RESTART, "The illumination dims towards the image corners (cos^4 of the off-axis angle)"),
+	K_DBL(sim, amplitude_gain, "20000", 1, 60000, RESTART,
+	      "Raw amplitude of white at 1 m, normal incidence, image centre [counts]"),
+	{ 0 }
+};
+
 const struct cam_ops cam_sim_ops = {
+	.keys = sim_keys,
 	.name = "sim",
 	.caps = CAM_CAP_USES_RIG,
 	.create = sim_create,

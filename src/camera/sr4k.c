@@ -39,7 +39,7 @@
 
 #include "camera/camera_private.h"
 #include "tofmosaic/common/clock.h"
-#include "tofmosaic/common/config.h"
+#include "tofmosaic/common/config_rows.h"
 #include "tofmosaic/vision/vision.h"
 
 /* --- what libMesaSR.h declares (only what is used) ----------------------- */
@@ -255,7 +255,7 @@ static struct cam *sr4k_create(const struct tm_config *cfg, struct sim_rig *rig,
 		errno = EINVAL;
 		return NULL;
 	}
-	if (strcmp(cfg->sr4k.interface, "eth") == 0 && !cfg->sr4k.address[0]) {
+	if (cfg->sr4k.interface == CFG_SR4K_ETH && !cfg->sr4k.address[0]) {
 		snprintf(err, errlen, "camera sr4k: [sr4k] interface = eth needs [sr4k] address");
 		errno = EINVAL;
 		return NULL;
@@ -291,7 +291,7 @@ static struct cam *sr4k_create(const struct tm_config *cfg, struct sim_rig *rig,
 	}
 
 	unsigned long serial = cfg_number(cfg->sr4k.serial);
-	if (strcmp(cfg->sr4k.interface, "eth") == 0) {
+	if (cfg->sr4k.interface == CFG_SR4K_ETH) {
 		rc = cs->api.OpenETH(&cs->sr, cfg->sr4k.address);
 		snprintf(cs->base.info.device, sizeof(cs->base.info.device), "eth:%s", cfg->sr4k.address);
 	} else {
@@ -302,7 +302,7 @@ static struct cam *sr4k_create(const struct tm_config *cfg, struct sim_rig *rig,
 	if (rc <= 0 || !cs->sr) {
 		cs->sr = NULL;
 		snprintf(err, errlen, "camera sr4k: no camera at %s (SR_Open%s returned %d)", cs->base.info.device,
-			 strcmp(cfg->sr4k.interface, "eth") == 0 ? "ETH" : "USB", rc);
+			 cfg->sr4k.interface == CFG_SR4K_ETH ? "ETH" : "USB", rc);
 		e = ENODEV;
 		goto fail;
 	}
@@ -391,7 +391,7 @@ fail:
 
 static bool sr4k_on_usb(const struct tm_config *cfg)
 {
-	return strcmp(cfg->sr4k.interface, "usb") == 0;
+	return cfg->sr4k.interface == CFG_SR4K_USB;
 }
 
 /* selftest's fix lines for the SR4000 (src/cli/selftest.c gives the rest) */
@@ -421,7 +421,62 @@ static const char *sr4k_fix(const struct tm_config *cfg, int err)
 	}
 }
 
+/* [sr4k] and [usb]: the camera, and how its arrival on USB is watched. */
+CFG_LABELS(interface_label, [CFG_SR4K_USB] = "usb", [CFG_SR4K_ETH] = "eth")
+CFG_LABELS(presence_label, [CFG_USB_AUTO] = "auto", [CFG_USB_HOTPLUG] = "hotplug",
+	   [CFG_USB_POLL] = "poll", [CFG_USB_OFF] = "off")
+
+static const char *check_serial(const char *v)
+{
+	return cfg_check_number(v, 0xffffffffUL);
+}
+
+static const char *check_usb_id(const char *v)
+{
+	const char *why = cfg_check_number(v, 0xffff);
+	if (!why && cfg_number(v) == 0)
+		why = "must not be 0";
+	return why;
+}
+
+static const struct cfg_key sr4k_keys[] = {
+	/* [sr4k]: the real camera through MESA's libmesasr (src/camera/sr4k.c) */
+	K_STR(sr4k, library, "libmesasr.so", RESTART,
+	      "MESA's libmesasr, opened at run time (a name the loader finds, or a path)", cfg_check_not_empty),
+	K_ENUM(sr4k, interface, "usb", interface_label, RESTART, "How the camera is connected"),
+	K_STR(sr4k, serial, "0", RESTART,
+	      "USB: serial number of the camera to open (as on its label, e.g. 0x4000002f), 0 = the first",
+	      check_serial),
+	K_STR(sr4k, address, "", RESTART, "Ethernet: the camera's IPv4 address", NULL),
+	K_INT(sr4k, timeout_ms, "1000", 50, 60000, RESTART,
+	      "Bound of every exchange with the camera (SR_SetTimeout) [ms]"),
+	K_INT(sr4k, integration_time, "30", 0, 255, RESTART,
+	      "Integration time code N: 0.3 ms + N x 0.1 ms (unused with auto_exposure)"),
+	K_BOOL(sr4k, auto_exposure, "false", RESTART, "Let the camera choose the integration time"),
+	K_INT(sr4k, ae_min, "1", 0, 254, RESTART, "Auto-exposure: shortest integration time code"),
+	K_INT(sr4k, ae_max, "150", 1, 255, RESTART, "Auto-exposure: longest integration time code"),
+	K_INT(sr4k, ae_percent, "5", 0, 100, RESTART,
+	      "Auto-exposure: percentage of pixels above the histogram position it steers [%]"),
+	K_INT(sr4k, ae_desired, "70", 0, 255, RESTART, "Auto-exposure: where that position should sit [0..255]"),
+	K_INT(sr4k, amplitude_threshold, "0", 0, 32767, RESTART,
+	      "Pixels of lower amplitude read distance 0 (no data) [counts]"),
+	K_BOOL(sr4k, fix_pattern, "true", RESTART, "Fixed-pattern noise correction (AM_COR_FIX_PTRN)"),
+	K_BOOL(sr4k, denoise_anf, "false", RESTART, "The camera's 5x5 adaptive neighbourhood filter (AM_DENOISE_ANF)"),
+	K_BOOL(sr4k, median, "false", RESTART, "The camera's 3x3 median filter (AM_MEDIAN)"),
+	K_DBL(sr4k, reopen_s, "2", 0.1, 3600, RESTART,
+	      "While there is no camera, try to open it this often [s]"),
+
+	/* [usb]: the camera's arrival and departure on the bus (src/camera/usb_presence.c) */
+	K_ENUM(usb, presence, "auto", presence_label, RESTART,
+	       "Watch the camera on USB: hotplug, poll, auto (hotplug where libusb has it), off"),
+	K_STR(usb, vendor, "0x1ad2", RESTART, "USB vendor id of the camera (MESA Imaging)", check_usb_id),
+	K_STR(usb, product, "0x0075", RESTART, "USB product id of the camera (SR4000)", check_usb_id),
+	K_DBL(usb, poll_s, "1", 0.1, 60, RESTART, "Period of the bus scan when polling [s]"),
+	{ 0 }
+};
+
 const struct cam_ops cam_sr4k_ops = {
+	.keys = sr4k_keys,
 	.name = "sr4k",
 	.caps = CAM_CAP_MAY_LEAVE,
 	.create = sr4k_create,

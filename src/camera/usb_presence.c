@@ -88,7 +88,7 @@ int usbp_handle_events(struct usbp *p)
 	return libusb_handle_events_timeout_completed(p->ctx, &zero, NULL) == 0 ? 0 : -EIO;
 }
 
-struct usbp *usbp_new(uint16_t vendor, uint16_t product, const char *mode, usbp_event_fn event_fn,
+struct usbp *usbp_new(uint16_t vendor, uint16_t product, enum cfg_usb_presence mode, usbp_event_fn event_fn,
 		      usbp_fd_fn fd_fn, void *ud, char *err, size_t errlen)
 {
 	struct usbp *p = calloc(1, sizeof(*p));
@@ -109,11 +109,11 @@ struct usbp *usbp_new(uint16_t vendor, uint16_t product, const char *mode, usbp_
 		goto fail;
 	}
 	bool can = libusb_has_capability(LIBUSB_CAP_HAS_HOTPLUG) != 0;
-	if (strcmp(mode, "hotplug") == 0 && !can) {
+	if (mode == CFG_USB_HOTPLUG && !can) {
 		snprintf(err, errlen, "usb: this libusb has no hot-plug support; use [usb] presence = poll");
 		goto fail;
 	}
-	p->hotplug = can && strcmp(mode, "poll") != 0;
+	p->hotplug = can && mode != CFG_USB_POLL;
 	if (p->hotplug) {
 		/* fds first, so that the owner watches the ones the callback uses */
 		const struct libusb_pollfd **fds = libusb_get_pollfds(p->ctx);

@@ -26,7 +26,7 @@
 
 #include "cli/commands.h"
 #include "tofmosaic/bus/command.h"
-#include "tofmosaic/common/config.h"
+#include "tofmosaic/config/config.h"
 #include "tofmosaic/store/store.h"
 
 static void keygen_usage(FILE *out)

@@ -31,7 +31,7 @@
 #include "cli/commands.h"
 #include "tofmosaic/common/clock.h"
 #include "tofmosaic/bus/command.h"
-#include "tofmosaic/common/config.h"
+#include "tofmosaic/config/config.h"
 #include "tofmosaic/vision/mosaic.h"
 #include "tofmosaic/store/store.h"
 #include "tofmosaic/store/registration.h"

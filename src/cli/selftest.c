@@ -23,7 +23,7 @@
 #include "tofmosaic/store/calib.h"
 #include "tofmosaic/camera/camera.h"
 #include "tofmosaic/common/clock.h"
-#include "tofmosaic/common/config.h"
+#include "tofmosaic/config/config.h"
 #include "tofmosaic/common/frame.h"
 #include "tofmosaic/common/log.h"
 #include "tofmosaic/panel/panel.h"
@@ -397,7 +397,7 @@ int cmd_selftest(int argc, char **argv)
 	/* the backends log their own details; a person reads the report */
 	(void)log_set_level_name("error");
 	printf("tofmosaic selftest: config %s; camera %s, turntable %s\n", config ? config : "(defaults)",
-	       cfg.camera.backend, cfg.turntable.backend);
+	       cam_backend_name(&cfg), tt_backend_name(&cfg));
 
 	struct report r = { 0 };
 	struct sim_rig *rig = NULL;

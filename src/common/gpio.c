@@ -293,11 +293,7 @@ const char *gpio_line_describe(const struct gpio_line *l)
 const struct gpio_ops gpio_gpiod_ops = { .name = "no libgpiod (fake chips only)" };
 #endif
 
-enum gpio_bias gpio_bias_from_name(const char *pull)
+enum gpio_bias gpio_bias_of(enum cfg_pull pull)
 {
-	if (strcmp(pull, "up") == 0)
-		return GPIO_BIAS_PULL_UP;
-	if (strcmp(pull, "down") == 0)
-		return GPIO_BIAS_PULL_DOWN;
-	return GPIO_BIAS_DISABLE;
+	return pull == CFG_PULL_UP ? GPIO_BIAS_PULL_UP : pull == CFG_PULL_DOWN ? GPIO_BIAS_PULL_DOWN : GPIO_BIAS_DISABLE;
 }

@@ -26,7 +26,7 @@
 #include "tofmosaic/store/calib.h"
 #include "tofmosaic/camera/camera.h"
 #include "tofmosaic/common/clock.h"
-#include "tofmosaic/common/config.h"
+#include "tofmosaic/config/config.h"
 #include "tofmosaic/common/log.h"
 #include "tofmosaic/store/rig_state.h"
 #include "tofmosaic/store/store.h"
@@ -56,6 +56,14 @@ struct daemon {
 
 static int load_calibration(struct daemon *d);
 static void rig_part(struct daemon *d);
+
+/* [daemon] log_level, as the logger counts it. */
+static void set_log_level(const struct tm_config *cfg)
+{
+	static const enum log_level levels[] = { [CFG_LOG_ERROR] = LOG_LVL_ERR, [CFG_LOG_WARNING] = LOG_LVL_WARNING,
+						 [CFG_LOG_INFO] = LOG_LVL_INFO, [CFG_LOG_DEBUG] = LOG_LVL_DEBUG };
+	log_set_level(levels[cfg->daemon.log_level]);
+}
 
 static void usage(FILE *out)
 {
@@ -177,7 +185,7 @@ static int on_hup(sd_event_source *s, const struct signalfd_siginfo *si, void *u
 	} else {
 		struct vis_turntable old = d->calib, old_given = d->given;
 		cfg_apply_reload(&d->cfg, &next, warn_restart, NULL);
-		(void)log_set_level_name(d->cfg.daemon.log_level);
+		set_log_level(&d->cfg);
 		if (load_calibration(d) < 0) {
 			d->calib = old;
 			d->given = old_given;
@@ -473,7 +481,7 @@ int main(int argc, char **argv)
 		cfg_print(&d.cfg, stdout);
 		return 0;
 	}
-	(void)log_set_level_name(d.cfg.daemon.log_level);
+	set_log_level(&d.cfg);
 
 	int rc = setup(&d);
 	if (rc < 0) {

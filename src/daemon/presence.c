@@ -94,16 +94,16 @@ static void lib_said(struct presence *p, const char *text)
 	if (same && now - p->lib.shown_us < LIB_REPEAT_US) {
 		if (p->lib.again++ == 0)
 			log_info("camera %s: its library says the same at each open: shown again in an hour, with a count",
-				 p->cfg->camera.backend);
+				 cam_backend_name(p->cfg));
 		return;
 	}
 	if (same)
-		log_info("camera %s: its library said this %d more times in the last hour:", p->cfg->camera.backend,
+		log_info("camera %s: its library said this %d more times in the last hour:", cam_backend_name(p->cfg),
 			 p->lib.again);
 	for (const char *l = text; *l;) {
 		size_t len = strcspn(l, "\n");
 		if (len)
-			log_warn("camera %s: its library says: %.*s", p->cfg->camera.backend, (int)len, l);
+			log_warn("camera %s: its library says: %.*s", cam_backend_name(p->cfg), (int)len, l);
 		l += len + (l[len] == '\n');
 	}
 	snprintf(p->lib.text, sizeof(p->lib.text), "%s", text);
@@ -247,7 +247,7 @@ static int on_usb_poll(sd_event_source *s, uint64_t usec, void *ud)
 static void start_usb(struct presence *p)
 {
 	const struct tm_config *cfg = p->cfg;
-	if (!(cam_caps(cfg) & CAM_CAP_MAY_LEAVE) || !cam_on_usb(cfg) || strcmp(cfg->usb.presence, "off") == 0)
+	if (!(cam_caps(cfg) & CAM_CAP_MAY_LEAVE) || !cam_on_usb(cfg) || cfg->usb.presence == CFG_USB_OFF)
 		return;
 	char err[512];
 	uint16_t vid = (uint16_t)cfg_number(cfg->usb.vendor), pid = (uint16_t)cfg_number(cfg->usb.product);

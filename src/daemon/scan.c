@@ -445,7 +445,7 @@ static void stop_done(struct scan_ctl *c)
 		return;
 	}
 	if (c->p.bus && c->p.cfg->lcm.publish_frames) {
-		bool zlib = strcmp(c->p.cfg->lcm.frame_compression, "zlib") == 0;
+		bool zlib = c->p.cfg->lcm.frame_compression == CFG_COMPRESSION_ZLIB;
 		rc = bus_publish_frame(c->p.bus, c->id, c->planned, f, &cam_get_info(c->p.cam)->intr, zlib);
 		if (rc < 0) {
 			/* live traffic may be lost; the frame is safe on disk */

@@ -8,7 +8,7 @@
 #include <string.h>
 #include <unistd.h>
 
-#include "tofmosaic/common/config.h"
+#include "tofmosaic/common/config_rows.h"
 #include "tofmosaic/common/gpio.h"
 #include "tofmosaic/panel/panel.h"
 
@@ -258,7 +258,7 @@ struct panel *panel_new(const struct tm_config *cfg, panel_press_fn fn, void *ud
 	if (cfg->panel.button_line[0]) {
 		struct gpio_line_config lc = {
 			.line = cfg->panel.button_line, .dir = GPIO_INPUT, .active_low = cfg->panel.button_active_low,
-			.edge = GPIO_EDGE_BOTH, .bias = gpio_bias_from_name(cfg->panel.button_pull),
+			.edge = GPIO_EDGE_BOTH, .bias = gpio_bias_of(cfg->panel.button_pull),
 			.debounce_us = (unsigned)p->debounce_us, .consumer = "tofmosaic-button",
 		};
 		if (!(p->button = gpio_line_request(p->chip, &lc, why, sizeof(why)))) {
@@ -345,3 +345,21 @@ int panel_check(struct panel *p, char *what, size_t whatlen)
 	snprintf(what, whatlen, "%s; %s%s", button, led, panel_kernel_debounce(p) ? " (kernel debounce)" : "");
 	return 0;
 }
+
+const struct cfg_key panel_keys[] = {
+	/* [panel]: the operator's button and status LED */
+	K_STR(panel, chip, "", RESTART,
+	      "GPIO chip of the button and LED (empty: no panel); fake:NAME[:FILE] is the test-only fake chip",
+	      NULL),
+	K_STR(panel, button_line, "GPIO5", RESTART, "Button line: offset or name (empty: none)", NULL),
+	K_BOOL(panel, button_active_low, "true", RESTART, "The button cfg_pull_label its line low when pressed"),
+	K_ENUM(panel, button_pull, "up", cfg_pull_label, RESTART, "Bias on the button line"),
+	K_STR(panel, led_line, "GPIO6", RESTART, "Status LED line: offset or name (empty: none)", NULL),
+	K_BOOL(panel, led_active_low, "false", RESTART, "The LED lights when its line is low"),
+	K_INT(panel, debounce_ms, "30", 0, 1000, RESTART,
+	      "Button debounce [ms] (by the kernel with libgpiod 2.x, else in software)"),
+	K_INT(panel, long_press_ms, "1500", 100, 20000, RESTART,
+	      "A press this long aborts a scan, or homes the table when idle [ms]"),
+	K_DBL(panel, done_s, "5", 0, 600, RESTART, "The LED stays on this long after a complete scan [s]"),
+	{ 0 }
+};

@@ -44,7 +44,7 @@
 #include <sys/prctl.h>
 #include <time.h>
 
-#include "tofmosaic/common/config.h"
+#include "tofmosaic/common/config_rows.h"
 #include "tofmosaic/common/clock.h"
 #include "tofmosaic/common/gpio.h"
 #include "tofmosaic/common/sim_rig.h"
@@ -545,8 +545,8 @@ static struct tt *gpio_create(const struct tm_config *cfg, struct sim_rig *rig, 
 	g->steps_per_deg = (double)c->steps_per_rev * c->microsteps * c->gear_ratio / 360.0;
 	g->vmax = cfg->turntable.speed_dps * g->steps_per_deg;
 	g->acc = cfg->turntable.accel_dps2 * g->steps_per_deg;
-	g->approach = strcmp(c->approach, "negative") == 0 ? -1 : 1;
-	g->home_sign = strcmp(c->home_direction, "positive") == 0 ? 1 : -1;
+	g->approach = c->approach == CFG_DIR_NEGATIVE ? -1 : 1;
+	g->home_sign = c->home_direction == CFG_DIR_POSITIVE ? 1 : -1;
 	g->backlash_steps = (int64_t)llround(c->backlash_deg * g->steps_per_deg);
 	g->dir_level = -1;
 	g->state = TT_IDLE;
@@ -560,7 +560,7 @@ static struct tt *gpio_create(const struct tm_config *cfg, struct sim_rig *rig, 
 	    (c->enable_line[0] && !(g->enable = request(g, c->enable_line, "enable line", GPIO_OUTPUT,
 							 c->enable_active_low, 1, 0, err, errlen))) ||
 	    (c->home_line[0] && !(g->home = request(g, c->home_line, "home switch", GPIO_INPUT, c->home_active_low,
-						     0, gpio_bias_from_name(c->home_pull), err, errlen)))) {
+						     0, gpio_bias_of(c->home_pull), err, errlen)))) {
 		rc = errno;
 		goto fail;
 	}
@@ -608,7 +608,53 @@ static const char *gpio_fix(const struct tm_config *cfg, int err, const char *fa
 	return NULL;
 }
 
+CFG_LABELS(direction_label, [CFG_DIR_NEGATIVE] = "negative", [CFG_DIR_POSITIVE] = "positive")
+
+static const struct cfg_key gpio_stepper_keys[] = {
+	/* [gpio_stepper]: the turntable backend "gpio", a step/dir driver */
+	K_STR(gpio_stepper, chip, "gpiochip0", RESTART,
+	      "GPIO chip: path, name, number or label (Pi 5: pinctrl-rp1); fake:NAME is the test-only fake chip",
+	      cfg_check_not_empty),
+	K_STR(gpio_stepper, step_line, "GPIO20", RESTART, "Step line: offset or name", cfg_check_not_empty),
+	K_STR(gpio_stepper, dir_line, "GPIO21", RESTART, "Direction line: offset or name", cfg_check_not_empty),
+	K_STR(gpio_stepper, enable_line, "GPIO16", RESTART,
+	      "Driver enable line: offset or name (empty: none, the driver is always on)", NULL),
+	K_BOOL(gpio_stepper, enable_active_low, "true", RESTART,
+	       "The enable line is active low (A4988, DRV8825, TMC2209 EN pins are)"),
+	K_STR(gpio_stepper, home_line, "GPIO26", RESTART,
+	      "Home switch line: offset or name (empty: none, homing takes the present position as home)", NULL),
+	K_BOOL(gpio_stepper, home_active_low, "true", RESTART,
+	       "The home switch cfg_pull_label its line low when made (a switch to ground with a pull-up)"),
+	K_ENUM(gpio_stepper, home_pull, "up", cfg_pull_label, RESTART, "Bias on the home switch line"),
+	K_INT(gpio_stepper, steps_per_rev, "200", 1, 100000, RESTART, "Full steps per motor revolution"),
+	K_INT(gpio_stepper, microsteps, "16", 1, 256, RESTART, "Microsteps per full step, as set on the driver"),
+	K_DBL(gpio_stepper, gear_ratio, "1", 0.01, 1000, RESTART, "Motor revolutions per table revolution [1]"),
+	K_BOOL(gpio_stepper, invert_direction, "false", RESTART,
+	       "false: a positive (clockwise from above) turn drives the direction line high; true: low"),
+	K_INT(gpio_stepper, step_pulse_us, "5", 1, 1000, RESTART, "Width of a step pulse [us]"),
+	K_INT(gpio_stepper, dir_setup_us, "20", 0, 10000, RESTART,
+	      "Wait between a direction change and the next step pulse [us]"),
+	K_ENUM(gpio_stepper, home_direction, "negative", direction_label, RESTART,
+	       "Which way homing seeks the switch"),
+	K_DBL(gpio_stepper, home_speed_dps, "20", 0.1, 720, RESTART, "Speed of the first seek for the switch [deg/s]"),
+	K_DBL(gpio_stepper, home_slow_dps, "2", 0.01, 100, RESTART,
+	      "Speed of the slow re-seek that fixes the home position [deg/s]"),
+	K_DBL(gpio_stepper, home_backoff_deg, "3", 0, 90, RESTART,
+	      "Back off this far past the switch's release before the slow re-seek [deg]"),
+	K_DBL(gpio_stepper, home_search_deg, "400", 1, 3600, RESTART,
+	      "The switch must be found within this much travel [deg]"),
+	K_DBL(gpio_stepper, home_offset_deg, "0", -360, 360, RESTART, "Table angle at the home switch [deg]"),
+	K_DBL(gpio_stepper, backlash_deg, "0.5", 0, 10, RESTART,
+	      "Overshoot so that every stop is approached from the same side (0: off) [deg]"),
+	K_ENUM(gpio_stepper, approach, "positive", direction_label, RESTART,
+	       "The side every stop is approached from"),
+	K_INT(gpio_stepper, realtime_priority, "0", 0, 99, RESTART,
+	      "SCHED_FIFO priority of the step pulse thread (0: normal scheduling; needs CAP_SYS_NICE)"),
+	{ 0 }
+};
+
 const struct tt_ops tt_gpio_ops = {
+	.keys = gpio_stepper_keys,
 	.name = "gpio",
 	.fix = gpio_fix,
 	.create = gpio_create,

@@ -25,7 +25,7 @@
 
 #include <modbus.h>
 
-#include "tofmosaic/common/config.h"
+#include "tofmosaic/common/config_rows.h"
 #include "tofmosaic/common/log.h"
 #include "tofmosaic/common/sim_rig.h"
 #include "turntable/modbus_private.h"
@@ -105,16 +105,16 @@ static int reach(const struct mb_profile *prof, const struct tm_config *cfg, dou
 static struct tt *create(const struct tm_config *cfg, struct sim_rig *rig, const struct mb_fake_bus *fake,
 			 char *err, size_t errlen)
 {
-	const struct mb_profile *prof = mb_profile_find(cfg->modbus.profile);
+	const struct mb_profile *prof = mb_profile_at(cfg->modbus.profile);
 	struct mb_table *d = NULL;
 	int e;
 	if (!prof) {
-		snprintf(err, errlen, "turntable modbus: unknown profile '%s'", cfg->modbus.profile);
+		snprintf(err, errlen, "turntable modbus: unknown profile %d", cfg->modbus.profile);
 		e = EINVAL;
 		goto fail;
 	}
 	/* on RTU every timeout is followed by as long a wait for a quiet line */
-	const int rtu_wait = strcmp(cfg->modbus.transport, "rtu") == 0 ? 2 : 1;
+	const int rtu_wait = cfg->modbus.transport == CFG_MB_RTU ? 2 : 1;
 	long worst = (long)(cfg->modbus.retries + 1) * 3 * rtu_wait * cfg->modbus.response_timeout_ms;
 	if (worst > MAX_BLOCKING_MS) {
 		snprintf(err, errlen,
@@ -155,14 +155,14 @@ static struct tt *create(const struct tm_config *cfg, struct sim_rig *rig, const
 		d->drive.connected = true;
 		return &d->base;
 	}
-	if (strcmp(cfg->modbus.transport, "tcp") == 0) {
+	if (cfg->modbus.transport == CFG_MB_TCP) {
 		char port[8];
 		snprintf(port, sizeof(port), "%d", cfg->modbus.port);
 		snprintf(d->drive.where, sizeof(d->drive.where), "slave %d on %.48s:%d", cfg->modbus.slave, cfg->modbus.host,
 			 cfg->modbus.port);
 		d->drive.ctx = modbus_new_tcp_pi(cfg->modbus.host, port);
 	} else {
-		char parity = cfg->modbus.parity[0] == 'e' ? 'E' : cfg->modbus.parity[0] == 'o' ? 'O' : 'N';
+		const char parity = cfg->modbus.parity == CFG_MB_PARITY_EVEN ? 'E' : cfg->modbus.parity == CFG_MB_PARITY_ODD ? 'O' : 'N';
 		snprintf(d->drive.where, sizeof(d->drive.where), "slave %d on %.64s", cfg->modbus.slave, cfg->modbus.device);
 		d->drive.ctx = modbus_new_rtu(cfg->modbus.device, cfg->modbus.baud, parity, cfg->modbus.data_bits,
 					cfg->modbus.stop_bits);
@@ -393,7 +393,7 @@ static int mb_reaches(struct tt *t, double from_deg, double to_deg, char *why, s
 static const char *mb_fix(const struct tm_config *cfg, int err, const char *fault)
 {
 	if (fault) {
-		const bool az = strcmp(cfg->modbus.profile, "oriental-az") == 0;
+		const bool az = mb_profile_at(cfg->modbus.profile) == &mb_profile_oriental_az;
 		if (az && (strstr(fault, "alarm 0x62") || strstr(fault, "alarm 0x63") || strstr(fault, "alarm 0x4A") ||
 			   strstr(fault, "without HOME-END")))
 			return "ZHOME returns to the home preset on the drive: set it once (P-PRESET, e.g. in MEXE02 or "
@@ -425,7 +425,66 @@ static const char *mb_fix(const struct tm_config *cfg, int err, const char *faul
 	}
 }
 
+CFG_LABELS(transport_label, [CFG_MB_RTU] = "rtu", [CFG_MB_TCP] = "tcp")
+CFG_LABELS(parity_label, [CFG_MB_PARITY_NONE] = "none", [CFG_MB_PARITY_EVEN] = "even",
+	   [CFG_MB_PARITY_ODD] = "odd")
+CFG_LABELS(serial_mode_label, [CFG_MB_SERIAL_KEEP] = "keep", [CFG_MB_SERIAL_RS232] = "rs232",
+	   [CFG_MB_SERIAL_RS485] = "rs485")
+CFG_LABELS(word_order_label, [CFG_MB_HIGH_FIRST] = "high-first", [CFG_MB_LOW_FIRST] = "low-first")
+
+static const struct cfg_key modbus_keys[] = {
+	/* [modbus]: the Modbus drive (turntable backend = modbus). Addresses are
+	 * decimal register numbers, 0-based as on the wire. */
+	K_ENUM(modbus, profile, "oriental-az", mb_profile_label, RESTART,
+	       "Register map: Oriental Motor AZ direct data, CiA-402 over Modbus, or generic (all from the generic_* keys)"),
+	K_ENUM(modbus, transport, "rtu", transport_label, RESTART, "Modbus RTU on a serial line or Modbus TCP"),
+	K_STR(modbus, device, "/dev/ttyUSB0", RESTART, "RTU: serial device", cfg_check_not_empty),
+	K_INT(modbus, baud, "115200", 1200, 4000000, RESTART, "RTU: bit rate [bit/s]"),
+	K_ENUM(modbus, parity, "even", parity_label, RESTART, "RTU: parity (the AZ's default is 8E1)"),
+	K_INT(modbus, data_bits, "8", 7, 8, RESTART, "RTU: data bits"),
+	K_INT(modbus, stop_bits, "1", 1, 2, RESTART, "RTU: stop bits"),
+	K_ENUM(modbus, serial_mode, "keep", serial_mode_label, RESTART,
+	       "RTU: set the port to RS-232 or RS-485 mode (a failure, as on a pty, is logged and ignored), or keep it"),
+	K_STR(modbus, host, "127.0.0.1", RESTART, "TCP: the drive's host name or address", cfg_check_not_empty),
+	K_INT(modbus, port, "502", 1, 65535, RESTART, "TCP: port"),
+	K_INT(modbus, slave, "1", 1, 247, RESTART, "Slave (unit) id of the drive"),
+	K_INT(modbus, response_timeout_ms, "100", 10, 1000, RESTART,
+	      "Wait this long for each answer [ms]; (retries + 1) x 3 x this must stay within 2000"),
+	K_INT(modbus, retries, "2", 0, 5, RESTART,
+	      "Tries after the first of one transaction before the table faults (exception answers are not retried)"),
+	K_INT(modbus, steps_per_rev, "10000", 1, 10000000, RESTART,
+	      "Drive steps per motor turn (the AZ's default resolution is 10000)"),
+	K_DBL(modbus, gear_ratio, "1", 0.001, 1000, RESTART, "Motor turns per table turn [1]"),
+	K_ENUM(modbus, word_order, "high-first", word_order_label, RESTART,
+	       "32-bit values: which register holds the upper word (cia402 and generic; the AZ is always high-first)"),
+	K_INT(modbus, az_current, "1000", 0, 1000, RESTART, "oriental-az: operating current [0.1 %]"),
+	K_INT(modbus, generic_status_reg, "-1", -1, 65535, RESTART, "generic: status register (required)"),
+	K_INT(modbus, generic_ready_bit, "-1", -1, 15, RESTART, "generic: status bit READY (-1: none)"),
+	K_INT(modbus, generic_moving_bit, "-1", -1, 15, RESTART, "generic: status bit MOVING (required)"),
+	K_INT(modbus, generic_in_position_bit, "-1", -1, 15, RESTART, "generic: status bit IN-POSITION (required)"),
+	K_INT(modbus, generic_alarm_bit, "-1", -1, 15, RESTART, "generic: status bit ALARM (-1: none)"),
+	K_INT(modbus, generic_home_end_bit, "-1", -1, 15, RESTART,
+	      "generic: status bit HOME-END (-1: homing ends when the motion does)"),
+	K_INT(modbus, generic_alarm_reg, "-1", -1, 65535, RESTART, "generic: alarm code register (-1: none)"),
+	K_INT(modbus, generic_position_reg, "-1", -1, 65535, RESTART, "generic: actual position register [steps] (required)"),
+	K_INT(modbus, generic_target_reg, "-1", -1, 65535, RESTART, "generic: target position register [steps] (required)"),
+	K_INT(modbus, generic_speed_reg, "-1", -1, 65535, RESTART, "generic: speed register (required)"),
+	K_INT(modbus, generic_accel_reg, "-1", -1, 65535, RESTART, "generic: acceleration register (-1: none)"),
+	K_INT(modbus, generic_command_reg, "-1", -1, 65535, RESTART,
+	      "generic: command register; a bit below is set, then cleared (required)"),
+	K_INT(modbus, generic_start_bit, "-1", -1, 15, RESTART, "generic: command bit START (required)"),
+	K_INT(modbus, generic_home_bit, "-1", -1, 15, RESTART, "generic: command bit HOME (required)"),
+	K_INT(modbus, generic_stop_bit, "-1", -1, 15, RESTART, "generic: command bit STOP (required)"),
+	K_INT(modbus, generic_reset_bit, "-1", -1, 15, RESTART, "generic: command bit ALARM-RESET (-1: none)"),
+	K_BOOL(modbus, generic_wide, "true", RESTART,
+	       "generic: position, target, speed and acceleration are 32-bit (two registers), else 16-bit"),
+	K_DBL(modbus, generic_speed_scale, "1", 1e-6, 1e6, RESTART,
+	      "generic: register units per step/s (and per step/s^2 for the acceleration) [1]"),
+	{ 0 }
+};
+
 const struct tt_ops tt_modbus_ops = {
+	.keys = modbus_keys,
 	.name = "modbus",
 	.fix = mb_fix,
 	.create = mb_create,

@@ -31,7 +31,7 @@ const struct tm_config *mb_config(const struct mb_drive *d)
 
 bool mb_high_first(const struct mb_drive *d)
 {
-	return strcmp(d->cfg->modbus.word_order, "high-first") == 0;
+	return d->cfg->modbus.word_order == CFG_MB_HIGH_FIRST;
 }
 
 int *mb_scratch(struct mb_drive *d)
@@ -85,13 +85,14 @@ int mb_link_open(struct mb_drive *d)
 	if (modbus_connect(d->ctx) < 0)
 		return -errno;
 	d->connected = true;
-	const char *mode = d->cfg->modbus.serial_mode;
-	if (strcmp(d->cfg->modbus.transport, "rtu") == 0 && strcmp(mode, "keep") != 0) {
-		int m = strcmp(mode, "rs485") == 0 ? MODBUS_RTU_RS485 : MODBUS_RTU_RS232;
+	const enum cfg_mb_serial_mode mode = d->cfg->modbus.serial_mode;
+	if (d->cfg->modbus.transport == CFG_MB_RTU && mode != CFG_MB_SERIAL_KEEP) {
+		int m = mode == CFG_MB_SERIAL_RS485 ? MODBUS_RTU_RS485 : MODBUS_RTU_RS232;
 		/* a pseudo-terminal or a plain UART has no RS-485 ioctl; the line
 		 * still works as it is wired */
 		if (modbus_rtu_set_serial_mode(d->ctx, m) < 0)
-			log_warn("tt modbus: %s: setting %s mode: %s, ignoring", d->where, mode,
+			log_warn("tt modbus: %s: setting %s mode: %s, ignoring", d->where,
+				 m == MODBUS_RTU_RS485 ? "rs485" : "rs232",
 				 modbus_strerror(errno));
 	}
 	return 0;
@@ -120,7 +121,8 @@ static int xfer(struct mb_drive *d, xfer_fn op, const char *verb, int addr, int 
 			/* no address: this goes into the status on the bus; the
 			 * start's log and selftest name it */
 			snprintf(d->why, sizeof(d->why), "cannot reach the drive (slave %d over %s): %s",
-				 d->cfg->modbus.slave, d->cfg->modbus.transport, modbus_strerror(e));
+				 d->cfg->modbus.slave, d->cfg->modbus.transport == CFG_MB_TCP ? "tcp" : "rtu",
+				 modbus_strerror(e));
 			continue;
 		}
 		if (d->fake) {
@@ -147,11 +149,11 @@ static int xfer(struct mb_drive *d, xfer_fn op, const char *verb, int addr, int 
 			 * timeout, and would answer the next request of the same
 			 * shape: wait one more timeout for the line to go quiet,
 			 * then drop what came (the worst case of a poll counts it) */
-			if (d->ctx && e == ETIMEDOUT && strcmp(d->cfg->modbus.transport, "rtu") == 0)
+			if (d->ctx && e == ETIMEDOUT && d->cfg->modbus.transport == CFG_MB_RTU)
 				usleep((useconds_t)d->cfg->modbus.response_timeout_ms * 1000u);
 			if (d->ctx)
 				(void)modbus_flush(d->ctx);
-			if (strcmp(d->cfg->modbus.transport, "tcp") == 0 && e != ETIMEDOUT)
+			if (d->cfg->modbus.transport == CFG_MB_TCP && e != ETIMEDOUT)
 				mb_link_close(d);
 		}
 	}

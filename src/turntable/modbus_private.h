@@ -59,6 +59,9 @@ extern const struct mb_profile mb_profile_generic;
 
 /* The profile called NAME, or NULL. */
 const struct mb_profile *mb_profile_find(const char *name);
+/* Profile i of [modbus] profile's table, and its label; NULL past the last. */
+const struct mb_profile *mb_profile_at(int i);
+const char *mb_profile_label(int i);
 
 /* The drive's link, as the profiles and the backend both see it
  * (modbus_link.c): libmodbus's context or the fuzzer's stand-in bus, and

@@ -530,11 +530,26 @@ const struct mb_profile mb_profile_generic = {
 	.target_max = gen_target_max,
 };
 
+/* The profiles: [modbus] profile holds an index into this table, and its
+ * labels are the profiles' names. */
+static const struct mb_profile *const all[] = { &mb_profile_oriental_az, &mb_profile_cia402,
+						 &mb_profile_generic };
+#define NPROFILES (sizeof(all) / sizeof(all[0]))
+
+const struct mb_profile *mb_profile_at(int i)
+{
+	return i >= 0 && (size_t)i < NPROFILES ? all[i] : NULL;
+}
+
+const char *mb_profile_label(int i)
+{
+	const struct mb_profile *p = mb_profile_at(i);
+	return p ? p->name : NULL;
+}
+
 const struct mb_profile *mb_profile_find(const char *name)
 {
-	static const struct mb_profile *const all[] = { &mb_profile_oriental_az, &mb_profile_cia402,
-							 &mb_profile_generic };
-	for (size_t i = 0; i < sizeof(all) / sizeof(all[0]); i++)
+	for (size_t i = 0; i < NPROFILES; i++)
 		if (strcmp(all[i]->name, name) == 0)
 			return all[i];
 	return NULL;

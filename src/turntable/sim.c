@@ -11,7 +11,7 @@
 #include <string.h>
 
 #include "tofmosaic/common/clock.h"
-#include "tofmosaic/common/config.h"
+#include "tofmosaic/common/config_rows.h"
 #include "tofmosaic/common/sim_rig.h"
 #include "turntable/turntable_private.h"
 
@@ -203,7 +203,19 @@ static void sim_destroy(struct tt *t)
 	free(container_of(t, struct tt_sim, base));
 }
 
+static const struct cfg_key sim_turntable_keys[] = {
+	K_DBL(sim_turntable, time_scale, "1", 0.01, 1000, RESTART,
+	      "The simulated mechanics run this many times faster than real time [1]"),
+	K_DBL(sim_turntable, backlash_deg, "0.1", 0, 10, RESTART, "Lost motion on a reversal [deg]"),
+	K_DBL(sim_turntable, angle_noise_deg, "0.02", 0, 5, RESTART,
+	      "Sigma of where a move really stops [deg]"),
+	K_DBL(sim_turntable, home_offset_deg, "37", -360, 360, RESTART,
+	      "Table angle at power-on, before homing [deg]"),
+	{ 0 }
+};
+
 const struct tt_ops tt_sim_ops = {
+	.keys = sim_turntable_keys,
 	.name = "sim",
 	.caps = TT_CAP_USES_RIG,
 	.create = sim_create,

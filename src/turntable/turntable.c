@@ -1,35 +1,61 @@
-/* turntable.c - the backend table and the one-line wrappers. */
+/* turntable.c - the backend table, the [turntable] rows and the one-line wrappers. */
 #include <errno.h>
 #include <stdio.h>
 #include <string.h>
 
-#include "tofmosaic/common/config.h"
+#include "tofmosaic/common/config_rows.h"
 #include "turntable/turntable_private.h"
 
-static const struct backend {
-	const char *name;
-	const struct tt_ops *ops;
-	const char *missing;
-} backends[] = {
-	{ "sim", &tt_sim_ops, NULL },
-	{ "gpio", &tt_gpio_ops, NULL },
-	{ "modbus", &tt_modbus_ops, NULL },
+/* The backends, by their ops: a new one is its file and one line here.
+ * [turntable] backend holds an index into this table, and its labels are
+ * the ops' names. */
+static const struct tt_ops *const backends[] = {
+	&tt_sim_ops,
+	&tt_gpio_ops,
+	&tt_modbus_ops,
 };
+#define NBACKENDS (sizeof(backends) / sizeof(backends[0]))
 
-/* The row of the backend cfg names, or NULL. */
-static const struct backend *row(const struct tm_config *cfg)
+static const char *tt_backend_label(int i)
 {
-	for (size_t i = 0; i < sizeof(backends) / sizeof(backends[0]); i++)
-		if (strcmp(backends[i].name, cfg->turntable.backend) == 0)
-			return &backends[i];
-	return NULL;
+	return i >= 0 && (size_t)i < NBACKENDS ? backends[i]->name : NULL;
 }
 
-/* Its ops, or NULL (unknown, or not built in). */
+const struct cfg_key tt_keys[] = {
+	K_ENUM(turntable, backend, "sim", tt_backend_label, RESTART, "Turntable drive"),
+	K_DBL(turntable, speed_dps, "30", 0.1, 720, RESTART, "Cruise speed [deg/s]"),
+	K_DBL(turntable, accel_dps2, "60", 0.1, 10000, RESTART,
+	      "Acceleration and deceleration [deg/s^2]"),
+	K_DBL(turntable, home_timeout_s, "60", 1, 600, RELOAD, "Homing must finish within this [s]"),
+	K_DBL(turntable, move_timeout_s, "30", 1, 600, RELOAD, "Each move must finish within this [s]"),
+	K_STR(turntable, calibration, "", RELOAD,
+	      "Calibration from 'tofmosaic calibrate' (JSON file; empty: none, the prior is a bare turn about camera y)",
+	      NULL),
+	K_BOOL(turntable, learn, "true", RELOAD,
+	       "Keep the rig's calibration in [store] root/.rig.json, refined by every good scan (used when calibration is empty)"),
+	{ 0 }
+};
+
+size_t tt_backend_count(void)
+{
+	return NBACKENDS;
+}
+
+const struct cfg_key *tt_backend_keys(size_t i)
+{
+	return i < NBACKENDS ? backends[i]->keys : NULL;
+}
+
+/* The ops of the backend cfg names, or NULL. */
 static const struct tt_ops *configured(const struct tm_config *cfg)
 {
-	const struct backend *b = row(cfg);
-	return b ? b->ops : NULL;
+	return tt_backend_label(cfg->turntable.backend) ? backends[cfg->turntable.backend] : NULL;
+}
+
+const char *tt_backend_name(const struct tm_config *cfg)
+{
+	const char *name = tt_backend_label(cfg->turntable.backend);
+	return name ? name : "?";
 }
 
 unsigned tt_caps(const struct tm_config *cfg)
@@ -46,20 +72,15 @@ const char *tt_fix(const struct tm_config *cfg, int err, const char *fault)
 
 struct tt *tt_create(const struct tm_config *cfg, struct sim_rig *rig, char *err, size_t errlen)
 {
-	const struct backend *b = row(cfg);
-	if (!b) {
-		snprintf(err, errlen, "turntable: unknown backend '%s'", cfg->turntable.backend);
+	const struct tt_ops *ops = configured(cfg);
+	if (!ops) {
+		snprintf(err, errlen, "turntable: unknown backend %d", cfg->turntable.backend);
 		errno = EINVAL;
 		return NULL;
 	}
-	if (!b->ops) {
-		snprintf(err, errlen, "turntable %s: %s", b->name, b->missing);
-		errno = ENOTSUP;
-		return NULL;
-	}
-	struct tt *t = b->ops->create(cfg, rig, err, errlen);
+	struct tt *t = ops->create(cfg, rig, err, errlen);
 	if (t)
-		t->ops = b->ops;
+		t->ops = ops;
 	return t;
 }
 

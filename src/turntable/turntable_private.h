@@ -10,8 +10,9 @@
 #include "tofmosaic/turntable/turntable.h"
 
 struct tt_ops {
-	const char *name;
+	const char *name;     /* [turntable] backend's label for it */
 	unsigned caps;        /* TT_CAP_* (turntable.h) */
+	const struct cfg_key *keys; /* the sections it brings (config_rows.h), or NULL */
 	/* optional: what a person does about err (an errno) or fault (the
 	 * table's own words, may be NULL) from this backend; NULL leaves it
 	 * to the caller's general advice */

@@ -11,7 +11,7 @@
 #include <string.h>
 
 #include "tofmosaic/bus/command.h"
-#include "tofmosaic/common/config.h"
+#include "tofmosaic/config/config.h"
 
 int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size);
 

@@ -15,7 +15,7 @@
 
 #include <modbus.h>
 
-#include "tofmosaic/common/config.h"
+#include "tofmosaic/config/config.h"
 #include "tofmosaic/turntable/turntable.h"
 #include "turntable/modbus_private.h"
 
@@ -67,10 +67,13 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
 	char err[256];
 
 	cfg_defaults(&cfg);
-	strcpy(cfg.turntable.backend, "modbus");
+	if (cfg_set(&cfg, "turntable", "backend", "modbus", NULL, 0) < 0)
+		abort();
 	unsigned sel = take(&in);
-	strcpy(cfg.modbus.profile, profiles[sel % 3]);
-	strcpy(cfg.modbus.word_order, sel & 4 ? "low-first" : "high-first");
+	if (cfg_set(&cfg, "modbus", "profile", profiles[sel % 3], NULL, 0) < 0)
+		abort();
+	if (cfg_set(&cfg, "modbus", "word_order", sel & 4 ? "low-first" : "high-first", NULL, 0) < 0)
+		abort();
 	cfg.modbus.generic_wide = !(sel & 8);
 	cfg.modbus.gear_ratio = sel & 16 ? 3.5 : 1;
 	cfg.modbus.generic_status_reg = 10;

@@ -24,7 +24,7 @@
 
 #include "stats.h"
 #include "trapezoid.h"
-#include "tofmosaic/common/config.h"
+#include "tofmosaic/config/config.h"
 #include "tofmosaic/common/gpio.h"
 #include "tofmosaic/turntable/turntable.h"
 #include "turntable/turntable_private.h"
@@ -51,7 +51,8 @@ int main(int argc, char **argv)
 	}
 	struct tm_config cfg;
 	cfg_defaults(&cfg);
-	strcpy(cfg.turntable.backend, "gpio");
+	if (cfg_set(&cfg, "turntable", "backend", "gpio", NULL, 0) < 0)
+		abort();
 	cfg.turntable.speed_dps = speed;
 	cfg.turntable.accel_dps2 = accel;
 	strcpy(cfg.gpio_stepper.chip, "fake:bench");

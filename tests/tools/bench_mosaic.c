@@ -58,7 +58,7 @@
 #include "sim/scene.h"
 #include "stats.h"
 #include "tofmosaic/camera/camera.h"
-#include "tofmosaic/common/config.h"
+#include "tofmosaic/config/config.h"
 #include "tofmosaic/common/geom.h"
 #include "tofmosaic/vision/mosaic.h"
 #include "tofmosaic/common/sim_rig.h"
@@ -147,11 +147,12 @@ int main(int argc, char **argv)
 		fprintf(stderr, "bench_mosaic: --stops 1..360, --repeat >= 1, --exposure-jitter 0..0.9\n");
 		return 2;
 	}
-	snprintf(cfg.camera.backend, sizeof(cfg.camera.backend), "sim");
+	if (cfg_set(&cfg, "camera", "backend", "sim", NULL, 0) < 0)
+		abort();
 	char err[512];
 	struct sim_rig *rig = sim_rig_new();
 	struct cam *cam = rig ? cam_create(&cfg, rig, err, sizeof(err)) : NULL;
-	struct scene *sc = scene_create(cfg.sim.scene, cfg.sim.seed);
+	struct scene *sc = scene_create(cfg_label(&cfg, "sim", "scene"), cfg.sim.seed);
 	if (!cam || !sc) {
 		fprintf(stderr, "bench_mosaic: %s\n", cam ? "scene" : err);
 		return 1;
@@ -351,7 +352,7 @@ int main(int argc, char **argv)
 	}
 	double med = ms[repeat / 2];
 	printf("scan: %d x %.1f deg, scene %s seed %u, %s %dx%d%s, %d of %d frames, axis from %s\n", stops, step,
-	       cfg.sim.scene, cfg.sim.seed, mosaic_projection_name(g->projection), W, H,
+	       cfg_label(&cfg, "sim", "scene"), cfg.sim.seed, mosaic_projection_name(g->projection), W, H,
 	       g->full_turn ? " (full turn)" : "", m->frames_used, m->nframes, mosaic_axis_source_name(m->axis_source));
 	printf("time: %.2f ms per mosaic, thread CPU time (median of %d; min %.2f; the first %.2f); wall %.2f ms (min %.2f)\n",
 	       cpu[repeat / 2], repeat, cpu[0], cpu_first, med, ms[0]);

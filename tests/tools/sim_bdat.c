@@ -19,7 +19,7 @@
 
 #include "sim/lens.h"
 #include "tofmosaic/camera/camera.h"
-#include "tofmosaic/common/config.h"
+#include "tofmosaic/config/config.h"
 #include "tofmosaic/store/import.h"
 #include "tofmosaic/common/sim_rig.h"
 

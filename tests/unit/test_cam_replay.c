@@ -18,7 +18,7 @@
 #include "helpers/tmpdir.h"
 #include "tofmosaic/camera/camera.h"
 #include "tofmosaic/common/clock.h"
-#include "tofmosaic/common/config.h"
+#include "tofmosaic/config/config.h"
 #include "tofmosaic/store/store.h"
 
 #define NF 3
@@ -75,7 +75,7 @@ static int setup(void **state)
 	if (tmpdir_setup(state) < 0)
 		return -1;
 	cfg_defaults(&cfg);
-	strcpy(cfg.camera.backend, "replay");
+	assert_int_equal(cfg_set(&cfg, "camera", "backend", "replay", NULL, 0), 0);
 	snprintf(cfg.replay.scan_dir, sizeof(cfg.replay.scan_dir), "%s/scan", (char *)*state);
 	cfg.replay.rate_hz = 100;
 	write_scan(cfg.replay.scan_dir, TM_SR4K_WIDTH, TM_SR4K_HEIGHT);

@@ -23,7 +23,7 @@
 #include "sim/lens.h"
 #include "sim/scene.h"
 #include "tofmosaic/camera/camera.h"
-#include "tofmosaic/common/config.h"
+#include "tofmosaic/config/config.h"
 #include "tofmosaic/common/geom.h"
 #include "tofmosaic/common/sim_rig.h"
 
@@ -38,7 +38,7 @@ static struct tm_config cfg;
 static void base_config(const char *scene)
 {
 	memset(&cfg, 0, sizeof(cfg));
-	strcpy(cfg.camera.backend, "sim");
+	assert_int_equal(cfg_set(&cfg, "camera", "backend", "sim", NULL, 0), 0);
 	cfg.camera.fx = 250;
 	cfg.camera.fy = 250;
 	cfg.camera.cx = 89.5;
@@ -47,7 +47,7 @@ static void base_config(const char *scene)
 	cfg.camera.k2 = 0.54;
 	cfg.camera.modulation_mhz = 30;
 	cfg.sim.seed = 1;
-	snprintf(cfg.sim.scene, sizeof(cfg.sim.scene), "%s", scene);
+	assert_int_equal(cfg_set(&cfg, "sim", "scene", scene, NULL, 0), 0);
 	cfg.sim.lever_x = 0.02;
 	cfg.sim.lever_z = 0.05;
 	cfg.sim.axis_tilt_deg = 1.0;
@@ -139,11 +139,16 @@ static void test_create_and_info(void **state)
 	cam_destroy(c);
 
 	char err[256] = "";
-	base_config("atrium");
+	/* a scene the simulator does not know is the parser's error; past the
+	 * table (a caller writing the field), the camera's */
+	base_config("room");
+	assert_int_equal(cfg_set(&cfg, "sim", "scene", "atrium", err, sizeof(err)), -EINVAL);
+	assert_string_equal(err, "[sim] scene: bad value 'atrium': expected one of room|lowtex|wall");
+	cfg.sim.scene = 99;
 	errno = 0;
 	assert_null(cam_create(&cfg, NULL, err, sizeof(err)));
 	assert_int_equal(errno, EINVAL);
-	assert_non_null(strstr(err, "atrium"));
+	assert_non_null(strstr(err, "unknown scene 99"));
 	base_config("room");
 	cfg.camera.modulation_mhz = 0;
 	assert_null(cam_create(&cfg, NULL, err, sizeof(err)));
@@ -162,7 +167,7 @@ static void test_create_and_info(void **state)
 static void test_defaults(void **state)
 {
 	cfg_defaults(&cfg);
-	assert_string_equal(cfg.camera.backend, "sim");
+	assert_string_equal(cam_backend_name(&cfg), "sim");
 	struct cam *c = make_cam(NULL);
 	assert_string_equal(cam_get_info(c)->device, "sim:room");
 	struct tm_frame *f = tm_frame_new(W, H, true);

@@ -24,7 +24,7 @@
 #include "helpers/tmpdir.h"
 #include "sim/lens.h"
 #include "tofmosaic/camera/camera.h"
-#include "tofmosaic/common/config.h"
+#include "tofmosaic/config/config.h"
 #include "tofmosaic/common/frame.h"
 #include "tofmosaic/store/import.h"
 
@@ -67,7 +67,7 @@ static int setup(void **state)
 	find_standins();
 	clear_env();
 	cfg_defaults(&cfg);
-	strcpy(cfg.camera.backend, "sr4k");
+	assert_int_equal(cfg_set(&cfg, "camera", "backend", "sr4k", NULL, 0), 0);
 	memcpy(cfg.sr4k.library, standin, sizeof(standin));
 	cfg.sr4k.timeout_ms = 200;
 	return 0;
@@ -173,7 +173,7 @@ static void test_open_failures(void **state)
 	assert_int_equal(errno, EINVAL);
 	assert_non_null(strstr(err, "no 25 MHz modulation"));
 	cfg.camera.modulation_mhz = 30;
-	strcpy(cfg.sr4k.interface, "eth");
+	assert_int_equal(cfg_set(&cfg, "sr4k", "interface", "eth", NULL, 0), 0);
 	assert_null(cam_create(&cfg, NULL, err, sizeof(err)));
 	assert_non_null(strstr(err, "needs [sr4k] address"));
 	strcpy(cfg.sr4k.address, "192.0.2.1");   /* the stand-in never touches a network */

@@ -19,7 +19,7 @@
 
 #include "helpers/tmpdir.h"
 #include "tofmosaic/bus/command.h"
-#include "tofmosaic/common/config.h"
+#include "tofmosaic/config/config.h"
 #include "tofmosaic/vision/mosaic.h"
 
 static const uint8_t KEY[] = "0123456789abcdef0123456789abcdef";

@@ -13,7 +13,9 @@
 
 #include "tm_test.h"
 
-#include "tofmosaic/common/config.h"
+#include "tofmosaic/camera/camera.h"
+#include "tofmosaic/config/config.h"
+#include "tofmosaic/turntable/turntable.h"
 
 static const char *argv0 = "test_config";
 
@@ -132,11 +134,11 @@ static void test_defaults_are_as_specified(void **state)
 {
 	struct tm_config c;
 	defaults(&c);
-	assert_string_equal(c.daemon.log_level, "info");
+	assert_int_equal(c.daemon.log_level, CFG_LOG_INFO);
 	assert_string_equal(c.lcm.url, "udpm://239.255.76.67:7667?ttl=0");
 	assert_string_equal(c.lcm.channel_prefix, "TOFMOSAIC");
 	assert_true(c.lcm.publish_frames);
-	assert_string_equal(c.lcm.frame_compression, "zlib");
+	assert_int_equal(c.lcm.frame_compression, CFG_COMPRESSION_ZLIB);
 	assert_true(c.lcm.status_period_s == 1.0);
 	assert_int_equal(c.scan.stops, 8);
 	assert_true(c.scan.step_deg == 10);
@@ -145,14 +147,14 @@ static void test_defaults_are_as_specified(void **state)
 	assert_int_equal(c.scan.frames_per_stop, 4);
 	assert_string_equal(c.store.root, "/var/lib/tofmosaic/scans");
 	assert_true(c.store.fsync);
-	assert_string_equal(c.camera.backend, "sim");
+	assert_string_equal(cam_backend_name(&c), "sim");
 	assert_true(c.camera.fx == 250 && c.camera.fy == 250);
 	assert_true(c.camera.cx == 89.5 && c.camera.cy == 71.5);
 	assert_true(c.camera.k1 == -0.85 && c.camera.k2 == 0.54);
 	assert_true(c.camera.p1 == 0 && c.camera.p2 == 0 && c.camera.k3 == 0);
 	assert_true(c.camera.modulation_mhz == 30);
 	assert_int_equal(c.sim.seed, 1);
-	assert_string_equal(c.sim.scene, "room");
+	assert_string_equal(cfg_label(&c, "sim", "scene"), "room");
 	assert_true(c.sim.lever_x == 0.02 && c.sim.lever_y == 0.0 && c.sim.lever_z == 0.05);
 	assert_true(c.sim.axis_tilt_deg == 1.0 && c.sim.axis_tilt_azimuth_deg == 30);
 	assert_true(c.sim.pitch_deg == 3.0 && c.sim.roll_deg == 0.5);
@@ -160,7 +162,7 @@ static void test_defaults_are_as_specified(void **state)
 	assert_true(c.sim.noise && c.sim.flying_pixels && c.sim.wrap && c.sim.saturation &&
 		    c.sim.distortion && c.sim.falloff);
 	assert_true(c.sim.amplitude_gain == 20000);
-	assert_string_equal(c.turntable.backend, "sim");
+	assert_string_equal(tt_backend_name(&c), "sim");
 	assert_true(c.turntable.speed_dps == 30 && c.turntable.accel_dps2 == 60);
 	assert_true(c.turntable.home_timeout_s == 60 && c.turntable.move_timeout_s == 30);
 	assert_string_equal(c.turntable.calibration, "");
@@ -197,7 +199,8 @@ static size_t type_align(enum cfg_type t)
 {
 	switch (t) {
 	case CFG_BOOL: return _Alignof(bool);
-	case CFG_INT: return _Alignof(int);
+	case CFG_INT:
+	case CFG_ENUM: return _Alignof(int);
 	case CFG_UINT: return _Alignof(unsigned);
 	case CFG_DOUBLE: return _Alignof(double);
 	default: return 1;
@@ -209,26 +212,38 @@ static void test_table_is_consistent(void **state)
 	struct tm_config c;
 	defaults(&c);
 	int n = 0;
-	for (const struct cfg_key *k = cfg_keys; k->name; k++, n++) {
+	const struct cfg_key *k;
+	for (; (k = cfg_key_at((size_t)n)); n++) {
 		assert_non_null(k->section);
 		assert_non_null(k->def);
 		assert_non_null(k->doc);
 		assert_true(strlen(k->doc) > 0 && !strchr(k->doc, '\n'));
 		/* one row per key */
-		for (const struct cfg_key *j = cfg_keys; j < k; j++)
-			if (strcmp(j->section, k->section) == 0 && strcmp(j->name, k->name) == 0)
+		for (int j = 0; j < n; j++)
+			if (strcmp(cfg_key_at((size_t)j)->section, k->section) == 0 &&
+			    strcmp(cfg_key_at((size_t)j)->name, k->name) == 0)
 				fail_msg("[%s] %s twice", k->section, k->name);
-		/* a section's rows are together, so printing groups them */
-		if (k != cfg_keys && strcmp(k[-1].section, k->section) != 0)
-			for (const struct cfg_key *j = cfg_keys; j < k; j++)
-				if (strcmp(j->section, k->section) == 0)
+		/* a section's rows are together, even across the rooms' tables,
+		 * so printing groups them */
+		if (n && strcmp(cfg_key_at((size_t)n - 1)->section, k->section) != 0)
+			for (int j = 0; j < n; j++)
+				if (strcmp(cfg_key_at((size_t)j)->section, k->section) == 0)
 					fail_msg("[%s] is split in the table", k->section);
 		assert_ptr_equal(cfg_find(k->section, k->name), k);
 		if (k->type == CFG_ENUM) {
-			assert_non_null(k->choices);
-			assert_non_null(k->choices[0]);
-			for (const char *const *ch = k->choices; *ch; ch++)
-				assert_true(strlen(*ch) < k->size);
+			/* an int-sized field, labels from 0 up with no hole, none twice */
+			assert_int_equal(k->size, sizeof(int));
+			assert_non_null(k->label);
+			assert_non_null(k->label(0));
+			assert_null(k->label(-1));
+			int nl = 0;
+			for (; k->label(nl); nl++)
+				for (int j = 0; j < nl; j++)
+					assert_true(strcasecmp(k->label(j), k->label(nl)) != 0);
+			for (int j = nl; j < nl + 64; j++)
+				assert_null(k->label(j));
+		} else {
+			assert_null(k->label);
 		}
 		if (k->type == CFG_INT || k->type == CFG_UINT || k->type == CFG_DOUBLE)
 			assert_true(k->min <= k->max);
@@ -247,13 +262,14 @@ static void test_table_is_consistent(void **state)
 		free(text);
 	}
 	assert_int_equal(n, 155);   /* 56 + [gpio_stepper] 23 + [panel] 9 + [modbus] 35 + [sr4k] [usb] [replay] 23 + [commands] 9 */
+	assert_int_equal(cfg_key_count(), (size_t)n);
 
 	/* every field of struct tm_config has a row: sorted by offset, the rows
 	 * neither overlap nor leave a gap a field could hide in */
 	const struct cfg_key *sorted[256] = { 0 };
 	assert_true(n <= 256);
 	for (int i = 0; i < n; i++)
-		sorted[i] = &cfg_keys[i];
+		sorted[i] = cfg_key_at((size_t)i);
 	for (int i = 1; i < n; i++)
 		for (int j = i; j > 0 && sorted[j]->offset < sorted[j - 1]->offset; j--) {
 			const struct cfg_key *t = sorted[j];
@@ -309,7 +325,8 @@ static void test_conf_file_is_the_documented_defaults(void **state)
 
 	/* every key is documented with its range and reload behaviour */
 	file = read_whole("conf/tofmosaic.conf");
-	for (const struct cfg_key *k = cfg_keys; k->name; k++) {
+	const struct cfg_key *k;
+	for (size_t i = 0; (k = cfg_key_at(i)); i++) {
 		char line[512];
 		snprintf(line, sizeof(line), "# %s. ", k->doc);
 		char *at = strstr(file, line);
@@ -320,8 +337,8 @@ static void test_conf_file_is_the_documented_defaults(void **state)
 		*eol = '\0';
 		assert_non_null(strstr(at, k->reloadable ? "Reload: yes." : "Reload: no, restart."));
 		if (k->type == CFG_ENUM)
-			for (const char *const *ch = k->choices; *ch; ch++)
-				assert_non_null(strstr(at, *ch));
+			for (int ch = 0; k->label(ch); ch++)
+				assert_non_null(strstr(at, k->label(ch)));
 		if (k->type == CFG_INT || k->type == CFG_DOUBLE || k->type == CFG_UINT)
 			assert_non_null(strstr(at, "Range "));
 		*eol = '\n';
@@ -338,8 +355,8 @@ static void test_demo_conf(void **state)
 	int rc = cfg_load(&c, "conf/demo.conf", err, sizeof(err), &n);
 	if (rc != 0)
 		fail_msg("conf/demo.conf: %s", err);
-	assert_string_equal(c.camera.backend, "sim");
-	assert_string_equal(c.turntable.backend, "sim");
+	assert_string_equal(cam_backend_name(&c), "sim");
+	assert_string_equal(tt_backend_name(&c), "sim");
 	assert_true(c.sim_turntable.time_scale == 20);
 	assert_int_equal(c.scan.settle_ms, 20);
 	assert_string_equal(c.store.root, "build/demo/scans");
@@ -372,7 +389,7 @@ static void test_syntax_accepted(void **state)
 	assert_true(c.scan.step_deg == 2.5);
 	assert_string_equal(c.lcm.url, "memq://");
 	assert_false(c.lcm.publish_frames);
-	assert_string_equal(c.sim.scene, "lowtex");	/* enums are stored as the table spells them */
+	assert_string_equal(cfg_label(&c, "sim", "scene"), "lowtex");	/* the label as the table spells it */
 	assert_int_equal(c.sim.seed, 4294967295u);
 
 	/* the same key in a repeated section is still one key */
@@ -507,7 +524,7 @@ static void test_strings_and_enums(void **state)
 	load_bad("[daemon]\nlog_level = warn\n", 1,
 		 "t.conf:2: [daemon] log_level: bad value 'warn': expected one of error|warning|info|debug");
 	load_ok("[daemon]\nlog_level = DEBUG\n", &c);
-	assert_string_equal(c.daemon.log_level, "debug");
+	assert_int_equal(c.daemon.log_level, CFG_LOG_DEBUG);
 }
 
 /* --- errors, each with its line ------------------------------------------- */
@@ -751,7 +768,8 @@ static void test_print_load_round_trip(void **state)
 	/* every key at its minimum, then its maximum */
 	for (int end = 0; end < 2; end++) {
 		defaults(&c);
-		for (const struct cfg_key *k = cfg_keys; k->name; k++) {
+		const struct cfg_key *k;
+		for (size_t at = 0; (k = cfg_key_at(at)); at++) {
 			double v = end ? k->max : k->min;
 			if (k->type == CFG_INT) {
 				int i = (int)v;
@@ -765,11 +783,10 @@ static void test_print_load_round_trip(void **state)
 				bool b = end;
 				memcpy(fieldp(&c, k), &b, sizeof(b));
 			} else if (k->type == CFG_ENUM) {
-				const char *const *ch = k->choices;
-				while (end && ch[1])
+				int ch = 0;
+				while (end && k->label(ch + 1))
 					ch++;
-				memset(fieldp(&c, k), 0, k->size);
-				memcpy(fieldp(&c, k), *ch, strlen(*ch));
+				memcpy(fieldp(&c, k), &ch, sizeof(ch));
 			}
 		}
 		round_trip(&c);
@@ -779,7 +796,8 @@ static void test_print_load_round_trip(void **state)
 	uint64_t x = 0x9e3779b97f4a7c15u;
 	for (int iter = 0; iter < 2000; iter++) {
 		defaults(&c);
-		for (const struct cfg_key *k = cfg_keys; k->name; k++) {
+		const struct cfg_key *k;
+		for (size_t i = 0; (k = cfg_key_at(i)); i++) {
 			if (k->type != CFG_DOUBLE)
 				continue;
 			x ^= x << 13;
@@ -866,9 +884,9 @@ static void test_reload(void **state)
 
 	/* what a reload may change changed; the rest kept its running value */
 	defaults(&want);
-	snprintf(want.daemon.log_level, sizeof(want.daemon.log_level), "debug");
+	assert_int_equal(cfg_set(&want, "daemon", "log_level", "debug", NULL, 0), 0);
 	want.lcm.publish_frames = false;
-	snprintf(want.lcm.frame_compression, sizeof(want.lcm.frame_compression), "none");
+	assert_int_equal(cfg_set(&want, "lcm", "frame_compression", "none", NULL, 0), 0);
 	want.lcm.status_period_s = 0.5;
 	want.scan.stops = 36;
 	want.scan.step_deg = 10.5;

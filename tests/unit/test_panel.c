@@ -14,7 +14,7 @@
 #include "tm_test.h"
 
 #include "tofmosaic/common/clock.h"
-#include "tofmosaic/common/config.h"
+#include "tofmosaic/config/config.h"
 #include "tofmosaic/common/gpio.h"
 #include "tofmosaic/panel/panel.h"
 

@@ -15,7 +15,7 @@
 #include "helpers/tmpdir.h"
 
 #include "tofmosaic/camera/camera.h"
-#include "tofmosaic/common/config.h"
+#include "tofmosaic/config/config.h"
 #include "tofmosaic/store/mosaic_io.h"
 #include "tofmosaic/pipeline/pipeline.h"
 #include "tofmosaic/store/registration.h"

@@ -32,8 +32,8 @@
 #include "helpers/tmpdir.h"
 #include "tofmosaic/camera/camera.h"
 #include "tofmosaic/common/log.h"
-#include "tofmosaic/common/config.h"
 #include "tofmosaic/common/sim_rig.h"
+#include "tofmosaic/config/config.h"
 #include "tofmosaic/store/store.h"
 #include "tofmosaic/turntable/turntable.h"
 #include "tofmosaic/camera/usb_presence.h"
@@ -124,7 +124,8 @@ static void count_events(bool present, void *ud)
 static void test_usb_watch(void **state)
 {
 	char err[512];
-	const char *modes[] = { "auto", "poll", "hotplug" };
+	const enum cfg_usb_presence modes[] = { CFG_USB_AUTO, CFG_USB_POLL, CFG_USB_HOTPLUG };
+	const char *const names[] = { "auto", "poll", "hotplug" };
 	for (size_t m = 0; m < 3; m++) {
 		struct fds_seen seen = { 0 };
 		struct usbp *p = usbp_new(0x1ad2, 0x0075, modes[m], count_events, count_fds, &seen, err, sizeof(err));
@@ -133,8 +134,8 @@ static void test_usb_watch(void **state)
 			continue;
 		}
 		if (!p)
-			fail_msg("[usb] presence = %s: %s", modes[m], err);
-		print_message("[usb] presence = %s: %s, %d fds\n", modes[m],
+			fail_msg("[usb] presence = %s: %s", names[m], err);
+		print_message("[usb] presence = %s: %s, %d fds\n", names[m],
 			      usbp_uses_hotplug(p) ? "hot-plug" : "polling", seen.added);
 		assert_int_equal(usbp_uses_hotplug(p), m != 1);
 		/* no SR4000 on this machine (a test box has none) */
@@ -156,7 +157,7 @@ static void test_usb_watch(void **state)
 	}
 	/* a device that is surely absent too, by polling */
 	struct fds_seen seen = { 0 };
-	struct usbp *p = usbp_new(0xfffe, 0xfffe, "poll", count_events, count_fds, &seen, err, sizeof(err));
+	struct usbp *p = usbp_new(0xfffe, 0xfffe, CFG_USB_POLL, count_events, count_fds, &seen, err, sizeof(err));
 	assert_non_null(p);
 	assert_false(usbp_present(p));
 	usbp_free(p);
@@ -236,9 +237,9 @@ static void test_keeper(void **state)
 	struct rig *r = calloc(1, sizeof(*r));
 	assert_non_null(r);
 	scan_rig_init(&r->s, tmpdir_pathf("%.200s/scans", dir));
-	strcpy(r->s.cfg.camera.backend, "sr4k");
+	assert_int_equal(cfg_set(&r->s.cfg, "camera", "backend", "sr4k", NULL, 0), 0);
 	snprintf(r->s.cfg.sr4k.library, sizeof(r->s.cfg.sr4k.library), "%.200s/libmesasr.so", self);
-	strcpy(r->s.cfg.usb.presence, "off");
+	assert_int_equal(cfg_set(&r->s.cfg, "usb", "presence", "off", NULL, 0), 0);
 	r->s.cfg.scan.stops = 4;
 	r->s.cfg.scan.settle_ms = 0;
 	r->s.cfg.sim_turntable.time_scale = 200;

@@ -13,7 +13,7 @@
 #include "tm_test.h"
 
 #include "tofmosaic/camera/camera.h"
-#include "tofmosaic/common/config.h"
+#include "tofmosaic/config/config.h"
 #include "tofmosaic/common/geom.h"
 #include "tofmosaic/vision/scanreg.h"
 #include "tofmosaic/common/sim_rig.h"
@@ -32,7 +32,7 @@ static struct fixture *fixture_new(const char *scene)
 	char err[256];
 	struct fixture *x = calloc(1, sizeof(*x));
 	cfg_defaults(&x->cfg);
-	snprintf(x->cfg.sim.scene, sizeof(x->cfg.sim.scene), "%s", scene);
+	assert_int_equal(cfg_set(&x->cfg, "sim", "scene", scene, NULL, 0), 0);
 	x->rig = sim_rig_new();
 	x->cam = cam_create(&x->cfg, x->rig, err, sizeof(err));
 	assert_non_null(x->cam);

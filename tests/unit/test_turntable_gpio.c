@@ -19,7 +19,7 @@
 
 #include "tm_test.h"
 
-#include "tofmosaic/common/config.h"
+#include "tofmosaic/config/config.h"
 #include "tofmosaic/common/gpio.h"
 #include "tofmosaic/turntable/turntable.h"
 #include "turntable/turntable_private.h"
@@ -70,7 +70,7 @@ static struct gpio_chip *setup_chip(bool has_switch, int64_t switch_at)
 	snprintf(spec, sizeof(spec), "fake:tt%d", chip_seq++);
 	memset(&cfg, 0, sizeof(cfg));
 	cfg_defaults(&cfg);
-	strcpy(cfg.turntable.backend, "gpio");
+	assert_int_equal(cfg_set(&cfg, "turntable", "backend", "gpio", NULL, 0), 0);
 	cfg.turntable.speed_dps = 360;      /* 800 steps/s */
 	cfg.turntable.accel_dps2 = 3600;    /* 8000 steps/s^2: 40 steps to full speed */
 	cfg.turntable.home_timeout_s = 10;
@@ -219,7 +219,7 @@ static void test_backlash_approach(void **state)
 	tt_destroy(t);
 	gpio_chip_close(drv);
 	drv = setup_chip(false, 0);
-	strcpy(cfg.gpio_stepper.approach, "negative");
+	assert_int_equal(cfg_set(&cfg, "gpio_stepper", "approach", "negative", NULL, 0), 0);
 	t = create();
 	home_without_switch(t);
 	assert_int_equal(tt_move_to(t, 10), 0);   /* to 22 steps, up past it to 26, back */
@@ -350,7 +350,7 @@ static void test_home_offset_and_direction(void **state)
 	struct gpio_chip *drv = setup_chip(true, 50);
 	m.switch_side = 1;
 	assert_int_equal(gpio_fake_drive(drv, HOME, 1, 0), 0);
-	strcpy(cfg.gpio_stepper.home_direction, "positive");
+	assert_int_equal(cfg_set(&cfg, "gpio_stepper", "home_direction", "positive", NULL, 0), 0);
 	cfg.gpio_stepper.home_offset_deg = 90;
 	struct tt *t = create();
 	struct tt_status st;

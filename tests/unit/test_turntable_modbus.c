@@ -24,7 +24,7 @@
 #include "tm_test.h"
 
 #include "tofmosaic/common/clock.h"
-#include "tofmosaic/common/config.h"
+#include "tofmosaic/config/config.h"
 #include "tofmosaic/turntable/turntable.h"
 #include "turntable/modbus_private.h"
 
@@ -263,32 +263,32 @@ static void generic_map(struct tm_config *c)
 	c->modbus.generic_home_bit = 1;
 	c->modbus.generic_stop_bit = 2;
 	c->modbus.generic_reset_bit = 3;
-	strcpy(c->modbus.word_order, "low-first");
+	assert_int_equal(cfg_set(c, "modbus", "word_order", "low-first", NULL, 0), 0);
 }
 
 static void config_for(const struct peer *p)
 {
 	cfg_defaults(&cfg);
-	strcpy(cfg.turntable.backend, "modbus");
+	assert_int_equal(cfg_set(&cfg, "turntable", "backend", "modbus", NULL, 0), 0);
 	cfg.turntable.speed_dps = 90;
 	cfg.turntable.accel_dps2 = 360;
-	snprintf(cfg.modbus.profile, sizeof(cfg.modbus.profile), "%s", p->profile);
+	assert_int_equal(cfg_set(&cfg, "modbus", "profile", p->profile, NULL, 0), 0);
 	cfg.modbus.response_timeout_ms = 100;
 	cfg.modbus.retries = 2;
 	if (p->rtu) {
-		strcpy(cfg.modbus.transport, "rtu");
+		assert_int_equal(cfg_set(&cfg, "modbus", "transport", "rtu", NULL, 0), 0);
 		snprintf(cfg.modbus.device, sizeof(cfg.modbus.device), "%s", p->client_dev);
-		strcpy(cfg.modbus.parity, "none");   /* pyserial cannot keep E on a pty */
-		strcpy(cfg.modbus.serial_mode, "rs485"); /* fails on a pty: logged, ignored */
+		assert_int_equal(cfg_set(&cfg, "modbus", "parity", "none", NULL, 0), 0);   /* pyserial cannot keep E on a pty */
+		assert_int_equal(cfg_set(&cfg, "modbus", "serial_mode", "rs485", NULL, 0), 0); /* fails on a pty: logged, ignored */
 	} else {
-		strcpy(cfg.modbus.transport, "tcp");
+		assert_int_equal(cfg_set(&cfg, "modbus", "transport", "tcp", NULL, 0), 0);
 		strcpy(cfg.modbus.host, "127.0.0.1");
 		cfg.modbus.port = p->port;
 	}
 	if (strcmp(p->profile, "generic") == 0)
 		generic_map(&cfg);
 	if (strcmp(p->profile, "cia402") == 0)
-		strcpy(cfg.modbus.word_order, "low-first");
+		assert_int_equal(cfg_set(&cfg, "modbus", "word_order", "low-first", NULL, 0), 0);
 }
 
 static const char *emu_args(const char *profile)
@@ -663,17 +663,17 @@ static void test_bad_config(void **s)
 {
 	char err[512];
 	cfg_defaults(&cfg);
-	strcpy(cfg.turntable.backend, "modbus");
+	assert_int_equal(cfg_set(&cfg, "turntable", "backend", "modbus", NULL, 0), 0);
 	strcpy(cfg.modbus.device, "/nonexistent/ttyUSB9");
 	assert_null(tt_create(&cfg, NULL, err, sizeof(err)));
 	assert_non_null(strstr(err, "cannot open slave 1 on /nonexistent/ttyUSB9"));
 
-	strcpy(cfg.modbus.profile, "generic");
+	assert_int_equal(cfg_set(&cfg, "modbus", "profile", "generic", NULL, 0), 0);
 	assert_null(tt_create(&cfg, NULL, err, sizeof(err)));
 	assert_int_equal(errno, EINVAL);
 	assert_non_null(strstr(err, "profile generic needs [modbus] generic_status_reg"));
 
-	strcpy(cfg.modbus.profile, "oriental-az");
+	assert_int_equal(cfg_set(&cfg, "modbus", "profile", "oriental-az", NULL, 0), 0);
 	cfg.modbus.retries = 5;
 	cfg.modbus.response_timeout_ms = 500;
 	assert_null(tt_create(&cfg, NULL, err, sizeof(err)));
@@ -701,7 +701,7 @@ static void test_bad_config(void **s)
 
 	/* a 32-bit target at 27.8 million steps a degree (CiA-402 has no
 	 * speed limit of its own) reaches 77.3°: a scan of 9 x 10° does not */
-	strcpy(cfg.modbus.profile, "cia402");
+	assert_int_equal(cfg_set(&cfg, "modbus", "profile", "cia402", NULL, 0), 0);
 	cfg.modbus.steps_per_rev = 10000000;
 	cfg.scan.stops = 9;
 	assert_null(tt_create(&cfg, NULL, err, sizeof(err)));
@@ -714,7 +714,7 @@ static void test_bad_config(void **s)
 
 	/* a generic drive with 16-bit registers: 27.8 steps a degree reaches
 	 * 1179.6°, and 30°/s is 833 Hz, ×100 past 65535 */
-	strcpy(cfg.modbus.profile, "generic");
+	assert_int_equal(cfg_set(&cfg, "modbus", "profile", "generic", NULL, 0), 0);
 	generic_map(&cfg);
 	cfg.modbus.generic_wide = false;
 	cfg.modbus.generic_speed_scale = 100;
@@ -731,12 +731,12 @@ static void test_bad_config(void **s)
 	cfg.scan.start_deg = 0;
 	cfg.scan.stops = 8;
 	cfg.modbus.generic_wide = true;
-	strcpy(cfg.modbus.profile, "oriental-az");
+	assert_int_equal(cfg_set(&cfg, "modbus", "profile", "oriental-az", NULL, 0), 0);
 
 	/* nothing listens on port 1 of loopback */
 	cfg.modbus.retries = 2;
 	cfg.modbus.response_timeout_ms = 100;
-	strcpy(cfg.modbus.transport, "tcp");
+	assert_int_equal(cfg_set(&cfg, "modbus", "transport", "tcp", NULL, 0), 0);
 	cfg.modbus.port = 1;
 	assert_null(tt_create(&cfg, NULL, err, sizeof(err)));
 	assert_non_null(strstr(err, "127.0.0.1:1: Connection refused"));
@@ -770,11 +770,11 @@ static void test_example_config(void **s)
 	cfg_defaults(&c);
 	if (cfg_load(&c, "conf/examples/oriental-az-rs485.conf", err, sizeof(err), NULL) != 0)
 		fail_msg("%s", err);
-	assert_string_equal(c.turntable.backend, "modbus");
-	assert_string_equal(c.modbus.profile, "oriental-az");
-	assert_string_equal(c.modbus.transport, "rtu");
-	assert_string_equal(c.modbus.parity, "even");
-	assert_string_equal(c.modbus.serial_mode, "rs485");
+	assert_string_equal(tt_backend_name(&c), "modbus");
+	assert_string_equal(cfg_label(&c, "modbus", "profile"), "oriental-az");
+	assert_int_equal(c.modbus.transport, CFG_MB_RTU);
+	assert_int_equal(c.modbus.parity, CFG_MB_PARITY_EVEN);
+	assert_int_equal(c.modbus.serial_mode, CFG_MB_SERIAL_RS485);
 	assert_int_equal(c.modbus.baud, 115200);
 	assert_int_equal((c.modbus.retries + 1) * 3 * c.modbus.response_timeout_ms, 900);
 }

@@ -12,8 +12,8 @@
 #include "tm_test.h"
 
 #include "tofmosaic/common/clock.h"
-#include "tofmosaic/common/config.h"
 #include "tofmosaic/common/sim_rig.h"
+#include "tofmosaic/config/config.h"
 #include "tofmosaic/turntable/turntable.h"
 
 static struct tm_config cfg;
@@ -21,7 +21,7 @@ static struct tm_config cfg;
 static void base_config(void)
 {
 	memset(&cfg, 0, sizeof(cfg));
-	strcpy(cfg.turntable.backend, "sim");
+	assert_int_equal(cfg_set(&cfg, "turntable", "backend", "sim", NULL, 0), 0);
 	cfg.turntable.speed_dps = 30;
 	cfg.turntable.accel_dps2 = 60;
 	cfg.sim_turntable.time_scale = 50;   /* 1 simulated second = 20 ms */
@@ -154,9 +154,11 @@ static void test_unknown_and_missing_backends(void **state)
 {
 	char err[256];
 	base_config();
-	strcpy(cfg.turntable.backend, "warp");
+	assert_int_equal(cfg_set(&cfg, "turntable", "backend", "warp", err, sizeof(err)), -EINVAL);
+	assert_string_equal(err, "[turntable] backend: bad value 'warp': expected one of sim|gpio|modbus");
+	cfg.turntable.backend = 99;	/* past the table: only a caller writing the field can do this */
 	assert_null(tt_create(&cfg, NULL, err, sizeof(err)));
-	assert_non_null(strstr(err, "unknown backend 'warp'"));
+	assert_non_null(strstr(err, "unknown backend 99"));
 }
 
 int main(void)

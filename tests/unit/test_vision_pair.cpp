@@ -17,7 +17,7 @@
 
 extern "C" {
 #include "tofmosaic/camera/camera.h"
-#include "tofmosaic/common/config.h"
+#include "tofmosaic/config/config.h"
 #include "tofmosaic/common/geom.h"
 #include "tofmosaic/common/sim_rig.h"
 }
@@ -135,7 +135,7 @@ struct Sim {
 void sim_open(Sim *s, const char *scene, bool noise)
 {
 	cfg_defaults(&s->cfg);
-	snprintf(s->cfg.sim.scene, sizeof(s->cfg.sim.scene), "%s", scene);
+	assert_int_equal(cfg_set(&s->cfg, "sim", "scene", scene, NULL, 0), 0);
 	s->cfg.sim.noise = noise;
 	s->rig = sim_rig_new();
 	char err[256] = "";

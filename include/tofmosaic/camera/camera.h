@@ -8,6 +8,7 @@
 #include <stdbool.h>
 #include <stddef.h>
 
+#include "tofmosaic/common/config.h"
 #include "tofmosaic/common/frame.h"
 
 struct cam;
@@ -55,7 +56,13 @@ bool cam_on_usb(const struct tm_config *cfg);
  * NULL when its backend has nothing more to say than the general advice. */
 const char *cam_fix(const struct tm_config *cfg, int err);
 
-/* Names of the backends this build knows, NULL-terminated. */
-const char *const *cam_backend_names(void);
+/* The name of the configured backend, for messages ("?" if unknown). */
+const char *cam_backend_name(const struct tm_config *cfg);
+
+/* For the config room: the [camera] rows, and those backend i brings
+ * (NULL: none) of the cam_backend_count() there are. */
+extern const struct cfg_key cam_keys[];
+size_t cam_backend_count(void);
+const struct cfg_key *cam_backend_keys(size_t i);
 
 #endif

@@ -14,6 +14,8 @@
 #include <stddef.h>
 #include <stdint.h>
 
+#include "tofmosaic/common/config.h"
+
 struct usbp;
 
 /* present: the first matching device arrived (true) or the last one left. */
@@ -21,12 +23,12 @@ typedef void (*usbp_event_fn)(bool present, void *ud);
 /* libusb wants fd watched for events (poll(2) bits) (added), or no more. */
 typedef void (*usbp_fd_fn)(int fd, short events, bool added, void *ud);
 
-/* mode: "hotplug" (an error where libusb cannot), "poll", or "auto"
- * (hot-plug where it can). fd_fn is called for every fd already open
+/* mode: [usb] presence: hotplug (an error where libusb cannot), poll, or
+ * auto (hot-plug where it can); off is the caller's (no watch at all). fd_fn is called for every fd already open
  * before this returns. The initial presence is known on return
  * (usbp_present) and not reported through event_fn. NULL with errno set and
  * a sentence in err. */
-struct usbp *usbp_new(uint16_t vendor, uint16_t product, const char *mode, usbp_event_fn event_fn,
+struct usbp *usbp_new(uint16_t vendor, uint16_t product, enum cfg_usb_presence mode, usbp_event_fn event_fn,
 		      usbp_fd_fn fd_fn, void *ud, char *err, size_t errlen);
 void usbp_free(struct usbp *p);
 

@@ -1,8 +1,11 @@
-/* config.h - the daemon's configuration: one table names every key.
+/* config.h - the daemon's configuration: its values and the shape of a key.
  *
  * Every key has a section, a type, a default, a range or an enum, and says
- * whether a reload (SIGHUP) may change it. The parsed values land in the plain
- * struct tm_config below; modules read their fields directly. */
+ * whether a reload (SIGHUP) may change it. The room a section belongs to
+ * brings its rows (tofmosaic/common/config_rows.h; a backend's ride on its
+ * ops), and the parser in the config room (tofmosaic/config/config.h) walks
+ * them all. The parsed values land in the plain struct tm_config below;
+ * modules read their fields directly. */
 #ifndef TOFMOSAIC_CONFIG_H
 #define TOFMOSAIC_CONFIG_H
 
@@ -19,16 +22,32 @@
 #endif
 #define TM_DEFAULT_CONFIG TM_SYSCONFDIR "/tofmosaic/tofmosaic.conf"
 
+/* The enum keys' values: the parser stores the index of the choice, and the
+ * rows' label tables spell them (designated initializers keep the two in
+ * step). Keys that name a backend, a profile or a scene hold an index into
+ * the table of the room that owns them instead, and only that room names
+ * its entries. */
+enum cfg_log_level { CFG_LOG_ERROR, CFG_LOG_WARNING, CFG_LOG_INFO, CFG_LOG_DEBUG };
+enum cfg_compression { CFG_COMPRESSION_NONE, CFG_COMPRESSION_ZLIB };
+enum cfg_pull { CFG_PULL_NONE, CFG_PULL_UP, CFG_PULL_DOWN };
+enum cfg_direction { CFG_DIR_NEGATIVE, CFG_DIR_POSITIVE };
+enum cfg_mb_transport { CFG_MB_RTU, CFG_MB_TCP };
+enum cfg_mb_parity { CFG_MB_PARITY_NONE, CFG_MB_PARITY_EVEN, CFG_MB_PARITY_ODD };
+enum cfg_mb_serial_mode { CFG_MB_SERIAL_KEEP, CFG_MB_SERIAL_RS232, CFG_MB_SERIAL_RS485 };
+enum cfg_mb_word_order { CFG_MB_HIGH_FIRST, CFG_MB_LOW_FIRST };
+enum cfg_sr4k_interface { CFG_SR4K_USB, CFG_SR4K_ETH };
+enum cfg_usb_presence { CFG_USB_AUTO, CFG_USB_HOTPLUG, CFG_USB_POLL, CFG_USB_OFF };
+
 struct tm_config {
 	struct {
-		char log_level[16];       /* error | warning | info | debug */
+		enum cfg_log_level log_level;
 		double ready_wait_s;      /* READY=1 waits this long for the camera */
 	} daemon;
 	struct {
 		char url[CFG_STR_MAX];    /* LCM provider URL */
 		char channel_prefix[64];  /* channels are PREFIX_STATUS, PREFIX_FRAME, ... */
 		bool publish_frames;
-		char frame_compression[8]; /* none | zlib */
+		enum cfg_compression frame_compression;
 		double status_period_s;
 	} lcm;
 	struct {
@@ -46,14 +65,14 @@ struct tm_config {
 		int min_free_mb;          /* free space a scan needs to start (0: no check) */
 	} store;
 	struct {
-		char backend[16];         /* sim | sr4k | replay */
+		int backend;              /* a row of the camera room's backend table (camera.c) */
 		double fx, fy, cx, cy;    /* lens model (sim renders with it; sr4k falls back to it) */
 		double k1, k2, p1, p2, k3;
 		double modulation_mhz;    /* 30 MHz -> 5.0 m non-ambiguity range */
 	} camera;
 	struct {
 		unsigned seed;
-		char scene[16];           /* room | lowtex | wall */
+		int scene;                /* an index into scene_names() (sim/scene.c) */
 		double lever_x, lever_y, lever_z; /* camera centre relative to the axis at angle 0 [m], turntable frame */
 		double axis_tilt_deg;     /* tilt of the rotation axis from vertical */
 		double axis_tilt_azimuth_deg; /* direction of that tilt about the vertical */
@@ -64,7 +83,7 @@ struct tm_config {
 		double amplitude_gain;    /* raw amplitude of white at 1 m, normal incidence, image centre */
 	} sim;
 	struct {
-		char backend[16];         /* sim | gpio | modbus */
+		int backend;              /* a row of the turntable room's backend table (turntable.c) */
 		double speed_dps;         /* cruise speed [deg/s] */
 		double accel_dps2;        /* acceleration and deceleration [deg/s^2] */
 		double home_timeout_s;
@@ -83,37 +102,37 @@ struct tm_config {
 		char step_line[64], dir_line[64], enable_line[64], home_line[64]; /* offset or name; "" = none */
 		bool enable_active_low;
 		bool home_active_low;
-		char home_pull[8];        /* none | up | down */
+		enum cfg_pull home_pull;
 		int steps_per_rev;        /* full steps of the motor */
 		int microsteps;
 		double gear_ratio;        /* motor turns per table turn */
 		bool invert_direction;    /* false: positive angles drive DIR high */
 		int step_pulse_us;
 		int dir_setup_us;
-		char home_direction[12];  /* negative | positive */
+		enum cfg_direction home_direction;
 		double home_speed_dps, home_slow_dps, home_backoff_deg, home_search_deg;
 		double home_offset_deg;   /* table angle at the home switch */
 		double backlash_deg;      /* overshoot, so every stop is approached from one side */
-		char approach[12];        /* positive | negative */
+		enum cfg_direction approach;
 		int realtime_priority;    /* SCHED_FIFO priority of the pulse thread, 0 = none */
 	} gpio_stepper;
 	struct {
 		char chip[CFG_STR_MAX];   /* "" = no panel */
 		char button_line[64], led_line[64];
 		bool button_active_low, led_active_low;
-		char button_pull[8];      /* none | up | down */
+		enum cfg_pull button_pull;
 		int debounce_ms;
 		int long_press_ms;
 		double done_s;            /* the LED stays solid this long after a scan */
 	} panel;
 	struct {                      /* [turntable] backend = modbus */
-		char profile[16];         /* oriental-az | cia402 | generic */
-		char transport[8];        /* rtu | tcp */
+		int profile;              /* a row of the profile table (modbus_profiles.c) */
+		enum cfg_mb_transport transport;
 		char device[CFG_STR_MAX]; /* RTU: serial device */
 		int baud;
-		char parity[8];           /* none | even | odd */
+		enum cfg_mb_parity parity;
 		int data_bits, stop_bits;
-		char serial_mode[8];      /* keep | rs232 | rs485 */
+		enum cfg_mb_serial_mode serial_mode;
 		char host[CFG_STR_MAX];   /* TCP: host name or address */
 		int port;
 		int slave;                /* unit id */
@@ -121,7 +140,7 @@ struct tm_config {
 		int retries;              /* after the first try of a transaction */
 		int steps_per_rev;        /* motor steps (drive resolution) per motor turn */
 		double gear_ratio;        /* motor turns per table turn */
-		char word_order[16];      /* high-first | low-first (cia402, generic) */
+		enum cfg_mb_word_order word_order; /* cia402, generic */
 		int az_current;           /* oriental-az operating current [0.1 %] */
 		/* generic: register addresses (-1: none) and bit numbers (-1: none) */
 		int generic_status_reg, generic_ready_bit, generic_moving_bit, generic_in_position_bit,
@@ -135,7 +154,7 @@ struct tm_config {
 	} modbus;
 	struct {
 		char library[CFG_STR_MAX]; /* libmesasr to dlopen (a name for the loader, or a path) */
-		char interface[8];        /* usb | eth */
+		enum cfg_sr4k_interface interface;
 		char serial[16];          /* USB: serial number to open (decimal or 0x hex), 0 = the first camera */
 		char address[64];         /* ETH: the camera's IPv4 address */
 		int timeout_ms;           /* SR_SetTimeout: bound of every call that talks to the camera */
@@ -147,7 +166,7 @@ struct tm_config {
 		double reopen_s;          /* while there is no camera, try to open it this often */
 	} sr4k;
 	struct {
-		char presence[8];         /* auto | hotplug | poll | off */
+		enum cfg_usb_presence presence;
 		char vendor[8], product[8]; /* the camera's USB ids, 0x hex or decimal */
 		double poll_s;            /* bus scan period when polling */
 	} usb;
@@ -178,7 +197,9 @@ struct cfg_key {
 	size_t size;              /* of the field; for a string, with its NUL */
 	const char *def;          /* default, as it would be written in the file */
 	double min, max;          /* numbers: inclusive range */
-	const char *const *choices; /* enums: NULL-terminated */
+	/* enums: the label of choice i, NULL past the last; the value stored
+	 * is the index (an int-sized field) */
+	const char *(*label)(int i);
 	bool reloadable;
 	const char *doc;          /* one line, unit included */
 	/* strings: NULL when value is acceptable, else why not (a static
@@ -186,61 +207,8 @@ struct cfg_key {
 	const char *(*check)(const char *value);
 };
 
-/* The table, terminated by an entry whose name is NULL. */
-extern const struct cfg_key cfg_keys[];
-
-/* Fills cfg with every default. */
-void cfg_defaults(struct tm_config *cfg);
-
-/* Parses FILE over the defaults. Returns 0, or -EINVAL (or -errno when the
- * file cannot be read) with a message "FILE:LINE: [section] key: why" in err.
- * Every error in the file is found; err holds the first, and *nerrors (if not
- * NULL) how many there were. cfg is only written on success. */
-int cfg_load(struct tm_config *cfg, const char *path, char *err, size_t errlen, int *nerrors);
-
-/* The same over a string (used by the fuzzer and tests); name labels errors. */
-int cfg_load_string(struct tm_config *cfg, const char *text, const char *name,
-		    char *err, size_t errlen, int *nerrors);
-
-/* cfg_load and cfg_load_string that also hand every error message, in line
- * order, to each (if not NULL), so that a caller can log them all. */
-typedef void (*cfg_error_fn)(const char *msg, void *ud);
-int cfg_load_each(struct tm_config *cfg, const char *path, cfg_error_fn each, void *ud,
-		  char *err, size_t errlen, int *nerrors);
-int cfg_load_string_each(struct tm_config *cfg, const char *text, const char *name,
-			 cfg_error_fn each, void *ud, char *err, size_t errlen, int *nerrors);
-
-/* Sets one key from text, as a line "key = value" in [section] would.
- * Returns 0 or -EINVAL with a message "[section] key: why" in err (cfg is
- * then unchanged). */
-int cfg_set(struct tm_config *cfg, const char *section, const char *name, const char *value,
-	    char *err, size_t errlen);
-
-/* cfg_set for the text "SECTION.KEY=VALUE" (the daemon's and the tool's
- * --set). 0 or -EINVAL with the reason in err. */
-int cfg_set_assignment(struct tm_config *cfg, const char *assignment, char *err, size_t errlen);
-
-/* Writes every key with its effective value, grouped by section, as a valid
- * config file. */
-void cfg_print(const struct tm_config *cfg, FILE *out);
-
-/* The same with a header and, above every key, a comment line with its doc,
- * its range or choices and whether a reload changes it. conf/tofmosaic.conf
- * is this output for cfg_defaults(); a unit test keeps them identical. */
-void cfg_print_documented(const struct tm_config *cfg, FILE *out);
-
 /* The number a key such as [sr4k] serial or [usb] vendor holds: decimal,
  * or hex after 0x (a leading 0 is not octal), as its check accepted it. */
 unsigned long cfg_number(const char *v);
-
-/* The key [section] name, or NULL. */
-const struct cfg_key *cfg_find(const char *section, const char *name);
-
-/* For a reload: copies into *running the keys that may change while running;
- * for every non-reloadable key that differs, calls warn (if not NULL) with
- * "[section] key" and leaves the running value. Returns how many keys
- * needed a restart. */
-int cfg_apply_reload(struct tm_config *running, const struct tm_config *next,
-		     void (*warn)(const char *section, const char *name, void *ud), void *ud);
 
 #endif

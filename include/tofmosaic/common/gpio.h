@@ -19,6 +19,8 @@
 #include <stddef.h>
 #include <stdint.h>
 
+#include "tofmosaic/common/config.h"
+
 struct gpio_chip;
 struct gpio_line;
 
@@ -42,9 +44,9 @@ struct gpio_event {
 	int64_t t_ns;            /* CLOCK_MONOTONIC */
 };
 
+/* The bias a config's pull key asks for. */
+enum gpio_bias gpio_bias_of(enum cfg_pull pull);
 /* "libgpiod 1.6 (v1 API)" or "libgpiod 2.x (request API)". */
-/* The bias named in the config ("up", "down", else none). */
-enum gpio_bias gpio_bias_from_name(const char *pull);
 const char *gpio_implementation(void);
 
 /* Opens a chip by spec: a path ("/dev/gpiochip4"), a name ("gpiochip4"), a

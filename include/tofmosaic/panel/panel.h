@@ -26,6 +26,8 @@
 #include <stddef.h>
 #include <stdint.h>
 
+#include "tofmosaic/common/config.h"
+
 struct panel;
 struct tm_config;
 
@@ -36,6 +38,9 @@ typedef void (*panel_press_fn)(struct panel *p, enum panel_press press, void *ud
 
 /* Opens [panel] chip and requests its lines; the LED starts idle. NULL with
  * errno set and a sentence in err. cfg must outlive the panel. */
+/* The [panel] rows, for the config room. */
+extern const struct cfg_key panel_keys[];
+
 struct panel *panel_new(const struct tm_config *cfg, panel_press_fn fn, void *ud, int64_t now_us,
 			char *err, size_t errlen);
 void panel_free(struct panel *p);

@@ -10,6 +10,8 @@
 #include <stdbool.h>
 #include <stddef.h>
 
+#include "tofmosaic/common/config.h"
+
 struct tt;
 struct sim_rig;
 struct tm_config;
@@ -40,6 +42,15 @@ unsigned tt_caps(const struct tm_config *cfg);
  * tt_status.fault or tt_error's text; may be NULL) from the configured
  * table, or NULL when its backend has nothing more than the general advice. */
 const char *tt_fix(const struct tm_config *cfg, int err, const char *fault);
+
+/* The name of the configured backend, for messages ("?" if unknown). */
+const char *tt_backend_name(const struct tm_config *cfg);
+
+/* For the config room: the [turntable] rows, and those backend i brings
+ * (NULL: none) of the tt_backend_count() there are. */
+extern const struct cfg_key tt_keys[];
+size_t tt_backend_count(void);
+const struct cfg_key *tt_backend_keys(size_t i);
 
 /* NULL with errno set and a sentence in err. cfg must outlive the table. */
 struct tt *tt_create(const struct tm_config *cfg, struct sim_rig *rig, char *err, size_t errlen);

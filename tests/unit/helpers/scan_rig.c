@@ -11,6 +11,7 @@
 #include "tofmosaic/camera/camera.h"
 #include "tofmosaic/common/clock.h"
 #include "tofmosaic/common/sim_rig.h"
+#include "tofmosaic/config/config.h"
 #include "tofmosaic/turntable/turntable.h"
 
 static void on_done(struct scan_ctl *ctl, bool complete, bool processed, const char *dir, void *ud)

@@ -7,6 +7,7 @@
 #include "tofmosaic/camera/camera.h"
 #include "tofmosaic/common/geom.h"
 #include "tofmosaic/common/sim_rig.h"
+#include "tofmosaic/config/config.h"
 
 struct sim_scan *sim_scan_make(const char *scene, int stops, double step_deg, void (*tweak)(struct tm_config *))
 {
@@ -14,8 +15,10 @@ struct sim_scan *sim_scan_make(const char *scene, int stops, double step_deg, vo
 	if (!s)
 		return NULL;
 	cfg_defaults(&s->cfg);
-	snprintf(s->cfg.camera.backend, sizeof(s->cfg.camera.backend), "sim");
-	snprintf(s->cfg.sim.scene, sizeof(s->cfg.sim.scene), "%s", scene);
+	if (cfg_set(&s->cfg, "camera", "backend", "sim", NULL, 0) < 0)
+		abort();
+	if (cfg_set(&s->cfg, "sim", "scene", scene, NULL, 0) < 0)
+		abort();
 	if (tweak)
 		tweak(&s->cfg);
 	char err[256];
