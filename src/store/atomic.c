@@ -91,7 +91,9 @@ int store_open_temporary(const char *path, char *tmp, size_t tmplen)
 	return -EEXIST;
 }
 
-int store_write_atomic(const char *path, const void *data, size_t len, bool do_fsync)
+/* sync_dir: the directory's fsync too, else the caller's (one for a batch
+ * of files in the same directory). */
+static int write_atomic(const char *path, const void *data, size_t len, bool do_fsync, bool sync_dir)
 {
 	if (!path || !*path || (!data && len > 0))
 		return -EINVAL;
@@ -126,7 +128,7 @@ int store_write_atomic(const char *path, const void *data, size_t len, bool do_f
 	free(tmp);
 	/* The data are in place from here on; a failing directory sync only
 	 * means the rename may not survive a power cut. */
-	return do_fsync ? store_sync_parent(path) : 0;
+	return do_fsync && sync_dir ? store_sync_parent(path) : 0;
 
 out_close:
 	close(fd);
@@ -135,6 +137,16 @@ out_unlink:
 out_free:
 	free(tmp);
 	return r;
+}
+
+int store_write_atomic(const char *path, const void *data, size_t len, bool do_fsync)
+{
+	return write_atomic(path, data, len, do_fsync, true);
+}
+
+int store_write_atomic_batch(const char *path, const void *data, size_t len, bool do_fsync)
+{
+	return write_atomic(path, data, len, do_fsync, false);
 }
 
 int store_read_file(const char *path, size_t max, char **out, size_t *len)

@@ -41,7 +41,7 @@ static int write_file(const char *dir, const char *rel, const void *data, size_t
 {
 	char path[1400];
 	snprintf(path, sizeof(path), "%s/%s", dir, rel);
-	int r = store_write_atomic(path, data, len, do_fsync);
+	int r = store_write_atomic_batch(path, data, len, do_fsync);   /* the directory: once, mosaic_save */
 	if (r < 0)
 		tm_seterr(err, errlen, "%s: %s", path, strerror(-r));
 	return r;
@@ -112,17 +112,32 @@ static int encode_ply(const struct mosaic *m, unsigned char **out, size_t *len)
 	return 0;
 }
 
-/* The depth and amplitude PNGs and the PLY, encoded in memory: the part of
- * mosaic_save that runs on a thread of its own beside the preview's. */
+/* The depth and amplitude PNGs and the PLY, each encoded and written as
+ * soon as it is ready: the part of mosaic_save that runs on a thread of its
+ * own beside the preview's, so that one file's fsync waits while the next
+ * is encoded. */
 struct encoded {
 	const struct mosaic *m;
-	void *depth, *amplitude;
-	size_t depth_len, amplitude_len;
-	unsigned char *ply;
-	size_t ply_len;
+	const char *mdir;        /* where the files go */
+	bool do_fsync;
 	int rc;                  /* 0 or -errno */
 	const char *what;        /* the file it failed on */
+	bool encoding;           /* it failed encoding (else writing, with err) */
+	char err[1600];
 };
+
+/* Writes the encoded file e->what and frees it; stops the thread's work
+ * at the first failure. */
+static int write_encoded(struct encoded *e, int rc, void *data, size_t len)
+{
+	if (rc == 0)
+		rc = write_file(e->mdir, e->what, data, len, e->do_fsync, e->err, sizeof(e->err));
+	else
+		e->encoding = true;
+	free(data);
+	e->rc = rc;
+	return rc;
+}
 
 static void *encode_files(void *arg)
 {
@@ -130,26 +145,33 @@ static void *encode_files(void *arg)
 	const struct mosaic *m = e->m;
 	size_t np = (size_t)m->g.width * (size_t)m->g.height;
 	uint16_t *px = malloc(np * sizeof(uint16_t));
+	void *buf = NULL;
+	size_t len = 0;
 	e->what = SCAN_MOSAIC_DEPTH;
 	if (!px) {
 		e->rc = -ENOMEM;
+		e->encoding = true;
 		return NULL;
 	}
 	for (size_t i = 0; i < np; i++) {
 		uint16_t mm = to_u16(m->range[i] * 1000.0);
 		px[i] = m->range[i] > 0 && mm == 0 ? 1 : mm;   /* a range under 0.5 mm is still a range */
 	}
-	e->rc = png16_encode(px, m->g.width, m->g.height, &e->depth, &e->depth_len);
-	if (e->rc == 0) {
+	int rc = png16_encode(px, m->g.width, m->g.height, &buf, &len);
+	if (write_encoded(e, rc, buf, len) == 0) {
 		e->what = SCAN_MOSAIC_AMPLITUDE;
 		for (size_t i = 0; i < np; i++)
 			px[i] = m->range[i] > 0 ? to_u16(m->amplitude[i]) : 0;
-		e->rc = png16_encode(px, m->g.width, m->g.height, &e->amplitude, &e->amplitude_len);
+		rc = png16_encode(px, m->g.width, m->g.height, &buf, &len);
+		(void)write_encoded(e, rc, buf, len);
 	}
 	free(px);
 	if (e->rc == 0) {
 		e->what = SCAN_MOSAIC_CLOUD;
-		e->rc = encode_ply(m, &e->ply, &e->ply_len);
+		unsigned char *ply = NULL;
+		size_t ply_len = 0;
+		rc = encode_ply(m, &ply, &ply_len);
+		(void)write_encoded(e, rc, ply, ply_len);
 	}
 	return NULL;
 }
@@ -269,10 +291,11 @@ int mosaic_save(const char *dir, const struct mosaic *m, const struct mosaic_sav
 		snprintf(mdir, sizeof(mdir), "%s", sub);   /* no /proc: the path is all there is */
 	(void)store_clean_temporaries(mdir);   /* a stale temporary costs room, not the mosaic */
 	const struct mosaic_geom *g = &m->g;
-	/* the PNGs and the PLY are encoded on a second thread while this one
-	 * renders the preview (together they are most of the time); the files
-	 * are then written one after the other, in the order they always were */
-	struct encoded enc = { .m = m };
+	/* the PNGs and the PLY are encoded and written on a second thread while
+	 * this one renders and writes the preview (together they are most of
+	 * the time). Each file is whole or absent (store_write_atomic), and
+	 * mosaic.json, which names them, comes only after all four. */
+	struct encoded enc = { .m = m, .mdir = mdir, .do_fsync = do_fsync };
 	pthread_t th;
 	bool threaded = pthread_create(&th, NULL, encode_files, &enc) == 0;
 	if (!threaded)
@@ -285,29 +308,31 @@ int mosaic_save(const char *dir, const struct mosaic *m, const struct mosaic_sav
 		 mosaic_projection_name(g->projection), g->width, g->height, m->frames_used, m->nframes,
 		 m->pixel_rad * 57.29577951308232);
 	int pr = mosaic_preview_png(m, title, &png, &len);
+	char perr[1600] = "";
+	if (pr == 0)
+		pr = write_file(mdir, SCAN_MOSAIC_PREVIEW, png, len, do_fsync, perr, sizeof(perr));
+	else
+		snprintf(perr, sizeof(perr), "%s/preview.png: cannot render: %s", sub, strerror(-pr));
+	free(png);
 	if (threaded)
 		pthread_join(th, NULL);
+	/* the other thread's failure first: its files come first in the list */
 	int r = enc.rc;
-	if (r < 0 && r == -EINVAL && strcmp(enc.what, SCAN_MOSAIC_CLOUD) == 0)
+	if (r < 0 && enc.encoding && r == -EINVAL && strcmp(enc.what, SCAN_MOSAIC_CLOUD) == 0)
 		tm_seterr(err, errlen, "%s/%s: the mosaic's geometry is broken", sub, enc.what);
-	else if (r < 0)
+	else if (r < 0 && enc.encoding)
 		tm_seterr(err, errlen, "%s/%s: cannot encode: %s", sub, enc.what, strerror(-r));
-	if (r == 0)
-		r = write_file(mdir, SCAN_MOSAIC_DEPTH, enc.depth, enc.depth_len, do_fsync, err, errlen);
-	if (r == 0)
-		r = write_file(mdir, SCAN_MOSAIC_AMPLITUDE, enc.amplitude, enc.amplitude_len, do_fsync, err, errlen);
+	else if (r < 0)
+		tm_seterr(err, errlen, "%s", enc.err);
 	if (r == 0 && pr < 0) {
 		r = pr;
-		tm_seterr(err, errlen, "%s/preview.png: cannot render: %s", sub, strerror(-pr));
+		tm_seterr(err, errlen, "%s", perr);
 	}
-	if (r == 0)
-		r = write_file(mdir, SCAN_MOSAIC_PREVIEW, png, len, do_fsync, err, errlen);
-	if (r == 0)
-		r = write_file(mdir, SCAN_MOSAIC_CLOUD, enc.ply, enc.ply_len, do_fsync, err, errlen);
-	free(png);
-	free(enc.depth);
-	free(enc.amplitude);
-	free(enc.ply);
+	/* the four renames durable at once, before mosaic.json names them */
+	if (r == 0 && do_fsync && fsync(subfd) < 0 && errno != EINVAL) {
+		r = -errno;
+		tm_seterr(err, errlen, "%s: fsync: %s", sub, strerror(-r));
+	}
 	close(subfd);
 	if (r < 0) {
 		if (err)

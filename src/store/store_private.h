@@ -27,6 +27,11 @@ const char *scan_check_path(const char *path);
  * durable. 0 or -errno (EINVAL from a file system that cannot is 0). */
 int store_sync_parent(const char *path);
 
+/* store_write_atomic without the directory's fsync: for several files
+ * into one directory, which the caller then syncs once (a file is durable
+ * from that sync on, not from this return). */
+int store_write_atomic_batch(const char *path, const void *data, size_t len, bool do_fsync);
+
 /* Creates PATH.tmp-XXXXXX (random, O_EXCL|O_NOFOLLOW, 0666 less the
  * umask) for writing, its name in tmp (tmplen >= strlen(path) + 12): the
  * descriptor, or -errno. */

@@ -3,7 +3,7 @@
  *
  *   bench_mosaic [--stops N] [--step DEG] [--projection P] [--repeat K]
  *                [--exposure-jitter J] [--no-exposure]
- *                [--set SECTION.KEY=VALUE]... [--quiet]
+ *                [--set SECTION.KEY=VALUE]... [--save DIR] [--quiet]
  *
  * The scan is rendered in this process by the simulated SR4000 of the
  * daemon's config (defaults, then each --set), with the table exactly at
@@ -56,12 +56,14 @@
 
 #include "sim/lens.h"
 #include "sim/scene.h"
+#include "store/mosaic_private.h"
 #include "stats.h"
 #include "tofmosaic/camera/camera.h"
 #include "tofmosaic/config/config.h"
 #include "tofmosaic/common/geom.h"
 #include "tofmosaic/vision/mosaic.h"
 #include "tofmosaic/common/sim_rig.h"
+#include "tofmosaic/store/mosaic_io.h"
 #include "tofmosaic/store/store.h"
 
 #define AMP_STEP_COLS 10   /* the feather (8 camera pixels) and a little */
@@ -111,7 +113,7 @@ int main(int argc, char **argv)
 	int stops = 8, repeat = 15;
 	double step = 10, jitter = 0;
 	bool quiet = false;
-	const char *dump = NULL;
+	const char *dump = NULL, *save = NULL;
 	struct mosaic_params p;
 	mosaic_params_default(&p);
 	for (int i = 1; i < argc; i++) {
@@ -133,7 +135,9 @@ int main(int argc, char **argv)
 		} else if (strcmp(argv[i], "--set") == 0 && i + 1 < argc) {
 			if (set_key(&cfg, argv[++i]) < 0)
 				return 2;
-		} else if (strcmp(argv[i], "--dump") == 0 && i + 1 < argc)
+		} else if (strcmp(argv[i], "--save") == 0 && i + 1 < argc)
+			save = argv[++i];
+		else if (strcmp(argv[i], "--dump") == 0 && i + 1 < argc)
 			dump = argv[++i];
 		else if (strcmp(argv[i], "--quiet") == 0)
 			quiet = true;
@@ -204,6 +208,35 @@ int main(int argc, char **argv)
 		clock_gettime(CLOCK_THREAD_CPUTIME_ID, &c1);
 		ms[r] = m->ms;
 		cpu[r] = (double)(c1.tv_sec - c0.tv_sec) * 1e3 + (double)(c1.tv_nsec - c0.tv_nsec) * 1e-6;
+	}
+	/* --save DIR: the mosaic's files written into DIR as the daemon writes
+	 * them (fsync on), and the preview alone, each the median wall time of
+	 * --repeat runs: what "the mosaic's files" cost apart from the scan */
+	if (save) {
+		double *w = calloc((size_t)repeat, sizeof(double)), *pv = calloc((size_t)repeat, sizeof(double));
+		const struct mosaic_save_info info = { .scan_id = "bench", .do_fsync = true };
+		for (int r = 0; r < repeat; r++) {
+			struct timespec t0, t1, t2;
+			clock_gettime(CLOCK_MONOTONIC, &t0);
+			if (mosaic_save(save, m, &info, err, sizeof(err)) < 0) {
+				fprintf(stderr, "bench_mosaic: --save: %s\n", err);
+				return 1;
+			}
+			clock_gettime(CLOCK_MONOTONIC, &t1);
+			void *png = NULL;
+			size_t len = 0;
+			(void)mosaic_preview_png(m, "bench", &png, &len);
+			clock_gettime(CLOCK_MONOTONIC, &t2);
+			free(png);
+			w[r] = (double)(t1.tv_sec - t0.tv_sec) * 1e3 + (double)(t1.tv_nsec - t0.tv_nsec) * 1e-6;
+			pv[r] = (double)(t2.tv_sec - t1.tv_sec) * 1e3 + (double)(t2.tv_nsec - t1.tv_nsec) * 1e-6;
+		}
+		qsort(w, (size_t)repeat, sizeof(double), stats_cmp_double);
+		qsort(pv, (size_t)repeat, sizeof(double), stats_cmp_double);
+		printf("files: %.2f ms to write the mosaic's files, fsync on (median of %d; min %.2f); the preview alone "
+		       "%.2f ms (min %.2f)\n", w[repeat / 2], repeat, w[0], pv[repeat / 2], pv[0]);
+		free(w);
+		free(pv);
 	}
 	/* the first build also makes the lens table and faults in the scratch
 	 * that later ones reuse: a daemon's first scan pays it */

@@ -12,6 +12,7 @@
 #include <stdint.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/stat.h>
 #include <unistd.h>
 #include <cmocka.h>
 
@@ -737,6 +738,52 @@ static void test_files_read_back(void **state)
 	sim_scan_free(s);
 }
 
+/* The four files are written on two threads; whichever fails, the error
+ * names it, mosaic.json (which names all four) is not written, and what
+ * was written is whole. A directory in a file's place makes its rename
+ * fail. */
+static void test_a_file_that_cannot_be_written(void **state)
+{
+	struct sim_scan *s = sim_scan_make("room", 3, 10, NULL);
+	assert_non_null(s);
+	struct mosaic_params p;
+	mosaic_params_default(&p);
+	struct mosaic *m = build(s, &p);
+	const char *names[] = { "depth.png", "amplitude.png", "preview.png", "cloud.ply" };
+	for (int k = 0; k < 4; k++) {
+		char dir[] = "/tmp/test_mosaic.XXXXXX", err[512] = "", path[600];
+		assert_non_null(mkdtemp(dir));
+		snprintf(path, sizeof(path), "%s/mosaic", dir);
+		assert_int_equal(mkdir(path, 0755), 0);
+		snprintf(path, sizeof(path), "%s/mosaic/%s", dir, names[k]);
+		assert_int_equal(mkdir(path, 0755), 0);
+		struct mosaic_save_info info = { .scan_id = "t", .poses = "poses.txt", .do_fsync = true };
+		assert_true(mosaic_save(dir, m, &info, err, sizeof(err)) < 0);
+		if (!strstr(err, names[k]))
+			fail_msg("%s in the way: the error does not name it: %s", names[k], err);
+		snprintf(path, sizeof(path), "%s/mosaic.json", dir);
+		assert_int_equal(access(path, F_OK), -1);
+		/* the depth image, when it was written, reads back whole */
+		struct mosaic_geom g = m->g;
+		uint16_t *mm = malloc((size_t)g.width * (size_t)g.height * 2);
+		snprintf(path, sizeof(path), "%s/mosaic/depth.png", dir);
+		struct stat st;
+		if (k != 0 && stat(path, &st) == 0 && S_ISREG(st.st_mode)) {
+			char *buf = NULL;
+			size_t len = 0;
+			assert_int_equal(store_read_file(path, 64u << 20, &buf, &len), 0);
+			assert_int_equal(png16_decode(buf, len, g.width, g.height, mm, err, sizeof(err)), 0);
+			free(buf);
+		}
+		free(mm);
+		char cmd[700];
+		snprintf(cmd, sizeof(cmd), "rm -rf '%s'", dir);
+		assert_int_equal(system(cmd), 0);
+	}
+	mosaic_free(m);
+	sim_scan_free(s);
+}
+
 int main(void)
 {
 	const struct CMUnitTest tests[] = {
@@ -751,6 +798,7 @@ int main(void)
 		cmocka_unit_test(test_missing_poses_and_single_frame),
 		cmocka_unit_test(test_bad_input),
 		cmocka_unit_test(test_files_read_back),
+		cmocka_unit_test(test_a_file_that_cannot_be_written),
 	};
 	return cmocka_run_group_tests(tests, NULL, NULL);
 }
