@@ -11,6 +11,7 @@ int cmd_import(int argc, char **argv);
 int cmd_calibrate(int argc, char **argv);
 int cmd_mosaic(int argc, char **argv);
 int cmd_pixel(int argc, char **argv);
+int cmd_export(int argc, char **argv);
 int cmd_selftest(int argc, char **argv);
 int cmd_keygen(int argc, char **argv);
 /* remote.c: the daemon over LCM, and the scans on disk */

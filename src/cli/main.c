@@ -31,6 +31,8 @@ static const struct command {
 	  cmd_calibrate },
 	{ "mosaic", "SCAN_DIR", "the depth mosaic from the scan's poses (--poses FILE, --projection P)", cmd_mosaic },
 	{ "pixel", "SCAN_DIR U V", "the 3D point of mosaic pixel (U, V)", cmd_pixel },
+	{ "export", "SCAN_DIR OUT_DIR", "every frame's points and the mosaic's as records for NumPy or E57 (--points)",
+	  cmd_export },
 	{ "selftest", "", "check every configured part of the box and say how to fix a failure",
 	  cmd_selftest },
 	{ "keygen", "", "make the box's command key ([commands] secret_file) if there is none", cmd_keygen },

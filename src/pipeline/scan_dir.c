@@ -13,7 +13,6 @@
 #include "tofmosaic/pipeline/pipeline.h"
 #include "tofmosaic/store/store.h"
 
-#define POSE_MATCH_S 5e-4   /* a TUM timestamp within this of a frame's utime is that frame's */
 
 static int build_from_dir(const char *dir, const char *poses_path, const struct mosaic_params *p,
 			  struct mosaic **keep, struct scan_mosaic_result *res, char *err, size_t errlen)
@@ -37,6 +36,8 @@ static int build_from_dir(const char *dir, const char *poses_path, const struct 
 	struct mosaic_input *in = NULL;
 	struct tum_entry *te = NULL;
 	struct mosaic *m = NULL;
+	int64_t *utimes = NULL;
+	int *match = NULL;
 	int nte = 0, nf = 0;
 	char why[1200];
 
@@ -75,23 +76,21 @@ static int build_from_dir(const char *dir, const char *poses_path, const struct 
 		in[i].missing = true;
 	}
 	/* each pose line to the frame it names */
-	for (int k = 0; k < nte; k++) {
-		int best = -1;
-		double bd = POSE_MATCH_S;
-		for (int i = 0; i < nf; i++) {
-			double d = fabs(te[k].timestamp - (double)frames[i]->utime * 1e-6);
-			if (d <= bd) {
-				bd = d;
-				best = i;
-			}
-		}
-		if (best < 0) {
-			res->poses_unmatched++;
-			continue;
-		}
-		in[best].pose = te[k].pose;
-		in[best].missing = false;
+	utimes = malloc((size_t)(nf > 0 ? nf : 1) * sizeof(*utimes));
+	match = malloc((size_t)(nf > 0 ? nf : 1) * sizeof(*match));
+	if (!utimes || !match) {
+		r = -ENOMEM;
+		tm_seterr(err, errlen, "%s: out of memory", dir);
+		goto out;
 	}
+	for (int i = 0; i < nf; i++)
+		utimes[i] = frames[i]->utime;
+	res->poses_unmatched += tum_match(te, nte, utimes, nf, match);
+	for (int i = 0; i < nf; i++)
+		if (match[i] >= 0) {
+			in[i].pose = te[match[i]].pose;
+			in[i].missing = false;
+		}
 	double tb = clock_mono_ms();
 	res->load_ms = tb - t0;
 	r = mosaic_build(&s->intr, in, nf, p, &m, why, sizeof(why));
@@ -112,6 +111,8 @@ out:
 		tm_frame_free(frames[i]);
 	free(frames);
 	free(in);
+	free(utimes);
+	free(match);
 	free(te);
 	scan_close(s);
 	res->total_ms = clock_mono_ms() - t0;

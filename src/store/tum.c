@@ -176,3 +176,26 @@ int tum_read(const char *path, struct tum_entry **out, int *n, char *err, size_t
 	*n = count;
 	return 0;
 }
+
+int tum_match(const struct tum_entry *e, int n, const int64_t *utimes, int nf, int *match)
+{
+	int unmatched = 0;
+	for (int i = 0; i < nf; i++)
+		match[i] = -1;
+	for (int k = 0; k < n; k++) {
+		int best = -1;
+		double bd = TUM_MATCH_S;
+		for (int i = 0; i < nf; i++) {
+			double d = fabs(e[k].timestamp - (double)utimes[i] * 1e-6);
+			if (d <= bd) {
+				bd = d;
+				best = i;
+			}
+		}
+		if (best < 0)
+			unmatched++;
+		else
+			match[best] = k;
+	}
+	return unmatched;
+}

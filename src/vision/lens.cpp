@@ -3,8 +3,12 @@
  * -0.85), so the inverse is Newton's method with a damped step, and the
  * forward map is only trusted inside the radius the image itself reaches
  * (beyond it the polynomial folds back into the image). */
+#include <cerrno>
 #include <cmath>
+#include <new>
+#include <string>
 
+#include "tofmosaic/vision/vision.h"
 #include "vision/vision_internal.hpp"
 
 namespace tmv {
@@ -173,3 +177,23 @@ double lens_max_r2(const Lens &l)
 }
 
 } /* namespace tmv */
+
+extern "C" int vis_pixel_rays(const struct tm_intrinsics *intr, float *xy)
+{
+	if (!intr || !xy)
+		return -EINVAL;
+	try {
+		tmv::Lens l;
+		std::string why;
+		if (!tmv::lens_from_intrinsics(*intr, &l, &why))
+			return -EINVAL;
+		const std::vector<Eigen::Vector2f> &rays = tmv::lens_ray_table(l);
+		for (size_t i = 0; i < rays.size(); i++) {
+			xy[2 * i] = rays[i].x();
+			xy[2 * i + 1] = rays[i].y();
+		}
+		return 0;
+	} catch (const std::bad_alloc &) {
+		return -ENOMEM;
+	}
+}

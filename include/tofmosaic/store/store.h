@@ -271,4 +271,11 @@ int tum_write(const char *path, const struct tum_entry *e, int n, bool do_fsync)
  * 0 or -errno with "FILE:LINE: what is wrong" (or "FILE: why") in err. */
 int tum_read(const char *path, struct tum_entry **out, int *n, char *err, size_t errlen);
 
+/* A TUM timestamp within this of a frame's utime is that frame's pose. */
+#define TUM_MATCH_S 5e-4
+/* Each entry of e[0..n-1] to the frame whose utimes[i] [µs] is nearest its
+ * timestamp within TUM_MATCH_S: match[i] is the entry of frame i (the last
+ * such entry), or -1. Returns how many entries matched no frame. */
+int tum_match(const struct tum_entry *e, int n, const int64_t *utimes, int nf, int *match);
+
 #endif

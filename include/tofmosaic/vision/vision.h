@@ -287,6 +287,13 @@ int vis_adjust_rig(struct tm_pose *poses, const double *angles_deg, int n, const
 int vis_fit_intrinsics(const float *x, const float *y, const float *z, int width, int height,
 		       struct tm_intrinsics *out, double *rms_px);
 
+/* The ray (x/z, y/z) of every pixel, row-major into xy[2 * width * height],
+ * from the one lens model the registration and the mosaic use; NAN for a
+ * pixel the model gives no ray (beyond the radius the image reaches). A
+ * pixel's point at depth z [m] is (x z, y z, z). 0, or -EINVAL for a model
+ * the lens refuses, -ENOMEM. */
+int vis_pixel_rays(const struct tm_intrinsics *intr, float *xy);
+
 #ifdef __cplusplus
 }
 #endif
