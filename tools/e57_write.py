@@ -50,8 +50,13 @@ def read_records(points_dir, manifest, scan):
     return data
 
 
+def bounds(values):
+    """min and max; 0, 0 for a scan without points."""
+    return (float(values.min()), float(values.max())) if len(values) else (0.0, 0.0)
+
+
 def float_node(imf, values, precision=libe57.E57_DOUBLE):
-    lo, hi = (float(values.min()), float(values.max())) if len(values) else (0.0, 0.0)
+    lo, hi = bounds(values)
     return libe57.FloatNode(imf, lo, precision, lo, hi)
 
 
@@ -114,19 +119,21 @@ def write_scan(e, manifest, scan, data, first_utime, last_utime):
     if spherical:
         coords = {"sphericalRange": data["range"], "sphericalAzimuth": data["azimuth"],
                   "sphericalElevation": data["elevation"]}
-        bounds = libe57.StructureNode(imf)
-        node.set("sphericalBounds", bounds)
+        box = libe57.StructureNode(imf)
+        node.set("sphericalBounds", box)
         for key, arr in (("range", data["range"]), ("azimuth", data["azimuth"]),
                          ("elevation", data["elevation"])):
-            bounds.set(key + "Minimum", libe57.FloatNode(imf, float(arr.min())))
-            bounds.set(key + "Maximum", libe57.FloatNode(imf, float(arr.max())))
+            lo, hi = bounds(arr)
+            box.set(key + "Minimum", libe57.FloatNode(imf, lo))
+            box.set(key + "Maximum", libe57.FloatNode(imf, hi))
     else:
         coords = {"cartesianX": data["x"], "cartesianY": data["y"], "cartesianZ": data["z"]}
-        bounds = libe57.StructureNode(imf)
-        node.set("cartesianBounds", bounds)
+        box = libe57.StructureNode(imf)
+        node.set("cartesianBounds", box)
         for axis in "xyz":
-            bounds.set(axis + "Minimum", libe57.FloatNode(imf, float(data[axis].min())))
-            bounds.set(axis + "Maximum", libe57.FloatNode(imf, float(data[axis].max())))
+            lo, hi = bounds(data[axis])
+            box.set(axis + "Minimum", libe57.FloatNode(imf, lo))
+            box.set(axis + "Maximum", libe57.FloatNode(imf, hi))
     columns = dict(coords)
     columns["intensity"] = intensity
     columns["rowIndex"] = data["row"]
@@ -195,11 +202,15 @@ def main(argv):
             else:
                 write_scan(e, manifest, scan, data, t0, t1)
         e.close()
-        os.rename(tmp, out)
-    except Exception:
+        # a link, not a rename: it fails rather than replace a file made meanwhile
+        try:
+            os.link(tmp, out)
+        except FileExistsError:
+            print("e57_write: %s exists: nothing is overwritten" % out, file=sys.stderr)
+            return 1
+    finally:
         if os.path.exists(tmp):
             os.unlink(tmp)
-        raise
     print("%s: %d frames and %s" % (out, len(frames),
                                     "the mosaic" if len(frames) < len(manifest["scans"]) else "no mosaic"))
     return 0

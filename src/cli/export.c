@@ -11,8 +11,12 @@
  * pixels with a range, in spherical coordinates about the mosaic centre in
  * a frame whose z is up (against the mosaic's axis) and whose x is the
  * mosaic's forward (azimuth 0); its pose maps that frame into the
- * reference. OUT_DIR must not exist: nothing is overwritten. */
+ * reference. Intensities are the amplitudes without the SR4000's saturation
+ * flag. OUT_DIR must not exist: nothing is overwritten, and a failed export
+ * leaves none behind. */
+#include <dirent.h>
 #include <errno.h>
+#include <fcntl.h>
 #include <math.h>
 #include <stdint.h>
 #include <stdio.h>
@@ -136,14 +140,20 @@ static int export_frames(const struct scan *s, const struct tum_entry *te, int n
 			goto out;
 		}
 		size_t n = 0;
+		int no_ray = 0;
 		for (int v = 0; v < H; v++)
 			for (int u = 0; u < W; u++) {
 				size_t k = (size_t)v * (size_t)W + (size_t)u;
 				double z = f->depth[k] * 1e-3;
-				if (!f->depth[k] || !isfinite(xy[2 * k]) || !isfinite(xy[2 * k + 1]))
+				if (!f->depth[k])
 					continue;
-				put_record(rec + n * RECORD_SIZE, xy[2 * k] * z, xy[2 * k + 1] * z, z, f->amplitude[k],
-					   v, u);
+				if (!isfinite(xy[2 * k]) || !isfinite(xy[2 * k + 1])) {
+					no_ray++;   /* beyond the radius the lens model reaches */
+					continue;
+				}
+				/* the amplitude without the camera's saturation flag (bit 15) */
+				put_record(rec + n * RECORD_SIZE, xy[2 * k] * z, xy[2 * k + 1] * z, z,
+					   f->amplitude[k] & 0x7fff, v, u);
 				n++;
 			}
 		char name[64];
@@ -163,6 +173,7 @@ static int export_frames(const struct scan *s, const struct tum_entry *te, int n
 		}
 		if (fe->has_angle)
 			json_object_set_new(e, "angle_deg", json_real(fe->angle_deg));
+		json_object_set_new(e, "no_ray", json_integer(no_ray));
 	}
 out:
 	free(xy);
@@ -251,9 +262,24 @@ out:
 	return r;
 }
 
+/* A failed export removes what it made: OUT_DIR is its own (it did not
+ * exist), and holds only files it wrote. */
+static void remove_out(const char *out)
+{
+	DIR *d = opendir(out);
+	if (d) {
+		struct dirent *de;
+		while ((de = readdir(d)))
+			if (strcmp(de->d_name, ".") != 0 && strcmp(de->d_name, "..") != 0)
+				(void)unlinkat(dirfd(d), de->d_name, 0);
+		closedir(d);
+	}
+	(void)rmdir(out);
+}
+
 static int run(const char *dir, const char *out, const char *poses)
 {
-	char err[2048], ppath[1200];
+	char err[2048] = "", ppath[1200];
 	struct scan *s = scan_open(dir, err, sizeof(err));
 	if (!s) {
 		fprintf(stderr, "tofmosaic export: %s\n", err);
@@ -310,9 +336,10 @@ static int run(const char *dir, const char *out, const char *poses)
 			r = -EIO;
 		}
 	}
-	if (r < 0)
+	if (r < 0) {
 		fprintf(stderr, "tofmosaic export: %s\n", err[0] ? err : strerror(-r));
-	else
+		remove_out(out);
+	} else
 		printf("%s: %zu scans, %zu left out (manifest.json says which and why)\n", out, json_array_size(scans),
 		       json_array_size(skipped));
 	json_decref(root);

@@ -62,7 +62,8 @@ static void set_log_level(const struct tm_config *cfg)
 {
 	static const enum log_level levels[] = { [CFG_LOG_ERROR] = LOG_LVL_ERR, [CFG_LOG_WARNING] = LOG_LVL_WARNING,
 						 [CFG_LOG_INFO] = LOG_LVL_INFO, [CFG_LOG_DEBUG] = LOG_LVL_DEBUG };
-	log_set_level(levels[cfg->daemon.log_level]);
+	const int i = cfg->daemon.log_level;
+	log_set_level(i >= 0 && (size_t)i < sizeof(levels) / sizeof(levels[0]) ? levels[i] : LOG_LVL_INFO);
 }
 
 static void usage(FILE *out)

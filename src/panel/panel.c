@@ -352,7 +352,7 @@ const struct cfg_key panel_keys[] = {
 	      "GPIO chip of the button and LED (empty: no panel); fake:NAME[:FILE] is the test-only fake chip",
 	      NULL),
 	K_STR(panel, button_line, "GPIO5", RESTART, "Button line: offset or name (empty: none)", NULL),
-	K_BOOL(panel, button_active_low, "true", RESTART, "The button cfg_pull_label its line low when pressed"),
+	K_BOOL(panel, button_active_low, "true", RESTART, "The button pulls its line low when pressed"),
 	K_ENUM(panel, button_pull, "up", cfg_pull_label, RESTART, "Bias on the button line"),
 	K_STR(panel, led_line, "GPIO6", RESTART, "Status LED line: offset or name (empty: none)", NULL),
 	K_BOOL(panel, led_active_low, "false", RESTART, "The LED lights when its line is low"),

@@ -91,9 +91,28 @@ int store_open_temporary(const char *path, char *tmp, size_t tmplen)
 	return -EEXIST;
 }
 
-/* sync_dir: the directory's fsync too, else the caller's (one for a batch
- * of files in the same directory). */
-static int write_atomic(const char *path, const void *data, size_t len, bool do_fsync, bool sync_dir)
+int store_write_temporary(const char *path, const void *data, size_t len, bool do_fsync, char *tmp,
+			  size_t tmplen)
+{
+	if (!path || !*path || (!data && len > 0) || tmplen < strlen(path) + sizeof(TMP_SUFFIX))
+		return -EINVAL;
+	int r;
+	int fd = store_open_temporary(path, tmp, tmplen);
+	if (fd < 0)
+		return fd;
+	r = write_all(fd, data, len);
+	if (r == 0 && do_fsync && fsync(fd) < 0)
+		r = -errno;
+	/* close reports deferred write errors on some file systems (NFS); on
+	 * Linux the descriptor is gone even when it says EINTR */
+	if (close(fd) < 0 && errno != EINTR && r == 0)
+		r = -errno;
+	if (r < 0)
+		(void)unlink(tmp);
+	return r;
+}
+
+int store_write_atomic(const char *path, const void *data, size_t len, bool do_fsync)
 {
 	if (!path || !*path || (!data && len > 0))
 		return -EINVAL;
@@ -101,52 +120,15 @@ static int write_atomic(const char *path, const void *data, size_t len, bool do_
 	char *tmp = malloc(tmplen);
 	if (!tmp)
 		return -ENOMEM;
-
-	int r;
-	int fd = store_open_temporary(path, tmp, tmplen);
-	if (fd < 0) {
-		r = fd;
-		goto out_free;
-	}
-	r = write_all(fd, data, len);
-	if (r < 0)
-		goto out_close;
-	if (do_fsync && fsync(fd) < 0) {
+	int r = store_write_temporary(path, data, len, do_fsync, tmp, tmplen);
+	if (r == 0 && rename(tmp, path) < 0) {
 		r = -errno;
-		goto out_close;
-	}
-	/* close reports deferred write errors on some file systems (NFS); on
-	 * Linux the descriptor is gone even when it says EINTR */
-	r = close(fd) < 0 && errno != EINTR ? -errno : 0;
-	fd = -1;
-	if (r < 0)
-		goto out_unlink;
-	if (rename(tmp, path) < 0) {
-		r = -errno;
-		goto out_unlink;
+		(void)unlink(tmp);
 	}
 	free(tmp);
 	/* The data are in place from here on; a failing directory sync only
 	 * means the rename may not survive a power cut. */
-	return do_fsync && sync_dir ? store_sync_parent(path) : 0;
-
-out_close:
-	close(fd);
-out_unlink:
-	(void)unlink(tmp);
-out_free:
-	free(tmp);
-	return r;
-}
-
-int store_write_atomic(const char *path, const void *data, size_t len, bool do_fsync)
-{
-	return write_atomic(path, data, len, do_fsync, true);
-}
-
-int store_write_atomic_batch(const char *path, const void *data, size_t len, bool do_fsync)
-{
-	return write_atomic(path, data, len, do_fsync, false);
+	return r == 0 && do_fsync ? store_sync_parent(path) : r;
 }
 
 int store_read_file(const char *path, size_t max, char **out, size_t *len)

@@ -36,12 +36,22 @@ static uint16_t to_u16(double v)
 	return v >= 65535.0 ? 65535 : (uint16_t)lround(v);
 }
 
-static int write_file(const char *dir, const char *rel, const void *data, size_t len, bool do_fsync,
-		      char *err, size_t errlen)
+/* One of the mosaic's four files, written to a temporary beside its place
+ * and renamed into it only once all four are written: a mosaic_save that
+ * fails leaves the files that were there, never a mix of two mosaics. */
+struct staged {
+	const char *name;        /* under the mosaic directory */
+	bool have;               /* tmp holds it, whole (and fsynced) */
+	char tmp[1420];
+};
+
+static int stage_file(const char *dir, struct staged *st, const void *data, size_t len, bool do_fsync, char *err,
+		      size_t errlen)
 {
 	char path[1400];
-	snprintf(path, sizeof(path), "%s/%s", dir, rel);
-	int r = store_write_atomic_batch(path, data, len, do_fsync);   /* the directory: once, mosaic_save */
+	snprintf(path, sizeof(path), "%s/%s", dir, st->name);
+	int r = store_write_temporary(path, data, len, do_fsync, st->tmp, sizeof(st->tmp));
+	st->have = r == 0;
 	if (r < 0)
 		tm_seterr(err, errlen, "%s: %s", path, strerror(-r));
 	return r;
@@ -112,7 +122,7 @@ static int encode_ply(const struct mosaic *m, unsigned char **out, size_t *len)
 	return 0;
 }
 
-/* The depth and amplitude PNGs and the PLY, each encoded and written as
+/* The depth and amplitude PNGs and the PLY, each encoded and staged as
  * soon as it is ready: the part of mosaic_save that runs on a thread of its
  * own beside the preview's, so that one file's fsync waits while the next
  * is encoded. */
@@ -120,18 +130,20 @@ struct encoded {
 	const struct mosaic *m;
 	const char *mdir;        /* where the files go */
 	bool do_fsync;
+	struct staged *depth, *amplitude, *cloud;
 	int rc;                  /* 0 or -errno */
 	const char *what;        /* the file it failed on */
 	bool encoding;           /* it failed encoding (else writing, with err) */
 	char err[1600];
 };
 
-/* Writes the encoded file e->what and frees it; stops the thread's work
- * at the first failure. */
-static int write_encoded(struct encoded *e, int rc, void *data, size_t len)
+/* Stages the encoded file st and frees it; stops the thread's work at the
+ * first failure. */
+static int write_encoded(struct encoded *e, struct staged *st, int rc, void *data, size_t len)
 {
+	e->what = st->name;
 	if (rc == 0)
-		rc = write_file(e->mdir, e->what, data, len, e->do_fsync, e->err, sizeof(e->err));
+		rc = stage_file(e->mdir, st, data, len, e->do_fsync, e->err, sizeof(e->err));
 	else
 		e->encoding = true;
 	free(data);
@@ -158,12 +170,12 @@ static void *encode_files(void *arg)
 		px[i] = m->range[i] > 0 && mm == 0 ? 1 : mm;   /* a range under 0.5 mm is still a range */
 	}
 	int rc = png16_encode(px, m->g.width, m->g.height, &buf, &len);
-	if (write_encoded(e, rc, buf, len) == 0) {
+	if (write_encoded(e, e->depth, rc, buf, len) == 0) {
 		e->what = SCAN_MOSAIC_AMPLITUDE;
 		for (size_t i = 0; i < np; i++)
 			px[i] = m->range[i] > 0 ? to_u16(m->amplitude[i]) : 0;
 		rc = png16_encode(px, m->g.width, m->g.height, &buf, &len);
-		(void)write_encoded(e, rc, buf, len);
+		(void)write_encoded(e, e->amplitude, rc, buf, len);
 	}
 	free(px);
 	if (e->rc == 0) {
@@ -171,7 +183,7 @@ static void *encode_files(void *arg)
 		unsigned char *ply = NULL;
 		size_t ply_len = 0;
 		rc = encode_ply(m, &ply, &ply_len);
-		(void)write_encoded(e, rc, ply, ply_len);
+		(void)write_encoded(e, e->cloud, rc, ply, ply_len);
 	}
 	return NULL;
 }
@@ -293,9 +305,12 @@ int mosaic_save(const char *dir, const struct mosaic *m, const struct mosaic_sav
 	const struct mosaic_geom *g = &m->g;
 	/* the PNGs and the PLY are encoded and written on a second thread while
 	 * this one renders and writes the preview (together they are most of
-	 * the time). Each file is whole or absent (store_write_atomic), and
-	 * mosaic.json, which names them, comes only after all four. */
-	struct encoded enc = { .m = m, .mdir = mdir, .do_fsync = do_fsync };
+	 * the time), each to a temporary; only when all four are whole do they
+	 * take their places, and mosaic.json, which names them, comes last */
+	struct staged files[] = { { .name = SCAN_MOSAIC_DEPTH }, { .name = SCAN_MOSAIC_AMPLITUDE },
+				  { .name = SCAN_MOSAIC_PREVIEW }, { .name = SCAN_MOSAIC_CLOUD } };
+	struct encoded enc = { .m = m, .mdir = mdir, .do_fsync = do_fsync, .depth = &files[0],
+			       .amplitude = &files[1], .cloud = &files[3] };
 	pthread_t th;
 	bool threaded = pthread_create(&th, NULL, encode_files, &enc) == 0;
 	if (!threaded)
@@ -310,7 +325,7 @@ int mosaic_save(const char *dir, const struct mosaic *m, const struct mosaic_sav
 	int pr = mosaic_preview_png(m, title, &png, &len);
 	char perr[1600] = "";
 	if (pr == 0)
-		pr = write_file(mdir, SCAN_MOSAIC_PREVIEW, png, len, do_fsync, perr, sizeof(perr));
+		pr = stage_file(mdir, &files[2], png, len, do_fsync, perr, sizeof(perr));
 	else
 		snprintf(perr, sizeof(perr), "%s/preview.png: cannot render: %s", sub, strerror(-pr));
 	free(png);
@@ -327,6 +342,18 @@ int mosaic_save(const char *dir, const struct mosaic *m, const struct mosaic_sav
 	if (r == 0 && pr < 0) {
 		r = pr;
 		tm_seterr(err, errlen, "%s", perr);
+	}
+	for (size_t i = 0; i < sizeof(files) / sizeof(files[0]); i++) {
+		if (!files[i].have)
+			continue;
+		char path[1400];
+		snprintf(path, sizeof(path), "%s/%s", mdir, files[i].name);
+		if (r == 0 && rename(files[i].tmp, path) < 0) {
+			r = -errno;
+			tm_seterr(err, errlen, "%s: %s", path, strerror(-r));
+		}
+		if (r < 0)
+			(void)unlink(files[i].tmp);
 	}
 	/* the four renames durable at once, before mosaic.json names them */
 	if (r == 0 && do_fsync && fsync(subfd) < 0 && errno != EINVAL) {

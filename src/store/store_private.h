@@ -27,10 +27,12 @@ const char *scan_check_path(const char *path);
  * durable. 0 or -errno (EINVAL from a file system that cannot is 0). */
 int store_sync_parent(const char *path);
 
-/* store_write_atomic without the directory's fsync: for several files
- * into one directory, which the caller then syncs once (a file is durable
- * from that sync on, not from this return). */
-int store_write_atomic_batch(const char *path, const void *data, size_t len, bool do_fsync);
+/* The first half of store_write_atomic: data into PATH.tmp-XXXXXX (its
+ * name into tmp, tmplen >= strlen(path) + 12), fsynced if do_fsync; the
+ * caller renames it into place, or unlinks it, and syncs the directory.
+ * 0, or -errno with nothing left behind. */
+int store_write_temporary(const char *path, const void *data, size_t len, bool do_fsync, char *tmp,
+			  size_t tmplen);
 
 /* Creates PATH.tmp-XXXXXX (random, O_EXCL|O_NOFOLLOW, 0666 less the
  * umask) for writing, its name in tmp (tmplen >= strlen(path) + 12): the

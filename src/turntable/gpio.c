@@ -624,7 +624,7 @@ static const struct cfg_key gpio_stepper_keys[] = {
 	K_STR(gpio_stepper, home_line, "GPIO26", RESTART,
 	      "Home switch line: offset or name (empty: none, homing takes the present position as home)", NULL),
 	K_BOOL(gpio_stepper, home_active_low, "true", RESTART,
-	       "The home switch cfg_pull_label its line low when made (a switch to ground with a pull-up)"),
+	       "The home switch pulls its line low when made (a switch to ground with a pull-up)"),
 	K_ENUM(gpio_stepper, home_pull, "up", cfg_pull_label, RESTART, "Bias on the home switch line"),
 	K_INT(gpio_stepper, steps_per_rev, "200", 1, 100000, RESTART, "Full steps per motor revolution"),
 	K_INT(gpio_stepper, microsteps, "16", 1, 256, RESTART, "Microsteps per full step, as set on the driver"),

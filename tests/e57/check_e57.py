@@ -170,19 +170,27 @@ def main(argv):
             R = quat_matrix(*want[3:])
             cam_pts = (world - np.array(want[:3])) @ R   # R^T (p - t), row vectors
             # every pixel with a depth, row-major, is one record
-            rr, cc = np.nonzero(depth)
-            if len(rr) != count:
-                fail("frame %d: %d records, %d pixels with a depth" % (idx, count, len(rr)))
+            rr, cc = raw["rowIndex"].astype(np.int64), raw["columnIndex"].astype(np.int64)
+            hit = np.zeros_like(depth, dtype=bool)
+            hit[rr, cc] = True
+            if len(rr) != count or len(np.unique(rr * W + cc)) != count or np.any(depth[hit] == 0):
+                fail("frame %d: the records are not pixels with a depth, each once" % idx)
+            if not np.all(np.diff(rr * W + cc) > 0):
+                fail("frame %d: the records are not in row-major order" % idx)
+            missing = int(np.count_nonzero(depth)) - count
+            if missing > len(depth[0]) * 2:   # only corner pixels beyond the lens model's reach
+                fail("frame %d: %d pixels with a depth have no record" % (idx, missing))
             if np.max(np.abs(cam_pts[:, 2] - depth[rr, cc] * 1e-3)) > 1e-6:
                 fail("frame %d: depths differ from the PNG" % idx)
             u, v = project(cam, cam_pts)
             err = max(np.max(np.abs(u - cc)), np.max(np.abs(v - rr)))
             if err > 1e-3:
                 fail("frame %d: a point projects %.2g px off its pixel" % (idx, err))
-            if np.max(np.abs(wint - amp[rr, cc])) > 0:
-                fail("frame %d: intensities differ from the amplitude PNG" % idx)
-            if not (np.array_equal(raw["rowIndex"], rr) and np.array_equal(raw["columnIndex"], cc)):
-                fail("frame %d: rowIndex/columnIndex are not the pixels" % idx)
+            if np.max(np.abs(wint - (amp[rr, cc] & 0x7fff))) > 0:
+                fail("frame %d: intensities differ from the amplitude PNG (without its saturation bit)" % idx)
+            gps = float(text(sc, "e:acquisitionStart/e:dateTimeValue"))
+            if abs(gps - (fr["utime"] * 1e-6 - 315964800 + 18)) > 1e-3:
+                fail("frame %d: acquisitionStart %.3f is not its time in GPS seconds" % (idx, gps))
         elif kind == "mosaic":
             with open(os.path.join(scan_dir, "mosaic.json")) as f:
                 mj = json.load(f)

@@ -11,7 +11,8 @@ set -euo pipefail
 cd "$(dirname "$0")/../.."
 O=${1:-build}
 py=$(tools/py-venv e57 "$O")
-export TOFMOSAIC=$PWD/$O/tofmosaic TOFMOSAIC_VENV_DIR=$PWD/$O
+case $O in /*) ;; *) O=$PWD/$O ;; esac
+export TOFMOSAIC=$O/tofmosaic TOFMOSAIC_VENV_DIR=$O
 tmp=$(mktemp -d "${TMPDIR:-/tmp}/check-e57.XXXXXX")
 trap 'rm -rf "$tmp"' EXIT
 fails=0

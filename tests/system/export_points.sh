@@ -13,7 +13,9 @@ ok "scan $dir"
 out=$("$CLI" export --points "$dir" "$T/pts" 2>"$T/err") || { cat "$T/err"; fail "export --points"; }
 echo "$out" | grep -q "9 scans" || fail "export said: $out"
 python3 - "$dir" "$T/pts" <<'PY' || fail "the records do not match the scan"
-import json, struct, sys, zlib, math
+import json, struct, sys, math
+sys.path.insert(0, "tests/system")
+from png_gray16 import samples as png16
 scan_dir, pts = sys.argv[1], sys.argv[2]
 m = json.load(open(pts + "/manifest.json"))
 scan = json.load(open(scan_dir + "/scan.json"))
@@ -26,34 +28,8 @@ for line in open(scan_dir + "/poses.txt"):
         v = [float(t) for t in line.split()]
         poses[round(v[0] * 1e6)] = v[1:]
 
-def png16(path):
-    # 16-bit grey, no interlace: IDAT inflated, each row's filter undone
-    data = open(path, "rb").read()
-    w, h = struct.unpack(">II", data[16:24])
-    idat, i = b"", 8
-    while i < len(data):
-        n, kind = struct.unpack(">I4s", data[i:i + 8])
-        if kind == b"IDAT":
-            idat += data[i + 8:i + 8 + n]
-        i += 12 + n
-    raw, stride, prev, out = zlib.decompress(idat), 2 * w, bytearray(2 * w), []
-    for y in range(h):
-        f, row = raw[y * (stride + 1)], bytearray(raw[y * (stride + 1) + 1:(y + 1) * (stride + 1)])
-        for x in range(stride):
-            a = row[x - 2] if x >= 2 else 0
-            b, c = prev[x], prev[x - 2] if x >= 2 else 0
-            if f == 1: row[x] = (row[x] + a) & 255
-            elif f == 2: row[x] = (row[x] + b) & 255
-            elif f == 3: row[x] = (row[x] + (a + b) // 2) & 255
-            elif f == 4:
-                p = a + b - c
-                pa, pb, pc = abs(p - a), abs(p - b), abs(p - c)
-                row[x] = (row[x] + (a if pa <= pb and pa <= pc else b if pb <= pc else c)) & 255
-        out.append(struct.unpack(">%dH" % w, bytes(row)))
-        prev = row
-    return out
-
 frames = {f["index"]: f for f in scan["frames"]}
+saturated = 0
 kinds = [s["kind"] for s in m["scans"]]
 assert kinds == ["frame"] * len(frames) + ["mosaic"], kinds
 for s in m["scans"]:
@@ -74,9 +50,11 @@ for s in m["scans"]:
         depth = png16(scan_dir + "/" + fr["depth"])
         amp = png16(scan_dir + "/" + fr["amplitude"])
         with_depth = [(v, u) for v in range(144) for u in range(176) if depth[v][u]]
-        assert keys == with_depth, "%d records for %d pixels with a depth" % (len(keys), len(with_depth))
+        assert len(keys) + s["no_ray"] == len(with_depth) and set(keys) <= set(with_depth), \
+            "%d records (and %d without a ray) for %d pixels with a depth" % (len(keys), s["no_ray"], len(with_depth))
+        saturated += sum(1 for v, u in keys if amp[v][u] & 0x8000)
         for x, y, z, a, v, u in recs:
-            assert abs(z - depth[v][u] * 1e-3) < 1e-12 and a == amp[v][u]
+            assert abs(z - depth[v][u] * 1e-3) < 1e-12 and a == amp[v][u] & 0x7fff   # no saturation flag
             # the barrel: rays spread wider than the pinhole's at the corners, never narrower
             assert (x / z) * (u - 89.5) >= 0 and (y / z) * (v - 71.5) >= 0
     else:
@@ -87,9 +65,30 @@ for s in m["scans"]:
         for rng, az, el, a, v, u in recs:
             assert abs(rng - depth[v][u] * 1e-3) < 1e-9, (rng, depth[v][u])
             assert -math.pi <= az <= math.pi and -math.pi / 2 <= el <= math.pi / 2
-print("records: %d scans, %d points" % (len(m["scans"]), sum(s["count"] for s in m["scans"])))
+print("records: %d scans, %d points, %d of them from saturated pixels" % (
+    len(m["scans"]), sum(s["count"] for s in m["scans"]), saturated))
 PY
 ok "the records equal the frames' depths and amplitudes, row-major, with poses.txt's poses; the mosaic's ranges"
+
+# a saturated pixel (bit 15 of the amplitude, as the SR4000 flags it): its
+# intensity is the amplitude without the flag
+cp -r "$dir" "$T/sat"
+python3 - "$T/sat/frames/0000_amplitude.png" <<'PY' || fail "could not flag a pixel"
+import sys
+sys.path.insert(0, "tests/system")
+import png_gray16
+rows = png_gray16.read(sys.argv[1])
+rows[72][2 * 88] |= 0x80
+png_gray16.write(sys.argv[1], rows, sys.argv[1])
+PY
+"$CLI" export --points "$T/sat" "$T/sat-pts" >/dev/null 2>"$T/err" || { cat "$T/err"; fail "export of the flagged scan"; }
+python3 - "$T/pts" "$T/sat-pts" <<'PY' || fail "a saturated pixel's intensity kept its flag"
+import struct, sys
+rec = lambda d: {(r[4], r[5]): r[3] for r in struct.iter_unpack("<4d2i", open(d + "/frame_0000.bin", "rb").read())}
+a, b = rec(sys.argv[1]), rec(sys.argv[2])
+assert (72, 88) in a and a == b, "the flagged pixel's intensity changed"
+PY
+ok "a saturated pixel's intensity is its amplitude without the flag"
 
 # refused, and nothing lost
 before=$(cksum "$T/pts/manifest.json")
@@ -108,8 +107,8 @@ printf '{"format": "tofmosaic-scan", "version": 1, "camera": 5}' >"$T/raw/scan.j
 grep -q "scan.json" "$T/err" && [ ! -e "$T/raw-pts" ] || fail "damaged scan.json: $(cat "$T/err")"
 ok "damaged scan.json: $(cat "$T/err")"
 
-"$CLI" export "$dir" "$T/x" >/dev/null 2>&1 && fail "export without --points was accepted"
-[ $? -eq 2 ] || true
+rc=0; "$CLI" export "$dir" "$T/x" >/dev/null 2>&1 || rc=$?
+[ $rc -eq 2 ] && [ ! -e "$T/x" ] || fail "export without --points gave exit $rc, not 2"
 rc=0; "$CLI" export --points "$dir" 2>/dev/null || rc=$?
 [ $rc -eq 2 ] || fail "a missing OUT_DIR gave exit $rc, not 2"
 "$CLI" export --help | grep -q "export --points SCAN_DIR OUT_DIR" || fail "--help"
