@@ -316,6 +316,10 @@ install: all
 	install -d $(DESTDIR)$(BINDIR) $(DESTDIR)$(SYSCONFDIR)/tofmosaic $(DESTDIR)$(UNITDIR) \
 	  $(DESTDIR)$(UDEVRULESDIR) $(DESTDIR)$(SYSCTLDIR) $(DESTDIR)$(SYSUSERSDIR)
 	install -m 0755 $(DAEMON) $(CLI) $(DESTDIR)$(BINDIR)/
+	install -m 0755 tools/tofmosaic-e57 $(DESTDIR)$(BINDIR)/
+	install -d $(DESTDIR)$(PREFIX)/lib/tofmosaic
+	install -m 0755 tools/py-venv $(DESTDIR)$(PREFIX)/lib/tofmosaic/
+	install -m 0644 tools/e57_write.py tools/e57-requirements.txt $(DESTDIR)$(PREFIX)/lib/tofmosaic/
 	for f in conf/*.conf; do \
 	  t=$(DESTDIR)$(SYSCONFDIR)/tofmosaic/$${f##*/}; \
 	  if [ -e "$$t" ] && ! cmp -s "$$f" "$$t"; then \
@@ -331,7 +335,9 @@ install: all
 
 # The config and the scans (/var/lib/tofmosaic) are the operator's: kept.
 uninstall:
-	rm -f $(DESTDIR)$(BINDIR)/tofmosaicd $(DESTDIR)$(BINDIR)/tofmosaic $(addprefix $(DESTDIR),$(SD_FILES))
+	rm -f $(DESTDIR)$(BINDIR)/tofmosaicd $(DESTDIR)$(BINDIR)/tofmosaic $(DESTDIR)$(BINDIR)/tofmosaic-e57 \
+	  $(addprefix $(DESTDIR),$(SD_FILES))
+	rm -rf $(DESTDIR)$(PREFIX)/lib/tofmosaic
 
 # Outside make check: it needs root, Debian's archive and a fresh root.
 check-package:

@@ -72,6 +72,18 @@ in_root tofmosaic selftest >"$out/selftest.log" 2>&1 || { cat "$out/selftest.log
 grep -q "config /etc/tofmosaic/tofmosaic.conf" "$out/selftest.log" || { cat "$out/selftest.log"; fail "selftest did not read the installed config"; }
 ok "tofmosaic selftest with the installed config: $(tail -1 "$out/selftest.log")"
 
+# the E57 export's installed half: the tool finds its helpers in /usr/lib/tofmosaic
+# (the pinned libraries themselves come from PyPI, which this root cannot reach)
+in_root tofmosaic-e57 --help >"$out/e57.log" 2>&1 && grep -q "ASTM E57" "$out/e57.log" ||
+  { cat "$out/e57.log"; fail "tofmosaic-e57 --help"; }
+for f in /usr/lib/tofmosaic/py-venv /usr/lib/tofmosaic/e57_write.py /usr/lib/tofmosaic/e57-requirements.txt; do
+  [ -e "$R$f" ] || fail "$f not installed"
+done
+! in_root tofmosaic-e57 /nowhere >"$out/e57.log" 2>&1 && grep -q "not a scan directory" "$out/e57.log" ||
+  { cat "$out/e57.log"; fail "tofmosaic-e57 on a non-scan directory"; }
+in_root tofmosaic export --help | grep -q "export --points" || fail "tofmosaic export --help"
+ok "tofmosaic-e57 and export installed: $(head -1 "$out/e57.log")"
+
 # --- purge ---------------------------------------------------------------------
 in_root tofmosaic keygen >"$out/keygen.log" 2>&1 || { cat "$out/keygen.log"; fail "keygen"; }
 [ -f "$R/etc/tofmosaic/command.key" ] || fail "keygen made no key"
