@@ -70,10 +70,13 @@ assert m["projection"] == "planar", m["projection"]
 PY
 ok "tofmosaic scan --json with overrides: 3 stops of 20°, planar mosaic"
 
-# start while busy, then abort mid-scan
-"$CLI" scan --config "$C" --stops 8 >"$T/bg.txt" 2>&1 &
+# start while busy, then abort mid-scan. 36 stops (a dozen seconds) so that
+# the scan outlasts the four commands below even when each client is slow
+# (the sanitizer tree beside the plain one); any state but idle is busy (a
+# poll can miss the short "moving" of every stop)
+"$CLI" scan --config "$C" --stops 36 >"$T/bg.txt" 2>&1 &
 bg=$!
-for _ in $(seq 50); do [ "$(state state_name)" = moving ] && break; sleep 0.1; done
+for _ in $(seq 100); do [ "$(state state_name)" != idle ] && break; sleep 0.1; done
 n=$(nscans)
 rc=0; "$CLI" scan --config "$C" 2>"$T/busy.txt" || rc=$?
 [ $rc = 1 ] && grep -q "refused: busy: scan .* is " "$T/busy.txt" || fail "start while busy: exit $rc: $(cat "$T/busy.txt")"

@@ -24,6 +24,10 @@ mk install >"$T/install.log" 2>&1 || { cat "$T/install.log"; fail "make install"
 cat >"$T/want" <<'EOF'
 755 /usr/bin/tofmosaic
 755 /usr/bin/tofmosaicd
+755 /usr/bin/tofmosaic-e57
+755 /usr/lib/tofmosaic/py-venv
+644 /usr/lib/tofmosaic/e57_write.py
+644 /usr/lib/tofmosaic/e57-requirements.txt
 644 /etc/tofmosaic/demo.conf
 644 /etc/tofmosaic/tofmosaic.conf
 644 /usr/lib/systemd/system/tofmosaicd.service
