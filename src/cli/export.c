@@ -285,8 +285,9 @@ static int run(const char *dir, const char *out, const char *poses)
 		fprintf(stderr, "tofmosaic export: %s\n", err);
 		return 1;
 	}
-	snprintf(ppath, sizeof(ppath), "%s", poses ? poses : "");
-	if (!poses)
+	if (poses)
+		snprintf(ppath, sizeof(ppath), "%s", poses);
+	else
 		snprintf(ppath, sizeof(ppath), "%s/" SCAN_POSES, dir);
 	struct tum_entry *te = NULL;
 	int nte = 0;

@@ -171,7 +171,6 @@ static void *encode_files(void *arg)
 	}
 	int rc = png16_encode(px, m->g.width, m->g.height, &buf, &len);
 	if (write_encoded(e, e->depth, rc, buf, len) == 0) {
-		e->what = SCAN_MOSAIC_AMPLITUDE;
 		for (size_t i = 0; i < np; i++)
 			px[i] = m->range[i] > 0 ? to_u16(m->amplitude[i]) : 0;
 		rc = png16_encode(px, m->g.width, m->g.height, &buf, &len);
@@ -179,7 +178,6 @@ static void *encode_files(void *arg)
 	}
 	free(px);
 	if (e->rc == 0) {
-		e->what = SCAN_MOSAIC_CLOUD;
 		unsigned char *ply = NULL;
 		size_t ply_len = 0;
 		rc = encode_ply(m, &ply, &ply_len);
