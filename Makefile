@@ -25,6 +25,7 @@ DESTDIR      ?=
 CROSS_COMPILE ?=
 CC           := $(CROSS_COMPILE)gcc
 CXX          := $(CROSS_COMPILE)g++
+HOST_CXX     ?= g++
 AR           := $(CROSS_COMPILE)ar
 PKG_CONFIG   ?= pkg-config
 LCM_GEN      ?= lcm-gen
@@ -126,7 +127,7 @@ ALL_OBJS   := $(LIB_OBJS) $(MAIN_SRCS:%.c=$(O)/%.o) $(addsuffix .o,$(basename $(
               $(addsuffix .o,$(basename $(TOOL_SRCS:%=$(O)/%))) $(FUZZ_SRCS:%.c=$(O)/%.o) $(O)/tests/fuzz/replay_main.o
 
 .PHONY: FORCE all deps demo demo-run check check-run check-package check-e57 tests bench bench-run install uninstall clean \
-        lcmtypes-python lcmtypes-java fuzz fuzz-build fuzz-run replay-build soak soak-run
+        lcmtypes-python lcmtypes-java spy-plugin fuzz fuzz-build fuzz-run replay-build soak soak-run
 .DEFAULT_GOAL := all
 
 all: $(DAEMON) $(CLI) $(LIB)
@@ -291,6 +292,24 @@ $(O)/java/tofmosaic_types.jar: $(LCM_TYPES)
 	$(Q)$(LCM_GEN) -j --jpath $(O)/java/src $(LCM_TYPES)
 	$(Q)javac -nowarn -cp $(LCM_JAR) -d $(O)/java/classes $$(find $(O)/java/src -name '*.java')
 	$(Q)jar cf $@ -C $(O)/java/classes .
+
+# The lcm-spy views of frame_t, mosaic_t and status_t (tools/spy/): a jar
+# lcm-spy finds on its class path beside the types jar. Its colour map is
+# OpenCV's own, written by a host program at build time (turbo_lut.cpp).
+SPY_JAVA := $(wildcard tools/spy/tofmosaic/spy/*.java)
+spy-plugin: $(O)/java/tofmosaic_spy.jar
+$(O)/spy/turbo.lut: tools/spy/turbo_lut.cpp
+	$(quiet) LUT $@
+	$(Q)mkdir -p $(O)/spy
+	$(Q)$(HOST_CXX) -std=c++17 -O1 $(OPENCV_CFLAGS) $< -o $(O)/spy/turbo_lut -lopencv_imgproc -lopencv_core
+	$(Q)$(O)/spy/turbo_lut $@
+$(O)/java/tofmosaic_spy.jar: $(SPY_JAVA) $(O)/spy/turbo.lut $(O)/java/tofmosaic_types.jar
+	$(quiet) JAR $@
+	$(Q)rm -rf $(O)/spy/classes && mkdir -p $(O)/spy/classes/tofmosaic/spy
+	$(Q)javac -nowarn -Xlint:-options --release 11 -cp $(LCM_JAR):$(O)/java/tofmosaic_types.jar \
+	  -d $(O)/spy/classes $(SPY_JAVA)
+	$(Q)cp $(O)/spy/turbo.lut $(O)/spy/classes/tofmosaic/spy/
+	$(Q)jar cf $@ -C $(O)/spy/classes .
 
 # conf/tofmosaic.conf is the config table printed at its defaults; after a
 # change to the table, `make conf` rewrites it (test_config checks they agree).

@@ -4,6 +4,9 @@
 # traffic of a running daemon's scan. What lcm-spy shows is read from its
 # own window by a Java agent (tests/tools/SpyProbe.java): per channel the
 # type it decoded as, the number of messages and how many were undecodable.
+# Then the project's views (tools/spy/) are opened on the frame, mosaic and
+# status channels by double-clicking their rows, and their screenshots are
+# checked against the scan on disk (spy_views_check.py).
 . "$(dirname "$0")/lib.bash"; netns_reexec "$@"
 
 for p in Xvfb java javac jar; do
@@ -17,11 +20,11 @@ make_config "$T/box.conf" "lcm.url=udpm://239.255.76.67:7691?ttl=0" lcm.channel_
 mkdir -p "$T/probe"
 javac -nowarn -d "$T/probe" tests/tools/SpyProbe.java || fail "javac SpyProbe"
 printf 'Premain-Class: SpyProbe\n' >"$T/probe/manifest"
-jar cfm "$T/probe.jar" "$T/probe/manifest" -C "$T/probe" SpyProbe.class || fail "jar SpyProbe"
+( cd "$T/probe" && jar cfm ../probe.jar manifest *.class ) || fail "jar SpyProbe"
 
 # Xvfb picks a free display and writes its number to fd 3; -nolisten tcp,
 # and its abstract socket is inside this network namespace
-timeout -k 5 300 Xvfb -displayfd 3 -screen 0 1024x768x24 -nolisten tcp 3>"$T/display" 2>"$T/xvfb.log" &
+timeout -k 5 300 Xvfb -displayfd 3 -screen 0 1920x1200x24 -nolisten tcp 3>"$T/display" 2>"$T/xvfb.log" &
 cleanup_hooks+=("kill $! 2>/dev/null")
 n=100
 until [ -s "$T/display" ]; do
@@ -37,6 +40,7 @@ cleanup_hooks+=("kill $DPID 2>/dev/null")
 rows=$T/spy.rows
 # what lcm-spy's window looked like last, kept with the test's log
 cleanup_hooks+=("[ ! -d $BUILD/test-logs ] || cp $rows.png $BUILD/test-logs/spy_xvfb.png 2>/dev/null")
+cleanup_hooks+=("[ ! -d $BUILD/test-logs ] || for f in $rows.tofmosaic.*.png; do cp \$f $BUILD/test-logs/spy_xvfb.\${f#$rows.} 2>/dev/null; done")
 JAVA_TOOL_OPTIONS="-javaagent:$T/probe.jar=$rows" \
   timeout -k 5 300 tools/tofmosaic-spy --config "$T/box.conf" >"$T/spy.out" 2>"$T/spy.err" &
 SPID=$!
@@ -73,12 +77,55 @@ grep -q "lcm-spy on udpm://239.255.76.67:7691?ttl=0 " "$T/spy.err" || { cat "$T/
   || { cat "$T/spy.err"; fail "the JVM complained"; }
 ok "lcm-spy up on the config's URL, found $ntypes LCM types, decodes SPY_STATUS"
 
+# the views' image decoding on good and bad image_t (the jars are the ones
+# tofmosaic-spy just built and runs)
+jars=build/java/tofmosaic_types.jar:build/java/tofmosaic_spy.jar:/usr/share/java/lcm.jar
+mkdir -p "$T/check"
+javac -nowarn -cp "$jars" -d "$T/check" tests/tools/SpyPicturesCheck.java || fail "javac SpyPicturesCheck"
+JAVA_TOOL_OPTIONS= java -Djava.awt.headless=true -cp "$jars:$T/check" SpyPicturesCheck >"$T/pictures.out" 2>&1 \
+  || { cat "$T/pictures.out"; fail "the views' image decoding"; }
+ok "the views decode image_t and refuse bad ones: $(grep -c '^ok' "$T/pictures.out") checks"
+
 kill -USR1 $DPID
 wait_rows 120 SPY_FRAME frame_t 8 SPY_POSE pose_t 8 SPY_MOSAIC mosaic_t 1 SPY_STATUS status_t 5 \
   || { show; fail "lcm-spy did not decode the scan's traffic"; }
 sleep 0.6   # one more probe round: nothing turned undecodable late
 wait_rows 1 SPY_FRAME frame_t 8 SPY_POSE pose_t 8 SPY_MOSAIC mosaic_t 1 || { show; fail "late decode errors"; }
 ok "lcm-spy decoded the scan: $(awk -F'\t' '{ printf "%s%s %s x%s", s, $1, $2, $3; s = ", " }' "$rows")"
+
+# the views, opened as an operator does: a double click on the channel's row
+printf '%s\n' SPY_FRAME SPY_MOSAIC SPY_STATUS >"$rows.open"
+views=$rows.views
+shows() { # NAME REGEX: the view's line for NAME matches
+  awk -F'\t' -v n="$1" -v r="$2" '$1 == n && ($2 "\t" $3) ~ r { f = 1 } END { exit !f }' "$views" 2>/dev/null
+}
+planned=$(awk -F'\t' '$1 == "SPY_FRAME" { print $3 }' "$rows")
+n=600
+until shows tofmosaic.frame.caption "frame $((planned - 1)) [(]stop $planned of $planned[)]" &&
+      shows tofmosaic.frame.depth "picture\t[0-9]+ [0-9]+ [0-9]+" &&
+      shows tofmosaic.mosaic.range "picture\t[0-9]+ [0-9]+ [0-9]+" &&
+      shows tofmosaic.status.state "text\tidle"; do
+  [ $((n -= 1)) -gt 0 ] || { echo "the views:"; cat "$views" 2>/dev/null; cat "$T/spy.err"; fail "the views did not open"; }
+  kill -0 $SPID 2>/dev/null || { cat "$T/spy.out" "$T/spy.err"; fail "tofmosaic-spy exited"; }
+  sleep 0.1
+done
+grep -q "Found 3 plugins" "$T/spy.out" || { cat "$T/spy.out"; fail "lcm-spy did not find the 3 views"; }
+sleep 1   # a whole probe round after the last frame and mosaic were drawn
+/usr/bin/python3 tests/system/spy_views_check.py "$rows" "$T/scans" build/spy/turbo.lut \
+  || { cat "$views"; fail "the views' pixels"; }
+
+# the status view: the finished scan, its progress and every part's health
+for want in "tofmosaic.status.stop	text	stop $planned of $planned, turntable at" \
+            "tofmosaic.status.progress	progress	$planned $planned" \
+            "tofmosaic.status.error	text	no error"; do
+  grep -qF "$want" "$views" || { cat "$views"; fail "the status view does not show '$want'"; }
+done
+for part in camera turntable config; do
+  shows "tofmosaic.status.health.$part" "text\t(ok|absent|degraded|failed)" \
+    || { cat "$views"; fail "the status view shows no health of the $part"; }
+done
+ok "the status view: idle, stop $planned of $planned, progress $planned/$planned," \
+   "$(awk -F'\t' '$1 ~ /^tofmosaic.status.health./ { sub(/.*\./, "", $1); printf "%s%s %s", s, $1, $3; s = ", " }' "$views")"
 
 kill $SPID
 wait $SPID 2>/dev/null || true

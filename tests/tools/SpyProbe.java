@@ -11,11 +11,36 @@
 // writes what the table shows to OUT, one tab-separated line per row
 // (channel, type, messages, undecodable), replacing OUT whole, and a
 // screenshot of the window to OUT.png.
+//
+// Views: when the file OUT.open appears, listing channels one a line, the
+// agent double-clicks each one's row with the mouse (java.awt.Robot, real
+// X events through lcm-spy's own listener), which opens the first plugin
+// that handles the channel, as an operator would. From then on, each round
+// it raises every other window in turn and writes what its components
+// named "tofmosaic.*" show to OUT.views, replacing it whole:
+//   NAME <tab> text <tab> TEXT            a label's text
+//   NAME <tab> progress <tab> VALUE MAX   a progress bar
+//   NAME <tab> picture <tab> W H SCALE    a picture: the screenshot of the
+//                                         component is OUT.NAME.png
+// and every component not named so is left alone; each view's whole window
+// is OUT.tofmosaic.window-K.png, for a person reading a failure.
 import java.awt.Component;
 import java.awt.Container;
 import java.awt.Frame;
+import java.awt.Point;
+import java.awt.Rectangle;
 import java.awt.Robot;
+import java.awt.Window;
+import java.awt.event.InputEvent;
+import java.awt.image.BufferedImage;
 import java.io.File;
+import java.util.ArrayList;
+import java.util.HashSet;
+import java.util.List;
+import java.util.Set;
+import javax.swing.JComponent;
+import javax.swing.JLabel;
+import javax.swing.JProgressBar;
 import java.io.PrintWriter;
 import java.nio.file.Files;
 import java.nio.file.StandardCopyOption;
@@ -58,7 +83,115 @@ public class SpyProbe {
 			   StandardCopyOption.ATOMIC_MOVE);
 	}
 
+	private static final Set<String> opened = new HashSet<>();
+
+	/** Double-click the rows of the channels listed in OUT.open not yet opened. */
+	private static void openViews(File out, Robot robot, JTable[] table) throws Exception {
+		File req = new File(out.getPath() + ".open");
+		if (!req.exists() || table[0] == null)
+			return;
+		for (String ch : Files.readAllLines(req.toPath())) {
+			if (ch.isEmpty() || opened.contains(ch))
+				continue;
+			Point[] at = { null };
+			SwingUtilities.invokeAndWait(() -> {
+				JTable t = table[0];
+				int col = t.getColumnModel().getColumnIndex("Channel");
+				for (int r = 0; r < t.getRowCount(); r++)
+					if (ch.equals(String.valueOf(t.getValueAt(r, col)))) {
+						Rectangle cell = t.getCellRect(r, col, true);
+						Point p = t.getLocationOnScreen();
+						at[0] = new Point(p.x + cell.x + cell.width / 2, p.y + cell.y + cell.height / 2);
+					}
+			});
+			if (at[0] == null)
+				continue;
+			Window main = SwingUtilities.getWindowAncestor(table[0]);
+			main.toFront();
+			robot.waitForIdle();
+			robot.mouseMove(at[0].x, at[0].y);
+			for (int k = 0; k < 2; k++) {
+				robot.mousePress(InputEvent.BUTTON1_DOWN_MASK);
+				robot.mouseRelease(InputEvent.BUTTON1_DOWN_MASK);
+				robot.delay(60);
+			}
+			robot.waitForIdle();
+			opened.add(ch);
+			System.err.println("spy-probe: double-clicked " + ch + " at " + at[0].x + "," + at[0].y);
+		}
+	}
+
+	private static void named(Component c, List<Component> found) {
+		if (c.getName() != null && c.getName().startsWith("tofmosaic."))
+			found.add(c);
+		if (c instanceof Container)
+			for (Component k : ((Container) c).getComponents())
+				named(k, found);
+	}
+
+	/** What the views show, each window raised in turn for its screenshots. */
+	private static void readViews(File out, Robot robot, Frame spy) throws Exception {
+		if (opened.isEmpty())
+			return;
+		StringBuilder sb = new StringBuilder();
+		int k = 0;
+		for (Window w : Window.getWindows()) {
+			if (w == spy || !w.isShowing())
+				continue;
+			List<Component> found = new ArrayList<>();
+			SwingUtilities.invokeAndWait(() -> named(w, found));
+			if (found.isEmpty())
+				continue;
+			w.toFront();
+			robot.waitForIdle();
+			robot.delay(200);
+			File whole = new File(out.getPath() + ".tofmosaic.window-" + k + ".png.tmp");
+			ImageIO.write(robot.createScreenCapture(w.getBounds()), "png", whole);
+			replace(whole, new File(out.getPath() + ".tofmosaic.window-" + k++ + ".png"));
+			for (Component c : found) {
+				String[] line = { null };
+				Rectangle[] r = { null };
+				SwingUtilities.invokeAndWait(() -> {
+					if (!c.isShowing())
+						return;
+					if (c instanceof JLabel) {
+						line[0] = "text\t" + ((JLabel) c).getText();
+					} else if (c instanceof JProgressBar) {
+						JProgressBar b = (JProgressBar) c;
+						line[0] = "progress\t" + b.getValue() + " " + b.getMaximum();
+					} else if (c instanceof JComponent) {
+						Object d = ((JComponent) c).getClientProperty("tofmosaic.picture");
+						line[0] = "picture\t" + (d == null ? "" : d);
+						r[0] = new Rectangle(c.getLocationOnScreen(), c.getSize());
+					}
+				});
+				if (line[0] == null)
+					continue;
+				if (r[0] != null) {
+					BufferedImage shot = robot.createScreenCapture(r[0]);
+					File png = new File(out.getPath() + "." + c.getName() + ".png.tmp");
+					ImageIO.write(shot, "png", png);
+					replace(png, new File(out.getPath() + "." + c.getName() + ".png"));
+				}
+				sb.append(c.getName()).append('\t').append(line[0].replace('\n', ' ')).append('\n');
+			}
+		}
+		File tmp = new File(out.getPath() + ".views.tmp");
+		try (PrintWriter pw = new PrintWriter(tmp, "UTF-8")) {
+			pw.print(sb);
+		}
+		replace(tmp, new File(out.getPath() + ".views"));
+	}
+
 	private static void loop(File out) {
+		Robot robot;
+		try {
+			robot = new Robot();
+		} catch (Exception e) {
+			System.err.println("spy-probe: no Robot: " + e);
+			return;
+		}
+		JTable[] table = { null };
 		for (;;) {
 			try {
 				Thread.sleep(500);
@@ -71,6 +204,7 @@ public class SpyProbe {
 						if (t == null)
 							continue;
 						shown[0] = f;
+						table[0] = t;
 						TableModel m = t.getModel();
 						int ch = column(m, "Channel"), ty = column(m, "Type"),
 						    num = column(m, "Num Msgs"), bad = column(m, "Undecodable");
@@ -85,13 +219,15 @@ public class SpyProbe {
 				// the window as drawn, for a person reading a failure; before
 				// the rows, so that it is at least as new as they are
 				File png = new File(out.getPath() + ".png.tmp");
-				ImageIO.write(new Robot().createScreenCapture(shown[0].getBounds()), "png", png);
+				ImageIO.write(robot.createScreenCapture(shown[0].getBounds()), "png", png);
 				replace(png, new File(out.getPath() + ".png"));
 				File tmp = new File(out.getPath() + ".tmp");
 				try (PrintWriter w = new PrintWriter(tmp, "UTF-8")) {
 					w.print(sb);
 				}
 				replace(tmp, out);
+				openViews(out, robot, table);
+				readViews(out, robot, shown[0]);
 			} catch (Exception e) {
 				System.err.println("spy-probe: " + e);
 			}
