@@ -25,7 +25,9 @@ DESTDIR      ?=
 CROSS_COMPILE ?=
 CC           := $(CROSS_COMPILE)gcc
 CXX          := $(CROSS_COMPILE)g++
+# what runs on the build machine itself (the views' colour table), cross or not
 HOST_CXX     ?= g++
+HOST_PKG_CONFIG ?= pkg-config
 AR           := $(CROSS_COMPILE)ar
 PKG_CONFIG   ?= pkg-config
 LCM_GEN      ?= lcm-gen
@@ -129,6 +131,8 @@ ALL_OBJS   := $(LIB_OBJS) $(MAIN_SRCS:%.c=$(O)/%.o) $(addsuffix .o,$(basename $(
 .PHONY: FORCE all deps demo demo-run check check-run check-package check-e57 tests bench bench-run install uninstall clean \
         lcmtypes-python lcmtypes-java spy-plugin fuzz fuzz-build fuzz-run replay-build soak soak-run
 .DEFAULT_GOAL := all
+# a recipe that fails leaves no half-written target for the next make to trust
+.DELETE_ON_ERROR:
 
 all: $(DAEMON) $(CLI) $(LIB)
 
@@ -301,7 +305,8 @@ spy-plugin: $(O)/java/tofmosaic_spy.jar
 $(O)/spy/turbo.lut: tools/spy/turbo_lut.cpp
 	$(quiet) LUT $@
 	$(Q)mkdir -p $(O)/spy
-	$(Q)$(HOST_CXX) -std=c++17 -O1 $(OPENCV_CFLAGS) $< -o $(O)/spy/turbo_lut -lopencv_imgproc -lopencv_core
+	$(Q)$(HOST_CXX) -std=c++17 -O1 $$($(HOST_PKG_CONFIG) --cflags opencv4 2>/dev/null || echo -I/usr/include/opencv4) \
+	  $< -o $(O)/spy/turbo_lut -lopencv_imgproc -lopencv_core
 	$(Q)$(O)/spy/turbo_lut $@
 $(O)/java/tofmosaic_spy.jar: $(SPY_JAVA) $(O)/spy/turbo.lut $(O)/java/tofmosaic_types.jar
 	$(quiet) JAR $@

@@ -1,6 +1,6 @@
 // mosaic_preview.cpp - mosaic/preview.png: the range colour-mapped for a
 // person, with its scale. The colour scale runs over the 1st to 99th
-// percentile of the ranges, widened to whole ticks, so that one far window
+// percentile of the ranges in whole mm, widened to whole ticks, so that one far window
 // does not wash out the room; ranges beyond it take the end colours. The
 // amplitude shades the colours lightly (surface detail the range alone does
 // not show); the legend says so. No C++ exception leaves this file.
@@ -44,6 +44,13 @@ std::string metres(double v, double step)
 	return b;
 }
 
+// r [m] in the whole mm mosaic/depth.png stores it as (mosaic_io.c), in m.
+double whole_mm(float r)
+{
+	double mm = r * 1000.0;
+	return (mm >= 65535.0 ? 65535.0 : mm < 1.0 ? 1.0 : (double)std::lround(mm)) / 1000.0;
+}
+
 // BGR of the colour map at t in [0, 1] (0 = near).
 cv::Vec3b colour_at(const cv::Mat &lut, double t)
 {
@@ -69,10 +76,13 @@ int render(const mosaic *m, const char *title, void **out, size_t *len)
 	if (!vals.empty()) {
 		std::vector<float> v = vals;
 		size_t a = v.size() / 100, b = v.size() - 1 - v.size() / 100;
+		// the ends in whole mm, as depth.png and mosaic_t carry the range
+		// (rounding keeps the order, so this is the percentile of those mm):
+		// a reader of either draws this same scale (the lcm-spy view does)
 		std::nth_element(v.begin(), v.begin() + (long)a, v.end());
-		lo = v[a];
+		lo = whole_mm(v[a]);
 		std::nth_element(v.begin(), v.begin() + (long)b, v.end());
-		hi = v[b];
+		hi = whole_mm(v[b]);
 		std::vector<float> w = amps;
 		std::nth_element(w.begin(), w.begin() + (long)a, w.end());
 		alo = w[a];
@@ -82,8 +92,10 @@ int render(const mosaic *m, const char *title, void **out, size_t *len)
 	if (!(hi > lo + 0.05))
 		hi = lo + 0.1;
 	double step = nice_step(hi - lo);
-	lo = std::floor(lo / step) * step;
-	hi = std::ceil(hi / step) * step;
+	// out to whole ticks; a percentile on a tick is that tick, whatever
+	// the last bit of the division says
+	lo = std::floor(lo / step + 1e-9) * step;
+	hi = std::ceil(hi / step - 1e-9) * step;
 
 	// the colour map as a 256-entry table: index 255 is near (red), 0 far (blue)
 	cv::Mat ramp(1, 256, CV_8UC1), lut;

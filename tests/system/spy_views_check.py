@@ -72,14 +72,15 @@ def nice_step(span):
     return 10 * p
 
 
-def scale_of(values_m):
-    """preview.png's colour scale of the valid values [m]: lo, hi."""
-    v = sorted(values_m)
-    lo, hi = (v[len(v) // 100], v[len(v) - 1 - len(v) // 100]) if v else (0.5, 5.0)
+def scale_of(values_mm):
+    """preview.png's colour scale of the valid values [mm]: lo, hi [m]
+    (the 1st and 99th percentile, out to whole ticks; one on a tick is it)."""
+    v = sorted(values_mm)
+    lo, hi = (v[len(v) // 100] / 1000.0, v[len(v) - 1 - len(v) // 100] / 1000.0) if v else (0.5, 5.0)
     if not hi > lo + 0.05:
         hi = lo + 0.1
     step = nice_step(hi - lo)
-    return math.floor(lo / step) * step, math.ceil(hi / step) * step
+    return math.floor(lo / step + 1e-9) * step, math.ceil(hi / step - 1e-9) * step
 
 
 def picture(name):
@@ -110,7 +111,7 @@ w, h, s, shown = picture("tofmosaic.frame.depth")
 dw, dh, depth = grey16(os.path.join(root, scan_id, "frames", "%04d_depth.png" % index))
 if (dw, dh) != (w, h):
     fail("the frame view shows %d x %d, frame %d is %d x %d" % (w, h, index, dw, dh))
-lo, hi = scale_of([d / 1000.0 for r in depth for d in r if d > 0])
+lo, hi = scale_of([d for r in depth for d in r if d > 0])
 nodata = valid = 0
 for v in range(h):
     for u in range(w):

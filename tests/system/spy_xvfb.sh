@@ -77,15 +77,19 @@ grep -q "lcm-spy on udpm://239.255.76.67:7691?ttl=0 " "$T/spy.err" || { cat "$T/
   || { cat "$T/spy.err"; fail "the JVM complained"; }
 ok "lcm-spy up on the config's URL, found $ntypes LCM types, decodes SPY_STATUS"
 
-# the views' image decoding on good and bad image_t (the jars are the ones
-# tofmosaic-spy just built and runs)
+# the views on good, bad and damaged messages, headless (the jars are the
+# ones tofmosaic-spy just built and runs)
 jars=build/java/tofmosaic_types.jar:build/java/tofmosaic_spy.jar:/usr/share/java/lcm.jar
 mkdir -p "$T/check"
-javac -nowarn -cp "$jars" -d "$T/check" tests/tools/SpyPicturesCheck.java || fail "javac SpyPicturesCheck"
-JAVA_TOOL_OPTIONS= java -Djava.awt.headless=true -cp "$jars:$T/check" SpyPicturesCheck >"$T/pictures.out" 2>&1 \
-  || { cat "$T/pictures.out"; fail "the views' image decoding"; }
-ok "the views decode image_t and refuse bad ones: $(grep -c '^ok' "$T/pictures.out") checks"
+javac -nowarn -cp "$jars" -d "$T/check" tests/tools/SpyViewsCheck.java || fail "javac SpyViewsCheck"
+JAVA_TOOL_OPTIONS= java -Djava.awt.headless=true -cp "$jars:$T/check" tofmosaic.spy.SpyViewsCheck >"$T/views-check.out" 2>&1 \
+  || { cat "$T/views-check.out"; fail "the views on bad messages"; }
+ok "the views decode image_t, and refuse bad images and messages with a reason: $(grep -c '^ok' "$T/views-check.out") checks"
 
+# the views, opened as an operator does, by a double click on the channel's
+# row: the status now, the frame and the mosaic as soon as lcm-spy lists
+# them, so that the frame view follows the scan
+printf '%s\n' SPY_STATUS SPY_FRAME SPY_MOSAIC >"$rows.open"
 kill -USR1 $DPID
 wait_rows 120 SPY_FRAME frame_t 8 SPY_POSE pose_t 8 SPY_MOSAIC mosaic_t 1 SPY_STATUS status_t 5 \
   || { show; fail "lcm-spy did not decode the scan's traffic"; }
@@ -93,18 +97,20 @@ sleep 0.6   # one more probe round: nothing turned undecodable late
 wait_rows 1 SPY_FRAME frame_t 8 SPY_POSE pose_t 8 SPY_MOSAIC mosaic_t 1 || { show; fail "late decode errors"; }
 ok "lcm-spy decoded the scan: $(awk -F'\t' '{ printf "%s%s %s x%s", s, $1, $2, $3; s = ", " }' "$rows")"
 
-# the views, opened as an operator does: a double click on the channel's row
-printf '%s\n' SPY_FRAME SPY_MOSAIC SPY_STATUS >"$rows.open"
 views=$rows.views
+view_line() { awk -F'\t' -v n="$1" '$1 == n { print $2 "\t" $3 }' "$views" 2>/dev/null; }
 shows() { # NAME REGEX: the view's line for NAME matches
-  awk -F'\t' -v n="$1" -v r="$2" '$1 == n && ($2 "\t" $3) ~ r { f = 1 } END { exit !f }' "$views" 2>/dev/null
+  [[ $(view_line "$1") =~ $2 ]]
 }
-planned=$(awk -F'\t' '$1 == "SPY_FRAME" { print $3 }' "$rows")
+# the scan's last frame: stop N of N
+last_frame() {
+  [[ $(view_line tofmosaic.frame.caption) =~ frame\ ([0-9]+)\ \(stop\ ([0-9]+)\ of\ ([0-9]+)\) ]] &&
+    [ "${BASH_REMATCH[2]}" = "${BASH_REMATCH[3]}" ] && planned=${BASH_REMATCH[3]}
+}
 n=600
-until shows tofmosaic.frame.caption "frame $((planned - 1)) [(]stop $planned of $planned[)]" &&
-      shows tofmosaic.frame.depth "picture\t[0-9]+ [0-9]+ [0-9]+" &&
-      shows tofmosaic.mosaic.range "picture\t[0-9]+ [0-9]+ [0-9]+" &&
-      shows tofmosaic.status.state "text\tidle"; do
+until last_frame && shows tofmosaic.frame.depth $'^picture\t[0-9]+ [0-9]+ [0-9]+$' &&
+      shows tofmosaic.mosaic.range $'^picture\t[0-9]+ [0-9]+ [0-9]+$' &&
+      shows tofmosaic.status.state $'^text\tidle$'; do
   [ $((n -= 1)) -gt 0 ] || { echo "the views:"; cat "$views" 2>/dev/null; cat "$T/spy.err"; fail "the views did not open"; }
   kill -0 $SPID 2>/dev/null || { cat "$T/spy.out" "$T/spy.err"; fail "tofmosaic-spy exited"; }
   sleep 0.1
@@ -121,9 +127,13 @@ for want in "tofmosaic.status.stop	text	stop $planned of $planned, turntable at"
   grep -qF "$want" "$views" || { cat "$views"; fail "the status view does not show '$want'"; }
 done
 for part in camera turntable config; do
-  shows "tofmosaic.status.health.$part" "text\t(ok|absent|degraded|failed)" \
+  shows "tofmosaic.status.health.$part" $'^text\t(ok|absent|degraded|failed)$' \
     || { cat "$views"; fail "the status view shows no health of the $part"; }
 done
+# the frame view followed the scan: it drew more than the last frame
+[[ $(view_line tofmosaic.frame.count) =~ ^text.([0-9]+)\ frames?\ shown ]] && [ "${BASH_REMATCH[1]}" -ge 2 ] ||
+  { cat "$views"; fail "the frame view did not follow the scan: $(view_line tofmosaic.frame.count)"; }
+ok "the frame view followed the scan: $(view_line tofmosaic.frame.count | cut -f2)"
 ok "the status view: idle, stop $planned of $planned, progress $planned/$planned," \
    "$(awk -F'\t' '$1 ~ /^tofmosaic.status.health./ { sub(/.*\./, "", $1); printf "%s%s %s", s, $1, $3; s = ", " }' "$views")"
 

@@ -107,6 +107,7 @@ public class SpyProbe {
 			if (at[0] == null)
 				continue;
 			Window main = SwingUtilities.getWindowAncestor(table[0]);
+			int before = Window.getWindows().length;
 			main.toFront();
 			robot.waitForIdle();
 			robot.mouseMove(at[0].x, at[0].y);
@@ -116,9 +117,51 @@ public class SpyProbe {
 				robot.delay(60);
 			}
 			robot.waitForIdle();
+			// opened when lcm-spy made the view's window; else tried again next round
+			Window view = null;
+			for (int n = 0; n < 40 && view == null; n++) {
+				Window[] all = Window.getWindows();
+				if (all.length > before && all[all.length - 1].isShowing())
+					view = all[all.length - 1];
+				else
+					robot.delay(50);
+			}
+			if (view == null) {
+				System.err.println("spy-probe: double-clicked " + ch + ", no window came");
+				continue;
+			}
+			// no window manager under Xvfb: each view gets a place of its own,
+			// side by side, so that none covers another
+			Point place = new Point(960 * (opened.size() % 2), 600 * (opened.size() / 2));
+			Window v = view;
+			SwingUtilities.invokeAndWait(() -> v.setLocation(place));
 			opened.add(ch);
-			System.err.println("spy-probe: double-clicked " + ch + " at " + at[0].x + "," + at[0].y);
+			System.err.println("spy-probe: double-clicked " + ch + " at " + at[0].x + "," + at[0].y + ", its view at "
+					   + place.x + "," + place.y);
 		}
+	}
+
+	/** The screen in r once it stops changing (a raised window repaints), at most about 2 s. */
+	private static BufferedImage settled(Robot robot, Rectangle r) {
+		BufferedImage a = robot.createScreenCapture(r);
+		for (int n = 0; n < 10; n++) {
+			robot.delay(100);
+			BufferedImage b = robot.createScreenCapture(r);
+			if (same(a, b))
+				return b;
+			a = b;
+		}
+		return a;
+	}
+
+	private static boolean same(BufferedImage a, BufferedImage b) {
+		if (a.getWidth() != b.getWidth() || a.getHeight() != b.getHeight())
+			return false;
+		for (int y = 0; y < a.getHeight(); y++)
+			for (int x = 0; x < a.getWidth(); x++)
+				if (a.getRGB(x, y) != b.getRGB(x, y))
+					return false;
+		return true;
 	}
 
 	private static void named(Component c, List<Component> found) {
@@ -144,7 +187,7 @@ public class SpyProbe {
 				continue;
 			w.toFront();
 			robot.waitForIdle();
-			robot.delay(200);
+			settled(robot, w.getBounds());
 			File whole = new File(out.getPath() + ".tofmosaic.window-" + k + ".png.tmp");
 			ImageIO.write(robot.createScreenCapture(w.getBounds()), "png", whole);
 			replace(whole, new File(out.getPath() + ".tofmosaic.window-" + k++ + ".png"));
@@ -168,7 +211,7 @@ public class SpyProbe {
 				if (line[0] == null)
 					continue;
 				if (r[0] != null) {
-					BufferedImage shot = robot.createScreenCapture(r[0]);
+					BufferedImage shot = settled(robot, r[0]);
 					File png = new File(out.getPath() + "." + c.getName() + ".png.tmp");
 					ImageIO.write(shot, "png", png);
 					replace(png, new File(out.getPath() + "." + c.getName() + ".png"));

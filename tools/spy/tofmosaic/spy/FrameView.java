@@ -8,6 +8,7 @@ import java.awt.BorderLayout;
 import java.awt.GridBagConstraints;
 import java.awt.GridBagLayout;
 import java.awt.Insets;
+import java.awt.image.BufferedImage;
 import javax.swing.BorderFactory;
 import javax.swing.JComponent;
 import javax.swing.JLabel;
@@ -39,6 +40,7 @@ public class FrameView extends View implements SpyPlugin {
 			final JLabel caption = Widgets.label("tofmosaic.frame.caption", "waiting for a frame on " + channel.name);
 			final JLabel ampCaption = Widgets.label("tofmosaic.frame.amplitude.caption", "amplitude");
 			final JLabel confCaption = Widgets.label("tofmosaic.frame.confidence.caption", "confidence");
+			final JLabel count = Widgets.label("tofmosaic.frame.count", " ");
 			final JPanel body = new JPanel(new BorderLayout());
 			{
 				JPanel grid = new JPanel(new GridBagLayout());
@@ -62,8 +64,10 @@ public class FrameView extends View implements SpyPlugin {
 				c.gridy = 3;
 				grid.add(confidence, c);
 				caption.setBorder(BorderFactory.createEmptyBorder(4, 6, 4, 6));
+				count.setBorder(BorderFactory.createEmptyBorder(2, 6, 4, 6));
 				body.add(caption, BorderLayout.NORTH);
 				body.add(grid, BorderLayout.CENTER);
+				body.add(count, BorderLayout.SOUTH);
 			}
 
 			@Override
@@ -71,8 +75,16 @@ public class FrameView extends View implements SpyPlugin {
 				return body;
 			}
 
+			int shown;
+
 			@Override
-			public void show(Object o) {
+			public void failed(Object o, String why) {
+				frame_t f = (frame_t)o;
+				caption.setText("frame " + f.index + " of scan " + Pictures.text(f.scan_id) + ": cannot show it: " + why);
+			}
+
+			@Override
+			public Runnable prepare(Object o) {
 				frame_t f = (frame_t)o;
 				int w = f.depth.width, h = f.depth.height;
 				int[] d, a, k;
@@ -87,9 +99,7 @@ public class FrameView extends View implements SpyPlugin {
 					if (k != null && (f.confidence.width != w || f.confidence.height != h))
 						throw new Pictures.BadImage("confidence is not the depth's size");
 				} catch (Pictures.BadImage e) {
-					caption.setText("frame " + f.index + " of scan " + f.scan_id + ": cannot show it: "
-							+ e.getMessage());
-					return;
+					return () -> failed(o, e.getMessage());
 				}
 				Pictures.Scale s = Pictures.depthScale(d);
 				int valid = 0;
@@ -97,31 +107,38 @@ public class FrameView extends View implements SpyPlugin {
 					if (p > 0)
 						valid++;
 				int big = Math.max(1, Math.round(528f / w)), small = Math.max(1, big * 2 / 3);
-				depth.show(Pictures.depth(d, null, w, h, s), big);
-				bar.show(s);
+				BufferedImage di = Pictures.depth(d, null, w, h, s);
+				BufferedImage ai = null, ki = null;
+				String at = "no amplitude", kt = "no confidence from this camera";
 				if (a != null) {
 					double[] r = Pictures.stretch(a, 0x7fff, 0x8000);
 					int sat = 0;
 					for (int p : a)
 						if ((p & 0x8000) != 0)
 							sat++;
-					amplitude.show(Pictures.grey(a, w, h, 0x7fff, r[0], r[1], 0x8000, Pictures.SATURATED), small);
-					ampCaption.setText(String.format("amplitude (%d saturated, magenta)", sat));
-				} else {
-					amplitude.show(null, small);
-					ampCaption.setText("no amplitude");
+					ai = Pictures.grey(a, w, h, 0x7fff, r[0], r[1], 0x8000, Pictures.SATURATED);
+					at = String.format("amplitude (%d saturated, magenta)", sat);
 				}
 				if (k != null) {
-					confidence.show(Pictures.grey(k, w, h, 0xffff, 0, 65535, 0, null), small);
-					confCaption.setText("confidence (white = best)");
-				} else {
-					confidence.show(null, small);
-					confCaption.setText("no confidence from this camera");
+					ki = Pictures.grey(k, w, h, 0xffff, 0, 65535, 0, null);
+					kt = "confidence (white = best)";
 				}
-				caption.setText(String.format("scan %s, frame %d (stop %d of %d)%s, %d x %d, depth on %.1f %% of the pixels",
-							      f.scan_id, f.index, f.index + 1, f.planned,
-							      f.has_angle ? String.format(", %.2f\u00b0", f.angle_deg) : "",
-							      w, h, 100.0 * valid / (w * h)));
+				String ct = String.format("scan %s, frame %d (stop %d of %d)%s, %d x %d, depth on %.1f %% of the pixels",
+							  Pictures.text(f.scan_id), f.index, f.index + 1, f.planned,
+							  f.has_angle ? String.format(", %.2f\u00b0", f.angle_deg) : "",
+							  w, h, 100.0 * valid / ((double)w * h));
+				BufferedImage ai0 = ai, ki0 = ki;
+				String at0 = at, kt0 = kt;
+				return () -> {
+					depth.show(di, big);
+					bar.show(s);
+					amplitude.show(ai0, small);
+					ampCaption.setText(at0);
+					confidence.show(ki0, small);
+					confCaption.setText(kt0);
+					caption.setText(ct);
+					count.setText(++shown + (shown == 1 ? " frame" : " frames") + " shown since this view opened");
+				};
 			}
 		};
 	}

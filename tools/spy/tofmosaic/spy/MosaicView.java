@@ -5,6 +5,7 @@
 package tofmosaic.spy;
 
 import java.awt.BorderLayout;
+import java.awt.image.BufferedImage;
 import javax.swing.BorderFactory;
 import javax.swing.JComponent;
 import javax.swing.JLabel;
@@ -68,7 +69,12 @@ public class MosaicView extends View implements SpyPlugin {
 			}
 
 			@Override
-			public void show(Object o) {
+			public void failed(Object o, String why) {
+				caption.setText("mosaic of scan " + Pictures.text(((mosaic_t)o).scan_id) + ": cannot show it: " + why);
+			}
+
+			@Override
+			public Runnable prepare(Object o) {
 				mosaic_t m = (mosaic_t)o;
 				int w = m.range.width, h = m.range.height;
 				int[] r, a;
@@ -80,19 +86,22 @@ public class MosaicView extends View implements SpyPlugin {
 					if (a != null && (m.amplitude.width != w || m.amplitude.height != h))
 						throw new Pictures.BadImage("amplitude is not the range's size");
 				} catch (Pictures.BadImage e) {
-					caption.setText("mosaic of scan " + m.scan_id + ": cannot show it: " + e.getMessage());
-					return;
+					return () -> failed(o, e.getMessage());
 				}
 				Pictures.Scale s = Pictures.depthScale(r);
 				int valid = 0;
 				for (int p : r)
 					if (p > 0)
 						valid++;
-				range.show(Pictures.depth(r, a, w, h, s), previewScale(w, h));
-				bar.show(s);
-				caption.setText(String.format("scan %s: %d of %d frames, %s%s, %d x %d, range on %.1f %% of the pixels",
-							      m.scan_id, m.frames_used, m.frames_total, projection(m.projection),
-							      m.full_turn ? ", full turn" : "", w, h, 100.0 * valid / ((double)w * h)));
+				BufferedImage img = Pictures.depth(r, a, w, h, s);
+				String ct = String.format("scan %s: %d of %d frames, %s%s, %d x %d, range on %.1f %% of the pixels",
+							  Pictures.text(m.scan_id), m.frames_used, m.frames_total, projection(m.projection),
+							  m.full_turn ? ", full turn" : "", w, h, 100.0 * valid / ((double)w * h));
+				return () -> {
+					range.show(img, previewScale(w, h));
+					bar.show(s);
+					caption.setText(ct);
+				};
 			}
 		};
 	}

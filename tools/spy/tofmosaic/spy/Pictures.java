@@ -14,8 +14,7 @@ import java.io.IOException;
 import java.io.InputStream;
 import java.nio.charset.StandardCharsets;
 import java.util.function.IntPredicate;
-import java.util.function.IntToDoubleFunction;
-import java.util.stream.IntStream;
+import java.util.function.IntUnaryOperator;
 import java.util.zip.DataFormatException;
 import java.util.zip.Inflater;
 
@@ -31,6 +30,9 @@ public final class Pictures {
 	public static final Color TEXT = new Color(235, 235, 235);
 	/** Amplitude pixels the camera flags as saturated (bit 15). */
 	public static final Color SATURATED = new Color(255, 0, 255);
+
+	/** The largest image a view draws: the daemon's largest mosaic, 4096 x 4096. */
+	public static final long MAX_PIXELS = 4096L * 4096L;
 
 	private static int[] turbo;
 
@@ -65,8 +67,8 @@ public final class Pictures {
 	public static int[] gray16(image_t im) throws BadImage {
 		if (im == null || im.width == 0 || im.height == 0)
 			return null;
-		if (im.width < 0 || im.height < 0 || (long)im.width * im.height > (1 << 26))
-			throw new BadImage("size " + im.width + " x " + im.height);
+		if (im.width < 0 || im.height < 0 || (long)im.width * im.height > MAX_PIXELS)
+			throw new BadImage("size " + im.width + " x " + im.height + " (at most " + MAX_PIXELS + " pixels)");
 		if (im.pixel_format != image_t.FORMAT_GRAY16)
 			throw new BadImage("pixel format " + im.pixel_format + ", not GRAY16");
 		int n = im.width * im.height;
@@ -129,10 +131,35 @@ public final class Pictures {
 		}
 	}
 
-	/** The value at preview.png's 1st and 99th percentile positions of sorted. */
-	static double[] percentiles(double[] sorted) {
-		int n = sorted.length;
-		return new double[] { sorted[n / 100], sorted[n - 1 - n / 100] };
+	/**
+	 * How many pixels i (of n) where keep(i) have each 16-bit value of(i): the
+	 * percentiles below come from it, in one pass and without sorting (a
+	 * mosaic is up to 16 M pixels).
+	 */
+	static int[] histogram(int n, IntPredicate keep, IntUnaryOperator of) {
+		int[] h = new int[65536];
+		for (int i = 0; i < n; i++)
+			if (keep.test(i))
+				h[of.applyAsInt(i) & 0xffff]++;
+		return h;
+	}
+
+	/** The k-th smallest (from 0) of the values counted in h. */
+	static int kth(int[] h, long k) {
+		for (int v = 0; v < h.length; v++)
+			if ((k -= h[v]) < 0)
+				return v;
+		return h.length - 1;
+	}
+
+	/** preview.png's 1st and 99th percentile of the values counted in h; null when there are none. */
+	static int[] percentiles(int[] h) {
+		long n = 0;
+		for (int c : h)
+			n += c;
+		if (n == 0)
+			return null;
+		return new int[] { kth(h, n / 100), kth(h, n - 1 - n / 100) };
 	}
 
 	private static double niceStep(double span) {
@@ -144,24 +171,22 @@ public final class Pictures {
 		return 10 * p;
 	}
 
-	/** The colour scale of the valid (non-zero) mm values of px, in metres. */
+	/**
+	 * The colour scale of the valid (non-zero) mm values of px, in metres:
+	 * preview.png's, from the same whole millimetres (mosaic_preview.cpp).
+	 */
 	public static Scale depthScale(int[] px) {
 		double lo = 0.5, hi = 5.0;
-		double[] v = sortedWhere(px.length, i -> px[i] > 0, i -> px[i] * 1e-3);
-		if (v.length > 0) {
-			double[] p = percentiles(v);
-			lo = p[0];
-			hi = p[1];
+		int[] p = percentiles(histogram(px.length, i -> px[i] > 0, i -> px[i]));
+		if (p != null) {
+			lo = p[0] / 1000.0;
+			hi = p[1] / 1000.0;
 		}
 		if (!(hi > lo + 0.05))
 			hi = lo + 0.1;
 		double step = niceStep(hi - lo);
-		return new Scale(Math.floor(lo / step) * step, Math.ceil(hi / step) * step, step);
-	}
-
-	/** of(i) for the pixels i (of n) where keep(i), sorted. */
-	static double[] sortedWhere(int n, IntPredicate keep, IntToDoubleFunction of) {
-		return IntStream.range(0, n).filter(keep).mapToDouble(of).sorted().toArray();
+		// out to whole ticks; a percentile on a tick is that tick
+		return new Scale(Math.floor(lo / step + 1e-9) * step, Math.ceil(hi / step - 1e-9) * step, step);
 	}
 
 	/**
@@ -173,9 +198,8 @@ public final class Pictures {
 		BufferedImage img = new BufferedImage(w, h, BufferedImage.TYPE_INT_RGB);
 		double alo = 0, ahi = 1;
 		if (amp != null) {
-			double[] a = sortedWhere(mm.length, i -> mm[i] > 0, i -> amp[i]);
-			if (a.length > 0) {
-				double[] p = percentiles(a);
+			int[] p = percentiles(histogram(mm.length, i -> mm[i] > 0, i -> amp[i]));
+			if (p != null) {
 				alo = p[0];
 				ahi = p[1];
 			}
@@ -222,7 +246,7 @@ public final class Pictures {
 
 	/** The 1st and 99th percentile of (px & mask) over the pixels without flag bits. */
 	public static double[] stretch(int[] px, int mask, int flag) {
-		double[] v = sortedWhere(px.length, i -> (px[i] & flag) == 0, i -> px[i] & mask);
-		return v.length == 0 ? new double[] { 0, 1 } : percentiles(v);
+		int[] p = percentiles(histogram(px.length, i -> (px[i] & flag) == 0, i -> px[i] & mask));
+		return p == null ? new double[] { 0, 1 } : new double[] { p[0], p[1] };
 	}
 }

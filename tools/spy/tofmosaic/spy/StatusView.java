@@ -90,8 +90,16 @@ public class StatusView extends View implements SpyPlugin {
 			}
 
 			@Override
-			public void show(Object o) {
-				status_t s = (status_t)o;
+			public void failed(Object o, String why) {
+				state.setText("cannot show the status: " + why);
+			}
+
+			@Override
+			public Runnable prepare(Object o) {
+				return () -> put((status_t)o); // a few labels: all on Swing's thread
+			}
+
+			void put(status_t s) {
 				receivedAt = System.nanoTime();
 				String id = Pictures.text(s.scan_id), err = Pictures.text(s.last_error);
 				state.setText(Pictures.text(s.state_name));

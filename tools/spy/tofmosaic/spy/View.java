@@ -10,13 +10,18 @@
 // message it decoded on the channel in ChannelData.last, and a view looks
 // at it ten times a second and redraws when it changed. So a view needs no
 // LCM instance of its own, and shows exactly what lcm-spy decoded, on the
-// URL lcm-spy listens to.
+// URL lcm-spy listens to. The decoding and drawing of a message (a mosaic
+// is up to 16 M pixels) run on a thread of the view's own, one message at
+// a time; messages that come meanwhile are skipped to the newest, and only
+// putting the result on screen runs on Swing's thread.
 package tofmosaic.spy;
 
 import java.awt.Window;
 import java.awt.event.ActionEvent;
 import java.awt.event.WindowAdapter;
 import java.awt.event.WindowEvent;
+import java.util.concurrent.ExecutorService;
+import java.util.concurrent.Executors;
 import javax.swing.AbstractAction;
 import javax.swing.Action;
 import javax.swing.JComponent;
@@ -36,14 +41,21 @@ abstract class View {
 	/** The action's name in lcm-spy's menu. */
 	abstract String name();
 
-	/** A new view of channel; show(...) is then called with each message. */
+	/** A new view of channel; prepare(...) is then called with each message. */
 	abstract Shown create(ChannelData channel);
 
 	interface Shown {
 		JComponent body();
 
-		/** Draw msg, the channel's last decoded message. */
-		void show(Object msg);
+		/**
+		 * Off Swing's thread: decode and draw msg, the channel's last
+		 * decoded message; returns what puts it on the components, which
+		 * runs on Swing's thread.
+		 */
+		Runnable prepare(Object msg);
+
+		/** On Swing's thread: msg could not be shown, and why. */
+		void failed(Object msg, String why);
 
 		/** Called at every look, message or not (for ages). */
 		default void tick() {}
@@ -68,22 +80,45 @@ abstract class View {
 	private void start(JDesktopPane desk, ChannelData channel) {
 		Shown s = create(channel);
 		JInternalFrame f = Widgets.open(desk, channel.name + ": " + name(), s.body());
+		ExecutorService drawer = Executors.newSingleThreadExecutor(r -> {
+			Thread t = new Thread(r, "tofmosaic view " + channel.name);
+			t.setDaemon(true);
+			return t;
+		});
 		Object[] seen = { null };
+		boolean[] busy = { false };
 		Timer t = new Timer(100, e -> {
 			Object last = channel.last;
-			if (last != null && last != seen[0]) {
+			if (last != null && last != seen[0] && !busy[0]) {
 				seen[0] = last;
-				s.show(last);
-				Widgets.fit(f);
+				busy[0] = true;
+				drawer.execute(() -> {
+					Runnable put;
+					try {
+						put = s.prepare(last);
+					} catch (RuntimeException | OutOfMemoryError x) {
+						put = () -> s.failed(last, x.toString());
+					}
+					Runnable p = put;
+					SwingUtilities.invokeLater(() -> {
+						busy[0] = false;
+						p.run();
+						Widgets.fit(f);
+					});
+				});
 			}
 			s.tick();
 		});
 		t.setInitialDelay(0);
 		t.start();
+		Runnable stop = () -> {
+			t.stop();
+			drawer.shutdownNow();
+		};
 		f.addInternalFrameListener(new InternalFrameAdapter() {
 			@Override
 			public void internalFrameClosed(InternalFrameEvent e) {
-				t.stop();
+				stop.run();
 			}
 		});
 		// lcm-spy's window only hides when closed: closing it ends the view
@@ -92,7 +127,7 @@ abstract class View {
 			w.addWindowListener(new WindowAdapter() {
 				@Override
 				public void windowClosing(WindowEvent e) {
-					t.stop();
+					stop.run();
 					w.dispose();
 				}
 			});
