@@ -9,6 +9,7 @@
 #   make soak            SOAK_SCANS (1000) scans through the running daemon: RSS, fds, threads
 #   make install         binaries, conf/ and systemd files under DESTDIR/PREFIX
 #   make check-package   the Debian package built, installed in a fresh Debian 12 root, purged (root)
+#   make check-arm64     the arm64 package cross-built, its unit tests run under qemu (root)
 #   make check-e57       scans exported to E57 (tools/tofmosaic-e57), read back by an independent reader
 #   make lcmtypes-python / lcmtypes-java   LCM bindings for subscribers and lcm-spy
 #
@@ -128,7 +129,7 @@ FUZZ_SECONDS ?= 60
 ALL_OBJS   := $(LIB_OBJS) $(MAIN_SRCS:%.c=$(O)/%.o) $(addsuffix .o,$(basename $(UNIT_SRCS:%=$(O)/%))) $(TEST_HELPER_OBJS) \
               $(addsuffix .o,$(basename $(TOOL_SRCS:%=$(O)/%))) $(FUZZ_SRCS:%.c=$(O)/%.o) $(O)/tests/fuzz/replay_main.o
 
-.PHONY: FORCE all deps demo demo-run check check-run check-package check-e57 tests bench bench-run install uninstall clean \
+.PHONY: FORCE all deps demo demo-run check check-run check-package check-arm64 check-e57 tests bench bench-run install uninstall clean \
         lcmtypes-python lcmtypes-java spy-plugin fuzz fuzz-build fuzz-run replay-build soak soak-run
 .DEFAULT_GOAL := all
 # a recipe that fails leaves no half-written target for the next make to trust
@@ -366,6 +367,11 @@ uninstall:
 # Outside make check: it needs root, Debian's archive and a fresh root.
 check-package:
 	$(Q)tests/package/install_fresh_root.sh $(O)/package
+
+# Outside make check: root, a cross root of ~400 MB of arm64 packages (kept
+# in ~/.cache/fresh-debian after the first run) and a cross build.
+check-arm64:
+	$(Q)tests/arm64/run.sh $(O)/arm64
 
 # Outside make check: the pinned E57 libraries come from PyPI (tools/py-venv).
 check-e57: all

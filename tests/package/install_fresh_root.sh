@@ -12,14 +12,10 @@
 # .ci/run runs it after. Usage: tests/package/install_fresh_root.sh [OUTDIR]
 set -euo pipefail
 cd "$(dirname "$0")/../.."
+. tests/package/fresh_root.bash
 out=$(realpath -m "${1:-build/package}")
-[ "$(id -u)" = 0 ] || { echo "install_fresh_root: needs root (chroot, mounts)" >&2; exit 2; }
-fail() { echo "FAIL: $*" >&2; exit 1; }
-ok() { echo "ok: $*"; }
-
-for p in debhelper lintian debootstrap; do
-  dpkg -s "$p" >/dev/null 2>&1 || apt-get install -y -qq "$p" >/dev/null || fail "cannot install $p"
-done
+need_root install_fresh_root
+host_packages debhelper lintian debootstrap
 
 # --- build ------------------------------------------------------------------
 rm -rf "$out" && mkdir -p "$out/src"
@@ -31,25 +27,8 @@ lintian --fail-on error "$deb" >"$out/lintian.log" 2>&1 || { cat "$out/lintian.l
 ok "built $(basename "$deb"); lintian: $(grep -c '^E:' "$out/lintian.log" || true) errors, $(grep -c '^W:' "$out/lintian.log" || true) warnings"
 
 # --- a fresh root -------------------------------------------------------------
-cache=${FRESH_CACHE:-$HOME/.cache/fresh-debian}
-if [ ! -f "$cache/root.tar" ]; then
-  mkdir -p "$cache" && rm -rf "$cache/build"
-  debootstrap --variant=minbase --include=ca-certificates,git,make,sudo bookworm "$cache/build" \
-    http://deb.debian.org/debian >"$cache/debootstrap.log" 2>&1 || fail "debootstrap, see $cache/debootstrap.log"
-  tar -C "$cache/build" -cf "$cache/root.tar" . && rm -rf "$cache/build"
-fi
-R=$(mktemp -d -t tofmosaic-pkg.XXXXXX)
-cleanup() {
-  umount -l "$R/proc" 2>/dev/null || true
-  if grep -q " $R/" /proc/self/mounts; then echo "install_fresh_root: mounts remain under $R; left in place" >&2
-  else rm -rf "$R"; fi
-}
-trap cleanup EXIT
-tar -C "$R" -xf "$cache/root.tar"
-cp /etc/resolv.conf "$R/etc/resolv.conf"
-mount -t proc proc "$R/proc"
+root_unpack "$(base_root_tar)" || fail "no fresh root"
 cp "$deb" "$R/tmp/"
-in_root() { chroot "$R" env DEBIAN_FRONTEND=noninteractive LC_ALL=C "$@"; }
 
 in_root apt-get update -qq >"$out/apt.log" 2>&1 || { tail "$out/apt.log"; fail "apt-get update in the root"; }
 in_root apt-get install -y -qq "/tmp/$(basename "$deb")" >>"$out/apt.log" 2>&1 ||

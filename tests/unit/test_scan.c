@@ -333,17 +333,24 @@ static void test_slow_worker(void **state)
 	/* a worker at its own speed: how often the scan waited for it is a
 	 * timing (a loaded 2-core box makes it wait now and then), not a
 	 * property; that every frame is kept is */
+	double t0 = clock_mono_ms();
 	int waits = one_scan(tmpdir_pathf("%s/fast", (const char *)*state), stops, fast, sizeof(fast));
-	print_message("a worker at its own speed: the scan waited %d times for a slot\n", waits);
+	double per_stop = (clock_mono_ms() - t0) / stops;
+	print_message("a worker at its own speed: the scan waited %d times for a slot, %.0f ms a stop\n", waits,
+		      per_stop);
 	struct scan *sf = scan_open(fast, err, sizeof(err));
 	if (!sf)
 		fail_msg("%s", err);
 	assert_true(sf->complete);
 	assert_int_equal(sf->nframes, stops);
 	scan_close(sf);
-	/* 0.8 s a frame: the three slots are full long before the first is
-	 * free again, whatever the machine's speed */
-	setenv("TOFMOSAIC_TEST_WORKER_DELAY_MS", "800", 1);
+	/* a worker four times slower than a whole stop took above, and at
+	 * least 0.8 s a frame: the three slots are full long before the first
+	 * is free again, whatever the machine's speed (an emulated arm64 grabs
+	 * a simulated frame in over a second) */
+	char delay[32];
+	snprintf(delay, sizeof(delay), "%.0f", per_stop * 4 > 800 ? per_stop * 4 : 800);
+	setenv("TOFMOSAIC_TEST_WORKER_DELAY_MS", delay, 1);
 	waits = one_scan(tmpdir_pathf("%s/slow", (const char *)*state), stops, slow, sizeof(slow));
 	unsetenv("TOFMOSAIC_TEST_WORKER_DELAY_MS");
 	if (waits < 1)
