@@ -9,6 +9,7 @@
 #include <errno.h>
 #include <getopt.h>
 #include <limits.h>
+#include <malloc.h>
 #include <signal.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -418,6 +419,27 @@ static void teardown(struct daemon *d)
 	sd_event_unref(d->ev);
 }
 
+/* The box runs for months with a few large buffers coming and going per
+ * scan (frames, the mosaic's rasters and images, the files' encodings).
+ * glibc keeps freed heap memory resident, and by default gives each thread
+ * that allocates (the worker, the mosaic's encoder) an arena of its own and
+ * raises the mmap threshold after each large free, so that buffers freed
+ * by one stage stay resident beside the next stage's: the peak was 41 MB
+ * for a demo scan. One arena, and buffers over 128 KiB mapped and unmapped
+ * whole, make the peak the memory really in use at once (38-39 MB; the
+ * worker is the only thread that allocates much, so one arena costs no
+ * waiting). An environment's MALLOC_ARENA_MAX / MALLOC_MMAP_THRESHOLD_
+ * still wins. */
+static void malloc_for_a_long_life(void)
+{
+#ifdef __GLIBC__
+	if (!getenv("MALLOC_ARENA_MAX"))
+		mallopt(M_ARENA_MAX, 1);
+	if (!getenv("MALLOC_MMAP_THRESHOLD_"))
+		mallopt(M_MMAP_THRESHOLD, 128 * 1024);
+#endif
+}
+
 int main(int argc, char **argv)
 {
 	static const struct option opts[] = {
@@ -430,6 +452,7 @@ int main(int argc, char **argv)
 		{ "version", no_argument, NULL, 'V' },
 		{ NULL, 0, NULL, 0 },
 	};
+	malloc_for_a_long_life();
 	struct daemon d = { 0 };
 	bool print_config = false;
 	const char *sets[32];
