@@ -107,15 +107,29 @@ last_frame() {
   [[ $(view_line tofmosaic.frame.caption) =~ frame\ ([0-9]+)\ \(stop\ ([0-9]+)\ of\ ([0-9]+)\) ]] &&
     [ "${BASH_REMATCH[2]}" = "${BASH_REMATCH[3]}" ] && planned=${BASH_REMATCH[3]}
 }
-n=600
-until last_frame && shows tofmosaic.frame.depth $'^picture\t[0-9]+ [0-9]+ [0-9]+$' &&
-      shows tofmosaic.mosaic.range $'^picture\t[0-9]+ [0-9]+ [0-9]+$' &&
-      shows tofmosaic.status.state $'^text\tidle$'; do
-  [ $((n -= 1)) -gt 0 ] || { echo "the views:"; cat "$views" 2>/dev/null; cat "$T/spy.err"; fail "the views did not open"; }
-  kill -0 $SPID 2>/dev/null || { cat "$T/spy.out" "$T/spy.err"; fail "tofmosaic-spy exited"; }
-  sleep 0.1
-done
+mosaic_scan() { [[ $(view_line tofmosaic.mosaic.caption) =~ ^text.scan\ ([^:]+): ]] && echo "${BASH_REMATCH[1]}"; }
+# wait_views WHY SCAN: wait until the views show a finished scan other than $2 (its last
+# frame, its mosaic, the daemon idle)
+wait_views() {
+  local n=600
+  until last_frame && shows tofmosaic.frame.depth $'^picture\t[0-9]+ [0-9]+ [0-9]+$' &&
+        shows tofmosaic.mosaic.range $'^picture\t[0-9]+ [0-9]+ [0-9]+$' &&
+        [ -n "$(mosaic_scan)" ] && [ "$(mosaic_scan)" != "$2" ] &&
+        [[ $(view_line tofmosaic.frame.caption) == *"scan $(mosaic_scan),"* ]] &&
+        shows tofmosaic.status.state $'^text\tidle$'; do
+    [ $((n -= 1)) -gt 0 ] || { echo "the views:"; cat "$views" 2>/dev/null; cat "$T/spy.err"; fail "$1"; }
+    kill -0 $SPID 2>/dev/null || { cat "$T/spy.out" "$T/spy.err"; fail "tofmosaic-spy exited"; }
+    sleep 0.1
+  done
+}
+wait_views "the views did not open" ""
 grep -q "Found 3 plugins" "$T/spy.out" || { cat "$T/spy.out"; fail "lcm-spy did not find the 3 views"; }
+first=$(mosaic_scan)
+# the views open: a second scan, which they follow from its first frame
+# (the first scan may be over before lcm-spy lists its frames, on a loaded
+# machine)
+kill -USR1 $DPID
+wait_views "the views did not follow a second scan" "$first"
 sleep 1   # a whole probe round after the last frame and mosaic were drawn
 /usr/bin/python3 tests/system/spy_views_check.py "$rows" "$T/scans" build/spy/turbo.lut \
   || { cat "$views"; fail "the views' pixels"; }
@@ -130,10 +144,10 @@ for part in camera turntable config; do
   shows "tofmosaic.status.health.$part" $'^text\t(ok|absent|degraded|failed)$' \
     || { cat "$views"; fail "the status view shows no health of the $part"; }
 done
-# the frame view followed the scan: it drew more than the last frame
-[[ $(view_line tofmosaic.frame.count) =~ ^text.([0-9]+)\ frames?\ shown ]] && [ "${BASH_REMATCH[1]}" -ge 2 ] ||
+# the frame view followed the second scan: it drew more than its last frame
+[[ $(view_line tofmosaic.frame.count) =~ ^text.([0-9]+)\ frames?\ shown ]] && [ "${BASH_REMATCH[1]}" -ge 3 ] ||
   { cat "$views"; fail "the frame view did not follow the scan: $(view_line tofmosaic.frame.count)"; }
-ok "the frame view followed the scan: $(view_line tofmosaic.frame.count | cut -f2)"
+ok "the frame view followed the scans: $(view_line tofmosaic.frame.count | cut -f2)"
 ok "the status view: idle, stop $planned of $planned, progress $planned/$planned," \
    "$(awk -F'\t' '$1 ~ /^tofmosaic.status.health./ { sub(/.*\./, "", $1); printf "%s%s %s", s, $1, $3; s = ", " }' "$views")"
 

@@ -130,6 +130,15 @@ public class SpyProbe {
 				System.err.println("spy-probe: double-clicked " + ch + ", no window came");
 				continue;
 			}
+			// lcm-spy titles a plugin's window with its channel; a row that
+			// moved under the mouse (a new channel listed) opened another
+			String title = view instanceof Frame ? ((Frame) view).getTitle() : "";
+			if (!ch.equals(title)) {
+				System.err.println("spy-probe: double-clicked " + ch + ", opened '" + title + "': closed, again next round");
+				Window wrong = view;
+				SwingUtilities.invokeAndWait(wrong::dispose);
+				continue;
+			}
 			// no window manager under Xvfb: each view gets a place of its own,
 			// side by side, so that none covers another
 			Point place = new Point(960 * (opened.size() % 2), 600 * (opened.size() / 2));
