@@ -109,7 +109,7 @@ expect_reply "a signed home" "accepted" "${U[@]}" --seq 31 --raw "$T/home1.bin"
 idle
 stop_daemon; starts=2; start_daemon
 expect_reply "the same home after a restart" "before this daemon started" "${U[@]}" --seq 31 --raw "$T/home1.bin"
-[ "$(homes)" = 1 ] || fail "the replayed home ran: $(homes) homes"
+[ "$(homes)" = 1 ] || { cat "$DLOG"; fail "the replayed home ran: $(homes) homes"; }
 
 # the box boots with its clock behind (no real-time clock): the daemon's
 # start looks older than the captured command, and the nonces are gone
@@ -125,7 +125,7 @@ expect_reply "that home after a restart 20 s behind" "not newer than the last st
   "${U[@]}" --seq 32 --raw "$T/home2.bin"
 expect_reply "that abort after a restart 20 s behind" "not newer than the last start, home or abort this box took" \
   "${U[@]}" --seq 33 --raw "$T/abort2.bin"
-[ "$(homes)" = 2 ] || fail "the replayed home ran: $(homes) homes"
+[ "$(homes)" = 2 ] || { cat "$DLOG"; fail "the replayed home ran: $(homes) homes"; }
 ok "replays after a restart refused: sent before it started; behind the mark kept in $(basename "$T/commands.seen")"
 # the window made short, to outwait it
 stop_daemon; rm -f "$T/commands.seen"
