@@ -102,10 +102,6 @@ public class FrameView extends View implements SpyPlugin {
 					return () -> failed(o, e.getMessage());
 				}
 				Pictures.Scale s = Pictures.depthScale(d);
-				int valid = 0;
-				for (int p : d)
-					if (p > 0)
-						valid++;
 				int big = Math.max(1, Math.round(528f / w)), small = Math.max(1, big * 2 / 3);
 				BufferedImage di = Pictures.depth(d, null, w, h, s);
 				BufferedImage ai = null, ki = null;
@@ -126,7 +122,7 @@ public class FrameView extends View implements SpyPlugin {
 				String ct = String.format("scan %s, frame %d (stop %d of %d)%s, %d x %d, depth on %.1f %% of the pixels",
 							  Pictures.text(f.scan_id), f.index, f.index + 1, f.planned,
 							  f.has_angle ? String.format(", %.2f\u00b0", f.angle_deg) : "",
-							  w, h, 100.0 * valid / ((double)w * h));
+							  w, h, Pictures.percentValid(d));
 				BufferedImage ai0 = ai, ki0 = ki;
 				String at0 = at, kt0 = kt;
 				return () -> {

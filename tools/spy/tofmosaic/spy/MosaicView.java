@@ -89,14 +89,10 @@ public class MosaicView extends View implements SpyPlugin {
 					return () -> failed(o, e.getMessage());
 				}
 				Pictures.Scale s = Pictures.depthScale(r);
-				int valid = 0;
-				for (int p : r)
-					if (p > 0)
-						valid++;
 				BufferedImage img = Pictures.depth(r, a, w, h, s);
 				String ct = String.format("scan %s: %d of %d frames, %s%s, %d x %d, range on %.1f %% of the pixels",
 							  Pictures.text(m.scan_id), m.frames_used, m.frames_total, projection(m.projection),
-							  m.full_turn ? ", full turn" : "", w, h, 100.0 * valid / ((double)w * h));
+							  m.full_turn ? ", full turn" : "", w, h, Pictures.percentValid(r));
 				return () -> {
 					range.show(img, previewScale(w, h));
 					bar.show(s);

@@ -63,6 +63,15 @@ public final class Pictures {
 		return s == null ? "" : new String(s.getBytes(StandardCharsets.ISO_8859_1), StandardCharsets.UTF_8);
 	}
 
+	/** The share of px that holds a value (non-zero), in %. */
+	public static double percentValid(int[] px) {
+		long n = 0;
+		for (int p : px)
+			if (p > 0)
+				n++;
+		return px.length == 0 ? 0 : 100.0 * n / px.length;
+	}
+
 	/** A GRAY16 image's pixels, row-major; null for an empty image (width 0). */
 	public static int[] gray16(image_t im) throws BadImage {
 		if (im == null || im.width == 0 || im.height == 0)
